@@ -1,0 +1,5 @@
+"""``python -m demosift`` runs the command line."""
+
+from demosift.cli import main
+
+main()

@@ -1,0 +1,104 @@
+"""The contract every detector and cleaning method shares.
+
+Every detector produces an :class:`IssueReport`: per frame (or per episode) a ``score`` with a
+documented direction, a boolean ``is_issue``, and the method's ``info`` (thresholds, fold
+assignment, ...), plus a dataset-level ``summary``. Reports, plots, treatments and the review app
+read only this table. Every cleaning method returns a :class:`CleaningResult` holding a **new**
+:class:`~demosift.data.Demonstrations` and its report; the input is never mutated.
+"""
+
+from __future__ import annotations
+
+import inspect
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from demosift.data.demonstrations import Demonstrations
+
+
+@dataclass
+class IssueReport:
+    """One detector's findings.
+
+    Attributes
+    ----------
+    method
+        The method's name (``"low_confidence"``, ``"jitter"``, ``"coherence"``...).
+    level
+        ``"frame"`` (N rows) or ``"episode"`` (E rows).
+    scores
+        Float array, one per frame or episode; **higher means more suspect**.
+    is_issue
+        Boolean array of the same length: the method's decision.
+    info
+        JSON-able parameters and decisions (threshold used, fold ids, ...).
+    arrays
+        Other per-row arrays worth keeping (``heldout_predictions``, ``control_change``...).
+    summary
+        Dataset-level figures (counts, shares, threshold value).
+    """
+
+    method: str
+    level: Literal["frame", "episode"]
+    scores: np.ndarray
+    is_issue: np.ndarray
+    info: dict[str, Any] = field(default_factory=dict)
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.scores = np.asarray(self.scores, dtype=np.float64)
+        self.is_issue = np.asarray(self.is_issue, dtype=bool)
+        if self.scores.shape != self.is_issue.shape:
+            raise ValueError(
+                f"scores {self.scores.shape} and is_issue {self.is_issue.shape} differ"
+            )
+        if self.level not in ("frame", "episode"):
+            raise ValueError(f"level must be 'frame' or 'episode', got {self.level!r}")
+
+    @property
+    def n_issues(self) -> int:
+        return int(self.is_issue.sum())
+
+
+@dataclass
+class CleaningResult:
+    """A cleaned dataset and the reports of the methods that produced it, in order."""
+
+    demos: Demonstrations
+    reports: list[IssueReport]
+
+    @property
+    def report(self) -> IssueReport:
+        """The last method's report (the only one for a single method)."""
+        return self.reports[-1]
+
+
+class CleaningMethod(ABC):
+    """Base of every cleaning method: parameters in ``__init__``, work in ``score``/``clean``.
+
+    Subclasses store their constructor arguments unchanged as attributes of the same name
+    (scikit-learn's convention), so :meth:`get_params` can list them.
+    """
+
+    name: str = "method"
+
+    @abstractmethod
+    def score(self, demos: Demonstrations) -> IssueReport:
+        """Find issues without repairing them."""
+
+    @abstractmethod
+    def clean(self, demos: Demonstrations) -> CleaningResult:
+        """Find issues and return a repaired copy of ``demos``."""
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor arguments and their current values."""
+        sig = inspect.signature(type(self).__init__)
+        return {p: getattr(self, p) for p in sig.parameters if p != "self" and hasattr(self, p)}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"

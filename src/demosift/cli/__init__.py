@@ -1,0 +1,83 @@
+"""The ``demosift`` command line: thin wrappers that parse arguments, call the library, print.
+
+One module per command group registers its commands on :data:`app` (``register(app)``), so the
+groups can grow independently. Errors that demosift raises on purpose (:class:`DemosiftError`)
+print one clear line and exit with code 2; ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+import typer
+from rich.console import Console
+
+from demosift._version import __version__
+from demosift.errors import DemosiftError
+
+app = typer.Typer(
+    name="demosift",
+    help="Find and repair the mistakes humans make when they demonstrate a task to a robot.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+COMMAND_MODULES = ("info", "simulate", "clean", "reproduce", "review")
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        console.print(f"demosift {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False,
+        "--version",
+        callback=_version_callback,
+        is_eager=True,
+        help="Print the version and exit.",
+    ),
+    debug: bool = typer.Option(False, "--debug", help="Show full tracebacks on errors."),
+) -> None:
+    """Find and repair the mistakes humans make when they demonstrate a task to a robot."""
+
+
+for _name in COMMAND_MODULES:
+    importlib.import_module(f"demosift.cli.{_name}").register(app)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``demosift`` script."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args
+    try:
+        result = app(args=args, prog_name="demosift", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except click.exceptions.Abort:
+        err_console.print("aborted")
+        sys.exit(130)
+    except (
+        DemosiftError,
+        FileNotFoundError,
+        IsADirectoryError,
+        PermissionError,
+        FileExistsError,
+    ) as exc:
+        if debug:
+            raise
+        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err_console.print("(run with --debug for the traceback)", style="dim")
+        sys.exit(2)
+    sys.exit(result if isinstance(result, int) else 0)

@@ -1,0 +1,665 @@
+"""The one in-memory model of a demonstration dataset: :class:`Demonstrations` and :class:`Episode`.
+
+Frames are stored as **flat arrays**, all episodes end to end, plus ``episode_ends`` (the
+exclusive end row of each episode). Vectorised work runs over the flat arrays; per-episode work
+uses :meth:`Demonstrations.episode` or :meth:`Demonstrations.episode_slices`.
+
+Array contract (N frames, E episodes, d action dimensions)
+----------------------------------------------------------
+``actions``            N x d float32, the demonstrated controls ``u_H``
+``observations[key]``  N-row arrays (``state`` N x k float, ``image`` N x H x W x 3 uint8, ...);
+                       a numpy array or a lazily read :class:`~demosift.data.frames.ConcatFrames`
+``annotations[key]``   N-row arrays: ``original_actions`` (N x d), ``cv_error`` (N,),
+                       ground-truth ``mistake`` codes (N, int8; see :mod:`demosift.data.labels`)
+``episode_ends``       E int64, strictly increasing, last == N
+``episode_meta``       E dicts: ``operator`` (str or None), ``index`` (int), ``success``
+                       (bool or None), ``source`` (str), plus any JSON-able extras
+
+Dataset metadata: ``control_hz``, ``action_low`` / ``action_high`` (d,), ``action_names`` (d),
+``provenance`` (list of processing steps), ``filter_keys`` (name -> episode positions, robomimic
+masks), ``attrs`` (other JSON-able metadata, e.g. ``env_id``, ``label_names``).
+
+Objects are treated as immutable: every method returns a new :class:`Demonstrations` sharing
+unchanged arrays with its parent; the arrays it owns are marked read-only.
+"""
+
+from __future__ import annotations
+
+import copy
+import datetime as _dt
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demosift.data.frames import FrameArray, as_numpy, concat_frame_arrays, take_rows
+from demosift.errors import DatasetError, did_you_mean
+
+META_KEYS = ("operator", "index", "success", "source")
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    view = array.view()
+    view.flags.writeable = False
+    return view
+
+
+def _frame_array(value: Any) -> FrameArray:
+    from demosift.data.frames import ConcatFrames
+
+    if isinstance(value, ConcatFrames):
+        return value
+    return _readonly(np.asarray(value))
+
+
+@dataclass
+class Episode:
+    """One demonstration: a view of a :class:`Demonstrations`' rows for one episode.
+
+    Attributes
+    ----------
+    actions
+        T x d float32 controls.
+    observations
+        name -> T-row array (read from disk when the dataset is lazy).
+    annotations
+        name -> T-row array.
+    meta
+        ``operator``, ``index``, ``success``, ``source`` and any extras.
+    """
+
+    actions: np.ndarray
+    observations: dict[str, Any] = field(default_factory=dict)
+    annotations: dict[str, np.ndarray] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    @property
+    def operator(self) -> str | None:
+        return self.meta.get("operator")
+
+    @property
+    def index(self) -> int | None:
+        return self.meta.get("index")
+
+    @property
+    def success(self) -> bool | None:
+        return self.meta.get("success")
+
+
+class Demonstrations:
+    """An ordered set of demonstration episodes stored as flat frame arrays.
+
+    Parameters
+    ----------
+    actions
+        N x d controls (converted to float32).
+    episode_ends
+        E exclusive end rows, strictly increasing, the last equal to N.
+    observations, annotations
+        name -> N-row arrays.
+    episode_meta
+        E dicts of per-episode metadata (see the module docstring); defaults fill ``index``.
+    control_hz
+        Control rate in Hz (the Chuck et al. task: one step per 0.35 s, 1/0.35 Hz).
+    action_low, action_high
+        Declared per-dimension action bounds, or None.
+    action_names
+        Names of the action dimensions; default ``a0``, ``a1``, ...
+    provenance
+        Processing steps so far (dicts), oldest first.
+    filter_keys
+        Named episode subsets (robomimic ``mask/<name>``): name -> episode positions.
+    attrs
+        Other JSON-able dataset metadata.
+    source
+        Where the data was loaded from (used in error messages), or None.
+    validate
+        Run :func:`demosift.data.validation.validate` on construction (default True).
+    """
+
+    def __init__(
+        self,
+        actions: Any,
+        episode_ends: Any,
+        observations: Mapping[str, Any] | None = None,
+        annotations: Mapping[str, Any] | None = None,
+        episode_meta: Sequence[Mapping[str, Any]] | None = None,
+        *,
+        control_hz: float | None = None,
+        action_low: Any = None,
+        action_high: Any = None,
+        action_names: Sequence[str] | None = None,
+        provenance: Sequence[Mapping[str, Any]] | None = None,
+        filter_keys: Mapping[str, Any] | None = None,
+        attrs: Mapping[str, Any] | None = None,
+        source: str | Path | None = None,
+        validate: bool = True,
+    ) -> None:
+        self.source = None if source is None else str(source)
+        acts = np.asarray(actions)
+        if acts.ndim != 2:
+            raise DatasetError(
+                f"actions must be a 2-D array (frames x action dims), got shape {acts.shape}",
+                path=self.source,
+                key="actions",
+            )
+        if not np.issubdtype(acts.dtype, np.number):
+            raise DatasetError(
+                f"actions must be numeric, got dtype {acts.dtype}", path=self.source, key="actions"
+            )
+        self.actions = _readonly(acts.astype(np.float32, copy=False))
+        self.episode_ends = _readonly(np.asarray(episode_ends, dtype=np.int64).reshape(-1))
+        self.observations: dict[str, FrameArray] = {
+            k: _frame_array(v) for k, v in (observations or {}).items()
+        }
+        self.annotations: dict[str, np.ndarray] = {
+            k: _readonly(np.asarray(v)) for k, v in (annotations or {}).items()
+        }
+        n_ep = len(self.episode_ends)
+        if episode_meta is None:
+            episode_meta = [{} for _ in range(n_ep)]
+        if len(episode_meta) != n_ep:
+            raise DatasetError(
+                f"episode_meta has {len(episode_meta)} entries for {n_ep} episodes",
+                path=self.source,
+            )
+        self.episode_meta: list[dict[str, Any]] = []
+        for i, m in enumerate(episode_meta):
+            meta = {"operator": None, "index": i, "success": None, "source": self.source or ""}
+            meta.update(dict(m))
+            self.episode_meta.append(meta)
+        self.control_hz = None if control_hz is None else float(control_hz)
+        d = self.actions.shape[1]
+        self.action_low = (
+            None
+            if action_low is None
+            else _readonly(np.asarray(action_low, dtype=np.float32).reshape(-1))
+        )
+        self.action_high = (
+            None
+            if action_high is None
+            else _readonly(np.asarray(action_high, dtype=np.float32).reshape(-1))
+        )
+        self.action_names = (
+            [f"a{i}" for i in range(d)] if action_names is None else [str(n) for n in action_names]
+        )
+        self.provenance = [dict(p) for p in (provenance or [])]
+        self.filter_keys = {
+            str(k): np.asarray(v, dtype=np.int64).reshape(-1)
+            for k, v in (filter_keys or {}).items()
+        }
+        self.attrs = copy.deepcopy(dict(attrs or {}))
+        self._episode_index: np.ndarray | None = None
+        if validate:
+            from demosift.data.validation import validate as _validate
+
+            _validate(self)
+
+    # ----------------------------------------------------------------- sizes and indexing
+    @property
+    def n_episodes(self) -> int:
+        return len(self.episode_ends)
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.actions)
+
+    @property
+    def action_dim(self) -> int:
+        return self.actions.shape[1]
+
+    def __len__(self) -> int:
+        return self.n_episodes
+
+    def __repr__(self) -> str:
+        obs = ", ".join(f"{k}{tuple(v.shape[1:])}" for k, v in self.observations.items())
+        return (
+            f"Demonstrations({self.n_episodes} episodes, {self.n_frames} frames, "
+            f"actions d={self.action_dim}, observations=[{obs}])"
+        )
+
+    @property
+    def episode_starts(self) -> np.ndarray:
+        """E int64 start rows of each episode."""
+        return np.concatenate([[0], self.episode_ends[:-1]]).astype(np.int64)
+
+    @property
+    def episode_lengths(self) -> np.ndarray:
+        """E int64 episode lengths in frames."""
+        return np.diff(np.concatenate([[0], self.episode_ends])).astype(np.int64)
+
+    def episode_slices(self) -> list[slice]:
+        """One ``slice`` of flat rows per episode, in order."""
+        return [slice(int(s), int(e)) for s, e in zip(self.episode_starts, self.episode_ends)]
+
+    @property
+    def episode_index(self) -> np.ndarray:
+        """N int64: the episode position of every flat frame."""
+        if self._episode_index is None:
+            idx = np.repeat(np.arange(self.n_episodes, dtype=np.int64), self.episode_lengths)
+            self._episode_index = _readonly(idx)
+        return self._episode_index
+
+    @property
+    def frame_in_episode(self) -> np.ndarray:
+        """N int64: each flat frame's time step within its episode."""
+        return np.arange(self.n_frames, dtype=np.int64) - self.episode_starts[self.episode_index]
+
+    def locate(self, flat_index: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Map flat frame rows to ``(episode position, frame within episode)`` arrays."""
+        flat = np.asarray(flat_index, dtype=np.int64)
+        if flat.size and (flat.min() < 0 or flat.max() >= self.n_frames):
+            raise IndexError(
+                f"frame rows must lie in [0, {self.n_frames}), got {flat.min()}..{flat.max()}"
+            )
+        ep = np.searchsorted(self.episode_ends, flat, side="right")
+        return ep, flat - self.episode_starts[ep]
+
+    def flat_index(self, episode: Any, frame: Any) -> np.ndarray:
+        """Map ``(episode position, frame within episode)`` to flat rows (inverse of locate)."""
+        ep = np.asarray(episode, dtype=np.int64)
+        fr = np.asarray(frame, dtype=np.int64)
+        lengths = self.episode_lengths[ep]
+        if np.any(fr < 0) or np.any(fr >= lengths):
+            raise IndexError("frame index outside its episode")
+        return self.episode_starts[ep] + fr
+
+    def split_by_episode(self, values: Any) -> list[np.ndarray]:
+        """Split an N-row per-frame array into one array per episode."""
+        values = np.asarray(values)
+        if len(values) != self.n_frames:
+            raise ValueError(f"expected {self.n_frames} rows, got {len(values)}")
+        return np.split(values, self.episode_ends[:-1])
+
+    def episode_label(self, i: int) -> str:
+        """A human-readable name of episode ``i`` for messages (its stored name when known)."""
+        name = self.episode_meta[i].get("name")
+        return f"{i} ({name})" if name else str(i)
+
+    # ----------------------------------------------------------------- episodes
+    def episode(self, i: int) -> Episode:
+        """Return episode ``i`` (a position, negative allowed) as an :class:`Episode` view."""
+        n = self.n_episodes
+        if not -n <= i < n:
+            raise IndexError(f"episode {i} out of range for {n} episodes")
+        i %= n
+        sl = self.episode_slices()[i]
+        return Episode(
+            actions=self.actions[sl],
+            observations={k: v[sl] for k, v in self.observations.items()},
+            annotations={k: v[sl] for k, v in self.annotations.items()},
+            meta=dict(self.episode_meta[i]),
+        )
+
+    def __iter__(self) -> Iterator[Episode]:
+        for i in range(self.n_episodes):
+            yield self.episode(i)
+
+    def meta_column(self, key: str) -> np.ndarray:
+        """One per-episode metadata field as an E-array (object dtype when mixed)."""
+        values = [m.get(key) for m in self.episode_meta]
+        try:
+            return np.asarray(values)
+        except ValueError:
+            return np.asarray(values, dtype=object)
+
+    # ----------------------------------------------------------------- derived datasets
+    def _replace(self, **changes: Any) -> Demonstrations:
+        kwargs: dict[str, Any] = dict(
+            actions=self.actions,
+            episode_ends=self.episode_ends,
+            observations=self.observations,
+            annotations=self.annotations,
+            episode_meta=self.episode_meta,
+            control_hz=self.control_hz,
+            action_low=self.action_low,
+            action_high=self.action_high,
+            action_names=self.action_names,
+            provenance=self.provenance,
+            filter_keys=self.filter_keys,
+            attrs=self.attrs,
+            source=self.source,
+            validate=False,
+        )
+        kwargs.update(changes)
+        return Demonstrations(**kwargs)
+
+    def _take_frames(
+        self, rows: np.ndarray, episode_ends: np.ndarray, episodes: np.ndarray, **changes: Any
+    ) -> Demonstrations:
+        remap = np.full(self.n_episodes, -1, dtype=np.int64)
+        remap[episodes] = np.arange(len(episodes))
+        filter_keys = {name: remap[idx][remap[idx] >= 0] for name, idx in self.filter_keys.items()}
+        return self._replace(
+            actions=self.actions[rows],
+            episode_ends=episode_ends,
+            observations={k: take_rows(v, rows) for k, v in self.observations.items()},
+            annotations={k: np.take(v, rows, axis=0) for k, v in self.annotations.items()},
+            episode_meta=[self.episode_meta[i] for i in episodes],
+            filter_keys=filter_keys,
+            **changes,
+        )
+
+    def select(self, episodes: Any) -> Demonstrations:
+        """Return the given episodes (positions, or a boolean mask over episodes), in that order."""
+        idx = np.asarray(episodes)
+        if idx.dtype == bool:
+            if idx.shape != (self.n_episodes,):
+                raise ValueError(
+                    f"episode mask has shape {idx.shape}, expected ({self.n_episodes},)"
+                )
+            idx = np.flatnonzero(idx)
+        idx = idx.astype(np.int64).reshape(-1)
+        if idx.size and (idx.min() < -self.n_episodes or idx.max() >= self.n_episodes):
+            raise IndexError(f"episode positions must lie in [0, {self.n_episodes})")
+        idx = idx % max(self.n_episodes, 1)
+        if idx.size == 0:
+            raise DatasetError(
+                "selection is empty: a dataset needs at least one episode", path=self.source
+            )
+        starts, lengths = self.episode_starts[idx], self.episode_lengths[idx]
+        rows = np.concatenate([np.arange(s, s + n) for s, n in zip(starts, lengths)])
+        return self._take_frames(rows, np.cumsum(lengths), idx)
+
+    def keep_frames(self, keep: Any, *, reason: str = "frames removed") -> Demonstrations:
+        """Return the dataset without the frames where ``keep`` is False.
+
+        Episodes left with no frames are dropped. The step is recorded in ``provenance``
+        with the number of frames and episodes removed.
+        """
+        keep = np.asarray(keep, dtype=bool).reshape(-1)
+        if keep.shape != (self.n_frames,):
+            raise ValueError(f"keep mask has {keep.size} rows, expected {self.n_frames}")
+        kept_per_ep = (
+            np.add.reduceat(keep.astype(np.int64), self.episode_starts)
+            if self.n_frames
+            else np.zeros(0, np.int64)
+        )
+        episodes = np.flatnonzero(kept_per_ep > 0)
+        if episodes.size == 0:
+            raise DatasetError(
+                "removing these frames would leave no frames at all", path=self.source
+            )
+        step = {
+            "step": "keep_frames",
+            "reason": reason,
+            "frames_removed": int((~keep).sum()),
+            "episodes_removed": int(self.n_episodes - episodes.size),
+        }
+        return self._take_frames(
+            np.flatnonzero(keep),
+            np.cumsum(kept_per_ep[episodes]),
+            episodes,
+            provenance=[*self.provenance, _stamp(step)],
+        )
+
+    def with_actions(self, actions: Any, *, step: Mapping[str, Any]) -> Demonstrations:
+        """Return a copy with new actions; the first originals are kept as ``original_actions``.
+
+        Parameters
+        ----------
+        actions
+            N x d replacement controls.
+        step
+            A provenance record (``{"step": name, ...parameters}``) saying what changed and why.
+        """
+        new = np.asarray(actions, dtype=np.float32)
+        if new.shape != self.actions.shape:
+            raise ValueError(f"actions of shape {new.shape}, expected {self.actions.shape}")
+        annotations = dict(self.annotations)
+        annotations.setdefault("original_actions", self.actions)
+        changed = np.any(new != self.actions, axis=1)
+        record = {**dict(step), "frames_changed": int(changed.sum())}
+        return self._replace(
+            actions=new, annotations=annotations, provenance=[*self.provenance, _stamp(record)]
+        )
+
+    def with_annotations(self, **arrays: Any) -> Demonstrations:
+        """Return a copy with the given per-frame annotations added or replaced."""
+        annotations = dict(self.annotations)
+        for name, value in arrays.items():
+            value = np.asarray(value)
+            if len(value) != self.n_frames:
+                raise ValueError(
+                    f"annotation {name!r} has {len(value)} rows, expected {self.n_frames}"
+                )
+            annotations[name] = value
+        return self._replace(annotations=annotations)
+
+    def with_meta(self, **dataset_fields: Any) -> Demonstrations:
+        """Return a copy with dataset-level fields replaced (``control_hz``, ``attrs``, ...)."""
+        return self._replace(**dataset_fields)
+
+    def with_filter_key(self, name: str, episodes: Any) -> Demonstrations:
+        """Return a copy with a named episode subset (a robomimic filter key) added."""
+        idx = np.asarray(episodes)
+        if idx.dtype == bool:
+            idx = np.flatnonzero(idx)
+        return self._replace(filter_keys={**self.filter_keys, name: idx.astype(np.int64)})
+
+    def filter(self, name: str) -> Demonstrations:
+        """Return the episodes of the named filter key."""
+        if name not in self.filter_keys:
+            raise DatasetError(
+                f"no filter key {name!r}; this dataset has {sorted(self.filter_keys) or 'none'}."
+                + did_you_mean(name, self.filter_keys),
+                path=self.source,
+            )
+        return self.select(self.filter_keys[name])
+
+    # ----------------------------------------------------------------- groups and folds
+    def group_indices(self, key: str = "operator") -> dict[Any, np.ndarray]:
+        """Episode positions per value of a metadata field, in first-seen order."""
+        groups: dict[Any, list[int]] = {}
+        for i, m in enumerate(self.episode_meta):
+            groups.setdefault(m.get(key), []).append(i)
+        return {k: np.asarray(v, dtype=np.int64) for k, v in groups.items()}
+
+    def groupby(self, key: str = "operator") -> dict[Any, Demonstrations]:
+        """Split into one dataset per value of a metadata field (e.g. per operator)."""
+        return {k: self.select(v) for k, v in self.group_indices(key).items()}
+
+    def fold_assignment(
+        self, n_folds: int, *, seed: int | np.random.Generator | None = 0, shuffle: bool = True
+    ) -> np.ndarray:
+        """Assign every episode (never a frame) to one of ``n_folds`` near-equal folds.
+
+        Returns an E int64 array of fold ids in ``[0, n_folds)``. With ``shuffle`` the episode
+        order is permuted with the seed first; fold sizes differ by at most one episode.
+        """
+        if not 1 <= n_folds <= self.n_episodes:
+            raise ValueError(f"n_folds must lie in [1, {self.n_episodes}] episodes, got {n_folds}")
+        order = np.arange(self.n_episodes)
+        if shuffle:
+            rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+            order = rng.permutation(self.n_episodes)
+        folds = np.empty(self.n_episodes, dtype=np.int64)
+        for f, chunk in enumerate(np.array_split(order, n_folds)):
+            folds[chunk] = f
+        return folds
+
+    def folds(
+        self, n_folds: int, *, seed: int | np.random.Generator | None = 0, shuffle: bool = True
+    ) -> list[np.ndarray]:
+        """Episode positions of each fold (see :meth:`fold_assignment`)."""
+        assignment = self.fold_assignment(n_folds, seed=seed, shuffle=shuffle)
+        return [np.flatnonzero(assignment == f) for f in range(n_folds)]
+
+    # ----------------------------------------------------------------- frames for training
+    def frames(self, key: str) -> np.ndarray:
+        """One observation key's frames across all episodes, in memory (for training)."""
+        if key not in self.observations:
+            raise DatasetError(
+                f"no observation {key!r}; available: {sorted(self.observations)}."
+                + did_you_mean(key, self.observations),
+                path=self.source,
+            )
+        return as_numpy(self.observations[key])
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def from_episodes(cls, episodes: Sequence[Episode], **dataset_fields: Any) -> Demonstrations:
+        """Build a dataset from :class:`Episode` objects (checks each episode's row counts)."""
+        if len(episodes) == 0:
+            raise DatasetError(
+                "no episodes given: a dataset needs at least one", path=dataset_fields.get("source")
+            )
+        source = dataset_fields.get("source")
+        obs_keys = list(episodes[0].observations)
+        ann_keys = list(episodes[0].annotations)
+        for i, ep in enumerate(episodes):
+            acts = np.asarray(ep.actions)
+            if acts.ndim != 2 or len(acts) == 0:
+                raise DatasetError(
+                    f"actions must be a non-empty T x d array, got shape {acts.shape}",
+                    path=source,
+                    episode=i,
+                    key="actions",
+                )
+            for kind, keys, mapping in (
+                ("observation", obs_keys, ep.observations),
+                ("annotation", ann_keys, ep.annotations),
+            ):
+                if sorted(mapping) != sorted(keys):
+                    raise DatasetError(
+                        f"{kind} keys {sorted(mapping)} differ from episode 0's {sorted(keys)}",
+                        path=source,
+                        episode=i,
+                    )
+                for k in keys:
+                    if len(mapping[k]) != len(acts):
+                        raise DatasetError(
+                            f"{kind} {k!r} has {len(mapping[k])} frames but actions have "
+                            f"{len(acts)}; every key needs one row per frame",
+                            path=source,
+                            episode=i,
+                            key=k,
+                        )
+        dims = {np.asarray(ep.actions).shape[1] for ep in episodes}
+        if len(dims) > 1:
+            first = np.asarray(episodes[0].actions).shape[1]
+            bad = next(
+                i for i, ep in enumerate(episodes) if np.asarray(ep.actions).shape[1] != first
+            )
+            raise DatasetError(
+                f"action dimension {np.asarray(episodes[bad].actions).shape[1]} differs from "
+                f"episode 0's {first}",
+                path=source,
+                episode=bad,
+                key="actions",
+            )
+        lengths = np.array([len(ep.actions) for ep in episodes], dtype=np.int64)
+        return cls(
+            actions=np.concatenate([np.asarray(ep.actions, dtype=np.float32) for ep in episodes]),
+            episode_ends=np.cumsum(lengths),
+            observations={
+                k: concat_frame_arrays([ep.observations[k] for ep in episodes]) for k in obs_keys
+            },
+            annotations={
+                k: np.concatenate([np.asarray(ep.annotations[k]) for ep in episodes])
+                for k in ann_keys
+            },
+            episode_meta=[ep.meta for ep in episodes],
+            **dataset_fields,
+        )
+
+    @classmethod
+    def concatenate(cls, datasets: Sequence[Demonstrations]) -> Demonstrations:
+        """Join datasets end to end; dataset metadata comes from the first."""
+        if not datasets:
+            raise DatasetError("nothing to concatenate")
+        first = datasets[0]
+        for j, d in enumerate(datasets[1:], start=1):
+            if d.action_dim != first.action_dim:
+                raise DatasetError(
+                    f"dataset {j} has action dimension {d.action_dim}, "
+                    f"the first has {first.action_dim}",
+                    path=d.source,
+                )
+            if set(d.observations) != set(first.observations) or set(d.annotations) != set(
+                first.annotations
+            ):
+                raise DatasetError(
+                    f"dataset {j} has different observation or annotation keys", path=d.source
+                )
+        offsets = np.cumsum([0] + [d.n_episodes for d in datasets[:-1]])
+        frame_offsets = np.cumsum([0] + [d.n_frames for d in datasets[:-1]])
+        filter_keys: dict[str, list[np.ndarray]] = {}
+        for off, d in zip(offsets, datasets):
+            for name, idx in d.filter_keys.items():
+                filter_keys.setdefault(name, []).append(idx + off)
+        return first._replace(
+            actions=np.concatenate([d.actions for d in datasets]),
+            episode_ends=np.concatenate(
+                [d.episode_ends + o for d, o in zip(datasets, frame_offsets)]
+            ),
+            observations={
+                k: concat_frame_arrays([d.observations[k] for d in datasets])
+                for k in first.observations
+            },
+            annotations={
+                k: np.concatenate([d.annotations[k] for d in datasets]) for k in first.annotations
+            },
+            episode_meta=[m for d in datasets for m in d.episode_meta],
+            filter_keys={k: np.concatenate(v) for k, v in filter_keys.items()},
+        )
+
+    # ----------------------------------------------------------------- files
+    def save(self, path: str | Path, format: str | None = None, **options: Any) -> Path:
+        """Write atomically to ``path``; the format comes from ``format`` or the extension."""
+        from demosift.data.io import save
+
+        return save(self, path, format=format, **options)
+
+    def summary(self) -> dict[str, Any]:
+        """Sizes, keys, per-dimension action statistics and per-operator counts (for ``info``)."""
+        acts = self.actions.astype(np.float64)
+        per_op: dict[str, dict[str, int]] = {}
+        lengths = self.episode_lengths
+        for op, idx in self.group_indices("operator").items():
+            per_op[str(op)] = {"episodes": int(len(idx)), "frames": int(lengths[idx].sum())}
+        return {
+            "episodes": self.n_episodes,
+            "frames": self.n_frames,
+            "episode_length": {
+                "min": int(lengths.min()),
+                "mean": float(lengths.mean()),
+                "max": int(lengths.max()),
+            },
+            "control_hz": self.control_hz,
+            "observations": {
+                k: {"shape": list(v.shape[1:]), "dtype": str(v.dtype)}
+                for k, v in self.observations.items()
+            },
+            "annotations": {
+                k: {"shape": list(v.shape[1:]), "dtype": str(v.dtype)}
+                for k, v in self.annotations.items()
+            },
+            "actions": [
+                {
+                    "name": name,
+                    "mean": float(acts[:, j].mean()),
+                    "std": float(acts[:, j].std()),
+                    "min": float(acts[:, j].min()),
+                    "max": float(acts[:, j].max()),
+                    "low": None if self.action_low is None else float(self.action_low[j]),
+                    "high": None if self.action_high is None else float(self.action_high[j]),
+                }
+                for j, name in enumerate(self.action_names)
+            ],
+            "operators": per_op,
+            "filter_keys": {k: int(len(v)) for k, v in self.filter_keys.items()},
+        }
+
+    def map_episodes(self, fn: Callable[[Episode], np.ndarray]) -> np.ndarray:
+        """Apply ``fn`` to every episode and concatenate its per-frame outputs (N rows)."""
+        return np.concatenate([np.asarray(fn(ep)) for ep in self])
+
+
+def _stamp(step: Mapping[str, Any]) -> dict[str, Any]:
+    return {**dict(step), "time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}

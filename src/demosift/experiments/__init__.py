@@ -1,0 +1,1 @@
+"""The papers' experiments: each a function returning a results object, plus report writers."""

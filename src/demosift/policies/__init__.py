@@ -1,0 +1,1 @@
+"""Behaviour cloning: policies, the training loop and cross-validated prediction."""

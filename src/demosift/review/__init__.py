@@ -1,0 +1,1 @@
+"""The expert's review app: a local web server for correcting flagged frames."""

@@ -1,0 +1,1 @@
+"""Simulated tasks (gymnasium environments), scripted experts and simulated human operators."""

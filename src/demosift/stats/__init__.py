@@ -1,0 +1,1 @@
+"""Statistics: the two-sample 2-D Kolmogorov-Smirnov test and threshold rules."""
