@@ -10,13 +10,17 @@ read only this table. Every cleaning method returns a :class:`CleaningResult` ho
 from __future__ import annotations
 
 import inspect
+import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
 from demosift.data.demonstrations import Demonstrations
+
+REPORT_FORMAT_VERSION = 1
 
 
 @dataclass
@@ -62,6 +66,64 @@ class IssueReport:
     @property
     def n_issues(self) -> int:
         return int(self.is_issue.sum())
+
+    def save(self, path: str | Path) -> Path:
+        """Write the report to an HDF5 file (group ``report``), atomically.
+
+        Layout: ``report/scores``, ``report/is_issue``, ``report/arrays/<name>``; attributes
+        ``method``, ``level``, ``info`` and ``summary`` (JSON strings), ``format_version``.
+        """
+        import h5py
+
+        from demosift.data.atomic import atomic_file
+        from demosift.data.metadata import to_jsonable
+
+        path = Path(path)
+        with atomic_file(path) as tmp, h5py.File(tmp, "w") as f:
+            g = f.create_group("report")
+            g.attrs["format_version"] = REPORT_FORMAT_VERSION
+            g.attrs["method"] = self.method
+            g.attrs["level"] = self.level
+            g.attrs["info"] = json.dumps(to_jsonable(self.info))
+            g.attrs["summary"] = json.dumps(to_jsonable(self.summary))
+            g.create_dataset("scores", data=self.scores)
+            g.create_dataset("is_issue", data=self.is_issue)
+            arrays = g.create_group("arrays")
+            for name, arr in self.arrays.items():
+                arrays.create_dataset(name, data=np.asarray(arr))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> IssueReport:
+        """Read a report written by :meth:`save`."""
+        import h5py
+
+        from demosift.errors import FormatError
+
+        path = Path(path)
+        try:
+            with h5py.File(path, "r") as f:
+                if "report" not in f:
+                    raise FormatError("no 'report' group: not a demosift scores file", path=path)
+                g = f["report"]
+                version = int(g.attrs.get("format_version", -1))
+                if version != REPORT_FORMAT_VERSION:
+                    raise FormatError(
+                        f"report format_version {version} is not supported "
+                        f"(expected {REPORT_FORMAT_VERSION})",
+                        path=path,
+                    )
+                return cls(
+                    method=str(g.attrs["method"]),
+                    level=str(g.attrs["level"]),  # type: ignore[arg-type]
+                    scores=g["scores"][:],
+                    is_issue=g["is_issue"][:],
+                    info=json.loads(g.attrs["info"]),
+                    arrays={k: v[:] for k, v in g["arrays"].items()},
+                    summary=json.loads(g.attrs["summary"]),
+                )
+        except OSError as exc:
+            raise FormatError(f"cannot read scores file ({exc})", path=path) from None
 
 
 @dataclass

@@ -27,7 +27,16 @@ app = typer.Typer(
 console = Console()
 err_console = Console(stderr=True)
 
-COMMAND_MODULES = ("info", "simulate", "clean", "reproduce", "review")
+COMMAND_MODULES = (
+    "info",
+    "simulate",
+    "clean",
+    "reproduce",
+    "reproduce_chuck",
+    "reproduce_remy",
+    "demo",
+    "review",
+)
 
 
 def _version_callback(value: bool) -> None:

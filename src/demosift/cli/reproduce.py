@@ -1,9 +1,15 @@
-"""CLI commands of the reproduce group (filled in by the issue that builds them)."""
+"""``demosift reproduce <paper>``: the papers' experiments. Each paper's command is added to
+:data:`reproduce_app` by its own module (``reproduce_chuck``, ``reproduce_remy``).
+"""
 
 from __future__ import annotations
 
 import typer
 
+reproduce_app = typer.Typer(
+    help="Reproduce a paper's experiments and write a report.", no_args_is_help=True
+)
+
 
 def register(app: typer.Typer) -> None:
-    """Add this group's commands to the main app."""
+    app.add_typer(reproduce_app, name="reproduce")
