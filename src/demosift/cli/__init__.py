@@ -31,6 +31,7 @@ COMMAND_MODULES = (
     "info",
     "simulate",
     "clean",
+    "train",
     "reproduce",
     "reproduce_chuck",
     "reproduce_remy",
