@@ -7,7 +7,8 @@ frame, and saying what to do. Actions outside the declared bounds only warn, wit
 from __future__ import annotations
 
 import warnings
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +26,89 @@ class DatasetWarning(UserWarning):
 def _first_bad_row(values: np.ndarray) -> int | None:
     bad = ~np.isfinite(values.reshape(len(values), -1)).all(axis=1)
     return int(np.argmax(bad)) if bad.any() else None
+
+
+def check_episode_arrays(
+    actions: np.ndarray,
+    observations: Mapping[str, Any],
+    annotations: Mapping[str, Any] | None = None,
+    *,
+    path: object | None = None,
+    episode: int | str | None = None,
+) -> None:
+    """Check one episode's arrays as stored, before a reader concatenates episodes.
+
+    Readers call this per episode so that an error names the episode as the file names it
+    (``demo_7``, ``episode_000007``) rather than a position in the flat arrays.
+
+    Parameters
+    ----------
+    actions
+        T x d actions of the episode.
+    observations, annotations
+        name -> T-row arrays (numpy arrays, or lazily read arrays with ``shape`` and ``dtype``;
+        those are checked for length only, never read).
+    path, episode
+        Named in the error message.
+
+    Raises
+    ------
+    DatasetError
+        Actions not a non-empty T x d numeric array; an empty episode; an observation or
+        annotation with a different number of rows than the actions; NaN or inf in the actions
+        or in an in-memory floating-point observation (naming the first bad frame).
+    """
+    acts = np.asarray(actions)
+    if acts.ndim != 2:
+        raise DatasetError(
+            f"actions must be a T x d array, got shape {acts.shape}",
+            path=path,
+            episode=episode,
+            key="actions",
+        )
+    if not np.issubdtype(acts.dtype, np.number):
+        raise DatasetError(
+            f"actions must be numeric, got dtype {acts.dtype}",
+            path=path,
+            episode=episode,
+            key="actions",
+        )
+    if len(acts) == 0:
+        raise DatasetError(
+            "episode is empty (0 frames); drop it or re-record it", path=path, episode=episode
+        )
+    if acts.shape[1] == 0:
+        raise DatasetError("actions have 0 dimensions", path=path, episode=episode, key="actions")
+    row = _first_bad_row(acts) if np.issubdtype(acts.dtype, np.floating) else None
+    if row is not None:
+        raise DatasetError(
+            "actions contain NaN or inf; fix or drop this frame (demosift never guesses a value)",
+            path=path,
+            episode=episode,
+            frame=row,
+            key="actions",
+        )
+    for kind, mapping in (("observation", observations), ("annotation", annotations or {})):
+        for key, arr in mapping.items():
+            if len(arr) != len(acts):
+                raise DatasetError(
+                    f"{kind} {key!r} has {len(arr)} frames but actions have {len(acts)}; "
+                    "every key needs one row per frame (is the recording cut short?)",
+                    path=path,
+                    episode=episode,
+                    key=key,
+                )
+    for key, arr in observations.items():
+        if isinstance(arr, np.ndarray) and np.issubdtype(arr.dtype, np.floating):
+            row = _first_bad_row(arr)
+            if row is not None:
+                raise DatasetError(
+                    f"observation {key!r} contains NaN or inf; fix or drop this frame",
+                    path=path,
+                    episode=episode,
+                    frame=row,
+                    key=key,
+                )
 
 
 def validate(demos: Demonstrations) -> None:

@@ -1,22 +1,715 @@
-"""hdf5 format (being written by the formats work of issue 2)."""
+"""robomimic-style HDF5: demosift's native format.
+
+Layout (one group per episode, the layout robomimic and many robot-learning codebases read)::
+
+    data/                       attrs: format_version (int), total (frames), demosift_meta (JSON)
+      demo_0/                   attrs: num_samples (int), meta (JSON: operator, index, ...)
+        actions                 T x d float32
+        obs/<key>               T x ... (``state``, ``image`` T x H x W x 3 uint8, ...)
+        annotations/<key>       T x ... (``mistake``, ``original_actions``, ``cv_error``, ...)
+      demo_1/ ...
+    mask/<name>                 robomimic filter key: demo names (bytes), an episode subset
+
+``demosift_meta`` holds the dataset fields (``control_hz``, action bounds and names,
+``provenance``, ``attrs``) as JSON, encoded by :mod:`demosift.data.metadata`.
+
+Reading
+-------
+Episode groups are ordered numerically (``demo_2`` before ``demo_10``). Every episode is
+checked on its own before the flat arrays are built, so an error names the episode as stored
+(``demo_7``). With ``lazy=True`` (the default) frame-like observations (two or more dimensions
+per frame, e.g. images) stay on disk behind a :class:`~demosift.data.frames.ConcatFrames`; the
+file stays open read-only for as long as any dataset derived from it is alive (close it early
+with :func:`close`). Actions, low-dimensional observations and annotations are read into memory.
+Loading adds ``name`` (the stored group name) to each episode's metadata.
+
+Files written by robomimic itself (no ``format_version``) are read too: ``env_args`` goes to
+``attrs["env_args"]``, and other per-episode arrays (``rewards``, ``dones``, ``states``,
+``next_obs/<key>``) become annotations of the same name.
+
+Writing
+-------
+Frame-like arrays are stored chunked (a few frames per chunk, about ``chunk_bytes`` each) and
+compressed (``gzip`` level 4 by default; ``lzf`` is faster but only h5py reads it); other arrays
+are stored contiguous and uncompressed. A lazy source is written episode by episode in blocks,
+never all at once. Saving is atomic (a temporary file beside the target, renamed into place);
+saving onto the very file a lazy dataset is reading from is safe on POSIX systems: the reader
+keeps the old file's contents until it is closed.
+
+Episode groups keep their stored names when those still sort into the dataset's order (so a
+subset keeps ``demo_0, demo_3, demo_7``); otherwise they are renumbered ``demo_0 ..``.
+"""
 
 from __future__ import annotations
 
+import json
+import re
+import shutil
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from demosift.errors import FormatError
+import numpy as np
+
+from demosift.data.atomic import atomic_file
+from demosift.data.frames import ConcatFrames
+from demosift.data.metadata import dataset_meta_from_json, dataset_meta_to_json, to_jsonable
+from demosift.data.validation import DatasetWarning, check_episode_arrays
+from demosift.errors import DatasetError, FormatError
+
+if TYPE_CHECKING:
+    import h5py
+
+    from demosift.data.demonstrations import Demonstrations
 
 NAME = "hdf5"
-EXTENSIONS: tuple[str, ...] = (".h5", ".hdf5") if NAME == "hdf5" else ()
+EXTENSIONS = (".h5", ".hdf5")
+FORMAT_VERSION = 1
+"""Version of the layout above; files with a higher ``format_version`` are refused."""
+
+DEFAULT_COMPRESSION = "gzip"
+DEFAULT_COMPRESSION_OPTS = 4
+DEFAULT_CHUNK_BYTES = 512 * 1024
+WRITE_BLOCK_BYTES = 64 * 1024 * 1024
+"""At most this many bytes of one frame-like array are held in memory while writing."""
+
+_DEMO_NAME = re.compile(r"^demo_(\d+)$")
+_RESERVED_DEMO_ITEMS = {"actions", "obs", "annotations"}
+
+
+# ---------------------------------------------------------------------------- helpers
+def natural_key(name: str) -> tuple:
+    """Sort key that orders embedded numbers numerically (``demo_2`` before ``demo_10``)."""
+    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name))
+
+
+def is_frame_like(shape: Sequence[int]) -> bool:
+    """True for arrays with two or more dimensions per frame (images, depth maps, ...)."""
+    return len(shape) >= 3
+
+
+class H5Frames:
+    """One episode's rows of an ``h5py.Dataset``, read on demand for :class:`ConcatFrames`.
+
+    Read errors from HDF5 (a corrupt or truncated chunk) become a :class:`FormatError` naming
+    the file, the episode and the key.
+    """
+
+    def __init__(self, dataset: h5py.Dataset, path: Path, episode: str, key: str) -> None:
+        self.dataset = dataset
+        self.path = path
+        self.episode = episode
+        self.key = key
+        self.shape = tuple(dataset.shape)
+        self.dtype = dataset.dtype
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, index: Any) -> np.ndarray:
+        try:
+            return self.dataset[index]
+        except (OSError, RuntimeError, KeyError) as exc:
+            if not self.dataset.id.valid:
+                raise FormatError(
+                    "the file behind this lazily read dataset was closed; load it again",
+                    path=self.path,
+                    episode=self.episode,
+                    key=self.key,
+                ) from None
+            raise FormatError(
+                f"cannot read frames ({exc}); the file may be corrupt or truncated",
+                path=self.path,
+                episode=self.episode,
+                key=self.key,
+            ) from None
+
+    @property
+    def file(self) -> h5py.File:
+        return self.dataset.file
+
+
+def _require_h5py() -> Any:
+    import h5py
+
+    return h5py
 
 
 def detect(path: Path) -> bool:
-    return False
+    """True if ``path`` is an HDF5 file (robomimic-style or not; :func:`load` says which)."""
+    if not path.is_file():
+        return False
+    h5py = _require_h5py()
+    try:
+        return bool(h5py.is_hdf5(path))
+    except OSError:
+        return False
 
 
-def load(path: Path, **_):
-    raise FormatError("the hdf5 reader is not written yet", path=path)
+def _open(path: Path) -> h5py.File:
+    h5py = _require_h5py()
+    if not path.exists():
+        raise FormatError("no such file", path=path)
+    if path.is_dir():
+        raise FormatError("is a directory, not an HDF5 file", path=path)
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        reason = str(exc).split("(")[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        raise FormatError(
+            f"not a readable HDF5 file ({reason}); the file may be truncated, corrupt or of "
+            "another kind",
+            path=path,
+        ) from None
 
 
-def save(demos, path: Path, **_):
-    raise FormatError("the hdf5 writer is not written yet", path=path)
+def _attr_str(value: Any) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _json_attr(attrs: Any, name: str, path: Path, where: str) -> Any:
+    if name not in attrs:
+        return None
+    try:
+        return json.loads(_attr_str(attrs[name]))
+    except (json.JSONDecodeError, TypeError) as exc:
+        raise FormatError(
+            f"attribute {name!r} of {where} is not valid JSON ({exc})", path=path
+        ) from None
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode(errors="replace")
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _read_array(dataset: h5py.Dataset, path: Path, episode: str, key: str) -> np.ndarray:
+    try:
+        if dataset.dtype.kind == "O" or h5py_string(dataset):
+            stored = dataset.attrs.get("numpy_dtype")
+            values = dataset.asstr()[()]
+            return np.asarray(values, dtype=_attr_str(stored) if stored is not None else None)
+        return dataset[()]
+    except (OSError, RuntimeError) as exc:
+        raise FormatError(
+            f"cannot read {key!r} ({exc}); the file may be corrupt or truncated",
+            path=path,
+            episode=episode,
+            key=key,
+        ) from None
+
+
+def h5py_string(dataset: h5py.Dataset) -> bool:
+    h5py = _require_h5py()
+    return h5py.check_string_dtype(dataset.dtype) is not None
+
+
+def _walk_arrays(group: h5py.Group, prefix: str = "") -> dict[str, h5py.Dataset]:
+    h5py = _require_h5py()
+    out: dict[str, h5py.Dataset] = {}
+    for name in group:  # creation order where tracked (demosift writes it), else alphabetical
+        item = group[name]
+        if isinstance(item, h5py.Dataset):
+            out[prefix + name] = item
+        elif isinstance(item, h5py.Group):
+            out.update(_walk_arrays(item, prefix + name + "/"))
+    return out
+
+
+# ---------------------------------------------------------------------------- reading
+def load(
+    path: Path, *, lazy: bool = True, filter_key: str | None = None, **_: Any
+) -> Demonstrations:
+    """Read a robomimic-style HDF5 dataset.
+
+    Parameters
+    ----------
+    path
+        The ``.h5`` / ``.hdf5`` file.
+    lazy
+        Keep frame-like observations (images) on disk, read on demand (default). ``False``
+        reads everything into memory and closes the file.
+    filter_key
+        Read only the episodes of this robomimic filter key (``mask/<name>``).
+
+    Raises
+    ------
+    FormatError
+        The file is not HDF5, is truncated or corrupt, has no ``data`` group, or has an
+        unsupported ``format_version``.
+    DatasetError
+        An episode is inconsistent (missing ``actions``, ragged keys, empty, ...); the message
+        names the episode as stored.
+    """
+    from demosift.data.demonstrations import Demonstrations
+
+    path = Path(path)
+    f = _open(path)
+    keep_open = False
+    try:
+        if "data" not in f:
+            hint = ""
+            if "report" in f:
+                hint = (
+                    " (it looks like a demosift scores file; pass it to the command reading scores)"
+                )
+            raise FormatError(
+                f"no 'data' group: not a robomimic-style dataset{hint}; top-level groups: "
+                f"{sorted(f)}",
+                path=path,
+            )
+        data = f["data"]
+        version = data.attrs.get("format_version")
+        if version is not None:
+            try:
+                version = int(version)
+            except (TypeError, ValueError):
+                raise FormatError(
+                    f"format_version {version!r} is not an integer", path=path
+                ) from None
+            if version > FORMAT_VERSION or version < 1:
+                raise FormatError(
+                    f"format_version {version} is not supported (this demosift reads versions "
+                    f"1..{FORMAT_VERSION}); upgrade demosift or re-export the file",
+                    path=path,
+                )
+        meta_json = _json_attr(data.attrs, "demosift_meta", path, "group 'data'") or {}
+        fields = dataset_meta_from_json(meta_json)
+        fields.pop("episode_meta", None)
+        fields.pop("filter_keys", None)
+        if version is None:  # written by robomimic or another tool
+            env_args = _json_attr(data.attrs, "env_args", path, "group 'data'")
+            if env_args is not None:
+                fields["attrs"] = {**fields["attrs"], "env_args": env_args}
+
+        names = sorted(data.keys(), key=natural_key)
+        masks = _read_masks(f, path, names)
+        if filter_key is not None:
+            if filter_key not in masks:
+                from demosift.errors import did_you_mean
+
+                raise DatasetError(
+                    f"no filter key {filter_key!r}; this file has {sorted(masks) or 'none'}."
+                    + did_you_mean(filter_key, masks),
+                    path=path,
+                )
+            wanted = set(masks[filter_key])
+            selected = [n for n in names if n in wanted]
+        else:
+            selected = names
+        if not selected:
+            raise DatasetError(
+                "the file has no episodes (no groups under 'data'); record at least one",
+                path=path,
+            )
+        episodes = [_read_episode(data, name, path, lazy) for name in selected]
+        _check_across_episodes(episodes, path)
+
+        positions = {name: i for i, name in enumerate(selected)}
+        filter_keys = {
+            k: np.array([positions[n] for n in v if n in positions], dtype=np.int64)
+            for k, v in masks.items()
+        }
+        lengths = np.array([len(ep["actions"]) for ep in episodes], dtype=np.int64)
+        observations: dict[str, Any] = {}
+        for key in episodes[0]["obs"]:
+            parts = [ep["obs"][key] for ep in episodes]
+            if any(isinstance(p, H5Frames) for p in parts):
+                observations[key] = ConcatFrames(parts)
+                keep_open = True
+            else:
+                observations[key] = np.concatenate(parts)
+        annotations = {
+            key: np.concatenate([ep["annotations"][key] for ep in episodes])
+            for key in episodes[0]["annotations"]
+        }
+        demos = Demonstrations(
+            actions=np.concatenate([ep["actions"] for ep in episodes]),
+            episode_ends=np.cumsum(lengths),
+            observations=observations,
+            annotations=annotations,
+            episode_meta=[ep["meta"] for ep in episodes],
+            filter_keys=filter_keys,
+            source=path,
+            **fields,
+        )
+        return demos
+    finally:
+        if not keep_open:
+            f.close()
+
+
+def _read_masks(f: h5py.File, path: Path, names: list[str]) -> dict[str, list[str]]:
+    h5py = _require_h5py()
+    if "mask" not in f:
+        return {}
+    known = set(names)
+    masks: dict[str, list[str]] = {}
+    for key in sorted(f["mask"], key=natural_key):
+        item = f["mask"][key]
+        if not isinstance(item, h5py.Dataset):
+            continue
+        values = [_attr_str(v) for v in np.asarray(item[()]).reshape(-1)]
+        unknown = [v for v in values if v not in known]
+        if unknown:
+            raise FormatError(
+                f"filter key mask/{key} names episodes that are not in 'data': {unknown[:5]}",
+                path=path,
+                key=f"mask/{key}",
+            )
+        masks[key] = values
+    return masks
+
+
+def _read_episode(data: h5py.Group, name: str, path: Path, lazy: bool) -> dict[str, Any]:
+    h5py = _require_h5py()
+    group = data[name]
+    if not isinstance(group, h5py.Group):
+        raise FormatError(
+            f"data/{name} is a dataset, expected an episode group with 'actions' and 'obs'",
+            path=path,
+            episode=name,
+        )
+    if "actions" not in group:
+        raise DatasetError(
+            f"episode has no 'actions' array (it has {sorted(group)}); every episode needs "
+            "data/<demo>/actions, T x d",
+            path=path,
+            episode=name,
+            key="actions",
+        )
+    actions = _read_array(group["actions"], path, name, "actions")
+    obs: dict[str, Any] = {}
+    if "obs" in group:
+        for key, ds in _walk_arrays(group["obs"]).items():
+            if lazy and is_frame_like(ds.shape):
+                obs[key] = H5Frames(ds, path, name, key)
+            else:
+                obs[key] = _read_array(ds, path, name, f"obs/{key}")
+    annotations: dict[str, np.ndarray] = {}
+    if "annotations" in group:
+        for key, ds in _walk_arrays(group["annotations"]).items():
+            annotations[key] = _read_array(ds, path, name, f"annotations/{key}")
+    for item_name in sorted(group, key=natural_key):  # robomimic: rewards, dones, next_obs, ...
+        if item_name in _RESERVED_DEMO_ITEMS:
+            continue
+        item = group[item_name]
+        found = (
+            {item_name: item}
+            if isinstance(item, h5py.Dataset)
+            else _walk_arrays(item, item_name + "/")
+        )
+        for key, ds in found.items():
+            annotations.setdefault(key, _read_array(ds, path, name, key))
+    meta = _json_attr(group.attrs, "meta", path, f"data/{name}") or {}
+    for attr, value in group.attrs.items():
+        if attr not in ("meta", "num_samples"):
+            meta.setdefault(attr, _plain(value))
+    meta["name"] = name
+    check_episode_arrays(actions, obs, annotations, path=path, episode=name)
+    if "num_samples" in group.attrs and int(group.attrs["num_samples"]) != len(actions):
+        warnings.warn(
+            f"file {path}: episode {name}: attribute num_samples = "
+            f"{int(group.attrs['num_samples'])} but actions have {len(actions)} rows; "
+            "using the arrays",
+            DatasetWarning,
+            stacklevel=4,
+        )
+    return {"actions": actions, "obs": obs, "annotations": annotations, "meta": meta}
+
+
+def _check_across_episodes(episodes: list[dict[str, Any]], path: Path) -> None:
+    first = episodes[0]
+    first_name = first["meta"]["name"]
+    for ep in episodes[1:]:
+        name = ep["meta"]["name"]
+        if ep["actions"].shape[1] != first["actions"].shape[1]:
+            raise DatasetError(
+                f"actions have {ep['actions'].shape[1]} dimensions but {first_name}'s have "
+                f"{first['actions'].shape[1]}; every episode needs the same action dimension",
+                path=path,
+                episode=name,
+                key="actions",
+            )
+        for kind in ("obs", "annotations"):
+            if set(ep[kind]) != set(first[kind]):
+                missing = sorted(set(first[kind]) - set(ep[kind]))
+                extra = sorted(set(ep[kind]) - set(first[kind]))
+                raise DatasetError(
+                    f"{kind} keys differ from {first_name}'s (missing {missing}, extra {extra}); "
+                    "every episode needs the same keys",
+                    path=path,
+                    episode=name,
+                )
+            for key, arr in ep[kind].items():
+                ref = first[kind][key]
+                if tuple(arr.shape[1:]) != tuple(ref.shape[1:]) or arr.dtype != ref.dtype:
+                    raise DatasetError(
+                        f"{kind}/{key} has per-frame shape {tuple(arr.shape[1:])} and dtype "
+                        f"{arr.dtype}, but {first_name}'s has {tuple(ref.shape[1:])} and "
+                        f"{ref.dtype}",
+                        path=path,
+                        episode=name,
+                        key=key,
+                    )
+
+
+def close(demos: Demonstrations) -> None:
+    """Close the HDF5 files behind a lazily loaded dataset (and every dataset derived from it).
+
+    Reading its lazy observations afterwards raises :class:`FormatError`.
+    """
+    for arr in demos.observations.values():
+        if isinstance(arr, ConcatFrames):
+            for part in arr._parts:
+                if isinstance(part, H5Frames) and part.dataset.id.valid:
+                    part.file.close()
+
+
+# ---------------------------------------------------------------------------- writing
+def _episode_names(demos: Demonstrations) -> list[str]:
+    names = [m.get("name") for m in demos.episode_meta]
+    numbers = []
+    for n in names:
+        match = _DEMO_NAME.match(n) if isinstance(n, str) else None
+        if match is None:
+            break
+        numbers.append(int(match.group(1)))
+    else:
+        if len(set(numbers)) == len(numbers) and all(a < b for a, b in zip(numbers, numbers[1:])):
+            return [str(n) for n in names]
+    return [f"demo_{i}" for i in range(demos.n_episodes)]
+
+
+def _check_key(kind: str, key: str, path: Path) -> None:
+    if not key or key.startswith("/") or key.endswith("/") or "//" in key:
+        raise DatasetError(
+            f"{kind} name {key!r} cannot be stored in HDF5; rename it", path=path, key=key
+        )
+
+
+def _chunks(shape: tuple[int, ...], itemsize: int, chunk_bytes: int) -> tuple[int, ...]:
+    frame_bytes = max(1, int(np.prod(shape[1:], dtype=np.int64)) * itemsize)
+    rows = max(1, min(shape[0], chunk_bytes // frame_bytes))
+    return (rows, *shape[1:])
+
+
+def _write_small(group: h5py.Group, key: str, values: np.ndarray, path: Path) -> None:
+    values = np.asarray(values)
+    if values.dtype.kind == "U":
+        h5py = _require_h5py()
+        ds = group.create_dataset(key, data=values.astype(object), dtype=h5py.string_dtype("utf-8"))
+        ds.attrs["numpy_dtype"] = values.dtype.str
+    elif values.dtype.kind in "OVM" and values.dtype.names is None:
+        raise DatasetError(
+            f"array of dtype {values.dtype} cannot be stored; use numbers, bools or strings",
+            path=path,
+            key=key,
+        )
+    else:
+        group.create_dataset(key, data=values)
+
+
+def save(
+    demos: Demonstrations,
+    path: Path,
+    *,
+    compression: str | None = DEFAULT_COMPRESSION,
+    compression_opts: int | None = None,
+    chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+    progress: Callable[[int, int], None] | None = None,
+    **_: Any,
+) -> Path:
+    """Write ``demos`` atomically in the layout of the module docstring.
+
+    Parameters
+    ----------
+    demos
+        The dataset; lazy observations are streamed episode by episode.
+    path
+        Target file; any previous file there stays intact until the new one is complete.
+    compression
+        Filter for frame-like arrays: ``"gzip"`` (default, level ``compression_opts`` = 4),
+        ``"lzf"`` or None.
+    chunk_bytes
+        Target size of one chunk of a frame-like array (at least one frame per chunk).
+    progress
+        Called as ``progress(episodes_written, n_episodes)`` after each episode.
+    """
+    h5py = _require_h5py()
+    path = Path(path)
+    if compression not in (None, "gzip", "lzf"):
+        raise DatasetError(f"compression must be 'gzip', 'lzf' or None, got {compression!r}")
+    if compression == "gzip" and compression_opts is None:
+        compression_opts = DEFAULT_COMPRESSION_OPTS
+    for key in demos.observations:
+        _check_key("observation", key, path)
+    for key in demos.annotations:
+        _check_key("annotation", key, path)
+    names = _episode_names(demos)
+    meta = dataset_meta_to_json(demos, FORMAT_VERSION)
+    episode_meta = meta.pop("episode_meta")
+    meta.pop("filter_keys")
+    meta.pop("format_version")
+    with atomic_file(path) as tmp, h5py.File(tmp, "w") as f:
+        data = f.create_group("data")
+        data.attrs["format_version"] = FORMAT_VERSION
+        data.attrs["total"] = int(demos.n_frames)
+        data.attrs["demosift_meta"] = json.dumps(meta)
+        if isinstance(demos.attrs.get("env_args"), Mapping):
+            data.attrs["env_args"] = json.dumps(to_jsonable(demos.attrs["env_args"]))
+        frame_like = {k for k, v in demos.observations.items() if is_frame_like(v.shape)}
+        lazy_small = {
+            k: np.asarray(v[:]) if isinstance(v, ConcatFrames) else np.asarray(v)
+            for k, v in demos.observations.items()
+            if k not in frame_like
+        }
+        for i, sl in enumerate(demos.episode_slices()):
+            g = data.create_group(names[i], track_order=True)
+            length = sl.stop - sl.start
+            g.attrs["num_samples"] = int(length)
+            em = {k: v for k, v in episode_meta[i].items() if k != "name"}
+            g.attrs["meta"] = json.dumps(em)
+            g.create_dataset("actions", data=np.asarray(demos.actions[sl]))
+            obs = g.create_group("obs", track_order=True)
+            for key, arr in demos.observations.items():
+                if key in frame_like:
+                    _write_frames(obs, key, arr, sl, compression, compression_opts, chunk_bytes)
+                else:
+                    _write_small(obs, key, lazy_small[key][sl], path)
+            if demos.annotations:
+                ann = g.create_group("annotations", track_order=True)
+                for key, arr in demos.annotations.items():
+                    _write_small(ann, key, arr[sl], path)
+            if progress is not None:
+                progress(i + 1, demos.n_episodes)
+        if demos.filter_keys:
+            mask = f.create_group("mask")
+            for key, idx in demos.filter_keys.items():
+                _check_key("filter key", key, path)
+                mask.create_dataset(
+                    key, data=np.array([names[int(j)].encode() for j in idx], dtype="S")
+                )
+    return path
+
+
+def _write_frames(
+    group: h5py.Group,
+    key: str,
+    array: Any,
+    rows: slice,
+    compression: str | None,
+    compression_opts: int | None,
+    chunk_bytes: int,
+) -> None:
+    length = rows.stop - rows.start
+    shape = (length, *array.shape[1:])
+    dtype = np.dtype(array.dtype)
+    ds = group.create_dataset(
+        key,
+        shape=shape,
+        dtype=dtype,
+        chunks=_chunks(shape, dtype.itemsize, chunk_bytes),
+        compression=compression,
+        compression_opts=compression_opts,
+        shuffle=False,
+    )
+    frame_bytes = max(1, int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize)
+    block = max(1, WRITE_BLOCK_BYTES // frame_bytes)
+    for start in range(0, length, block):
+        stop = min(length, start + block)
+        ds[start:stop] = np.asarray(array[rows.start + start : rows.start + stop])
+
+
+# ---------------------------------------------------------------------------- filter keys
+def read_filter_keys(path: str | Path) -> dict[str, list[str]]:
+    """The robomimic filter keys of a file: name -> demo names, without reading any frames."""
+    path = Path(path)
+    with _open(path) as f:
+        if "data" not in f:
+            raise FormatError("no 'data' group: not a robomimic-style dataset", path=path)
+        return _read_masks(f, path, list(f["data"].keys()))
+
+
+def write_filter_key(
+    path: str | Path,
+    name: str,
+    episodes: Any,
+    *,
+    output: str | Path | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Add a robomimic filter key (``mask/<name>``) without rewriting the dataset's arrays.
+
+    The file is never edited in place: it is copied to a temporary file beside the target,
+    the mask is added to the copy, and the copy is renamed onto ``output`` (default: ``path``
+    itself, which replaces it atomically; a kill leaves the original intact). The copy costs
+    one sequential read and write of the file, but no decoding or recompression.
+
+    Parameters
+    ----------
+    path
+        An HDF5 dataset.
+    name
+        The filter key, e.g. ``"clean"``.
+    episodes
+        Which episodes: positions in the file's numeric episode order, a boolean mask over
+        episodes, or stored demo names (``"demo_7"``).
+    output
+        Where to write the result; default ``path``.
+    overwrite
+        Replace an existing filter key of that name (default: refuse).
+
+    Returns
+    -------
+    The path written.
+    """
+    path = Path(path)
+    target = Path(output) if output is not None else path
+    with _open(path) as f:
+        if "data" not in f:
+            raise FormatError("no 'data' group: not a robomimic-style dataset", path=path)
+        names = sorted(f["data"].keys(), key=natural_key)
+        exists = "mask" in f and name in f["mask"]
+    if exists and not overwrite:
+        raise DatasetError(
+            f"filter key {name!r} exists; pass overwrite=True to replace it", path=path, key=name
+        )
+    _check_key("filter key", name, path)
+    selected = _resolve_episodes(episodes, names, path)
+    h5py = _require_h5py()
+    with atomic_file(target) as tmp:
+        shutil.copyfile(path, tmp)
+        with h5py.File(tmp, "r+") as f:
+            mask = f.require_group("mask")
+            if name in mask:
+                del mask[name]
+            mask.create_dataset(name, data=np.array([n.encode() for n in selected], dtype="S"))
+    return target
+
+
+def _resolve_episodes(episodes: Any, names: list[str], path: Path) -> list[str]:
+    values = np.asarray(episodes)
+    if values.dtype == bool:
+        if values.shape != (len(names),):
+            raise DatasetError(
+                f"episode mask has shape {values.shape}, expected ({len(names)},)", path=path
+            )
+        return [names[i] for i in np.flatnonzero(values)]
+    if values.dtype.kind in "USO":
+        known = set(names)
+        out = [_attr_str(v) for v in values.reshape(-1)]
+        unknown = [v for v in out if v not in known]
+        if unknown:
+            raise DatasetError(f"no such episodes in the file: {unknown[:5]}", path=path)
+        return out
+    idx = values.astype(np.int64).reshape(-1)
+    if idx.size and (idx.min() < 0 or idx.max() >= len(names)):
+        raise DatasetError(f"episode positions must lie in [0, {len(names)})", path=path)
+    return [names[i] for i in idx]
