@@ -36,22 +36,32 @@ def format_module(name: str) -> ModuleType:
 
 
 def detect_format(path: str | Path) -> str:
-    """Name the format of an existing file or directory, by extension first, then content."""
+    """Name the format of an existing file or directory.
+
+    The extension decides when the content agrees with it; when the content matches another
+    format that one wins; when nothing matches, the extension's format is returned anyway so
+    that its reader can say what is wrong (e.g. a truncated ``.h5`` file). Files with an unknown
+    extension are detected by content.
+    """
     path = Path(path)
     if not path.exists():
         raise FormatError("no such file or directory", path=path)
     suffix = path.suffix.lower()
     modules = {name: format_module(name) for name in FORMATS}
-    for name, mod in modules.items():
-        if suffix in mod.EXTENSIONS and mod.detect(path):
+    by_extension = [name for name, mod in modules.items() if suffix in mod.EXTENSIONS]
+    for name in by_extension:
+        if modules[name].detect(path):
             return name
     for name, mod in modules.items():
         if mod.detect(path):
             return name
+    if by_extension and path.is_file():
+        return by_extension[0]
     known = ", ".join(f"{n} ({'/'.join(m.EXTENSIONS) or 'directory'})" for n, m in modules.items())
+    kind = "directory" if path.is_dir() else "file"
     raise FormatError(
-        f"not a dataset demosift can read (known formats: {known}); "
-        "the file may be corrupt or of another kind",
+        f"not a dataset demosift can read (known formats: {known}); the {kind} may be corrupt "
+        "or of another kind",
         path=path,
     )
 
