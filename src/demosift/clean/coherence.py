@@ -1,0 +1,583 @@
+"""Coherence-based filtering (CBF): keep the demonstrations that behave like each other.
+
+Remy, Park & Howard, "Improving the performance of ANN training with an unsupervised filtering
+method" (sec. III and V-A). A behaviour is a mapping from sensing to action; each episode ``B_i``
+becomes a 2-D point set ``{(s_j, a_j)}`` once every frame's sensing and action are reduced to one
+dimension each. Every pair of episodes is compared with the two-sample 2-D Kolmogorov-Smirnov test
+(:mod:`demosift.stats.ks2d`); a pair whose test does not reject is an edge, and the candidate sets
+are the connected components of that graph (the paper's "sets replaced by their union",
+:mod:`demosift.stats.graph`). The largest candidate set is kept by default; the others are
+reported and can be trained on separately (:meth:`CoherenceFilter.split`).
+
+Steps, and where each is configured
+-----------------------------------
+1. Sensing features per frame: the ``sensing`` observation keys (``sensing_columns`` picks
+   columns of a vector key, by index or by ``attrs["state_names"]``), images reduced by
+   ``image_features`` (default: grayscale, block-averaged to ``image_size`` pixels square, then
+   PCA to ``image_components``), and the time step when ``include_time`` (the paper's "sensor
+   values with temporal markers"). Action features: all action dimensions.
+2. Reduction to 1-D, fitted on all frames of the dataset (or of the group, with ``group_by``):
+   ``reducer="pca"`` standardises each feature and keeps the first principal component;
+   ``"first"`` keeps the first feature; any scikit-learn-style transformer (``fit_transform``,
+   first output column) or a callable ``X -> (N,)`` can be passed instead.
+3. Optional quantisation to ``levels = (sensing_levels, action_levels)`` equal-width levels over
+   the dataset's range (the paper used 100 and 25 values); a non-decreasing map, so it only adds
+   ties (see the tie convention in :mod:`demosift.stats.ks2d`).
+4. All pairwise tests; ``threshold="median"`` rejects a pair when its ``D`` exceeds the median
+   ``D`` of all pairs (the paper), ``threshold="alpha"`` when its p-value is below ``alpha``, a
+   float when ``D`` exceeds that value.
+5. Candidate sets = connected components; the kept set is the largest (ties: the lower mean
+   within-set ``D``, then the lowest episode position).
+
+Glossary (paper -> code): ``B_i`` -> episode ``i``; ``s_j``, ``a_j`` -> the 1-D sensing and action
+values of frame ``j`` (``points_[i]`` columns 0 and 1); ``D_{n,m}`` -> ``ks_statistic[i, j]``;
+"behaviour candidate set" -> ``candidate_sets``.
+
+Report (an episode-level :class:`~demosift.clean.base.IssueReport`, method ``"coherence"``)
+------------------------------------------------------------------------------------------
+``scores``: each episode's mean ``D`` to the other episodes of its group, in [0, 1] (higher =
+less coherent with the rest); ``is_issue``: not in its group's kept set. ``arrays``:
+``ks_statistic`` and ``p_value`` (E x E; NaN across groups), ``adjacency`` (E x E bool, the
+graph), ``candidate_set`` (E int, a global set id; sets are numbered largest first within each
+group), ``degree`` (E int). ``info``: the rule, the threshold per group, the candidate sets, the
+kept sets and why, the reducers' explained variance, the sensing features used.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, Literal
+
+import numpy as np
+
+from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.data.demonstrations import Demonstrations
+from demosift.data.frames import iter_batches
+from demosift.errors import ConfigError, DatasetError, did_you_mean
+from demosift.stats.graph import components_from_adjacency
+from demosift.stats.ks2d import ks2d_pairwise
+
+__all__ = [
+    "CoherenceFilter",
+    "candidate_sets",
+    "choose_candidate_set",
+    "coherence_graph",
+    "downsample_images",
+    "quantize",
+    "reduce_to_1d",
+]
+
+Reducer = str | Callable[[np.ndarray], np.ndarray] | Any
+
+
+# ------------------------------------------------------------------------------ pure functions
+def reduce_to_1d(
+    features: Any, reducer: Reducer = "pca", *, blocks: Any = None, seed: int = 0
+) -> tuple[np.ndarray, dict]:
+    """Reduce an (N, p) feature matrix to N values.
+
+    Parameters
+    ----------
+    features
+        (N, p) array (a 1-D array is taken as one feature).
+    reducer
+        ``"pca"`` (standardise, first principal component), ``"first"`` (the first column), a
+        scikit-learn-style transformer (cloned, ``fit_transform``, first output column) or a
+        callable returning N values.
+    blocks
+        For ``"pca"``: a block id per column. Each block is scaled as a whole (by the square root
+        of its columns' mean variance), so the relative variances inside a block survive, as they
+        must for image principal components; by default every column is its own block
+        (standardisation).
+    seed
+        Seeds a randomised reducer (``random_state`` of a cloned estimator that has one).
+
+    Returns
+    -------
+    values
+        N float64 values.
+    info
+        What was done (``explained_variance_ratio`` for PCA).
+    """
+    x = np.asarray(features, dtype=np.float64)
+    if x.ndim == 1:
+        x = x[:, None]
+    if x.ndim != 2:
+        raise ValueError(f"features must be (N, p), got shape {x.shape}")
+    if isinstance(reducer, str):
+        if reducer == "first":
+            return x[:, 0].copy(), {"reducer": "first"}
+        if reducer != "pca":
+            raise ConfigError(
+                f"unknown reducer {reducer!r}; use 'pca', 'first', a transformer or a callable."
+                + did_you_mean(reducer, ["pca", "first"])
+            )
+        if x.shape[1] == 1:
+            return x[:, 0].copy(), {"reducer": "pca", "explained_variance_ratio": 1.0}
+        var = x.var(axis=0)
+        block = np.arange(x.shape[1]) if blocks is None else np.asarray(blocks).reshape(-1)
+        if block.shape != (x.shape[1],):
+            raise ValueError(f"blocks has {block.size} ids for {x.shape[1]} columns")
+        scale = np.ones(x.shape[1])
+        for b in np.unique(block):
+            cols = block == b
+            scale[cols] = np.sqrt(var[cols].mean())
+        z = (x - x.mean(axis=0)) / np.where(scale > 0, scale, 1.0)
+        from sklearn.decomposition import PCA
+
+        pca = PCA(n_components=1, svd_solver="full")
+        values = pca.fit_transform(z)[:, 0]
+        # fix the sign (PCA's is arbitrary): the largest loading positive
+        comp = pca.components_[0]
+        if comp[np.argmax(np.abs(comp))] < 0:
+            values, comp = -values, -comp
+        return values, {
+            "reducer": "pca",
+            "explained_variance_ratio": float(pca.explained_variance_ratio_[0]),
+            "loadings": comp.tolist(),
+        }
+    if hasattr(reducer, "fit_transform"):
+        from sklearn.base import clone
+
+        try:
+            est = clone(reducer)
+        except TypeError:
+            est = reducer
+        if hasattr(est, "random_state") and hasattr(est, "set_params"):
+            est.set_params(random_state=seed)
+        out = np.asarray(est.fit_transform(x), dtype=np.float64)
+        return out.reshape(len(x), -1)[:, 0], {"reducer": type(reducer).__name__}
+    if callable(reducer):
+        out = np.asarray(reducer(x), dtype=np.float64).reshape(-1)
+        if out.shape != (len(x),):
+            raise ConfigError(f"the reducer returned {out.size} values for {len(x)} frames")
+        return out, {"reducer": getattr(reducer, "__name__", type(reducer).__name__)}
+    raise ConfigError(
+        f"reducer must be 'pca', 'first', a transformer or a callable, got {reducer!r}"
+    )
+
+
+def quantize(values: Any, levels: int) -> np.ndarray:
+    """Map values to ``levels`` equal-width integer levels over their range (0 .. levels-1)."""
+    v = np.asarray(values, dtype=np.float64)
+    if levels < 1:
+        raise ConfigError(f"levels must be >= 1, got {levels}")
+    lo, hi = float(v.min()), float(v.max())
+    if hi <= lo:
+        return np.zeros_like(v)
+    return np.clip(np.floor((v - lo) / (hi - lo) * levels), 0, levels - 1)
+
+
+def downsample_images(images: Any, size: int = 16, batch_size: int = 512) -> np.ndarray:
+    """Grayscale, block-averaged ``size`` x ``size`` copies of N images (N, size*size) float32.
+
+    Reads a lazy frame array in batches, so the images need not fit in memory.
+    """
+    shape = images.shape
+    if len(shape) not in (3, 4):
+        raise ValueError(f"images must be (N, H, W) or (N, H, W, C), got shape {shape}")
+    h, w = shape[1], shape[2]
+    rows = np.linspace(0, h, min(size, h) + 1).astype(int)[:-1]
+    cols = np.linspace(0, w, min(size, w) + 1).astype(int)[:-1]
+    out = []
+    for block in iter_batches(images, batch_size):
+        g = block.astype(np.float32)
+        if g.ndim == 4:
+            g = g.mean(axis=3)
+        g = np.add.reduceat(np.add.reduceat(g, rows, axis=1), cols, axis=2)
+        counts = np.outer(np.diff(np.r_[rows, h]), np.diff(np.r_[cols, w]))
+        out.append((g / counts).reshape(len(g), -1))
+    return np.concatenate(out) if out else np.zeros((0, len(rows) * len(cols)), np.float32)
+
+
+def coherence_graph(
+    statistic: np.ndarray,
+    pvalue: np.ndarray | None,
+    threshold: str | float = "median",
+    alpha: float = 0.05,
+) -> tuple[np.ndarray, float | None]:
+    """The graph of non-rejected pairs.
+
+    Parameters
+    ----------
+    statistic, pvalue
+        E x E matrices from :func:`demosift.stats.ks2d.ks2d_pairwise`.
+    threshold
+        ``"median"``: reject when D exceeds the median D of the E(E-1)/2 pairs (the paper);
+        ``"alpha"``: reject when the p-value is below ``alpha``; a float: reject when D exceeds it.
+
+    Returns
+    -------
+    adjacency
+        E x E symmetric bool, False on the diagonal.
+    value
+        The D threshold used (None for ``"alpha"``).
+    """
+    n = statistic.shape[0]
+    off = ~np.eye(n, dtype=bool)
+    if n < 2:
+        return np.zeros((n, n), bool), None
+    if isinstance(threshold, str):
+        if threshold == "median":
+            i, j = np.triu_indices(n, k=1)
+            value = float(np.median(statistic[i, j]))
+            return (statistic <= value) & off, value
+        if threshold == "alpha":
+            if pvalue is None:
+                raise ConfigError("threshold='alpha' needs p-values")
+            return (pvalue >= alpha) & off, None
+        raise ConfigError(
+            f"unknown threshold {threshold!r}; use 'median', 'alpha' or a D value."
+            + did_you_mean(threshold, ["median", "alpha"])
+        )
+    value = float(threshold)
+    return (statistic <= value) & off, value
+
+
+def candidate_sets(adjacency: np.ndarray) -> list[list[int]]:
+    """The connected components of the graph: largest first, each sorted."""
+    return components_from_adjacency(adjacency)
+
+
+def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -> tuple[int, str]:
+    """Pick the largest set (ties: lower mean within-set D, then lowest member); say why."""
+
+    def within(s):
+        s = np.asarray(s)
+        if len(s) < 2:
+            return np.inf
+        sub = statistic[np.ix_(s, s)]
+        return float(sub[np.triu_indices(len(s), k=1)].mean())
+
+    order = sorted(range(len(sets)), key=lambda k: (-len(sets[k]), within(sets[k]), min(sets[k])))
+    best = order[0]
+    size = len(sets[best])
+    runner = len(sets[order[1]]) if len(order) > 1 else 0
+    if len(sets) == 1:
+        why = f"the only candidate set ({size} episodes): every episode is connected"
+    elif runner < size:
+        why = f"the largest candidate set ({size} episodes; the next largest has {runner})"
+    else:
+        why = (
+            f"tied for largest ({size} episodes); kept the one with the lowest mean within-set D "
+            f"({within(sets[best]):.4f})"
+        )
+    return best, why
+
+
+def _stamp(step: dict[str, Any]) -> dict[str, Any]:
+    import datetime as dt
+
+    return {**step, "time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")}
+
+
+# ------------------------------------------------------------------------------ the method
+class CoherenceFilter(CleaningMethod):
+    """Coherence-based filtering of whole episodes with the 2-D two-sample KS test.
+
+    Parameters
+    ----------
+    sensing
+        Observation key(s) making up the sensing features (vector or image keys).
+    sensing_columns
+        Columns of a single vector ``sensing`` key to use (indices, or names from
+        ``attrs["state_names"]``); None = all.
+    include_time
+        Add each frame's time step within its episode to the sensing features.
+    reducer
+        ``"pca"`` (default), ``"first"``, a transformer or a callable (see :func:`reduce_to_1d`);
+        used for both sensing and action.
+    image_features
+        How image keys become features: ``"pca"`` (downsample to ``image_size``, then PCA to
+        ``image_components``) or a callable ``images (T, H, W, C) -> (T, k)``.
+    image_size, image_components
+        Settings of the default image features.
+    levels
+        ``(sensing_levels, action_levels)`` to quantise the 1-D values (the paper: (100, 25)), or
+        None to keep them continuous.
+    threshold
+        ``"median"`` (the paper), ``"alpha"`` or a D value (see :func:`coherence_graph`).
+    alpha
+        Significance level for ``threshold="alpha"``.
+    group_by
+        Episode-metadata key: run the filter separately within each group (e.g. per behaviour or
+        per task) and keep the largest set of each. None = one group.
+    mode
+        ``"drop"``: :meth:`clean` returns only the kept episodes; ``"mark"``: it returns every
+        episode with filter keys ``<filter_key>`` (the kept ones) and ``<filter_key>_set<k>``
+        (each candidate set), the robomimic-mask way.
+    filter_key
+        Name of the filter key written in ``"mark"`` mode.
+    n_jobs
+        Threads for the pairwise tests (None = all cores).
+    seed
+        Seeds randomised reducers.
+
+    Attributes
+    ----------
+    report_
+        The last :class:`IssueReport`.
+    points_
+        The per-episode (T_i, 2) point sets ``(s_j, a_j)`` of the last run.
+
+    References
+    ----------
+    Remy, Park & Howard, sec. III-A to III-C and V-A.
+    """
+
+    name = "coherence"
+
+    def __init__(
+        self,
+        sensing: str | Sequence[str] = "state",
+        sensing_columns: Sequence[int | str] | None = None,
+        include_time: bool = False,
+        reducer: Reducer = "pca",
+        image_features: str | Callable[[np.ndarray], np.ndarray] = "pca",
+        image_size: int = 16,
+        image_components: int = 8,
+        levels: tuple[int, int] | None = None,
+        threshold: Literal["median", "alpha"] | float = "median",
+        alpha: float = 0.05,
+        group_by: str | None = None,
+        mode: Literal["drop", "mark"] = "drop",
+        filter_key: str = "coherent",
+        n_jobs: int | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.sensing = sensing
+        self.sensing_columns = sensing_columns
+        self.include_time = include_time
+        self.reducer = reducer
+        self.image_features = image_features
+        self.image_size = image_size
+        self.image_components = image_components
+        self.levels = levels
+        self.threshold = threshold
+        self.alpha = alpha
+        self.group_by = group_by
+        self.mode = mode
+        self.filter_key = filter_key
+        self.n_jobs = n_jobs
+        self.seed = seed
+
+    # ---------------------------------------------------------------- features
+    def _check_params(self) -> None:
+        if self.mode not in ("drop", "mark"):
+            raise ConfigError(f"mode must be 'drop' or 'mark', got {self.mode!r}")
+        if not 0 < float(self.alpha) < 1:
+            raise ConfigError(f"alpha must lie in (0, 1), got {self.alpha}")
+        if self.levels is not None and (len(self.levels) != 2 or min(self.levels) < 1):
+            raise ConfigError(f"levels must be (sensing_levels, action_levels), got {self.levels}")
+        if isinstance(self.threshold, str) and self.threshold not in ("median", "alpha"):
+            raise ConfigError(
+                f"unknown threshold {self.threshold!r}; use 'median', 'alpha' or a D value."
+                + did_you_mean(self.threshold, ["median", "alpha"])
+            )
+
+    def _sensing_features(self, demos: Demonstrations) -> tuple[np.ndarray, list[str], np.ndarray]:
+        keys = [self.sensing] if isinstance(self.sensing, str) else list(self.sensing)
+        if not keys and not self.include_time:
+            raise ConfigError("no sensing features: give sensing keys or include_time=True")
+        parts, names, blocks = [], [], []
+        for key in keys:
+            if key not in demos.observations:
+                raise DatasetError(
+                    f"no observation {key!r} to use as sensing; available: "
+                    f"{sorted(demos.observations)}." + did_you_mean(key, demos.observations),
+                    path=demos.source,
+                )
+            arr = demos.observations[key]
+            if arr.ndim >= 3:
+                feats = self._image_features(arr)
+                parts.append(feats)
+                names += [f"{key}[pc{k}]" for k in range(feats.shape[1])]
+                blocks += [len(names) + 1000] * feats.shape[1]  # one block per image key
+                continue
+            values = np.asarray(demos.frames(key), dtype=np.float64).reshape(demos.n_frames, -1)
+            cols = list(range(values.shape[1]))
+            col_names = list(
+                demos.attrs.get(f"{key}_names") or demos.attrs.get("state_names") or []
+            )
+            if len(col_names) != values.shape[1]:
+                col_names = [f"{key}[{c}]" for c in cols]
+            if self.sensing_columns is not None:
+                if len(keys) != 1:
+                    raise ConfigError("sensing_columns applies to a single sensing key")
+                cols = []
+                for c in self.sensing_columns:
+                    if isinstance(c, str):
+                        if c not in col_names:
+                            raise ConfigError(
+                                f"no column {c!r} in {key!r}; columns: {col_names}."
+                                + did_you_mean(c, col_names)
+                            )
+                        cols.append(col_names.index(c))
+                    else:
+                        if not -values.shape[1] <= int(c) < values.shape[1]:
+                            raise ConfigError(
+                                f"column {c} out of range for {key!r} ({values.shape[1]} columns)"
+                            )
+                        cols.append(int(c) % values.shape[1])
+            parts.append(values[:, cols])
+            names += [col_names[c] for c in cols]
+            blocks += list(range(len(blocks), len(blocks) + len(cols)))
+        if self.include_time:
+            parts.append(demos.frame_in_episode.astype(np.float64)[:, None])
+            names.append("time_step")
+            blocks.append(len(blocks))
+        return np.concatenate(parts, axis=1), names, np.asarray(blocks)
+
+    def _image_features(self, images: Any) -> np.ndarray:
+        if callable(self.image_features):
+            return np.asarray(self.image_features(images), dtype=np.float64).reshape(
+                len(images), -1
+            )
+        if self.image_features != "pca":
+            raise ConfigError(
+                f"image_features must be 'pca' or a callable, got {self.image_features!r}"
+            )
+        small = downsample_images(images, self.image_size).astype(np.float64)
+        k = int(min(self.image_components, small.shape[1], max(1, len(small) - 1)))
+        from sklearn.decomposition import PCA
+
+        return PCA(n_components=k, random_state=self.seed).fit_transform(small - small.mean(0))
+
+    def point_sets(self, demos: Demonstrations) -> tuple[list[np.ndarray], dict[str, Any]]:
+        """Each episode's (T_i, 2) points ``(s_j, a_j)`` (reducers fitted on all of ``demos``)."""
+        sensing, names, blocks = self._sensing_features(demos)
+        s, s_info = reduce_to_1d(sensing, self.reducer, blocks=blocks, seed=self.seed)
+        a, a_info = reduce_to_1d(demos.actions, self.reducer, seed=self.seed)
+        if self.levels is not None:
+            s, a = quantize(s, self.levels[0]), quantize(a, self.levels[1])
+        pts = np.c_[s, a]
+        info = {
+            "sensing_features": names,
+            "action_features": list(demos.action_names),
+            "sensing_reduction": s_info,
+            "action_reduction": a_info,
+        }
+        return demos.split_by_episode(pts), info
+
+    # ---------------------------------------------------------------- scoring
+    def score(self, demos: Demonstrations) -> IssueReport:
+        """Test all pairs, build the graph and candidate sets; drop or repair nothing."""
+        self._check_params()
+        n = demos.n_episodes
+        if self.group_by is None:
+            groups = {None: np.arange(n)}
+        else:
+            groups = demos.group_indices(self.group_by)
+        stat = np.full((n, n), np.nan)
+        pval = np.full((n, n), np.nan)
+        adjacency = np.zeros((n, n), bool)
+        set_id = np.full(n, -1, np.int64)
+        kept = np.zeros(n, bool)
+        scores = np.zeros(n)
+        all_points: list[np.ndarray | None] = [None] * n
+        all_sets: list[list[int]] = []
+        group_info = []
+        for value, members in groups.items():
+            sub = demos if self.group_by is None else demos.select(members)
+            points, feat_info = self.point_sets(sub)
+            pair = ks2d_pairwise(points, n_jobs=self.n_jobs)
+            adj, thr = coherence_graph(pair.statistic, pair.pvalue, self.threshold, self.alpha)
+            sets = candidate_sets(adj)
+            best, why = choose_candidate_set(sets, pair.statistic)
+            ix = np.ix_(members, members)
+            stat[ix], pval[ix], adjacency[ix] = pair.statistic, pair.pvalue, adj
+            first_id = len(all_sets)
+            for k, s in enumerate(sets):
+                set_id[members[s]] = first_id + k
+                all_sets.append([int(members[i]) for i in s])
+            kept[members[sets[best]]] = True
+            m = len(members)
+            scores[members] = pair.statistic.sum(axis=1) / max(m - 1, 1)
+            for i, p in zip(members, points):
+                all_points[int(i)] = p
+            group_info.append(
+                {
+                    "group": value,
+                    "episodes": [int(i) for i in members],
+                    "threshold_value": thr,
+                    "candidate_sets": [[int(members[i]) for i in s] for s in sets],
+                    "kept_set": first_id + best,
+                    "kept_episodes": [int(members[i]) for i in sets[best]],
+                    "why": why,
+                    "n_edges": int(adj.sum() // 2),
+                    "n_pairs": m * (m - 1) // 2,
+                    **feat_info,
+                }
+            )
+        self.points_ = all_points
+        info = {
+            "threshold_rule": self.threshold if isinstance(self.threshold, str) else "value",
+            "alpha": self.alpha if self.threshold == "alpha" else None,
+            "levels": list(self.levels) if self.levels is not None else None,
+            "group_by": self.group_by,
+            "include_time": self.include_time,
+            "reducer": self.reducer if isinstance(self.reducer, str) else repr(self.reducer),
+            "candidate_sets": all_sets,
+            "kept_episodes": np.flatnonzero(kept).tolist(),
+            "groups": group_info,
+            "score": "mean 2-D KS D to the other episodes of the group (higher = less coherent)",
+        }
+        report = IssueReport(
+            method=self.name,
+            level="episode",
+            scores=scores,
+            is_issue=~kept,
+            info=info,
+            arrays={
+                "ks_statistic": stat,
+                "p_value": pval,
+                "adjacency": adjacency,
+                "candidate_set": set_id,
+                "degree": adjacency.sum(axis=1).astype(np.int64),
+            },
+            summary={
+                "episodes": n,
+                "kept": int(kept.sum()),
+                "removed": int((~kept).sum()),
+                "candidate_sets": len(all_sets),
+                "groups": len(groups),
+            },
+        )
+        self.report_ = report
+        return report
+
+    def clean(self, demos: Demonstrations) -> CleaningResult:
+        """Score, then keep the kept sets' episodes (``"drop"``) or mark them (``"mark"``)."""
+        report = self.score(demos)
+        kept = np.flatnonzero(~report.is_issue)
+        step = {
+            "step": "coherence_filter",
+            "params": {k: v for k, v in self.get_params().items() if k != "reducer"},
+            "kept_episodes": kept.tolist(),
+            "removed_episodes": np.flatnonzero(report.is_issue).tolist(),
+            "why": [g["why"] for g in report.info["groups"]],
+        }
+        if self.mode == "mark":
+            out = demos.with_filter_key(self.filter_key, kept)
+            for k, members in enumerate(report.info["candidate_sets"]):
+                out = out.with_filter_key(f"{self.filter_key}_set{k}", members)
+        else:
+            out = demos.select(kept)
+        out = out.with_meta(provenance=[*demos.provenance, _stamp(step)])
+        return CleaningResult(out, [report])
+
+    def split(
+        self, demos: Demonstrations, report: IssueReport | None = None
+    ) -> list[Demonstrations]:
+        """One dataset per candidate set (largest first within each group), to train per set.
+
+        Uses ``report`` (or scores ``demos`` first when None).
+        """
+        report = self.score(demos) if report is None else report
+        if len(report.scores) != demos.n_episodes:
+            raise DatasetError(
+                f"the report covers {len(report.scores)} episodes, the dataset has "
+                f"{demos.n_episodes}",
+                path=demos.source,
+            )
+        return [demos.select(members) for members in report.info["candidate_sets"]]

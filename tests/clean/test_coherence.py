@@ -1,0 +1,190 @@
+"""CoherenceFilter: separates behaviours, reports the graph, never mutates its input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from demosift.clean.base import IssueReport
+from demosift.clean.coherence import (
+    CoherenceFilter,
+    choose_candidate_set,
+    coherence_graph,
+    downsample_images,
+    quantize,
+    reduce_to_1d,
+)
+from demosift.data.demonstrations import Demonstrations
+from demosift.errors import ConfigError, DatasetError
+
+
+def _two_behaviours(n_good=9, n_bad=3, seed=0, length=(60, 90), image_size=None):
+    """Good episodes act a = tanh(1.5 u), the last ``n_bad`` the opposite, -tanh(1.5 u).
+
+    States are fast sinusoids (several periods per episode), so every episode visits the same
+    state distribution and only the sensing-action mapping tells the behaviours apart.
+    """
+    rng = np.random.default_rng(seed)
+    bad = np.arange(n_good, n_good + n_bad)
+    episodes_s, episodes_a, meta = [], [], []
+    for i in range(n_good + n_bad):
+        t = np.arange(rng.integers(*length))
+        u = np.sin(rng.uniform(0.3, 0.6) * t + rng.uniform(0, 2 * np.pi))
+        v = np.sin(rng.uniform(0.3, 0.6) * t + rng.uniform(0, 2 * np.pi))
+        s = np.c_[u, 0.8 * u + 0.2 * v, v]  # the first principal component follows u
+        a = np.c_[np.tanh(1.5 * u), 0.5 * np.tanh(1.5 * u)]
+        if i in bad:  # the opposite reaction to the same sensing
+            a = -a
+        a = a + rng.normal(0, 0.02, a.shape)
+        episodes_s.append(s)
+        episodes_a.append(a)
+        meta.append({"operator": "op0", "label": "bad" if i in bad else "good"})
+    state = np.concatenate(episodes_s).astype(np.float32)
+    obs = {"state": state}
+    if image_size is not None:
+        from demosift.data.synthetic import _draw_squares
+
+        obs["image"] = _draw_squares(state, image_size)
+    demos = Demonstrations(
+        np.concatenate(episodes_a),
+        np.cumsum([len(a) for a in episodes_a]),
+        observations=obs,
+        episode_meta=meta,
+    )
+    return demos, bad
+
+
+def test_separates_clearly_different_behaviours():
+    demos, bad = _two_behaviours()
+    result = CoherenceFilter().clean(demos)
+    report = result.report
+    assert report.level == "episode" and report.method == "coherence"
+    assert np.flatnonzero(report.is_issue).tolist() == bad.tolist()
+    assert result.demos.n_episodes == 9
+    assert [m["label"] for m in result.demos.episode_meta] == ["good"] * 9
+    # the bad episodes score higher (less coherent) than every good one
+    assert report.scores[bad].min() > np.delete(report.scores, bad).max()
+    assert report.info["groups"][0]["kept_episodes"] == list(range(9))
+    assert "largest" in report.info["groups"][0]["why"]
+
+
+def test_report_contents_and_roundtrip(tmp_path):
+    demos, _ = _two_behaviours(seed=1)
+    report = CoherenceFilter(threshold="alpha", alpha=0.01).score(demos)
+    d, p, adj = (report.arrays[k] for k in ("ks_statistic", "p_value", "adjacency"))
+    assert d.shape == p.shape == adj.shape == (12, 12)
+    assert np.allclose(d, d.T) and np.all(np.diag(d) == 0)
+    assert np.array_equal(adj, (p >= 0.01) & ~np.eye(12, dtype=bool))
+    sets = report.info["candidate_sets"]
+    assert sorted(i for s in sets for i in s) == list(range(12))
+    for k, s in enumerate(sets):
+        assert np.all(report.arrays["candidate_set"][s] == k)
+    loaded = IssueReport.load(report.save(tmp_path / "coherence.h5"))
+    assert loaded.info["candidate_sets"] == sets
+    assert np.array_equal(loaded.arrays["adjacency"], adj)
+
+
+def test_median_rule_is_the_papers():
+    rng = np.random.default_rng(0)
+    d = rng.uniform(size=(6, 6))
+    d = np.triu(d, 1) + np.triu(d, 1).T
+    adj, value = coherence_graph(d, None, "median")
+    assert value == pytest.approx(np.median(d[np.triu_indices(6, 1)]))
+    assert adj.sum() // 2 == 8  # 15 pairs, distinct values: 8 at or below the median
+    with pytest.raises(ConfigError, match="alpha"):
+        coherence_graph(d, None, "alpha")
+
+
+def test_choose_breaks_ties_by_coherence():
+    d = np.zeros((4, 4))
+    d[0, 1] = d[1, 0] = 0.5
+    d[2, 3] = d[3, 2] = 0.1
+    best, why = choose_candidate_set([[0, 1], [2, 3]], d)
+    assert best == 1 and "tied" in why
+
+
+def test_input_not_mutated_and_mark_mode():
+    demos, bad = _two_behaviours(seed=2)
+    before = demos.actions.copy()
+    result = CoherenceFilter(mode="mark", filter_key="cbf").clean(demos)
+    assert np.array_equal(demos.actions, before)
+    assert result.demos.n_episodes == demos.n_episodes
+    assert sorted(result.demos.filter_keys["cbf"].tolist()) == sorted(set(range(12)) - set(bad))
+    assert "cbf_set0" in result.demos.filter_keys
+    assert result.demos.provenance[-1]["step"] == "coherence_filter"
+    assert demos.filter_keys == {}
+
+
+def test_group_by_runs_each_group_alone():
+    a, bad_a = _two_behaviours(seed=3)
+    b, bad_b = _two_behaviours(seed=4)
+    a = a.with_meta(episode_meta=[{**m, "behaviour": 1} for m in a.episode_meta])
+    b = b.with_meta(episode_meta=[{**m, "behaviour": 2} for m in b.episode_meta])
+    both = Demonstrations.concatenate([a, b])
+    report = CoherenceFilter(group_by="behaviour").score(both)
+    assert np.flatnonzero(report.is_issue).tolist() == [*bad_a, *(bad_b + 12)]
+    assert np.isnan(report.arrays["ks_statistic"][0, 12])
+    assert len(report.info["groups"]) == 2
+
+
+def test_split_gives_one_dataset_per_set():
+    demos, _ = _two_behaviours(seed=5)
+    f = CoherenceFilter()
+    parts = f.split(demos)
+    assert sum(p.n_episodes for p in parts) == 12
+    assert parts[0].n_episodes == 9
+
+
+def test_images_through_the_feature_extractor():
+    demos, bad = _two_behaviours(seed=6, image_size=24)
+    report = CoherenceFilter(sensing="image", image_size=8, image_components=4).score(demos)
+    assert report.info["groups"][0]["sensing_features"][0] == "image[pc0]"
+    assert np.flatnonzero(report.is_issue).tolist() == bad.tolist()
+
+
+def test_sensing_columns_time_and_levels():
+    demos, bad = _two_behaviours(seed=7)
+    demos = demos.with_meta(attrs={**demos.attrs, "state_names": ["p", "q", "r"]})
+    f = CoherenceFilter(sensing_columns=["p", 2], include_time=True, levels=(100, 25))
+    report = f.score(demos)
+    assert report.info["groups"][0]["sensing_features"] == ["p", "r", "time_step"]
+    assert all(np.array_equal(p, np.round(p)) for p in f.points_)
+    assert f.points_[0][:, 1].max() <= 24
+    with pytest.raises(ConfigError, match="no column 'x'"):
+        CoherenceFilter(sensing_columns=["x"]).score(demos)
+
+
+def test_clear_errors():
+    demos, _ = _two_behaviours()
+    with pytest.raises(DatasetError, match="no observation 'stat'.*Did you mean 'state'"):
+        CoherenceFilter(sensing="stat").score(demos)
+    with pytest.raises(ConfigError, match="Did you mean 'median'"):
+        CoherenceFilter(threshold="medain").score(demos)
+    with pytest.raises(ConfigError, match="mode"):
+        CoherenceFilter(mode="delete").score(demos)
+
+
+def test_pure_helpers():
+    x = np.c_[np.arange(10.0), 2 * np.arange(10.0) + 1]
+    v, info = reduce_to_1d(x)
+    assert info["explained_variance_ratio"] == pytest.approx(1.0)
+    assert np.all(np.diff(v) > 0)  # sign fixed: increasing with the features
+    assert np.array_equal(quantize(np.linspace(0, 1, 5), 4), [0, 1, 2, 3, 3])
+    assert np.array_equal(reduce_to_1d(x, lambda m: m[:, 1])[0], x[:, 1])
+    from sklearn.decomposition import PCA
+
+    assert reduce_to_1d(x, PCA(n_components=1))[0].shape == (10,)
+    imgs = np.zeros((3, 10, 10, 3), np.uint8)
+    imgs[:, :5, :5] = 255
+    small = downsample_images(imgs, 2)
+    assert small.shape == (3, 4) and small[0, 0] == pytest.approx(255) and small[0, 3] == 0
+
+
+@pytest.mark.parametrize("threshold", ["median", "alpha"])
+def test_keeps_exactly_the_good_set_over_seeds(threshold):
+    exact = 0
+    for seed in range(10):
+        demos, bad = _two_behaviours(seed=100 + seed)
+        report = CoherenceFilter(threshold=threshold).score(demos)
+        exact += np.flatnonzero(report.is_issue).tolist() == bad.tolist()
+    assert exact >= 9
