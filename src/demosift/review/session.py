@@ -1,0 +1,750 @@
+"""What is being reviewed: a dataset, its low-confidence scores, and the expert's corrections.
+
+A :class:`ReviewSession` joins three things:
+
+- the dataset (:class:`~demosift.data.Demonstrations`, images read one frame at a time);
+- the low-confidence scores of Chuck et al. (section VI-A): per frame the cross-validation
+  error ``||u_R - u_H||^2`` (``cv_error``), the held-out policy's control ``u_R``
+  (``heldout_predictions``) and which frames are flagged for the expert (``is_issue``); read
+  from a scores file (``demosift score``: an :class:`~demosift.clean.base.IssueReport`) or from a
+  dataset carrying ``cv_error`` / ``heldout_predictions`` annotations;
+- the corrections database (SQLite, :mod:`demosift.clean.corrections`), written one correction
+  at a time, durably, so a killed server or a closed browser loses at most the write in flight.
+
+Flagged frames are reviewed highest score first. Frames are named by flat ``row`` on the wire
+and by ``(episode, frame)`` in the corrections file. Every method validates its input and raises
+:class:`ReviewRequestError` (with an HTTP status) rather than writing anything doubtful.
+
+Glossary: ``u_H`` -> ``demonstrated`` (the dataset's ``actions``), ``u_R`` -> ``policy``
+(``heldout_predictions``), ``tau`` -> the scores file's ``info["threshold"]``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demosift.clean import corrections as store
+from demosift.clean.corrections import Correction, Corrections, dataset_info
+from demosift.data.demonstrations import Demonstrations
+from demosift.errors import DatasetError, DemosiftError, FormatError
+
+DEFAULT_TOP_FRACTION = 0.05
+"""Share of highest-error frames flagged when a dataset carries no decision (Chuck et al.)."""
+
+MAX_PAGE = 2000
+META_FIELDS = ("operator", "index", "success", "source", "name")
+
+
+class ReviewRequestError(DemosiftError, ValueError):
+    """A request the review app refuses; ``status`` is the HTTP status to answer with."""
+
+    def __init__(self, message: str, status: int = 422) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+@dataclass(frozen=True)
+class ReviewInputs:
+    """Scores for every frame of a dataset, wherever they came from.
+
+    Attributes
+    ----------
+    scores
+        N floats, higher = more suspect (NaN where not scored, e.g. the held-out test fold).
+    is_issue
+        N booleans: the frames flagged for the expert.
+    heldout_predictions
+        N x d held-out policy controls ``u_R`` (NaN where unknown).
+    cv_error
+        N raw squared errors, or None.
+    fold
+        N fold ids, or None.
+    info
+        The scores' metadata (threshold, rule, ...), JSON-able.
+    """
+
+    scores: np.ndarray
+    is_issue: np.ndarray
+    heldout_predictions: np.ndarray
+    cv_error: np.ndarray | None = None
+    fold: np.ndarray | None = None
+    info: dict[str, Any] | None = None
+
+
+def is_scores_file(path: str | Path) -> bool:
+    """True when ``path`` is an HDF5 file holding an IssueReport (a ``report`` group)."""
+    path = Path(path)
+    if not path.is_file():
+        return False
+    import h5py
+
+    if not h5py.is_hdf5(path):
+        return False
+    with h5py.File(path, "r") as f:
+        return "report" in f
+
+
+def default_corrections_path(path: str | Path) -> Path:
+    """``<stem>.corrections.sqlite`` beside the scores file or dataset."""
+    path = Path(path)
+    return path.with_name(f"{path.stem if path.suffix else path.name}.corrections.sqlite")
+
+
+def _as_rows(array: Any, n: int, name: str, source: Path, *, ndim: int | None = None) -> np.ndarray:
+    arr = np.asarray(array)
+    if arr.shape[:1] != (n,) or (ndim is not None and arr.ndim != ndim):
+        raise DatasetError(
+            f"{name} has shape {arr.shape}; expected {n} rows (one per frame of the dataset)"
+            + ("" if ndim is None else f" and {ndim} dimensions"),
+            path=source,
+            key=name,
+        )
+    return arr
+
+
+def inputs_from_report(path: Path, demos: Demonstrations) -> ReviewInputs:
+    """Read a scores file (``demosift score``) for ``demos``; checks it matches row for row."""
+    from demosift.clean.base import IssueReport
+
+    report = IssueReport.load(path)
+    if report.method != "low_confidence" or report.level != "frame":
+        raise FormatError(
+            f"this is a {report.method!r} report at {report.level!r} level; the review app "
+            "needs frame-level low-confidence scores (made by `demosift score`)",
+            path=path,
+        )
+    n, d = demos.n_frames, demos.action_dim
+    if "heldout_predictions" not in report.arrays:
+        raise FormatError(
+            "scores file has no arrays/heldout_predictions (the cross-validated policy's "
+            f"controls); it has {sorted(report.arrays) or 'no arrays'}",
+            path=path,
+        )
+    preds = _as_rows(report.arrays["heldout_predictions"], n, "heldout_predictions", path, ndim=2)
+    if preds.shape[1] != d:
+        raise FormatError(
+            f"heldout_predictions have {preds.shape[1]} columns, the dataset's actions {d}",
+            path=path,
+        )
+    cv_error = report.arrays.get("cv_error")
+    fold = report.arrays.get("fold")
+    return ReviewInputs(
+        scores=_as_rows(report.scores, n, "scores", path).astype(np.float64),
+        is_issue=_as_rows(report.is_issue, n, "is_issue", path).astype(bool),
+        heldout_predictions=preds.astype(np.float64),
+        cv_error=None if cv_error is None else _as_rows(cv_error, n, "cv_error", path),
+        fold=None if fold is None else _as_rows(fold, n, "fold", path),
+        info=dict(report.info),
+    )
+
+
+def inputs_from_annotations(
+    demos: Demonstrations, *, top_fraction: float = DEFAULT_TOP_FRACTION
+) -> ReviewInputs:
+    """Scores from a dataset's ``cv_error`` (and ``heldout_predictions``) annotations.
+
+    The ``top_fraction`` highest-error scored frames are flagged (the paper flagged 5%).
+    """
+    source = Path(demos.source or "dataset")
+    if "cv_error" not in demos.annotations:
+        raise DatasetError(
+            "no scores to review: pass a scores file made by `demosift score`, or a dataset "
+            f"with a 'cv_error' annotation (this one has {sorted(demos.annotations) or 'none'})",
+            path=demos.source,
+        )
+    if not 0 < top_fraction <= 1:
+        raise ValueError(f"top_fraction must lie in (0, 1], got {top_fraction}")
+    n = demos.n_frames
+    cv_error = _as_rows(demos.annotations["cv_error"], n, "cv_error", source).astype(np.float64)
+    cv_error = cv_error.reshape(n, -1).sum(axis=1) if cv_error.ndim > 1 else cv_error
+    if "heldout_predictions" in demos.annotations:
+        preds = _as_rows(
+            demos.annotations["heldout_predictions"], n, "heldout_predictions", source, ndim=2
+        ).astype(np.float64)
+    else:
+        preds = np.full((n, demos.action_dim), np.nan)
+    scored = np.isfinite(cv_error)
+    n_flag = int(math.ceil(top_fraction * scored.sum()))
+    is_issue = np.zeros(n, dtype=bool)
+    if n_flag:
+        candidates = np.flatnonzero(scored)
+        top = candidates[np.argsort(-cv_error[candidates], kind="stable")[:n_flag]]
+        is_issue[top] = True
+    info = {"threshold_rule": f"top {top_fraction:g} of cv_error", "source": "annotations"}
+    return ReviewInputs(cv_error, is_issue, preds, cv_error=cv_error, info=info)
+
+
+def _json_action(values: np.ndarray) -> list[float] | None:
+    values = np.asarray(values, dtype=np.float64)
+    if not np.isfinite(values).all():
+        return None
+    return [round(float(v), 6) for v in values]
+
+
+def _finite_or_none(value: Any) -> float | None:
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+class ReviewSession:
+    """A dataset, its scores and the corrections store, with the review order and resume point.
+
+    Parameters
+    ----------
+    demos
+        The dataset under review (never modified).
+    inputs
+        Its scores (:func:`inputs_from_report` or :func:`inputs_from_annotations`).
+    corrections_path
+        The SQLite corrections database (created if missing; checked against the dataset's
+        fingerprint when it exists).
+    reviewer
+        Name stored with every correction.
+    title
+        Shown in the page header (defaults to the dataset's file name).
+    """
+
+    def __init__(
+        self,
+        demos: Demonstrations,
+        inputs: ReviewInputs,
+        corrections_path: str | Path,
+        *,
+        reviewer: str = "",
+        title: str | None = None,
+    ) -> None:
+        self.demos = demos
+        self.inputs = inputs
+        self.reviewer = reviewer
+        self.title = title or Path(demos.source or "dataset").name
+        self.corrections_path = Path(corrections_path)
+        n = demos.n_frames
+        scores = np.where(np.isfinite(inputs.scores), inputs.scores, -np.inf)
+        flagged = np.flatnonzero(inputs.is_issue)
+        self.order = flagged[np.lexsort((flagged, -scores[flagged]))].astype(np.int64)
+        self.rank = np.full(n, -1, dtype=np.int64)
+        self.rank[self.order] = np.arange(len(self.order))
+        self.episode_of = demos.episode_index
+        self.starts = demos.episode_starts
+        self.image_key = _image_key(demos)
+        self.state_key = "state" if "state" in demos.observations else None
+        self.path_xy = _path_xy(demos)
+        self.pad_low, self.pad_high = _pad_range(demos, inputs.heldout_predictions)
+        self._state_range: tuple[np.ndarray, np.ndarray] | None = None
+        self._lock = threading.RLock()  # one sqlite connection, many server threads
+        self._conn = store.connect(self.corrections_path, dataset_info(demos))
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def open(
+        cls,
+        path: str | Path,
+        *,
+        corrections: str | Path | None = None,
+        data: str | Path | None = None,
+        reviewer: str = "",
+        top_fraction: float = DEFAULT_TOP_FRACTION,
+    ) -> ReviewSession:
+        """Open a scores file or a scored dataset for review.
+
+        Parameters
+        ----------
+        path
+            A scores file (``demosift score``; its ``info["dataset_path"]`` names the dataset)
+            or a dataset with ``cv_error`` (and ``heldout_predictions``) annotations.
+        corrections
+            The corrections database; default ``<stem of path>.corrections.sqlite`` beside it.
+        data
+            The dataset, overriding the scores file's ``dataset_path`` (when files moved).
+        reviewer
+            Name stored with every correction.
+        top_fraction
+            For a dataset without a decision: the share of highest-error frames to flag.
+        """
+        from demosift.data.io import load
+
+        path = Path(path)
+        if not path.exists():
+            raise FormatError("no such scores file or dataset", path=path)
+        if is_scores_file(path):
+            dataset_path = Path(data) if data is not None else _dataset_path_of(path)
+            demos = load(dataset_path)
+            inputs = inputs_from_report(path, demos)
+        else:
+            demos = load(path if data is None else Path(data))
+            inputs = inputs_from_annotations(demos, top_fraction=top_fraction)
+        return cls(
+            demos,
+            inputs,
+            corrections if corrections is not None else default_corrections_path(path),
+            reviewer=reviewer,
+            title=path.name,
+        )
+
+    def close(self) -> None:
+        """Close the corrections database (every saved correction is already on disk)."""
+        with self._lock:
+            self._conn.close()
+
+    # ------------------------------------------------------------------ identifying frames
+    @property
+    def n_flagged(self) -> int:
+        return len(self.order)
+
+    def check_row(self, row: int) -> int:
+        """Return ``row`` if the dataset has it, else raise a 404 :class:`ReviewRequestError`."""
+        n = self.demos.n_frames
+        if not 0 <= row < n:
+            raise ReviewRequestError(
+                f"unknown frame row {row}: the dataset has rows 0..{n - 1}", 404
+            )
+        return int(row)
+
+    def check_episode(self, episode: int) -> int:
+        n = self.demos.n_episodes
+        if not 0 <= episode < n:
+            raise ReviewRequestError(
+                f"unknown episode {episode}: the dataset has episodes 0..{n - 1}", 404
+            )
+        return int(episode)
+
+    def row_of(self, episode: int, frame: int) -> int:
+        """Flat row of ``(episode, frame)``; 404 when the dataset has no such frame."""
+        self.check_episode(episode)
+        length = int(self.demos.episode_lengths[episode])
+        if not 0 <= frame < length:
+            raise ReviewRequestError(
+                f"unknown frame {frame} of episode {episode}: it has frames 0..{length - 1}", 404
+            )
+        return int(self.starts[episode] + frame)
+
+    def key_of(self, row: int) -> tuple[int, int]:
+        episode = int(self.episode_of[row])
+        return episode, int(row - self.starts[episode])
+
+    # ------------------------------------------------------------------ reading
+    def summary(self) -> dict[str, Any]:
+        """What the page needs first: sizes, action names and bounds, progress, resume row."""
+        demos = self.demos
+        reviewed = self._reviewed_rows()
+        info = self.inputs.info or {}
+        return {
+            "title": self.title,
+            "dataset": demos.source,
+            "corrections": str(self.corrections_path),
+            "n_frames": demos.n_frames,
+            "n_episodes": demos.n_episodes,
+            "n_flagged": self.n_flagged,
+            "reviewed": int(np.count_nonzero(self.rank[reviewed] >= 0)) if reviewed.size else 0,
+            "action_dim": demos.action_dim,
+            "action_names": demos.action_names,
+            "action_low": _json_action(self.pad_low),
+            "action_high": _json_action(self.pad_high),
+            "bounds_declared": demos.action_low is not None and demos.action_high is not None,
+            "has_image": self.image_key is not None,
+            "has_policy": bool(np.isfinite(self.inputs.heldout_predictions).any()),
+            "path_source": "gripper_xy" if "gripper_xy" in demos.annotations else "state[:2]",
+            "threshold": info.get("threshold"),
+            "threshold_rule": info.get("threshold_rule"),
+            "control_hz": demos.control_hz,
+            "resume_row": self.resume_row(),
+            "journal_id": self.journal_head(),
+        }
+
+    def flagged_page(self, offset: int = 0, limit: int = 500) -> dict[str, Any]:
+        """One page of the review order as compact columns (row, episode, frame, score)."""
+        if offset < 0 or not 1 <= limit <= MAX_PAGE:
+            raise ReviewRequestError(
+                f"offset must be >= 0 and limit in 1..{MAX_PAGE}; got offset={offset}, "
+                f"limit={limit}",
+                400,
+            )
+        rows = self.order[offset : offset + limit]
+        episodes = self.episode_of[rows]
+        scores = self.inputs.scores[rows]
+        return {
+            "offset": offset,
+            "total": self.n_flagged,
+            "row": rows.tolist(),
+            "episode": episodes.tolist(),
+            "frame": (rows - self.starts[episodes]).tolist(),
+            "score": [round(float(s), 4) if math.isfinite(s) else None for s in scores],
+        }
+
+    def frame(self, row: int) -> dict[str, Any]:
+        """Everything the page shows about one frame (no pixels: those are fetched apart)."""
+        row = self.check_row(row)
+        demos, inputs = self.demos, self.inputs
+        episode, frame = self.key_of(row)
+        length = int(demos.episode_lengths[episode])
+        lo, hi = max(0, frame - 4), min(length, frame + 5)
+        neighbour_rows = np.arange(lo, hi) + int(self.starts[episode])
+        with self._lock:
+            correction = self._correction_at(episode, frame)
+        state = None
+        if self.state_key is not None:
+            vec = np.asarray(demos.observations[self.state_key][row], dtype=np.float64).ravel()
+            state = [round(float(v), 5) for v in vec[:64]]
+        meta = demos.episode_meta[episode]
+        return {
+            "row": row,
+            "episode": episode,
+            "frame": frame,
+            "episode_length": length,
+            "rank": int(self.rank[row]) if self.rank[row] >= 0 else None,
+            "flagged": bool(self.rank[row] >= 0),
+            "score": _finite_or_none(inputs.scores[row]),
+            "cv_error": None if inputs.cv_error is None else _finite_or_none(inputs.cv_error[row]),
+            "fold": None if inputs.fold is None else int(inputs.fold[row]),
+            "demonstrated": _json_action(demos.actions[row]),
+            "policy": _json_action(inputs.heldout_predictions[row]),
+            "state": state,
+            "correction": correction,
+            "meta": {k: meta.get(k) for k in META_FIELDS if k in meta},
+            "neighbours": [
+                {
+                    "row": int(r),
+                    "frame": int(r - self.starts[episode]),
+                    "flagged": bool(self.rank[r] >= 0),
+                }
+                for r in neighbour_rows
+            ],
+        }
+
+    def episode(self, episode: int) -> dict[str, Any]:
+        """An episode's rows, its flagged frames (in time order) and metadata."""
+        episode = self.check_episode(episode)
+        start, length = int(self.starts[episode]), int(self.demos.episode_lengths[episode])
+        flagged = np.flatnonzero(self.rank[start : start + length] >= 0)
+        meta = self.demos.episode_meta[episode]
+        return {
+            "episode": episode,
+            "start_row": start,
+            "length": length,
+            "flagged_frames": flagged.tolist(),
+            "meta": {k: meta.get(k) for k in META_FIELDS if k in meta},
+        }
+
+    def corrections_snapshot(self) -> dict[str, Any]:
+        """Every stored decision as compact columns, plus the journal head to poll from."""
+        with self._lock:
+            rows = self._conn.execute(
+                "SELECT episode, frame, decision, action FROM corrections"
+            ).fetchall()
+            head = self.journal_head()
+        out: dict[str, list[Any]] = {"row": [], "decision": [], "action": []}
+        for episode, frame, decision, action in rows:
+            try:
+                row = self.row_of(int(episode), int(frame))
+            except ReviewRequestError:
+                continue  # cannot happen for a store whose fingerprint matched
+            out["row"].append(row)
+            out["decision"].append(decision)
+            out["action"].append(None if action is None else json.loads(action))
+        return {**out, "journal_id": head}
+
+    def changes(self, since: int) -> dict[str, Any]:
+        """Journal entries after id ``since`` (what other tabs wrote), oldest first."""
+        if since < 0:
+            raise ReviewRequestError(f"since must be >= 0, got {since}", 400)
+        with self._lock:
+            entries = self._conn.execute(
+                "SELECT id, episode, frame, decision, action, client FROM journal "
+                "WHERE id > ? ORDER BY id LIMIT 5000",
+                (since,),
+            ).fetchall()
+            head = self.journal_head()
+        changes = []
+        for jid, episode, frame, decision, action, client in entries:
+            try:
+                row = self.row_of(int(episode), int(frame))
+            except ReviewRequestError:
+                continue
+            changes.append(
+                {
+                    "id": jid,
+                    "row": row,
+                    "decision": decision,
+                    "action": None if action is None else json.loads(action),
+                    "client": client,
+                }
+            )
+        return {"changes": changes, "journal_id": head, "reviewed": self.reviewed_count()}
+
+    def reviewed_count(self) -> int:
+        reviewed = self._reviewed_rows()
+        return int(np.count_nonzero(self.rank[reviewed] >= 0)) if reviewed.size else 0
+
+    def resume_row(self) -> int | None:
+        """Where the expert left off.
+
+        The first unreviewed flagged frame after the last one decided (wrapping round), else
+        the last decided; None when nothing is flagged.
+        """
+        if not self.n_flagged:
+            return None
+        reviewed_rows = self._reviewed_rows()
+        done = np.zeros(self.n_flagged, dtype=bool)
+        ranks = self.rank[reviewed_rows] if reviewed_rows.size else np.zeros(0, np.int64)
+        done[ranks[ranks >= 0]] = True
+        last = self._last_decided_rank()
+        start = 0 if last is None else last + 1
+        todo = np.flatnonzero(~np.roll(done, -start))
+        if todo.size:
+            return int(self.order[(start + todo[0]) % self.n_flagged])
+        return int(self.order[last if last is not None else 0])
+
+    # ------------------------------------------------------------------ pictures
+    def image_png(self, row: int) -> bytes:
+        """The frame's image, or a bar plot of its state when the dataset has no images."""
+        from demosift.review import render
+
+        row = self.check_row(row)
+        if self.image_key is not None:
+            return render.image_png(np.asarray(self.demos.observations[self.image_key][row]))
+        if self.state_key is None:
+            raise ReviewRequestError("this dataset has neither images nor a state to draw", 404)
+        low, high = self._state_bounds()
+        state = np.asarray(self.demos.observations[self.state_key][row], dtype=np.float64).ravel()
+        names = self.demos.attrs.get("state_names") or [f"s{i}" for i in range(len(state))]
+        return render.state_png(state, low, high, names)
+
+    def path_png(self, episode: int, mark: int | None = None, size: int = 320) -> bytes:
+        """The episode's gripper path with flagged frames circled and frame ``mark`` marked."""
+        from demosift.review import render
+
+        episode = self.check_episode(episode)
+        start, length = int(self.starts[episode]), int(self.demos.episode_lengths[episode])
+        if mark is not None and not 0 <= mark < length:
+            raise ReviewRequestError(
+                f"mark {mark} is outside episode {episode} (frames 0..{length - 1})", 400
+            )
+        if not 64 <= size <= 1024:
+            raise ReviewRequestError(f"size must lie in 64..1024 pixels, got {size}", 400)
+        rows = slice(start, start + length)
+        return render.path_png(
+            self.path_xy[rows], flagged=self.rank[rows] >= 0, mark=mark, size=size
+        )
+
+    # ------------------------------------------------------------------ writing
+    def validate_action(self, action: Sequence[float] | None, decision: str) -> list[float] | None:
+        """Check a corrected control: present exactly for ``correct``, finite, within bounds."""
+        if decision not in store.DECISIONS:
+            raise ReviewRequestError(
+                f"decision must be one of {list(store.DECISIONS)}, got {decision!r}"
+            )
+        if decision != "correct":
+            if action is not None:
+                raise ReviewRequestError(f"a {decision!r} decision takes no action; send null")
+            return None
+        if action is None:
+            raise ReviewRequestError("a 'correct' decision needs an action (a list of numbers)")
+        values = np.asarray(action, dtype=np.float64)
+        d = self.demos.action_dim
+        if values.shape != (d,):
+            raise ReviewRequestError(
+                f"action has {values.size} values; this dataset's actions have {d} "
+                f"({', '.join(self.demos.action_names)})"
+            )
+        if not np.isfinite(values).all():
+            raise ReviewRequestError("action values must be finite numbers")
+        low, high = self.demos.action_low, self.demos.action_high
+        for j, name in enumerate(self.demos.action_names):
+            lo = -np.inf if low is None else float(low[j])
+            hi = np.inf if high is None else float(high[j])
+            if not lo <= values[j] <= hi:
+                raise ReviewRequestError(
+                    f"action {name} = {values[j]:g} is outside the dataset's bounds "
+                    f"[{lo:g}, {hi:g}]"
+                )
+        return [float(v) for v in values]
+
+    def save(
+        self,
+        episode: int,
+        frame: int,
+        decision: str,
+        action: Sequence[float] | None = None,
+        *,
+        client: str = "",
+    ) -> dict[str, Any]:
+        """Store one decision durably (latest per frame wins; every write journalled).
+
+        Returns the stored correction, the one it replaced (for undo), the journal id and the
+        progress count. Nothing is written when the request is invalid.
+        """
+        row = self.row_of(episode, frame)
+        values = self.validate_action(action, decision)
+        correction = Correction(episode, frame, decision, values, self.reviewer)  # type: ignore[arg-type]
+        with self._lock:
+            previous = self._correction_at(episode, frame)
+            stamped = store.record(self._conn, correction, client=client)
+            head = self.journal_head()
+        return {
+            "row": row,
+            "correction": _correction_json(stamped),
+            "previous": previous,
+            "journal_id": head,
+            "reviewed": self.reviewed_count(),
+        }
+
+    def forget(self, episode: int, frame: int, *, client: str = "") -> dict[str, Any]:
+        """Undo a frame back to 'not reviewed' (journalled as ``undo``)."""
+        row = self.row_of(episode, frame)
+        with self._lock:
+            previous = self._correction_at(episode, frame)
+            store.delete(self._conn, episode, frame, client=client)
+            head = self.journal_head()
+        return {
+            "row": row,
+            "correction": None,
+            "previous": previous,
+            "journal_id": head,
+            "reviewed": self.reviewed_count(),
+        }
+
+    def export_corrections(self) -> Corrections:
+        """The stored corrections (latest per frame) with the dataset header."""
+        return store.load_corrections(self.corrections_path)
+
+    # ------------------------------------------------------------------ internals
+    def _correction_at(self, episode: int, frame: int) -> dict[str, Any] | None:
+        found = self._conn.execute(
+            "SELECT decision, action, reviewer, updated_at FROM corrections "
+            "WHERE episode=? AND frame=?",
+            (episode, frame),
+        ).fetchone()
+        if found is None:
+            return None
+        decision, action, reviewer, updated_at = found
+        return {
+            "decision": decision,
+            "action": None if action is None else json.loads(action),
+            "reviewer": reviewer,
+            "updated_at": updated_at,
+        }
+
+    def _reviewed_rows(self) -> np.ndarray:
+        with self._lock:
+            keys = self._conn.execute("SELECT episode, frame FROM corrections").fetchall()
+        if not keys:
+            return np.zeros(0, dtype=np.int64)
+        arr = np.asarray(keys, dtype=np.int64)
+        ok = (arr[:, 0] >= 0) & (arr[:, 0] < self.demos.n_episodes)
+        arr = arr[ok]
+        ok = (arr[:, 1] >= 0) & (arr[:, 1] < self.demos.episode_lengths[arr[:, 0]])
+        arr = arr[ok]
+        return self.starts[arr[:, 0]] + arr[:, 1]
+
+    def _last_decided_rank(self) -> int | None:
+        with self._lock:
+            entries = self._conn.execute(
+                "SELECT episode, frame FROM journal WHERE decision != 'undo' ORDER BY id DESC "
+                "LIMIT 200"
+            ).fetchall()
+        for episode, frame in entries:
+            try:
+                rank = self.rank[self.row_of(int(episode), int(frame))]
+            except ReviewRequestError:
+                continue
+            if rank >= 0:
+                return int(rank)
+        return None
+
+    def journal_head(self) -> int:
+        """The id of the latest journal entry (0 for an empty journal)."""
+        with self._lock:
+            return int(self._conn.execute("SELECT COALESCE(MAX(id), 0) FROM journal").fetchone()[0])
+
+    def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._state_range is None:
+            from demosift.data.frames import iter_batches
+
+            lows, highs = [], []
+            for block in iter_batches(self.demos.observations[self.state_key], 8192):
+                flat = np.asarray(block, dtype=np.float64).reshape(len(block), -1)
+                lows.append(flat.min(axis=0))
+                highs.append(flat.max(axis=0))
+            self._state_range = (np.min(lows, axis=0), np.max(highs, axis=0))
+        return self._state_range
+
+
+def _correction_json(c: Correction) -> dict[str, Any]:
+    return {
+        "decision": c.decision,
+        "action": None if c.action is None else list(c.action),
+        "reviewer": c.reviewer,
+        "updated_at": c.updated_at,
+    }
+
+
+def _dataset_path_of(scores_path: Path) -> Path:
+    from demosift.clean.base import IssueReport
+
+    info = IssueReport.load(scores_path).info
+    named = info.get("dataset_path")
+    if not named:
+        raise FormatError(
+            "scores file does not say which dataset it scores (no info['dataset_path']); "
+            "pass the dataset with --data",
+            path=scores_path,
+        )
+    candidate = Path(named)
+    if not candidate.is_absolute():
+        candidate = scores_path.parent / candidate
+    if not candidate.exists():
+        beside = scores_path.parent / Path(named).name
+        if beside.exists():
+            return beside
+        raise FormatError(
+            f"the scored dataset {named} does not exist (moved?); pass it with --data",
+            path=scores_path,
+        )
+    return candidate
+
+
+def _image_key(demos: Demonstrations) -> str | None:
+    if "image" in demos.observations:
+        return "image"
+    for key, arr in demos.observations.items():
+        shape = tuple(arr.shape[1:])
+        if len(shape) == 3 and shape[-1] in (1, 3, 4) and min(shape[:2]) >= 8:
+            return key
+    return None
+
+
+def _path_xy(demos: Demonstrations) -> np.ndarray:
+    """N x 2 positions drawn as the episode's path: ``gripper_xy``, else the state's first two."""
+    if "gripper_xy" in demos.annotations:
+        xy = np.asarray(demos.annotations["gripper_xy"], dtype=np.float64)
+        if xy.ndim == 2 and xy.shape[1] >= 2:
+            return xy[:, :2]
+    if "state" in demos.observations:
+        from demosift.data.frames import as_numpy
+
+        state = as_numpy(demos.observations["state"]).astype(np.float64).reshape(demos.n_frames, -1)
+        if state.shape[1] >= 2:
+            return state[:, :2]
+        if state.shape[1] == 1:  # one state dimension: plot it against time
+            return np.column_stack([demos.frame_in_episode, state[:, 0]]).astype(np.float64)
+    return np.column_stack([demos.frame_in_episode, np.zeros(demos.n_frames)]).astype(np.float64)
+
+
+def _pad_range(demos: Demonstrations, predictions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The range the control pad shows: the declared action bounds, else the data's extent."""
+    if demos.action_low is not None and demos.action_high is not None:
+        return demos.action_low.astype(np.float64), demos.action_high.astype(np.float64)
+    values = np.concatenate([demos.actions, np.nan_to_num(predictions, nan=0.0)])
+    extent = np.abs(values).max(axis=0) * 1.2
+    extent = np.where(extent > 0, extent, 1.0)
+    low = demos.action_low if demos.action_low is not None else -extent
+    high = demos.action_high if demos.action_high is not None else extent
+    return np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
