@@ -1,0 +1,537 @@
+"""Low-confidence correction (Chuck et al. 2017, section VI-A, Algorithm 1).
+
+Frames where a policy trained without them disagrees strongly with the demonstrator are
+"low-confidence": likely obstructive actions (overshoot, self-correction). Episodes (never frames)
+are split into ``K + 1`` folds; the last is held out as a test set; each of the ``K`` training
+folds is predicted by a policy trained on the other ``K - 1``
+(:func:`demosift.policies.cross_val_predict`). Every scored frame gets a normalised
+cross-validation error; frames above a threshold are flagged and treated
+(:mod:`demosift.clean.treatments`: remove, select, robot, expert).
+
+Glossary (paper -> code)
+------------------------
+``u_H`` -> ``actions`` (demonstrated controls); ``u_R`` -> ``heldout_predictions`` (the
+cross-validated policy's controls); ``||u_R - u_H||_2^2`` -> ``cv_error`` (raw);
+normalised error -> ``scores``; ``K`` -> ``n_folds``; ``tau`` -> ``threshold``.
+
+Normalisation
+-------------
+``score[i] = mean_j (u_R[i, j] - u_H[i, j]) ** 2 / s_j ** 2`` with a per-dimension scale ``s``
+(:func:`action_scale`):
+
+``"std"`` (default)
+    ``s_j`` = the standard deviation of dimension ``j`` of the demonstrated controls over the whole
+    dataset (all groups, so one threshold means the same for every operator). A score of 1 is the
+    squared error of always predicting the mean control, so the mean score is the share of the
+    control variance the cross-validated policy leaves unexplained (``1 - R^2``). Why this and not
+    the action box: the paper reports a *mean* training error of 20% on its normalised scale and
+    "a significant portion" of frames above 0.5; on a box-normalised scale (``(high - low)^2``) a
+    20% mean would be an RMS error of 0.9 per dimension of [-1, 1], a policy that learned nothing,
+    and a reversal of a typical half-range control would score only 0.25. On the std scale, with
+    Gaussian residuals and ``R^2 = 0.8``, ``P(score > 0.65) = exp(-0.65 / 0.2) ~ 4%``, consistent
+    with the paper's 0.65 flagging about 5%. (A reasoned guess: the paper does not say.)
+``"box"``
+    ``s_j = high_j - low_j``, the declared action bounds (the observed range when a bound is
+    missing), so scores lie in [0, 1] with 1 only when every dimension is at opposite bounds.
+
+A zero scale (a constant dimension) is replaced by 1.
+
+Unscored frames
+---------------
+Frames of the held-out test fold have no held-out prediction: their ``heldout_predictions`` are
+NaN, their score is NaN, they are never flagged and never treated (Algorithm 1 loops over the
+``K`` training folds only). Thresholds are computed over the scored frames. Pass
+``holdout_test_fold=False`` to score every frame (``K + 1``-fold cross-validation, no test fold).
+
+References
+----------
+Chuck et al., "Statistical Data Cleaning for Deep Learning of Automation Tasks from
+Demonstrations", CASE 2017, section VI-A, Algorithm 1, figure 4.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.data.demonstrations import Demonstrations
+from demosift.errors import ConfigError, DatasetError, did_you_mean
+from demosift.stats.thresholds import (
+    ThresholdRule,
+    as_threshold_rule,
+    flag,
+    rule_info,
+)
+
+NORMALISATIONS = ("std", "box")
+UNSCORED_NOTE = "frames of the held-out test fold: score NaN, never flagged or treated"
+
+
+# ------------------------------------------------------------------------------ pure functions
+def action_scale(
+    actions: Any, *, method: str = "std", low: Any = None, high: Any = None
+) -> np.ndarray:
+    """Per-dimension scale ``s`` (d,) that normalises squared control errors.
+
+    Parameters
+    ----------
+    actions
+        N x d demonstrated controls.
+    method
+        ``"std"``: each dimension's standard deviation; ``"box"``: ``high - low`` (the observed
+        range ``max - min`` where a bound is missing or infinite).
+    low, high
+        Declared action bounds (d,), or None.
+
+    Returns
+    -------
+    numpy.ndarray
+        (d,) float64, zeros replaced by 1.
+    """
+    acts = np.asarray(actions, dtype=np.float64)
+    if acts.ndim != 2:
+        raise ValueError(f"actions must be N x d, got shape {acts.shape}")
+    if method == "std":
+        scale = acts.std(axis=0) if len(acts) else np.ones(acts.shape[1])
+    elif method == "box":
+        observed_low = acts.min(axis=0) if len(acts) else np.zeros(acts.shape[1])
+        observed_high = acts.max(axis=0) if len(acts) else np.ones(acts.shape[1])
+        lo = observed_low if low is None else np.asarray(low, dtype=np.float64).reshape(-1)
+        hi = observed_high if high is None else np.asarray(high, dtype=np.float64).reshape(-1)
+        lo = np.where(np.isfinite(lo), lo, observed_low)
+        hi = np.where(np.isfinite(hi), hi, observed_high)
+        scale = hi - lo
+    else:
+        raise ConfigError(
+            f"normalisation must be one of {NORMALISATIONS}, got {method!r}."
+            + did_you_mean(str(method), NORMALISATIONS)
+        )
+    return np.where(scale > 0, scale, 1.0)
+
+
+def squared_error(actions: Any, predictions: Any) -> np.ndarray:
+    """Raw cross-validation error ``||u_R - u_H||_2^2`` per frame (N,); NaN where unpredicted."""
+    a = np.asarray(actions, dtype=np.float64)
+    p = np.asarray(predictions, dtype=np.float64)
+    if a.shape != p.shape:
+        raise ValueError(f"actions {a.shape} and predictions {p.shape} differ in shape")
+    return ((p - a) ** 2).sum(axis=1)
+
+
+def normalised_squared_error(a: Any, b: Any, scale: Any) -> np.ndarray:
+    """``mean_j ((a_j - b_j) / scale_j) ** 2`` per row (N,); NaN rows stay NaN."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"arrays {a.shape} and {b.shape} differ in shape")
+    s = np.asarray(scale, dtype=np.float64).reshape(1, -1)
+    return (((a - b) / s) ** 2).mean(axis=1)
+
+
+def cv_scores(
+    actions: Any, heldout_predictions: Any, *, scale: Any = None, normalisation: str = "std"
+) -> np.ndarray:
+    """Normalised cross-validation error per frame (module docstring); NaN where unpredicted.
+
+    ``scale`` defaults to :func:`action_scale` of ``actions`` with ``normalisation`` (the box
+    normalisation then uses the observed range; pass ``scale`` to use declared bounds).
+    """
+    if scale is None:
+        scale = action_scale(actions, method=normalisation)
+    return normalised_squared_error(heldout_predictions, actions, scale)
+
+
+def low_confidence_frames(
+    actions: Any,
+    heldout_predictions: Any,
+    threshold: float | str | ThresholdRule = 0.65,
+    *,
+    scale: Any = None,
+    normalisation: str = "std",
+) -> np.ndarray:
+    """Boolean mask of frames whose normalised cross-validation error exceeds the threshold.
+
+    Parameters
+    ----------
+    actions
+        N x d demonstrated controls ``u_H``.
+    heldout_predictions
+        N x d held-out predictions ``u_R`` (NaN rows: unscored, never flagged).
+    threshold
+        A number (absolute), ``"knee"``, ``"q0.95"`` or a rule from
+        :mod:`demosift.stats.thresholds`; rules are computed over the scored frames.
+    scale, normalisation
+        See :func:`cv_scores`.
+    """
+    scores = cv_scores(actions, heldout_predictions, scale=scale, normalisation=normalisation)
+    rule = as_threshold_rule(threshold)
+    if not np.isfinite(scores).any():
+        return np.zeros(len(scores), dtype=bool)
+    return flag(scores, rule.compute(scores))
+
+
+def threshold_summary(scores: np.ndarray, is_issue: np.ndarray, tau: float) -> dict[str, Any]:
+    """Counts and shares of a thresholded score array (NaN = unscored)."""
+    scored = np.isfinite(scores)
+    n_scored = int(scored.sum())
+    n_flagged = int(is_issue.sum())
+    return {
+        "frames": int(len(scores)),
+        "frames_scored": n_scored,
+        "frames_unscored": int(len(scores) - n_scored),
+        "frames_flagged": n_flagged,
+        "flagged_share": float(n_flagged / n_scored) if n_scored else 0.0,
+        "threshold": float(tau),
+        "mean_score": float(np.mean(scores[scored])) if n_scored else float("nan"),
+        "median_score": float(np.median(scores[scored])) if n_scored else float("nan"),
+    }
+
+
+def rethreshold(report: IssueReport, threshold: float | str | ThresholdRule) -> IssueReport:
+    """A copy of a low-confidence report flagged with another threshold (nothing recomputed).
+
+    Works on a report loaded from a scores file (:meth:`IssueReport.load`): the per-frame scores
+    are kept, only ``is_issue``, ``info["threshold"]`` / ``threshold_rule`` and the summary
+    change.
+    """
+    rule = as_threshold_rule(threshold)
+    scores = np.asarray(report.scores, dtype=np.float64)
+    if not np.isfinite(scores).any():
+        raise DatasetError("the report has no scored frames to threshold")
+    tau = rule.compute(scores)
+    is_issue = flag(scores, tau)
+    described = rule_info(rule)
+    info = {
+        **report.info,
+        "threshold": tau,
+        "threshold_rule": described["rule"],
+        "threshold_parameter": described["parameter"],
+    }
+    summary = {**report.summary, **threshold_summary(scores, is_issue, tau)}
+    groups = report.arrays.get("group")
+    if groups is not None and "groups" in report.info:
+        summary["flagged_per_group"] = _flagged_per_group(report.info["groups"], groups, is_issue)
+    return IssueReport(
+        method=report.method,
+        level=report.level,
+        scores=scores,
+        is_issue=is_issue,
+        info=info,
+        arrays=dict(report.arrays),
+        summary=summary,
+    )
+
+
+def _flagged_per_group(names: list[Any], group: np.ndarray, is_issue: np.ndarray) -> dict:
+    return {str(n): int(is_issue[group == g].sum()) for g, n in enumerate(names)}
+
+
+# ------------------------------------------------------------------------------ the method
+TREATMENT_NAMES = ("remove", "select", "robot", "expert", "none")
+
+
+class LowConfidenceCorrection(CleaningMethod):
+    """Flag frames with high cross-validation error and treat them (Algorithm 1).
+
+    Parameters
+    ----------
+    n_folds
+        ``K``: the number of training folds (paper: 11, plus one test fold = 12 folds of 5
+        episodes per operator).
+    threshold
+        ``tau``: a number (absolute normalised error, paper 0.65), ``"knee"``, ``"q0.95"`` or a
+        rule from :mod:`demosift.stats.thresholds`.
+    treatment
+        ``"expert"`` (default: the expert's corrected control), ``"robot"`` (the
+        cross-validated policy's control), ``"remove"`` (R-A), ``"select"`` (R-S: ``reviewer``
+        decides which flagged frames to remove) or ``"none"`` (flag only).
+    expert
+        An :class:`~demosift.clean.treatments.Expert` (``correct(demos, rows) -> actions``), e.g.
+        the simulator's ``PartExtractionExpert`` or
+        :class:`~demosift.clean.treatments.CorrectionsExpert`; required for ``"expert"``.
+    reviewer
+        For ``"select"``: a callable ``(demos, rows) -> bool`` (True = remove) or an object with
+        ``removals(demos, rows)`` (a :class:`~demosift.clean.treatments.CorrectionsExpert`).
+    group_by
+        Episode metadata key to score per group (default ``"operator"``: one set of fold policies
+        per operator, as the paper trains one policy per operator); ``None`` scores the whole
+        dataset at once. A dataset whose episodes all lack the key is scored as one group.
+    make_policy
+        Policy factory passed to :func:`demosift.policies.cross_val_predict`; default: a
+        ``ConvPolicy`` when the dataset has ``image`` observations, else an ``MLPPolicy``.
+    train_kwargs
+        Training settings for every fold policy (iterations, batch_size, lr, ...).
+    normalisation
+        ``"std"`` (default) or ``"box"``; see the module docstring.
+    holdout_test_fold
+        Keep the ``(K + 1)``-th fold as an unscored test set (default, the paper).
+    seed
+        Seeds the fold assignment and training.
+    progress
+        Optional ``progress(done, total)`` callback for training.
+    """
+
+    name = "low_confidence"
+
+    def __init__(
+        self,
+        n_folds: int = 11,
+        threshold: float | str | ThresholdRule = 0.65,
+        treatment: str = "expert",
+        expert: Any = None,
+        *,
+        reviewer: Any = None,
+        group_by: str | None = "operator",
+        make_policy: Callable[..., Any] | None = None,
+        train_kwargs: dict[str, Any] | None = None,
+        normalisation: str = "std",
+        holdout_test_fold: bool = True,
+        seed: int = 0,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> None:
+        self.n_folds = n_folds
+        self.threshold = threshold
+        self.treatment = treatment
+        self.expert = expert
+        self.reviewer = reviewer
+        self.group_by = group_by
+        self.make_policy = make_policy
+        self.train_kwargs = train_kwargs
+        self.normalisation = normalisation
+        self.holdout_test_fold = holdout_test_fold
+        self.seed = seed
+        self.progress = progress
+
+    # --------------------------------------------------------------- validation
+    def _check(self) -> ThresholdRule:
+        if int(self.n_folds) != self.n_folds or self.n_folds < 2:
+            raise ConfigError(f"n_folds must be an integer >= 2, got {self.n_folds!r}")
+        if self.treatment not in TREATMENT_NAMES:
+            raise ConfigError(
+                f"treatment must be one of {TREATMENT_NAMES}, got {self.treatment!r}."
+                + did_you_mean(str(self.treatment), TREATMENT_NAMES)
+            )
+        if self.normalisation not in NORMALISATIONS:
+            raise ConfigError(
+                f"normalisation must be one of {NORMALISATIONS}, got {self.normalisation!r}."
+                + did_you_mean(str(self.normalisation), NORMALISATIONS)
+            )
+        return as_threshold_rule(self.threshold)
+
+    def _groups(self, demos: Demonstrations) -> dict[Any, np.ndarray]:
+        if self.group_by is None:
+            return {None: np.arange(demos.n_episodes)}
+        values = [m.get(self.group_by) for m in demos.episode_meta]
+        if all(v is None for v in values):
+            return {None: np.arange(demos.n_episodes)}
+        return demos.group_indices(self.group_by)
+
+    def _policy_factory(self, demos: Demonstrations) -> Callable[..., Any]:
+        if self.make_policy is not None:
+            return self.make_policy
+        from demosift.policies import ConvPolicy, MLPPolicy
+
+        if "image" in demos.observations:
+            return ConvPolicy.from_demos
+        if "state" in demos.observations:
+            return MLPPolicy.from_demos
+        raise DatasetError(
+            "low-confidence correction needs an 'image' or 'state' observation to train on "
+            f"(this dataset has {sorted(demos.observations) or 'none'}); pass make_policy=",
+            path=demos.source,
+        )
+
+    # --------------------------------------------------------------- scoring
+    def score(self, demos: Demonstrations) -> IssueReport:
+        """Cross-validate, score every frame and flag; nothing is repaired.
+
+        Returns the scores-file report: method ``"low_confidence"``, ``scores`` = normalised
+        error (NaN on the test fold), ``arrays`` = ``heldout_predictions`` (N x d),
+        ``cv_error`` (raw squared error), ``fold`` (per frame; the test fold is ``n_folds``),
+        ``group`` (per frame, an index into ``info["groups"]``).
+        """
+        rule = self._check()
+        groups = self._groups(demos)
+        k_plus_1 = self.n_folds + 1 if self.holdout_test_fold else self.n_folds
+        for name, episodes in groups.items():
+            if len(episodes) < k_plus_1:
+                label = "the dataset" if name is None else f"{self.group_by} {name!r}"
+                raise ConfigError(
+                    f"{label} has {len(episodes)} episodes, fewer than the {k_plus_1} folds "
+                    f"asked for (n_folds={self.n_folds}"
+                    f"{' + 1 test fold' if self.holdout_test_fold else ''}); lower n_folds"
+                    + (" or pass group_by=None" if name is not None else "")
+                )
+        from demosift.policies import cross_val_predict
+
+        make_policy = self._policy_factory(demos)
+        n, d = demos.n_frames, demos.action_dim
+        predictions = np.full((n, d), np.nan, dtype=np.float64)
+        fold = np.full(n, -1, dtype=np.int64)
+        group_of_frame = np.zeros(n, dtype=np.int64)
+        starts, lengths = demos.episode_starts, demos.episode_lengths
+        total_groups = len(groups)
+        for g, (_name, episodes) in enumerate(groups.items()):
+            sub = demos.select(episodes) if total_groups > 1 else demos
+            rows = (
+                np.concatenate([np.arange(starts[e], starts[e] + lengths[e]) for e in episodes])
+                if total_groups > 1
+                else np.arange(n)
+            )
+            progress = None
+            if self.progress is not None:
+                progress = _group_progress(self.progress, g, total_groups)
+            cvp = cross_val_predict(
+                sub,
+                make_policy,
+                n_folds=self.n_folds,
+                seed=int(np.random.SeedSequence([int(self.seed), g]).generate_state(1)[0]),
+                train_kwargs=dict(self.train_kwargs or {}),
+                holdout_test_fold=self.holdout_test_fold,
+                progress=progress,
+            )
+            predictions[rows] = np.asarray(cvp.heldout_predictions, dtype=np.float64)
+            fold[rows] = np.asarray(cvp.fold, dtype=np.int64)[sub.episode_index]
+            group_of_frame[rows] = g
+        return self.report_from_predictions(
+            demos, predictions, fold, rule=rule, group=group_of_frame, group_names=list(groups)
+        )
+
+    def report_from_predictions(
+        self,
+        demos: Demonstrations,
+        heldout_predictions: Any,
+        fold: Any,
+        *,
+        rule: ThresholdRule | None = None,
+        group: Any = None,
+        group_names: list[Any] | None = None,
+    ) -> IssueReport:
+        """Build the report from held-out predictions computed elsewhere.
+
+        Parameters
+        ----------
+        demos
+            The scored dataset.
+        heldout_predictions
+            N x d held-out predictions (NaN rows: unscored).
+        fold
+            N per-frame fold ids.
+        rule
+            Threshold rule (default: this object's ``threshold``).
+        group, group_names
+            Per-frame group index and the groups' names (default: one group).
+        """
+        rule = rule if rule is not None else self._check()
+        preds = np.asarray(heldout_predictions, dtype=np.float64)
+        if preds.shape != demos.actions.shape:
+            raise ValueError(
+                f"heldout_predictions {preds.shape} and actions {demos.actions.shape} differ"
+            )
+        scale = action_scale(
+            demos.actions,
+            method=self.normalisation,
+            low=demos.action_low,
+            high=demos.action_high,
+        )
+        raw = squared_error(demos.actions, preds)
+        scores = normalised_squared_error(preds, demos.actions, scale)
+        if not np.isfinite(scores).any():
+            raise DatasetError("no frame received a held-out prediction", path=demos.source)
+        tau = rule.compute(scores)
+        is_issue = flag(scores, tau)
+        group = np.zeros(demos.n_frames, np.int64) if group is None else np.asarray(group)
+        group_names = [None] if group_names is None else list(group_names)
+        described = rule_info(rule)
+        info = {
+            "dataset_path": (None if demos.source is None else str(Path(demos.source).resolve())),
+            "threshold": tau,
+            "threshold_rule": described["rule"],
+            "threshold_parameter": described["parameter"],
+            "n_folds": int(self.n_folds),
+            "test_fold": int(self.n_folds) if self.holdout_test_fold else None,
+            "holdout_test_fold": bool(self.holdout_test_fold),
+            "normalisation": self.normalisation,
+            "scale": scale.tolist(),
+            "score": "mean over action dimensions of (u_R - u_H)^2 / scale^2",
+            "unscored": UNSCORED_NOTE,
+            "group_by": self.group_by,
+            "groups": [None if g is None else str(g) for g in group_names],
+            "seed": int(self.seed),
+            "train_kwargs": dict(self.train_kwargs or {}),
+        }
+        summary = threshold_summary(scores, is_issue, tau)
+        summary["flagged_per_group"] = _flagged_per_group(info["groups"], group, is_issue)
+        return IssueReport(
+            method=self.name,
+            level="frame",
+            scores=scores,
+            is_issue=is_issue,
+            info=info,
+            arrays={
+                "heldout_predictions": preds.astype(np.float32),
+                "cv_error": raw,
+                "fold": np.asarray(fold, dtype=np.int64),
+                "group": group.astype(np.int64),
+            },
+            summary=summary,
+        )
+
+    # --------------------------------------------------------------- repairing
+    def treat(self, demos: Demonstrations, report: IssueReport) -> CleaningResult:
+        """Apply this object's threshold and treatment to a report (e.g. a loaded scores file).
+
+        The report's scores are re-thresholded with ``self.threshold`` (nothing is retrained),
+        the dataset gets the annotations ``cv_error`` (raw), ``heldout_predictions`` and
+        ``low_confidence`` (flagged), and the flagged frames are treated.
+        """
+        from demosift.clean.treatments import apply_treatment
+
+        self._check()
+        if report.level != "frame" or len(report.scores) != demos.n_frames:
+            raise DatasetError(
+                f"the scores cover {len(report.scores)} {report.level}s but the dataset has "
+                f"{demos.n_frames} frames; score this dataset first",
+                path=demos.source,
+            )
+        report = rethreshold(report, self.threshold)
+        preds = report.arrays.get("heldout_predictions")
+        annotated = demos
+        if preds is not None:
+            annotated = demos.with_annotations(
+                cv_error=np.asarray(report.arrays.get("cv_error", report.scores)),
+                heldout_predictions=np.asarray(preds, dtype=np.float32),
+                low_confidence=report.is_issue,
+            )
+        cleaned, treatment_info = apply_treatment(
+            self.treatment,
+            annotated,
+            report.is_issue,
+            heldout_predictions=preds,
+            expert=self.expert,
+            reviewer=self.reviewer,
+            reason=f"low-confidence correction ({report.info.get('threshold_rule')} threshold "
+            f"{report.info.get('threshold'):.4g})",
+        )
+        report.summary["treatment"] = treatment_info
+        report.info["treatment"] = self.treatment
+        return CleaningResult(cleaned, [report])
+
+    def clean(self, demos: Demonstrations) -> CleaningResult:
+        """Score, flag and treat the flagged frames; returns the repaired copy and the report."""
+        return self.treat(demos, self.score(demos))
+
+
+def _group_progress(
+    progress: Callable[[int, int], None], g: int, n_groups: int
+) -> Callable[[int, int], None]:
+    """Map one group's ``(done, total)`` onto an overall count across groups."""
+
+    def report(done: int, total: int) -> None:
+        progress(g * total + done, n_groups * total)
+
+    return report
