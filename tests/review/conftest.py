@@ -1,81 +1,11 @@
-"""Shared fixtures: a small scored dataset, built the way `demosift score` builds one.
-
-Held-out predictions come from a real fit (scikit-learn Ridge, cross-validated over episodes),
-not invented numbers; the scores file is a real IssueReport HDF5 file.
-"""
+"""Fixtures of the review app's tests."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pytest
-from sklearn.linear_model import Ridge
-from sklearn.model_selection import GroupKFold, cross_val_predict
-
-from demosift.clean.base import IssueReport
-from demosift.data.synthetic import make_demos
-
-
-@dataclass
-class Scored:
-    data: Path
-    scores: Path
-    report: IssueReport
-
-
-def make_scored(
-    directory: Path,
-    *,
-    n_episodes: int = 24,
-    length: int = 40,
-    image_size: int | None = 32,
-    outlier_fraction: float = 0.1,
-    flag_fraction: float = 0.05,
-    n_folds: int = 6,
-    seed: int = 0,
-) -> Scored:
-    """Save a make_demos dataset (.npz) and its low-confidence scores file (.h5)."""
-    demos = make_demos(
-        n_episodes=n_episodes,
-        length=length,
-        image_size=image_size,
-        outlier_fraction=outlier_fraction,
-        seed=seed,
-    )
-    data = directory / "demos.npz"
-    demos.save(data)
-    state = np.asarray(demos.observations["state"], dtype=np.float64)
-    groups = demos.episode_index
-    cv = GroupKFold(n_splits=n_folds)
-    predictions = cross_val_predict(Ridge(alpha=1.0), state, demos.actions, groups=groups, cv=cv)
-    fold = np.empty(demos.n_frames, dtype=np.int64)
-    for f, (_, test) in enumerate(cv.split(state, groups=groups)):
-        fold[test] = f
-    cv_error = ((predictions - demos.actions) ** 2).sum(axis=1)
-    scores = cv_error / cv_error.max()
-    threshold = float(np.quantile(scores, 1 - flag_fraction))
-    report = IssueReport(
-        method="low_confidence",
-        level="frame",
-        scores=scores,
-        is_issue=scores > threshold,
-        info={
-            "dataset_path": str(data.resolve()),
-            "threshold": threshold,
-            "threshold_rule": f"quantile {1 - flag_fraction:g}",
-            "n_folds": n_folds,
-            "normalisation": "max",
-        },
-        arrays={
-            "heldout_predictions": predictions.astype(np.float32),
-            "cv_error": cv_error,
-            "fold": fold,
-        },
-    )
-    scores_path = report.save(directory / "scores.h5")
-    return Scored(data=data, scores=scores_path, report=report)
+from review_data import Scored, make_scored
 
 
 @pytest.fixture

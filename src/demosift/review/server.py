@@ -74,11 +74,15 @@ def _error(status: int, message: str) -> JSONResponse:
 
 
 def _describe_validation(errors: list[dict[str, Any]]) -> str:
-    parts = []
-    for err in errors[:5]:
-        where = ".".join(str(p) for p in err.get("loc", ()) if p not in ("body",))
-        parts.append(f"{where or 'body'}: {err.get('msg', 'invalid')}")
-    return "; ".join(parts)
+    found: dict[str, str] = {}
+    for err in errors:
+        loc = [str(p) for p in err.get("loc", ()) if p != "body"]
+        if loc and loc[-1] in ("float", "int"):  # one member of a number union: say "number"
+            loc, msg = loc[:-1], "Input should be a number"
+        else:
+            msg = err.get("msg", "invalid")
+        found.setdefault(".".join(loc) or "body", msg)
+    return "; ".join(f"{where}: {msg}" for where, msg in list(found.items())[:5])
 
 
 def _reject_constant(name: str) -> Any:
