@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.corrections import dataset_fingerprint
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError, did_you_mean
 from demosift.stats.thresholds import (
@@ -449,6 +450,7 @@ class LowConfidenceCorrection(CleaningMethod):
         described = rule_info(rule)
         info = {
             "dataset_path": (None if demos.source is None else str(Path(demos.source).resolve())),
+            "dataset_fingerprint": dataset_fingerprint(demos),
             "threshold": tau,
             "threshold_rule": described["rule"],
             "threshold_parameter": described["parameter"],

@@ -1,9 +1,379 @@
-"""CLI commands of the clean group (filled in by the issue that builds them)."""
+"""``demosift score`` and ``demosift clean``: low-confidence scores and cleaned datasets.
+
+``demosift score DATA -o scores.h5`` cross-validates and writes the scores file (an
+:class:`~demosift.clean.IssueReport`, the layout the review app reads); nothing is repaired.
+
+``demosift clean DATA -o OUT --lcc --jitter`` runs low-confidence correction then jitter
+correction (the paper's order) and writes the cleaned dataset, originals kept beside it.
+``--scores scores.h5`` reuses a scores file instead of retraining (only the threshold and the
+treatment are applied again).
+"""
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
 import typer
+
+from demosift.errors import ConfigError
+
+GROUP_HELP = "Episode metadata key to score per group ('operator'); 'none' scores all at once."
 
 
 def register(app: typer.Typer) -> None:
-    """Add this group's commands to the main app."""
+    """Add ``score`` and ``clean`` to the main app."""
+    app.command("score")(score)
+    app.command("clean")(clean)
+
+
+# ------------------------------------------------------------------------------ shared helpers
+def threshold_rule(threshold: float | None, quantile: float | None, knee: bool) -> Any:
+    """The one threshold rule the options name (default: absolute 0.65)."""
+    from demosift.stats.thresholds import AbsoluteThreshold, KneeThreshold, QuantileThreshold
+
+    given = [n for n, v in (("--threshold", threshold), ("--quantile", quantile)) if v is not None]
+    if knee:
+        given.append("--knee")
+    if len(given) > 1:
+        raise ConfigError(f"choose one threshold rule, got {' and '.join(given)}")
+    if quantile is not None:
+        return QuantileThreshold(quantile)
+    if knee:
+        return KneeThreshold()
+    return AbsoluteThreshold(0.65 if threshold is None else threshold)
+
+
+def policy_factory(name: str) -> Any:
+    """``auto`` (None: chosen from the observations), ``mlp`` or ``conv``."""
+    if name == "auto":
+        return None
+    from demosift.policies import ConvPolicy, MLPPolicy
+
+    factories = {"mlp": MLPPolicy.from_demos, "conv": ConvPolicy.from_demos}
+    if name not in factories:
+        from demosift.errors import did_you_mean
+
+        raise ConfigError(
+            f"--policy must be auto, mlp or conv, got {name!r}." + did_you_mean(name, factories)
+        )
+    return factories[name]
+
+
+def train_options(iterations: int | None, batch_size: int | None, lr: float | None) -> dict:
+    return {
+        k: v
+        for k, v in (("iterations", iterations), ("batch_size", batch_size), ("lr", lr))
+        if v is not None
+    }
+
+
+@contextmanager
+def training_progress(description: str):
+    """A rich progress bar fed by a ``progress(done, total)`` callback (yielded)."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from demosift.cli import err_console
+
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=False,
+    ) as bar:
+        task = bar.add_task(description, total=None)
+
+        def update(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        yield update
+
+
+def _check_output(data: Path, output: Path, overwrite: bool) -> None:
+    if output.resolve() == data.resolve():
+        raise ConfigError(
+            f"the output {output} is the input dataset; demosift never modifies its input, "
+            "choose another -o path"
+        )
+    if output.exists() and not overwrite:
+        raise FileExistsError(f"{output} exists; pass --overwrite or choose another -o path")
+
+
+def _print_lcc_summary(report: Any) -> None:
+    from rich.table import Table
+
+    from demosift.cli import console
+
+    s = report.summary
+    table = Table(title="low-confidence scores", show_header=False)
+    table.add_row("frames scored", f"{s['frames_scored']} of {s['frames']}")
+    table.add_row(
+        "threshold", f"{s['threshold']:.4g} ({report.info.get('threshold_rule')}, normalised)"
+    )
+    table.add_row("frames flagged", f"{s['frames_flagged']} ({100 * s['flagged_share']:.2f}%)")
+    table.add_row("mean normalised error", f"{s['mean_score']:.4g}")
+    for group, count in s.get("flagged_per_group", {}).items():
+        if group != "None":
+            table.add_row(f"  flagged, {report.info.get('group_by')} {group}", str(count))
+    if "treatment" in s:
+        t = s["treatment"]
+        table.add_row("treatment", ", ".join(f"{k}={v}" for k, v in t.items()))
+    console.print(table)
+
+
+def _print_jitter_summary(report: Any) -> None:
+    from rich.table import Table
+
+    from demosift.cli import console
+
+    s, info = report.summary, report.info
+    table = Table(title="jitter correction", show_header=False)
+    table.add_row(
+        "filter",
+        f"Butterworth order {info['order']}, cutoff {info['cutoff_hz']:g} Hz "
+        f"({info['cutoff_meaning']}), {'zero-phase' if info['zero_phase'] else 'causal'}, "
+        f"fs {info['control_hz']:.4g} Hz; response -3 dB at {info['response_3db_hz']:.4g} Hz",
+    )
+    table.add_row("frames changed", f"{s['frames_changed']} of {s['frames']}")
+    table.add_row("frames clipped to bounds", str(s["frames_clipped"]))
+    table.add_row("mean normalised change", f"{s['mean_change']:.4g}")
+    table.add_row("share of frames changed > 0.5", f"{100 * s['share_change_above_0.5']:.2f}%")
+    if info["excluded_dimensions"]:
+        table.add_row("not filtered", ", ".join(info["excluded_dimensions"]))
+    console.print(table)
+
+
+def _expert(corrections: Path | None, oracle: bool) -> Any:
+    if corrections is not None and oracle:
+        raise ConfigError("choose --corrections FILE or --oracle, not both")
+    if corrections is not None:
+        from demosift.clean.treatments import CorrectionsExpert
+
+        return CorrectionsExpert(corrections)
+    if oracle:
+        try:
+            from demosift.sim.experts import PartExtractionExpert
+        except ImportError as exc:
+            raise ConfigError(f"the simulator's expert is not available ({exc})") from None
+        return PartExtractionExpert()
+    return None
+
+
+# ------------------------------------------------------------------------------ score
+def score(
+    data: Path = typer.Argument(..., help="Dataset: .h5/.hdf5, .npz, or a LeRobot directory."),
+    output: Path = typer.Option(..., "-o", "--output", help="Scores file to write (.h5)."),
+    folds: int = typer.Option(11, "--folds", help="K training folds (+1 held-out test fold)."),
+    group_by: str = typer.Option("operator", "--group-by", help=GROUP_HELP),
+    threshold: float | None = typer.Option(
+        None, "--threshold", help="Absolute normalised-error threshold (default 0.65)."
+    ),
+    quantile: float | None = typer.Option(
+        None, "--quantile", help="Flag scores above this quantile (0.95 = top 5%)."
+    ),
+    knee: bool = typer.Option(False, "--knee", help="Threshold at the knee of the sorted curve."),
+    normalisation: str = typer.Option("std", "--normalisation", help="std or box."),
+    policy: str = typer.Option("auto", "--policy", help="auto, mlp (state) or conv (image)."),
+    iterations: int | None = typer.Option(None, "--iterations", help="Training steps per model."),
+    batch_size: int | None = typer.Option(None, "--batch-size", help="Frames per step."),
+    lr: float | None = typer.Option(None, "--lr", help="Adam learning rate."),
+    no_test_fold: bool = typer.Option(
+        False, "--no-test-fold", help="Score every frame (no held-out test fold)."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seeds folds and training."),
+    plots: Path | None = typer.Option(None, "--plots", help="Write fig4_cv_error.png here."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
+) -> None:
+    """Cross-validate a policy and write every frame's low-confidence score (no repair)."""
+    from demosift.clean import LowConfidenceCorrection
+    from demosift.cli import console
+    from demosift.data.io import load
+
+    _check_output(data, output, overwrite)
+    rule = threshold_rule(threshold, quantile, knee)
+    demos = load(data)
+    with training_progress("training fold policies") as progress:
+        lcc = LowConfidenceCorrection(
+            n_folds=folds,
+            threshold=rule,
+            treatment="none",
+            group_by=None if group_by.lower() == "none" else group_by,
+            make_policy=policy_factory(policy),
+            train_kwargs=train_options(iterations, batch_size, lr),
+            normalisation=normalisation,
+            holdout_test_fold=not no_test_fold,
+            seed=seed,
+            progress=progress,
+        )
+        report = lcc.score(demos)
+    report.save(output)
+    _print_lcc_summary(report)
+    if plots is not None:
+        from demosift.plots import plot_report
+
+        plot_report(report, plots / "fig4_cv_error.png")
+    console.print(f"wrote {output}")
+
+
+# ------------------------------------------------------------------------------ clean
+def clean(
+    data: Path = typer.Argument(..., help="Dataset: .h5/.hdf5, .npz, or a LeRobot directory."),
+    output: Path = typer.Option(..., "-o", "--output", help="Cleaned dataset to write."),
+    jitter: bool = typer.Option(False, "--jitter", help="Apply jitter correction (low-pass)."),
+    lcc: bool = typer.Option(False, "--lcc", help="Apply low-confidence correction."),
+    treatment: str = typer.Option(
+        "expert", "--treatment", help="LCC treatment: expert, robot, remove or select."
+    ),
+    corrections: Path | None = typer.Option(
+        None, "--corrections", help="Corrections file (.json/.sqlite) for expert or select."
+    ),
+    oracle: bool = typer.Option(
+        False, "--oracle", help="Use the simulator's expert (simulated datasets only)."
+    ),
+    scores: Path | None = typer.Option(
+        None, "--scores", help="Reuse a scores file from `demosift score` (no retraining)."
+    ),
+    threshold: float | None = typer.Option(None, "--threshold", help="Absolute (default 0.65)."),
+    quantile: float | None = typer.Option(None, "--quantile", help="0.95 flags the top 5%."),
+    knee: bool = typer.Option(False, "--knee", help="Knee of the sorted error curve."),
+    folds: int = typer.Option(11, "--folds", help="K training folds (+1 held-out test fold)."),
+    group_by: str = typer.Option("operator", "--group-by", help=GROUP_HELP),
+    normalisation: str = typer.Option("std", "--normalisation", help="std or box."),
+    policy: str = typer.Option("auto", "--policy", help="auto, mlp (state) or conv (image)."),
+    iterations: int | None = typer.Option(None, "--iterations", help="Training steps per model."),
+    batch_size: int | None = typer.Option(None, "--batch-size", help="Frames per step."),
+    lr: float | None = typer.Option(None, "--lr", help="Adam learning rate."),
+    seed: int = typer.Option(0, "--seed", help="Seeds folds and training."),
+    cutoff_hz: float = typer.Option(0.2, "--cutoff-hz", help="Low-pass cutoff in Hz."),
+    order: int = typer.Option(5, "--order", help="Butterworth filter order."),
+    cutoff_meaning: str = typer.Option(
+        "single_pass",
+        "--cutoff-meaning",
+        help="single_pass: one pass is -3 dB at the cutoff (paper); zero_phase: the "
+        "forward-backward result is.",
+    ),
+    causal: bool = typer.Option(False, "--causal", help="Causal filtering (delays controls)."),
+    exclude: list[str] = typer.Option(
+        [], "--exclude", help="Action dimension not to filter (repeatable)."
+    ),
+    jitter_first: bool = typer.Option(
+        False, "--jitter-first", help="Run jitter correction before LCC (paper: LCC first)."
+    ),
+    save_scores: Path | None = typer.Option(
+        None, "--save-scores", help="Also write the LCC scores file here."
+    ),
+    plots: Path | None = typer.Option(None, "--plots", help="Write figure 4/5 PNGs here."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
+) -> None:
+    """Clean a dataset: low-confidence correction and/or jitter correction, originals kept."""
+    from demosift.clean import IssueReport, JitterCorrection, LowConfidenceCorrection
+    from demosift.clean.treatments import CorrectionsExpert
+    from demosift.cli import console
+    from demosift.data.io import load
+
+    if not (jitter or lcc):
+        raise ConfigError("nothing to do: pass --jitter, --lcc or both")
+    _check_output(data, output, overwrite)
+    rule = threshold_rule(threshold, quantile, knee)
+    expert = reviewer = None
+    if lcc:
+        if treatment == "select":
+            if corrections is None:
+                raise ConfigError("--treatment select needs --corrections FILE (the reviewer's)")
+            reviewer = CorrectionsExpert(corrections)
+        elif treatment == "expert":
+            expert = _expert(corrections, oracle)
+            if expert is None:
+                raise ConfigError(
+                    "--treatment expert needs --corrections FILE (from `demosift review`) or "
+                    "--oracle (simulated data); or choose --treatment robot, remove or select"
+                )
+    demos = load(data)
+    methods: list[tuple[str, Any]] = []
+    if lcc:
+        methods.append(
+            (
+                "lcc",
+                LowConfidenceCorrection(
+                    n_folds=folds,
+                    threshold=rule,
+                    treatment=treatment,
+                    expert=expert,
+                    reviewer=reviewer,
+                    group_by=None if group_by.lower() == "none" else group_by,
+                    make_policy=policy_factory(policy),
+                    train_kwargs=train_options(iterations, batch_size, lr),
+                    normalisation=normalisation,
+                    seed=seed,
+                ),
+            )
+        )
+    if jitter:
+        jc = JitterCorrection(
+            order=order,
+            cutoff_hz=cutoff_hz,
+            zero_phase=not causal,
+            exclude=tuple(exclude),
+            cutoff_meaning=cutoff_meaning,  # type: ignore[arg-type]
+            normalisation=normalisation,
+        )
+        methods.insert(0 if jitter_first else len(methods), ("jitter", jc))
+    reports = []
+    current = demos
+    for kind, method in methods:
+        if kind == "lcc":
+            if scores is not None:
+                report = IssueReport.load(scores)
+                _check_scores(report, current, scores)
+                result = method.treat(current, report)
+            else:
+                with training_progress("training fold policies") as progress:
+                    method.progress = progress
+                    result = method.clean(current)
+            if save_scores is not None:
+                result.report.save(save_scores)
+        else:
+            result = method.clean(current)
+        current = result.demos
+        reports.extend(result.reports)
+    current.save(output)
+    for report in reports:
+        if report.method == "low_confidence":
+            _print_lcc_summary(report)
+        else:
+            _print_jitter_summary(report)
+        if plots is not None:
+            from demosift.plots import plot_report
+
+            name = "fig4_cv_error.png" if report.method == "low_confidence" else "fig5_jitter.png"
+            plot_report(report, plots / name)
+    console.print(f"wrote {output} ({current.n_episodes} episodes, {current.n_frames} frames)")
+
+
+def _check_scores(report: Any, demos: Any, path: Path) -> None:
+    from demosift.clean.corrections import dataset_fingerprint
+    from demosift.errors import DatasetError
+
+    if report.method != "low_confidence" or report.level != "frame":
+        raise DatasetError(
+            f"--scores needs a low-confidence scores file; this is a {report.method!r} report",
+            path=path,
+        )
+    expected = report.info.get("dataset_fingerprint")
+    if expected and expected != dataset_fingerprint(demos):
+        raise DatasetError(
+            "the scores were computed on a different dataset (fingerprint "
+            f"{expected}, this dataset {dataset_fingerprint(demos)}); score this dataset",
+            path=path,
+        )

@@ -1,0 +1,75 @@
+"""`demosift clean` / `demosift score` end to end on small files."""
+
+import numpy as np
+import pytest
+
+from demosift.cli import main
+from demosift.data import load
+from demosift.data.synthetic import make_demos
+
+
+def run(args):
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in args])
+    return exc.value.code
+
+
+@pytest.fixture
+def data(tmp_path):
+    demos = make_demos(6, 30, jitter_std=0.2, seed=0)
+    return demos.save(tmp_path / "demos.npz"), demos
+
+
+def test_clean_jitter_round_trip(data, tmp_path, capsys):
+    path, demos = data
+    out = tmp_path / "clean.npz"
+    code = run(["clean", path, "-o", out, "--jitter", "--plots", tmp_path / "plots"])
+    assert code == 0
+    assert "jitter correction" in capsys.readouterr().out
+    cleaned = load(out)
+    np.testing.assert_array_equal(cleaned.annotations["original_actions"], demos.actions)
+    assert not np.array_equal(cleaned.actions, demos.actions)
+    assert cleaned.provenance[-1]["step"] == "jitter_correction"
+    assert (tmp_path / "plots" / "fig5_jitter.png").stat().st_size > 1000
+    np.testing.assert_array_equal(load(path).actions, demos.actions)  # input untouched
+
+
+def test_clean_to_hdf5_with_options(data, tmp_path):
+    path, demos = data
+    out = tmp_path / "clean.h5"
+    assert run(["clean", path, "-o", out, "--jitter", "--causal", "--cutoff-hz", "0.3"]) == 0
+    cleaned = load(out)
+    step = cleaned.provenance[-1]
+    assert step["zero_phase"] is False and step["cutoff_hz"] == 0.3
+    assert cleaned.n_frames == demos.n_frames
+
+
+def test_clean_refuses_bad_requests(data, tmp_path, capsys):
+    path, _ = data
+    assert run(["clean", path, "-o", tmp_path / "a.npz"]) == 2
+    assert "nothing to do" in capsys.readouterr().err
+    assert run(["clean", path, "-o", path, "--jitter"]) == 2
+    assert "never modifies its input" in capsys.readouterr().err
+    (tmp_path / "exists.npz").write_bytes(b"")
+    assert run(["clean", path, "-o", tmp_path / "exists.npz", "--jitter"]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert run(["clean", path, "-o", tmp_path / "b.npz", "--jitter", "--exclude", "u9"]) == 2
+    assert "u9" in capsys.readouterr().err
+    assert run(["clean", path, "-o", tmp_path / "c.npz", "--lcc"]) == 2
+    assert "--corrections" in capsys.readouterr().err
+    code = run(
+        [
+            "clean",
+            path,
+            "-o",
+            tmp_path / "d.npz",
+            "--lcc",
+            "--treatment",
+            "robot",
+            "--quantile",
+            "0.9",
+            "--knee",
+        ]
+    )
+    assert code == 2
+    assert "choose one threshold rule" in capsys.readouterr().err
