@@ -17,7 +17,10 @@ Steps, and where each is configured
    PCA to ``image_components``), and the time step when ``include_time`` (the paper's "sensor
    values with temporal markers"). Action features: all action dimensions.
 2. Reduction to 1-D, fitted on all frames of the dataset (or of the group, with ``group_by``):
-   ``reducer="pca"`` standardises each feature and keeps the first principal component;
+   ``reducer="pca"`` keeps the first principal component, after standardising each sensing
+   feature (they come in different units: cm, pixels, steps) but scaling the action dimensions
+   together (they share the action space's units, so their relative sizes are kept; an almost
+   constant grasp command must not be blown up to unit variance);
    ``"first"`` keeps the first feature; any scikit-learn-style transformer (``fit_transform``,
    first output column) or a callable ``X -> (N,)`` can be passed instead.
 3. Optional quantisation to ``levels = (sensing_levels, action_levels)`` equal-width levels over
@@ -447,7 +450,10 @@ class CoherenceFilter(CleaningMethod):
         """Each episode's (T_i, 2) points ``(s_j, a_j)`` (reducers fitted on all of ``demos``)."""
         sensing, names, blocks = self._sensing_features(demos)
         s, s_info = reduce_to_1d(sensing, self.reducer, blocks=blocks, seed=self.seed)
-        a, a_info = reduce_to_1d(demos.actions, self.reducer, seed=self.seed)
+        # the action dimensions share the action space's units: one block (no standardisation)
+        a, a_info = reduce_to_1d(
+            demos.actions, self.reducer, blocks=np.zeros(demos.action_dim), seed=self.seed
+        )
         if self.levels is not None:
             s, a = quantize(s, self.levels[0]), quantize(a, self.levels[1])
         pts = np.c_[s, a]
