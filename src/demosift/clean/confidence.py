@@ -260,10 +260,11 @@ class LowConfidenceCorrection(CleaningMethod):
     group_by
         Episode metadata key to score per group (default ``"operator"``: one set of fold policies
         per operator, as the paper trains one policy per operator); ``None`` scores the whole
-        dataset at once. A dataset whose episodes all lack the key is scored as one group.
+        dataset at once. Episodes whose value is None (e.g. no operator recorded) form one group.
     make_policy
-        Policy factory passed to :func:`demosift.policies.cross_val_predict`; default: a
-        ``ConvPolicy`` when the dataset has ``image`` observations, else an ``MLPPolicy``.
+        ``"auto"`` (default: a ``ConvPolicy`` when the dataset has ``image`` observations, else an
+        ``MLPPolicy``), ``"mlp"``, ``"conv"`` or a callable ``demos -> Policy``; passed to
+        :func:`demosift.policies.cross_val_predict`, which trains the fold models concurrently.
     train_kwargs
         Training settings for every fold policy (iterations, batch_size, lr, ...).
     normalisation
@@ -272,6 +273,8 @@ class LowConfidenceCorrection(CleaningMethod):
         Keep the ``(K + 1)``-th fold as an unscored test set (default, the paper).
     seed
         Seeds the fold assignment and training.
+    n_jobs
+        Worker processes for fold training (default 1: one batched ensemble in-process).
     progress
         Optional ``progress(done, total)`` callback for training.
     """
@@ -287,11 +290,12 @@ class LowConfidenceCorrection(CleaningMethod):
         *,
         reviewer: Any = None,
         group_by: str | None = "operator",
-        make_policy: Callable[..., Any] | None = None,
+        make_policy: str | Callable[..., Any] | None = None,
         train_kwargs: dict[str, Any] | None = None,
         normalisation: str = "std",
         holdout_test_fold: bool = True,
         seed: int = 0,
+        n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,
     ) -> None:
         self.n_folds = n_folds
@@ -305,6 +309,7 @@ class LowConfidenceCorrection(CleaningMethod):
         self.normalisation = normalisation
         self.holdout_test_fold = holdout_test_fold
         self.seed = seed
+        self.n_jobs = n_jobs
         self.progress = progress
 
     # --------------------------------------------------------------- validation
@@ -326,25 +331,14 @@ class LowConfidenceCorrection(CleaningMethod):
     def _groups(self, demos: Demonstrations) -> dict[Any, np.ndarray]:
         if self.group_by is None:
             return {None: np.arange(demos.n_episodes)}
-        values = [m.get(self.group_by) for m in demos.episode_meta]
-        if all(v is None for v in values):
-            return {None: np.arange(demos.n_episodes)}
+        if not any(self.group_by in m for m in demos.episode_meta):
+            keys = sorted({k for m in demos.episode_meta for k in m})
+            raise ConfigError(
+                f"no episode has metadata {self.group_by!r} to group by (keys: {keys}); "
+                "pass group_by=None to score the whole dataset at once."
+                + did_you_mean(self.group_by, keys)
+            )
         return demos.group_indices(self.group_by)
-
-    def _policy_factory(self, demos: Demonstrations) -> Callable[..., Any]:
-        if self.make_policy is not None:
-            return self.make_policy
-        from demosift.policies import ConvPolicy, MLPPolicy
-
-        if "image" in demos.observations:
-            return ConvPolicy.from_demos
-        if "state" in demos.observations:
-            return MLPPolicy.from_demos
-        raise DatasetError(
-            "low-confidence correction needs an 'image' or 'state' observation to train on "
-            f"(this dataset has {sorted(demos.observations) or 'none'}); pass make_policy=",
-            path=demos.source,
-        )
 
     # --------------------------------------------------------------- scoring
     def score(self, demos: Demonstrations) -> IssueReport:
@@ -353,7 +347,8 @@ class LowConfidenceCorrection(CleaningMethod):
         Returns the scores-file report: method ``"low_confidence"``, ``scores`` = normalised
         error (NaN on the test fold), ``arrays`` = ``heldout_predictions`` (N x d),
         ``cv_error`` (raw squared error), ``fold`` (per frame; the test fold is ``n_folds``),
-        ``group`` (per frame, an index into ``info["groups"]``).
+        ``group`` (per frame, an index into ``info["groups"]``). ``info["cross_validation"]``
+        holds each fold model's training, test and held-out errors.
         """
         rule = self._check()
         groups = self._groups(demos)
@@ -369,38 +364,29 @@ class LowConfidenceCorrection(CleaningMethod):
                 )
         from demosift.policies import cross_val_predict
 
-        make_policy = self._policy_factory(demos)
-        n, d = demos.n_frames, demos.action_dim
-        predictions = np.full((n, d), np.nan, dtype=np.float64)
-        fold = np.full(n, -1, dtype=np.int64)
-        group_of_frame = np.zeros(n, dtype=np.int64)
-        starts, lengths = demos.episode_starts, demos.episode_lengths
-        total_groups = len(groups)
-        for g, (_name, episodes) in enumerate(groups.items()):
-            sub = demos.select(episodes) if total_groups > 1 else demos
-            rows = (
-                np.concatenate([np.arange(starts[e], starts[e] + lengths[e]) for e in episodes])
-                if total_groups > 1
-                else np.arange(n)
-            )
-            progress = None
-            if self.progress is not None:
-                progress = _group_progress(self.progress, g, total_groups)
-            cvp = cross_val_predict(
-                sub,
-                make_policy,
-                n_folds=self.n_folds,
-                seed=int(np.random.SeedSequence([int(self.seed), g]).generate_state(1)[0]),
-                train_kwargs=dict(self.train_kwargs or {}),
-                holdout_test_fold=self.holdout_test_fold,
-                progress=progress,
-            )
-            predictions[rows] = np.asarray(cvp.heldout_predictions, dtype=np.float64)
-            fold[rows] = np.asarray(cvp.fold, dtype=np.int64)[sub.episode_index]
-            group_of_frame[rows] = g
-        return self.report_from_predictions(
-            demos, predictions, fold, rule=rule, group=group_of_frame, group_names=list(groups)
+        cvp = cross_val_predict(
+            demos,
+            self.make_policy if self.make_policy is not None else "auto",
+            n_folds=int(self.n_folds),
+            seed=int(self.seed),
+            train_kwargs=self.train_kwargs,
+            groups=self.group_by,
+            holdout_test_fold=bool(self.holdout_test_fold),
+            n_jobs=int(self.n_jobs),
+            progress=self.progress,
         )
+        report = self.report_from_predictions(
+            demos,
+            cvp.heldout_predictions,
+            cvp.frame_fold,
+            rule=rule,
+            group=cvp.episode_group[demos.episode_index],
+            group_names=list(cvp.group_names),
+        )
+        cv_info = cvp.info()
+        report.info["train_kwargs"] = cv_info.get("train", report.info["train_kwargs"])
+        report.info["cross_validation"] = cv_info
+        return report
 
     def report_from_predictions(
         self,
@@ -526,14 +512,3 @@ class LowConfidenceCorrection(CleaningMethod):
     def clean(self, demos: Demonstrations) -> CleaningResult:
         """Score, flag and treat the flagged frames; returns the repaired copy and the report."""
         return self.treat(demos, self.score(demos))
-
-
-def _group_progress(
-    progress: Callable[[int, int], None], g: int, n_groups: int
-) -> Callable[[int, int], None]:
-    """Map one group's ``(done, total)`` onto an overall count across groups."""
-
-    def report(done: int, total: int) -> None:
-        progress(g * total + done, n_groups * total)
-
-    return report

@@ -45,20 +45,16 @@ def threshold_rule(threshold: float | None, quantile: float | None, knee: bool) 
     return AbsoluteThreshold(0.65 if threshold is None else threshold)
 
 
-def policy_factory(name: str) -> Any:
-    """``auto`` (None: chosen from the observations), ``mlp`` or ``conv``."""
-    if name == "auto":
-        return None
-    from demosift.policies import ConvPolicy, MLPPolicy
+def policy_factory(name: str) -> str:
+    """``auto`` (conv when the dataset has images, else mlp), ``mlp`` or ``conv``."""
+    from demosift.errors import did_you_mean
 
-    factories = {"mlp": MLPPolicy.from_demos, "conv": ConvPolicy.from_demos}
-    if name not in factories:
-        from demosift.errors import did_you_mean
-
+    kinds = ("auto", "mlp", "conv")
+    if name not in kinds:
         raise ConfigError(
-            f"--policy must be auto, mlp or conv, got {name!r}." + did_you_mean(name, factories)
+            f"--policy must be auto, mlp or conv, got {name!r}." + did_you_mean(name, kinds)
         )
-    return factories[name]
+    return name
 
 
 def train_options(iterations: int | None, batch_size: int | None, lr: float | None) -> dict:
