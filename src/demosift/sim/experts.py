@@ -1,0 +1,209 @@
+"""The scripted expert of the part-extraction task: an oracle that works from the state alone.
+
+The expert always extracts the part in state slot 0, the near-right part, which it pushes to
+the right and outward (the paper's operators were told to move the part toward the upper right
+of the workspace; its figure 3 moves the bottom-right part to the right). Its plan, recomputed
+from the state at every step (no memory, so it can act on any frame of anybody's
+demonstration):
+
+1. **align**: with the gripper short of the parts it would hit, rotate until the gripper's right
+   finger lines up just left of the target (in the seam between the target and its left
+   neighbour); extend up to that safe radius meanwhile;
+2. **insert**: extend into the seam to the target's depth (plus :attr:`push_depth`), keeping
+   the lateral line-up;
+3. **sweep**: rotate clockwise at full speed, pushing the target with the right finger and the
+   link, tracking its radius, until the environment reports the extraction;
+4. **retract**: when the gripper is among the parts but out of line (after a disturbance or a
+   human's mistake), pull back to the safe radius first.
+
+Each plan gives a desired pose change in action units (1 = 1.5 degrees / 1 cm), which may be
+larger than one step; :meth:`PartExtractionExpert.act` clips it to the unit disc (the gate of the
+analog stick the operators use, so the expert's controls are ones a person could give).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from demosift.errors import DatasetError
+from demosift.sim.part_extraction import (
+    EXTENSION_PER_UNIT,
+    GRIPPER_HALF_WIDTH,
+    N_PARTS,
+    PART_OFFSET,
+    PART_RADIUS,
+    R_LIMITS,
+    ROTATION_PER_UNIT,
+    STATE_DIM,
+)
+
+if TYPE_CHECKING:
+    from demosift.data.demonstrations import Demonstrations
+
+PHASES = ("align", "insert", "sweep", "retract")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What the expert would do in a state.
+
+    Attributes
+    ----------
+    phase
+        One of :data:`PHASES`.
+    increment
+        Desired (rotation, extension) pose change in action units, before the stick gate.
+    target_theta, target_r
+        The pose the current phase heads for (for the sweep, the radius it tracks and the
+        current angle).
+    """
+
+    phase: str
+    increment: tuple[float, float]
+    target_theta: float
+    target_r: float
+
+
+def clip_to_disc(increment: Sequence[float]) -> np.ndarray:
+    """Scale a 2-vector into the unit disc, keeping its direction (the stick's round gate)."""
+    a = np.asarray(increment, dtype=np.float64)
+    norm = math.hypot(a[0], a[1])
+    return (a / norm if norm > 1.0 else a).astype(np.float32)
+
+
+class PartExtractionExpert:
+    """Scripted oracle for ``demosift/PartExtraction-v0``, acting from the ``state`` vector.
+
+    Parameters
+    ----------
+    push_depth
+        How far beyond the target's centre (radially, metres) the gripper point goes before
+        sweeping: pushing at or just past the centre of mass translates the part instead of
+        spinning it.
+    lateral_clearance
+        Gap (metres) between the right finger and the target's nominal circle when lining up.
+    part_radius
+        Nominal part radius (metres) the geometry uses; the state does not say which of the
+        four shapes is in which slot.
+
+    Notes
+    -----
+    Satisfies the cleaning module's ``Expert`` protocol through :meth:`correct`.
+    """
+
+    def __init__(
+        self,
+        push_depth: float = 0.015,
+        lateral_clearance: float = 0.0,
+        part_radius: float = PART_RADIUS,
+    ) -> None:
+        self.push_depth = push_depth
+        self.lateral_clearance = lateral_clearance
+        self.part_radius = part_radius
+
+    def get_params(self) -> dict[str, Any]:
+        return {
+            "push_depth": self.push_depth,
+            "lateral_clearance": self.lateral_clearance,
+            "part_radius": self.part_radius,
+        }
+
+    # ------------------------------------------------------------ planning
+    def plan(self, state: np.ndarray) -> Plan:
+        """The expert's phase and desired pose change in ``state`` (see the module docstring)."""
+        s = state
+        theta, r = float(s[2]), float(s[3])
+        parts = [
+            (float(s[PART_OFFSET + 4 * k]), float(s[PART_OFFSET + 4 * k + 1]))
+            for k in range(N_PARTS)
+        ]
+        xt, yt = parts[0]
+        rho_t = math.hypot(xt, yt)
+        alpha_t = math.atan2(-xt, yt)
+        lateral = self.part_radius + GRIPPER_HALF_WIDTH + self.lateral_clearance
+        theta_e = alpha_t + math.asin(min(lateral / max(rho_t, 1e-6), 0.99))
+        # the target's position in the arm's frame: along the arm and to its right
+        fx, fy = -math.sin(theta), math.cos(theta)
+        along_t = xt * fx + yt * fy
+        lat_t = xt * fy - yt * fx  # = p . (cos theta, sin theta)
+        lat_err = lat_t - lateral
+        r_goal = min(max(along_t + self.push_depth, R_LIMITS[0]), R_LIMITS[1])
+        r_safe = self._safe_radius(parts, theta, theta_e)
+        inserted = r > r_safe + 0.005
+
+        def units(d_theta: float, d_r: float) -> tuple[float, float]:
+            return d_theta / ROTATION_PER_UNIT, d_r / EXTENSION_PER_UNIT
+
+        if inserted:
+            if -0.03 <= lat_err <= 0.04 and r >= r_goal - 0.015:
+                d_r = units(0.0, r_goal - r)[1]
+                return Plan("sweep", (-1.0, d_r), theta - ROTATION_PER_UNIT, r_goal)
+            if -0.025 <= lat_err <= 0.03:
+                return Plan("insert", units(theta_e - theta, r_goal - r), theta_e, r_goal)
+            return Plan("retract", units(0.0, r_safe - r), theta, r_safe)
+        if abs(lat_err) <= 0.01:
+            return Plan("insert", units(theta_e - theta, r_goal - r), theta_e, r_goal)
+        return Plan("align", units(theta_e - theta, r_safe - r), theta_e, r_safe)
+
+    def _safe_radius(self, parts: list[tuple[float, float]], theta: float, theta_e: float) -> float:
+        """Largest gripper radius at which rotating from ``theta`` to ``theta_e`` hits no part."""
+        lo, hi = min(theta, theta_e), max(theta, theta_e)
+        reach = self.part_radius * 1.15 + GRIPPER_HALF_WIDTH
+        safe = R_LIMITS[1]
+        for x, y in parts:
+            rho = math.hypot(x, y)
+            alpha = math.atan2(-x, y)
+            half = math.asin(min(reach / max(rho, 1e-6), 1.0))
+            if alpha + half >= lo and alpha - half <= hi:
+                safe = min(safe, rho - self.part_radius * 1.15 - 0.01)
+        return max(safe, R_LIMITS[0])
+
+    # ------------------------------------------------------------ acting
+    def act(self, state: np.ndarray) -> np.ndarray:
+        """The expert's control (2,) float32 in the unit disc for one ``state`` vector."""
+        state = np.asarray(state)
+        if state.shape != (STATE_DIM,):
+            raise ValueError(f"state must have shape ({STATE_DIM},), got {state.shape}")
+        return clip_to_disc(self.plan(state).increment)
+
+    def act_batch(self, states: np.ndarray) -> np.ndarray:
+        """Controls (N, 2) for N state vectors."""
+        states = np.asarray(states)
+        if states.ndim != 2 or states.shape[1] != STATE_DIM:
+            raise ValueError(f"states must have shape (N, {STATE_DIM}), got {states.shape}")
+        out = np.empty((len(states), 2), dtype=np.float32)
+        for i, s in enumerate(states):
+            out[i] = clip_to_disc(self.plan(s).increment)
+        return out
+
+    def correct(self, demos: Demonstrations, rows: Any) -> np.ndarray:
+        """The expert's controls at the given flat frame rows of ``demos`` (len(rows), 2).
+
+        Reads only those rows of ``demos.observations["state"]`` (lazily for an HDF5 file).
+        """
+        if "state" not in demos.observations:
+            raise DatasetError(
+                "the part-extraction expert needs the 'state' observation; this dataset has "
+                f"{sorted(demos.observations)}",
+                path=demos.source,
+            )
+        states = demos.observations["state"]
+        if states.shape[1:] != (STATE_DIM,):
+            raise DatasetError(
+                f"'state' has {states.shape[1:]} values per frame, the part-extraction state "
+                f"has ({STATE_DIM},); was this dataset recorded with demosift/PartExtraction-v0?",
+                path=demos.source,
+                key="state",
+            )
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        if rows.size == 0:
+            return np.zeros((0, 2), dtype=np.float32)
+        order = np.argsort(rows, kind="stable")
+        values = np.empty((len(rows), STATE_DIM), dtype=np.float64)
+        values[order] = np.asarray(states[rows[order]], dtype=np.float64)
+        return self.act_batch(values)
