@@ -15,9 +15,13 @@ def same_array(a, b) -> bool:
 
 
 def assert_same_demos(
-    a: Demonstrations, b: Demonstrations, *, ignore_meta: tuple[str, ...] = ("name",)
+    a: Demonstrations,
+    b: Demonstrations,
+    *,
+    ignore_meta: tuple[str, ...] = ("name",),
+    ignore_attrs: tuple[str, ...] = (),
 ) -> None:
-    """Every array bit for bit, and all metadata, equal (``ignore_meta`` keys aside)."""
+    """Every array bit for bit, and all metadata, equal (``ignore_*`` keys aside)."""
     assert same_array(a.actions, b.actions)
     assert same_array(a.episode_ends, b.episode_ends)
     assert list(a.observations) == list(b.observations)
@@ -37,7 +41,9 @@ def assert_same_demos(
         assert (x is None and y is None) or same_array(x, y)
     assert a.action_names == b.action_names
     assert a.provenance == b.provenance
-    assert a.attrs == b.attrs
+    assert {k: v for k, v in a.attrs.items() if k not in ignore_attrs} == {
+        k: v for k, v in b.attrs.items() if k not in ignore_attrs
+    }
     assert a.filter_keys.keys() == b.filter_keys.keys()
     for k in a.filter_keys:
         assert np.array_equal(a.filter_keys[k], b.filter_keys[k]), k

@@ -29,7 +29,7 @@ CHILD = textwrap.dedent(
             marker.write_text("writing")
             time.sleep(60)
 
-    demos.save(target, format=fmt, progress=progress)
+    demos.save(target, format=fmt, progress=progress, overwrite=True)
     """
 )
 
@@ -87,7 +87,7 @@ def test_exception_mid_write_leaves_previous_file_and_no_temporary(
                 tmp.write_bytes(b"partial")
                 raise Stop
         else:
-            bigger.save(target, format=fmt, progress=progress)
+            bigger.save(target, format=fmt, progress=progress, overwrite=True)
     after = demosift.load(target)
     assert np.array_equal(after.actions, before.actions)
     assert stale_temporaries(target) == []

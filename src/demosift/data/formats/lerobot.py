@@ -1,22 +1,471 @@
-"""lerobot format (being written by the formats work of issue 2)."""
+"""LeRobot dataset directories: read v3.0 and v2.0/v2.1, write v3.0.
+
+Layout (v3.0, what :func:`save` writes)::
+
+    meta/info.json                         codebase_version, fps, features, totals, paths
+    meta/stats.json                        per-feature statistics of all written frames
+    meta/tasks.parquet                     task strings (pandas index) -> task_index
+    meta/episodes/chunk-000/file-000.parquet
+                                           one row per episode: episode_index, tasks, length,
+                                           data/chunk_index, data/file_index,
+                                           dataset_from_index, dataset_to_index, stats/<f>/<s>
+    data/chunk-000/file-000.parquet        frames: features + timestamp, frame_index,
+                                           episode_index, index, task_index
+    meta/demosift.json                     what LeRobot has no place for (see below)
+
+v2.1 (read only) keeps ``meta/episodes.jsonl``, ``meta/tasks.jsonl`` and one parquet file per
+episode (``data/chunk-000/episode_000007.parquet``).
+
+Mapping to :class:`~demosift.data.demonstrations.Demonstrations`
+---------------------------------------------------------------
+``action``                 -> ``actions`` (``names`` -> ``action_names``)
+``observation.<name>``     -> ``observations[<name>]`` (``observation.state`` -> ``state``,
+                              ``observation.images.top`` -> ``images.top``); ``image`` features
+                              (PNG in parquet) are decoded lazily, ``video`` features (mp4) are
+                              decoded with PyAV when the dataset is loaded
+other features             -> ``annotations[<name>]`` (e.g. ``next.reward``)
+``fps``                    <-> ``control_hz``
+``tasks``                  -> ``episode_meta[i]["tasks"]``; ``episode_index`` and ``name``
+                              (``episode_000007``) are added to each episode's metadata
+``timestamp``, ``frame_index``, ``index``, ``task_index`` are rebuilt on writing; timestamps
+that do not equal ``frame_index / fps`` are kept as the annotation ``source_timestamp``.
+
+The original feature names are kept in ``attrs["lerobot"]`` so that writing back restores them.
+``meta/demosift.json`` carries the dataset fields LeRobot has no place for (exact
+``control_hz``, action bounds, provenance, attrs, filter keys as episode lists), and the
+episodes parquet a ``demosift/meta`` column (each episode's metadata as JSON); LeRobot ignores
+both.
+
+Writing
+-------
+A written dataset is one LeRobot's loader accepts: episode indices ``0..E-1``, frame indices
+``0..T-1`` per episode, global ``index`` ``0..N-1``, timestamps ``frame_index / fps``,
+per-episode lengths and ``dataset_from_index`` / ``dataset_to_index`` rewritten, and
+``meta/stats.json`` recomputed from the written frames (see
+:mod:`demosift.data.formats.lerobot_stats`). Images are written as PNG in parquet (also those
+read from video). The target is written beside itself and renamed into place
+(:func:`~demosift.data.atomic.atomic_directory`); an existing directory is replaced only with
+``overwrite=True``, and never the directory a dataset was read from.
+"""
 
 from __future__ import annotations
 
+import json
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from demosift.errors import FormatError
+import numpy as np
+
+from demosift.data.formats.lerobot_media import EncodedFrames, VideoCache
+from demosift.data.frames import ConcatFrames
+from demosift.data.validation import DatasetWarning, check_episode_arrays
+from demosift.errors import DatasetError, FormatError, did_you_mean
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+    from demosift.data.demonstrations import Demonstrations
 
 NAME = "lerobot"
-EXTENSIONS: tuple[str, ...] = (".h5", ".hdf5") if NAME == "hdf5" else ()
+EXTENSIONS: tuple[str, ...] = ()
+DEMOSIFT_META = "meta/demosift.json"
+DEMOSIFT_FORMAT_VERSION = 1
+STANDARD_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+OBSERVATION_PREFIX = "observation."
+TIMESTAMP_TOLERANCE_S = 1e-4
+"""LeRobot's default tolerance between a timestamp and ``frame_index / fps``."""
+
+
+@dataclass
+class RawEpisode:
+    """One episode as a LeRobot directory describes it (before conversion)."""
+
+    episode_index: int
+    length: int
+    tasks: list[str]
+    meta: dict[str, Any] | None = None
+    videos: dict[str, tuple[Path, float]] = field(default_factory=dict)
+    """video key -> (mp4 file, time of the episode's first frame in it)."""
+
+
+@dataclass
+class RawDataset:
+    """A LeRobot directory read by a version-specific reader (lerobot_v3, lerobot_v21)."""
+
+    root: Path
+    info: dict[str, Any]
+    episodes: list[RawEpisode]
+    table: pa.Table
+    """Every frame of ``episodes``; feature columns as stored."""
 
 
 def detect(path: Path) -> bool:
-    return False
+    """True for a directory with ``meta/info.json``."""
+    return path.is_dir() and (path / "meta" / "info.json").is_file()
 
 
-def load(path: Path, **_):
-    raise FormatError("the lerobot reader is not written yet", path=path)
+def read_json(path: Path, root: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FormatError(
+            f"{path.relative_to(root)} is missing; not a complete LeRobot dataset", path=root
+        ) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise FormatError(f"not valid JSON ({exc})", path=path) from None
 
 
-def save(demos, path: Path, **_):
-    raise FormatError("the lerobot writer is not written yet", path=path)
+def read_info(path: str | Path) -> dict[str, Any]:
+    """The dataset's ``meta/info.json``."""
+    root = Path(path)
+    info = read_json(root / "meta" / "info.json", root)
+    if not isinstance(info, dict) or "features" not in info or "fps" not in info:
+        raise FormatError("meta/info.json lacks 'features' or 'fps'", path=root)
+    return info
+
+
+# ---------------------------------------------------------------------------- reading
+def load(
+    path: Path,
+    *,
+    lazy: bool = True,
+    action_key: str = "action",
+    filter_key: str | None = None,
+    **_: Any,
+) -> Demonstrations:
+    """Read a LeRobot v3.0 or v2.0/v2.1 dataset directory.
+
+    Parameters
+    ----------
+    path
+        The dataset's root directory (holding ``meta/info.json``).
+    lazy
+        Keep parquet images PNG-encoded in memory and decode rows on demand (default);
+        ``False`` decodes every image at once.
+    action_key
+        The feature holding the actions.
+    filter_key
+        Read only the episodes of a filter key stored by demosift in ``meta/demosift.json``.
+
+    Raises
+    ------
+    FormatError
+        Missing or corrupt metadata or parquet files, an unsupported ``codebase_version``.
+    MissingDependencyError
+        The dataset has video features and PyAV is not installed.
+    DatasetError
+        An episode is inconsistent (lengths, NaN or inf, ...), named as ``episode_000007``.
+    """
+    from demosift.data.formats import lerobot_v3, lerobot_v21
+
+    root = Path(path)
+    if not root.is_dir():
+        raise FormatError("a LeRobot dataset is a directory; this is a file", path=root)
+    info = read_info(root)
+    version = str(info.get("codebase_version", ""))
+    if version.startswith("v3"):
+        raw = lerobot_v3.read(root, info)
+    elif version in ("v2.0", "v2.1"):
+        raw = lerobot_v21.read(root, info)
+    else:
+        raise FormatError(
+            f"LeRobot codebase_version {version or 'missing'!r} is not supported (demosift reads "
+            "v2.0, v2.1 and v3.0); convert it with LeRobot's conversion scripts",
+            path=root,
+        )
+    demos = _to_demonstrations(raw, lazy=lazy, action_key=action_key)
+    if filter_key is not None:
+        demos = demos.filter(filter_key)
+    return demos
+
+
+def _column_array(column: pa.ChunkedArray, name: str, raw: RawDataset) -> np.ndarray:
+    import pyarrow as pa
+
+    array = column.combine_chunks()
+    if array.null_count:
+        row = int(np.flatnonzero(np.asarray(array.is_null()))[0])
+        raise DatasetError(
+            f"feature {name!r} has missing values (first at flat row {row})",
+            path=raw.root,
+            key=name,
+        )
+    kind = array.type
+    if pa.types.is_fixed_size_list(kind) or pa.types.is_list(kind) or pa.types.is_large_list(kind):
+        if pa.types.is_fixed_size_list(kind):
+            width = kind.list_size
+        else:
+            lengths = np.diff(np.asarray(array.offsets))
+            width = int(lengths[0]) if len(lengths) else 0
+            if np.any(lengths != width):
+                row = int(np.flatnonzero(lengths != width)[0])
+                raise DatasetError(
+                    f"feature {name!r} has rows of different lengths ({width} and "
+                    f"{int(lengths[row])}, flat row {row})",
+                    path=raw.root,
+                    key=name,
+                )
+        values = array.flatten()
+        if pa.types.is_list(values.type) or pa.types.is_fixed_size_list(values.type):
+            raise DatasetError(
+                f"feature {name!r} is nested more than one level; demosift reads scalars, vectors "
+                "and images",
+                path=raw.root,
+                key=name,
+            )
+        return np.asarray(values.to_numpy(zero_copy_only=False)).reshape(len(array), width)
+    if pa.types.is_string(kind) or pa.types.is_large_string(kind):
+        return np.asarray(array.to_pylist(), dtype=str)
+    return np.asarray(array.to_numpy(zero_copy_only=False))
+
+
+def _names(spec: dict[str, Any]) -> list[str] | None:
+    names = spec.get("names")
+    if isinstance(names, dict) and len(names) == 1:
+        names = next(iter(names.values()))
+    if isinstance(names, list) and all(isinstance(n, str) for n in names):
+        return list(names)
+    return None
+
+
+def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demonstrations:
+    from demosift.data.demonstrations import Demonstrations
+    from demosift.data.metadata import dataset_meta_from_json
+
+    root, info, table = raw.root, raw.info, raw.table
+    features: dict[str, dict[str, Any]] = info["features"]
+    if action_key not in features:
+        raise DatasetError(
+            f"no feature {action_key!r} for the actions; features: {sorted(features)}."
+            + did_you_mean(action_key, features)
+            + " Pass action_key= to choose another.",
+            path=root,
+        )
+    fps = float(info["fps"])
+    episodes = sorted(raw.episodes, key=lambda e: e.episode_index)
+    names = [f"episode_{e.episode_index:06d}" for e in episodes]
+
+    # rows in episode order, then frame order
+    ep_col = _column_array(table.column("episode_index"), "episode_index", raw).astype(np.int64)
+    frame_col = _column_array(table.column("frame_index"), "frame_index", raw).astype(np.int64)
+    position = {e.episode_index: i for i, e in enumerate(episodes)}
+    unknown = sorted(set(np.unique(ep_col).tolist()) - set(position))
+    if unknown:
+        raise FormatError(
+            f"frames name episodes {unknown[:5]} that meta/episodes does not list", path=root
+        )
+    ep_pos = np.array([position[int(e)] for e in ep_col], dtype=np.int64) if len(ep_col) else ep_col
+    order = np.lexsort((frame_col, ep_pos))
+    if np.array_equal(order, np.arange(len(order))):
+        order = None
+    counts = np.bincount(ep_pos, minlength=len(episodes))
+    for i, e in enumerate(episodes):
+        if counts[i] != e.length:
+            raise DatasetError(
+                f"the episode metadata says {e.length} frames but the data files hold "
+                f"{int(counts[i])}; the dataset is incomplete or inconsistent",
+                path=root,
+                episode=names[i],
+            )
+    ends = np.cumsum(counts)
+    slices = [slice(int(s), int(t)) for s, t in zip(np.concatenate([[0], ends[:-1]]), ends)]
+
+    def ordered(values: np.ndarray) -> np.ndarray:
+        return values if order is None else values[order]
+
+    labels = [(names[i], f) for i, sl in enumerate(slices) for f in range(sl.stop - sl.start)]
+    actions = ordered(_column_array(table.column(action_key), action_key, raw))
+    if actions.ndim == 1:
+        actions = actions[:, None]
+    observations: dict[str, Any] = {}
+    annotations: dict[str, np.ndarray] = {}
+    keys: dict[str, Any] = {"action": action_key, "observations": {}, "annotations": {}}
+    video_keys = []
+    for name, spec in features.items():
+        if name == action_key or name in STANDARD_COLUMNS:
+            continue
+        dtype = spec.get("dtype")
+        is_obs = name.startswith(OBSERVATION_PREFIX)
+        key = name[len(OBSERVATION_PREFIX) :] if is_obs else name
+        if dtype == "video":
+            video_keys.append((name, key))
+            keys["observations"][key] = name
+            continue
+        if name not in table.column_names:
+            raise FormatError(f"feature {name!r} is declared but not in the data files", path=root)
+        if dtype == "image":
+            column = table.column(name).combine_chunks()
+            images = column.field("bytes").to_pylist()
+            paths = column.field("path").to_pylist()
+            frames = EncodedFrames(
+                images, spec["shape"], paths=paths, root=root, path=root, key=name
+            )
+            frames = frames if order is None else frames.take(order)
+            frames._labels = labels
+            observations[key] = ConcatFrames([frames]) if lazy else frames[:]
+            keys["observations"][key] = name
+            continue
+        values = ordered(_column_array(table.column(name), name, raw))
+        if (
+            values.ndim == 2
+            and tuple(spec.get("shape") or ()) in ((1,), ())
+            and values.shape[1] == 1
+        ):
+            values = values[:, 0]
+        if is_obs:
+            observations[key] = values
+            keys["observations"][key] = name
+        else:
+            annotations[key] = values
+            keys["annotations"][key] = name
+    if video_keys:
+        timestamps = ordered(_column_array(table.column("timestamp"), "timestamp", raw))
+        cache = VideoCache(tolerance_s=max(TIMESTAMP_TOLERANCE_S, 0.5 / fps))
+        for name, key in video_keys:
+            parts = []
+            for i, e in enumerate(episodes):
+                if name not in e.videos:
+                    raise FormatError(
+                        f"no video file recorded for feature {name!r}", path=root, episode=names[i]
+                    )
+                file, start = e.videos[name]
+                parts.append(
+                    cache.frames(
+                        file,
+                        start + timestamps[slices[i]].astype(np.float64),
+                        episode=names[i],
+                        key=name,
+                        dataset=root,
+                    )
+                )
+            observations[key] = np.concatenate(parts)
+
+    timestamps = ordered(_column_array(table.column("timestamp"), "timestamp", raw))
+    frames_in_ep = np.concatenate([np.arange(sl.stop - sl.start) for sl in slices])
+    expected = (frames_in_ep / fps).astype(np.float32)
+    if not np.array_equal(timestamps.astype(np.float32), expected):
+        annotations["source_timestamp"] = timestamps
+        if np.any(np.abs(timestamps - expected) > TIMESTAMP_TOLERANCE_S):
+            warnings.warn(
+                f"file {root}: timestamps are not frame_index / fps; they are kept as the "
+                "annotation 'source_timestamp' and rewritten on saving",
+                DatasetWarning,
+                stacklevel=3,
+            )
+
+    for i, sl in enumerate(slices):
+        check_episode_arrays(
+            actions[sl],
+            {k: v[sl] for k, v in observations.items() if isinstance(v, np.ndarray)},
+            {k: v[sl] for k, v in annotations.items()},
+            path=root,
+            episode=names[i],
+        )
+
+    stored = _read_demosift_meta(root)
+    lerobot_attrs = {
+        "codebase_version": info.get("codebase_version"),
+        "robot_type": info.get("robot_type"),
+        "keys": keys,
+        "names": {n: spec.get("names") for n, spec in features.items()},
+    }
+    episode_meta = []
+    for i, e in enumerate(episodes):
+        meta = dict(e.meta or {})
+        meta.update({"name": names[i], "episode_index": e.episode_index, "tasks": e.tasks})
+        episode_meta.append(meta)
+    if stored is not None:
+        fields = dataset_meta_from_json(stored)
+        fields.pop("episode_meta", None)
+        fields["filter_keys"] = {
+            k: [position[int(j)] for j in v if int(j) in position]
+            for k, v in (stored.get("filter_keys") or {}).items()
+        }
+    else:
+        state_names = _names(features.get("observation.state", {}))
+        fields = {
+            "control_hz": fps,
+            "action_names": _names(features[action_key]),
+            "attrs": {"state_names": state_names} if state_names else {},
+        }
+    attrs = dict(fields.get("attrs") or {})
+    attrs["lerobot"] = lerobot_attrs
+    fields["attrs"] = attrs
+    if fields.get("action_names") is not None and len(fields["action_names"]) != actions.shape[1]:
+        fields["action_names"] = None
+    return Demonstrations(
+        actions=actions,
+        episode_ends=ends,
+        observations=observations,
+        annotations=annotations,
+        episode_meta=episode_meta,
+        source=root,
+        **fields,
+    )
+
+
+def _read_demosift_meta(root: Path) -> dict[str, Any] | None:
+    path = root / DEMOSIFT_META
+    if not path.is_file():
+        return None
+    meta = read_json(path, root)
+    version = meta.get("format_version")
+    if version != DEMOSIFT_FORMAT_VERSION:
+        raise FormatError(
+            f"{DEMOSIFT_META} has format_version {version!r}; this demosift reads "
+            f"{DEMOSIFT_FORMAT_VERSION}; upgrade demosift",
+            path=root,
+        )
+    return meta
+
+
+# ---------------------------------------------------------------------------- writing
+def save(
+    demos: Demonstrations,
+    path: Path,
+    *,
+    overwrite: bool = False,
+    task: str | None = None,
+    robot_type: str | None = None,
+    data_file_mb: float = 100.0,
+    chunks_size: int = 1000,
+    progress: Callable[[int, int], None] | None = None,
+    **_: Any,
+) -> Path:
+    """Write ``demos`` as a LeRobot v3.0 directory (see the module docstring).
+
+    Parameters
+    ----------
+    demos
+        The dataset; lazy images are read and encoded one episode at a time.
+    path
+        The target directory; written beside itself and renamed into place.
+    overwrite
+        Replace an existing directory (never the one ``demos`` was read from).
+    task
+        Task string for episodes whose metadata has no ``tasks``; default
+        ``attrs["task"]``, else ``attrs["env_id"]``, else ``"demonstration"``.
+    robot_type
+        ``robot_type`` in ``meta/info.json``; default the source's, else None.
+    data_file_mb
+        Start a new ``data/chunk-XXX/file-YYY.parquet`` once a file reaches this size.
+    chunks_size
+        Files per ``chunk-XXX`` directory.
+    progress
+        Called as ``progress(episodes_written, n_episodes)``.
+    """
+    from demosift.data.formats import lerobot_v3
+
+    return lerobot_v3.write(
+        demos,
+        Path(path),
+        overwrite=overwrite,
+        task=task,
+        robot_type=robot_type,
+        data_file_bytes=int(data_file_mb * 1024 * 1024),
+        chunks_size=chunks_size,
+        progress=progress,
+    )

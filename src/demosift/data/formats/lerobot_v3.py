@@ -1,0 +1,581 @@
+"""LeRobot v3.0 directories: the reader and the writer (layout in :mod:`.lerobot`)."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from demosift.data.atomic import atomic_directory
+from demosift.data.formats import lerobot_stats
+from demosift.data.formats.lerobot import (
+    DEMOSIFT_FORMAT_VERSION,
+    DEMOSIFT_META,
+    OBSERVATION_PREFIX,
+    STANDARD_COLUMNS,
+    RawDataset,
+    RawEpisode,
+)
+from demosift.data.formats.lerobot_media import encode_png
+from demosift.data.frames import ConcatFrames
+from demosift.data.metadata import dataset_meta_to_json, to_jsonable
+from demosift.errors import DatasetError, FormatError
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+    from demosift.data.demonstrations import Demonstrations
+
+CODEBASE_VERSION = "v3.0"
+DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+
+
+def _read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> pa.Table:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if not path.is_file():
+        raise FormatError(
+            f"{path.relative_to(root)} is missing; the dataset is incomplete", path=root
+        )
+    try:
+        table = pq.read_table(path, columns=columns)
+    except (pa.ArrowInvalid, OSError) as exc:
+        raise FormatError(
+            f"cannot read parquet ({exc}); the file may be truncated or corrupt", path=path
+        ) from None
+    return table.replace_schema_metadata(None)
+
+
+def concat_data(tables: list[pa.Table], root: Path) -> pa.Table:
+    """Concatenate the frames of several data files (their column types must agree)."""
+    import pyarrow as pa
+
+    try:
+        return pa.concat_tables(tables)
+    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+        raise FormatError(
+            f"the data files disagree on their columns ({exc}); the dataset is inconsistent",
+            path=root,
+        ) from None
+
+
+def read_tasks(root: Path) -> dict[int, str]:
+    """``meta/tasks.parquet``: task_index -> task (the task is the pandas index)."""
+    table = _read_parquet(root / "meta" / "tasks.parquet", root)
+    names = table.column_names
+    text_col = next((c for c in ("task", "__index_level_0__") if c in names), None)
+    if "task_index" not in names or text_col is None:
+        raise FormatError(
+            f"meta/tasks.parquet has columns {names}; expected task_index and task", path=root
+        )
+    return dict(
+        zip(
+            (int(i) for i in table.column("task_index").to_pylist()),
+            (str(t) for t in table.column(text_col).to_pylist()),
+        )
+    )
+
+
+def read(root: Path, info: dict[str, Any]) -> RawDataset:
+    """Read a v3.0 directory into a :class:`~.lerobot.RawDataset`."""
+    import pyarrow as pa
+
+    episode_files = sorted((root / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
+    if not episode_files:
+        raise FormatError(
+            "meta/episodes/chunk-*/file-*.parquet is missing; not a complete LeRobot v3 dataset",
+            path=root,
+        )
+    tables = []
+    for f in episode_files:
+        t = _read_parquet(f, root)
+        tables.append(t.select([c for c in t.column_names if not c.startswith("stats/")]))
+    rows = pa.concat_tables(tables, promote_options="default").to_pylist()
+    if not rows:
+        raise DatasetError("the dataset has no episodes", path=root)
+    features = info["features"]
+    video_keys = [k for k, spec in features.items() if spec.get("dtype") == "video"]
+    video_path = info.get("video_path") or VIDEO_PATH
+    data_path = info.get("data_path") or DATA_PATH
+    episodes, files = [], []
+    for row in rows:
+        try:
+            index = int(row["episode_index"])
+            length = int(row["length"])
+            file_key = (int(row["data/chunk_index"]), int(row["data/file_index"]))
+        except (KeyError, TypeError) as exc:
+            raise FormatError(f"meta/episodes lacks column {exc}", path=root) from None
+        videos = {}
+        for key in video_keys:
+            try:
+                file = video_path.format(
+                    video_key=key,
+                    chunk_index=int(row[f"videos/{key}/chunk_index"]),
+                    file_index=int(row[f"videos/{key}/file_index"]),
+                )
+                videos[key] = (root / file, float(row[f"videos/{key}/from_timestamp"]))
+            except (KeyError, TypeError):
+                raise FormatError(
+                    f"meta/episodes lacks the video columns of {key!r}",
+                    path=root,
+                    episode=f"episode_{index:06d}",
+                ) from None
+        meta = row.get("demosift/meta")
+        episodes.append(
+            RawEpisode(
+                episode_index=index,
+                length=length,
+                tasks=[str(t) for t in (row.get("tasks") or [])],
+                meta=json.loads(meta) if meta else None,
+                videos=videos,
+            )
+        )
+        if file_key not in files:
+            files.append(file_key)
+    columns = [k for k in features if k not in video_keys]
+    data = []
+    for chunk, file in files:
+        path = root / data_path.format(chunk_index=chunk, file_index=file)
+        table = _read_parquet(path, root)
+        missing = [c for c in columns if c not in table.column_names]
+        if missing:
+            raise FormatError(f"data file lacks the columns {missing}", path=path)
+        data.append(table.select(columns))
+    table = concat_data(data, root)
+    wanted = {e.episode_index for e in episodes}
+    if (
+        len(files)
+        and not set(np.unique(table.column("episode_index").to_numpy()).tolist()) <= wanted
+    ):
+        import pyarrow.compute as pc
+
+        table = table.filter(pc.is_in(table.column("episode_index"), pa.array(sorted(wanted))))
+    return RawDataset(root=root, info=info, episodes=episodes, table=table)
+
+
+# ---------------------------------------------------------------------------- writing
+@dataclass
+class _Feature:
+    name: str
+    source: str  # "action", "observation", "annotation" or "standard"
+    key: str | None
+    dtype: str
+    shape: tuple[int, ...]
+    names: Any
+    stats: str | None  # "vector", "image" or None (no statistics)
+
+    def arrow_type(self) -> pa.DataType:
+        import pyarrow as pa
+
+        if self.dtype == "image":
+            return pa.struct([("bytes", pa.binary()), ("path", pa.string())])
+        if self.dtype == "string":
+            return pa.string()
+        value = pa.from_numpy_dtype(np.dtype(self.dtype))
+        return value if self.shape == (1,) else pa.list_(value, self.shape[0])
+
+    def hf_feature(self) -> dict[str, Any]:
+        if self.dtype == "image":
+            return {"_type": "Image"}
+        value = {"dtype": self.dtype, "_type": "Value"}
+        if self.shape == (1,):
+            return value
+        return {"feature": value, "length": self.shape[0], "_type": "List"}
+
+    def info(self) -> dict[str, Any]:
+        return {"dtype": self.dtype, "shape": list(self.shape), "names": self.names}
+
+    def to_arrow(self, values: Any, start_frame: int = 0) -> pa.Array:
+        import pyarrow as pa
+
+        if self.dtype == "image":
+            images = np.asarray(values)
+            data = pa.array([encode_png(img) for img in images], type=pa.binary())
+            paths = pa.array(
+                [f"frame-{start_frame + i:06d}.png" for i in range(len(images))], type=pa.string()
+            )
+            return pa.StructArray.from_arrays([data, paths], names=["bytes", "path"])
+        values = np.asarray(values)
+        if self.dtype == "string":
+            return pa.array(values.tolist(), type=pa.string())
+        values = values.astype(np.dtype(self.dtype), copy=False)
+        if self.shape == (1,):
+            return pa.array(values.reshape(-1))
+        flat = pa.array(np.ascontiguousarray(values).reshape(-1))
+        return pa.FixedSizeListArray.from_arrays(flat, self.shape[0])
+
+
+def _numpy_dtype_name(dtype: np.dtype, where: str) -> str:
+    if dtype.kind == "U":
+        return "string"
+    if dtype.kind in "biuf":
+        return np.dtype(dtype).name
+    raise DatasetError(f"{where} has dtype {dtype}, which LeRobot cannot store")
+
+
+def _plan_features(demos: Demonstrations) -> list[_Feature]:
+    lerobot = demos.attrs.get("lerobot") or {}
+    keys = lerobot.get("keys") or {}
+    source_names = lerobot.get("names") or {}
+    obs_names = keys.get("observations") or {}
+    ann_names = keys.get("annotations") or {}
+    action_name = keys.get("action") or "action"
+    taken = {action_name, *STANDARD_COLUMNS}
+    features = [
+        _Feature(
+            action_name,
+            "action",
+            None,
+            "float32",
+            (demos.action_dim,),
+            list(demos.action_names),
+            "vector",
+        )
+    ]
+    for key, arr in demos.observations.items():
+        name = obs_names.get(key) or OBSERVATION_PREFIX + key
+        shape = tuple(int(s) for s in arr.shape[1:])
+        if len(shape) == 3:
+            if arr.dtype != np.uint8 or shape[2] != 3:
+                raise DatasetError(
+                    f"observation {key!r} has frames of shape {shape} and dtype {arr.dtype}; "
+                    "LeRobot stores images as H x W x 3 uint8. Save it as .h5 instead",
+                    key=key,
+                )
+            features.append(
+                _Feature(
+                    name,
+                    "observation",
+                    key,
+                    "image",
+                    shape,
+                    ["height", "width", "channels"],
+                    "image",
+                )
+            )
+            continue
+        if len(shape) > 1:
+            raise DatasetError(
+                f"observation {key!r} has frames of shape {shape}; LeRobot stores scalars, "
+                "vectors and images. Save it as .h5 instead",
+                key=key,
+            )
+        dtype = _numpy_dtype_name(np.dtype(arr.dtype), f"observation {key!r}")
+        names = source_names.get(name)
+        if key == "state" and isinstance(demos.attrs.get("state_names"), list):
+            names = demos.attrs["state_names"]
+        width = shape[0] if shape else 1
+        if not (isinstance(names, list) and len(names) == width):
+            names = source_names.get(name) if shape else None
+        features.append(
+            _Feature(
+                name,
+                "observation",
+                key,
+                dtype,
+                shape or (1,),
+                names,
+                None if dtype == "string" else "vector",
+            )
+        )
+    for key, arr in demos.annotations.items():
+        name = ann_names.get(key) or key
+        shape = tuple(int(s) for s in arr.shape[1:])
+        if name.startswith(OBSERVATION_PREFIX) or len(shape) > 1:
+            raise DatasetError(
+                f"annotation {key!r} (frames of shape {shape}) cannot be stored in LeRobot; "
+                "annotations must be scalars or vectors and must not start with 'observation.'",
+                key=key,
+            )
+        dtype = _numpy_dtype_name(np.dtype(arr.dtype), f"annotation {key!r}")
+        features.append(
+            _Feature(
+                name,
+                "annotation",
+                key,
+                dtype,
+                shape or (1,),
+                source_names.get(name),
+                None if dtype == "string" else "vector",
+            )
+        )
+    seen: set[str] = set()
+    for f in features:
+        if f.name in seen or (f.source != "action" and f.name in taken):
+            raise DatasetError(
+                f"two arrays would be stored as the LeRobot feature {f.name!r}; rename one",
+                key=f.key,
+            )
+        seen.add(f.name)
+    order = {n: i for i, n in enumerate(source_names)}
+    if order:
+        features.sort(key=lambda f: order.get(f.name, len(order)))
+    else:  # LeRobot's habit: state, action, images, then the rest
+        rank = {"observation": 0, "action": 1, "annotation": 3}
+        features.sort(key=lambda f: rank[f.source] + (2 if f.dtype == "image" else 0))
+    for name, dtype in zip(STANDARD_COLUMNS, ("float32", "int64", "int64", "int64", "int64")):
+        features.append(_Feature(name, "standard", None, dtype, (1,), None, "vector"))
+    return features
+
+
+def _read_sources(demos: Demonstrations) -> list[Path]:
+    sources = [Path(demos.source)] if demos.source else []
+    for arr in demos.observations.values():
+        if isinstance(arr, ConcatFrames):
+            for part in arr._parts:
+                for attr in ("path", "_path", "_root"):
+                    value = getattr(part, attr, None)
+                    if isinstance(value, Path):
+                        sources.append(value)
+    return sources
+
+
+def _refuse_source(demos: Demonstrations, target: Path) -> None:
+    resolved = target.resolve()
+    for src in _read_sources(demos):
+        src = src.resolve()
+        if resolved == src or src.is_relative_to(resolved) or resolved.is_relative_to(src):
+            raise DatasetError(
+                f"refusing to write over the dataset being read ({src}); choose another "
+                "directory (demosift never modifies its input)",
+                path=target,
+            )
+
+
+def _fps(demos: Demonstrations) -> float | int:
+    if demos.control_hz is None:
+        raise DatasetError(
+            "LeRobot needs the frame rate (fps); set it with demos.with_meta(control_hz=...)",
+            path=demos.source,
+        )
+    hz = float(demos.control_hz)
+    return int(hz) if hz.is_integer() else hz
+
+
+def _default_task(demos: Demonstrations, task: str | None) -> str:
+    if task:
+        return task
+    for key in ("task", "env_id"):
+        if isinstance(demos.attrs.get(key), str) and demos.attrs[key]:
+            return demos.attrs[key]
+    return "demonstration"
+
+
+def _tasks_table(tasks: list[str]) -> pa.Table:
+    import pyarrow as pa
+
+    pandas_meta = {
+        "index_columns": ["__index_level_0__"],
+        "column_indexes": [
+            {
+                "name": None,
+                "field_name": None,
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": {"encoding": "UTF-8"},
+            }
+        ],
+        "columns": [
+            {
+                "name": "task_index",
+                "field_name": "task_index",
+                "pandas_type": "int64",
+                "numpy_type": "int64",
+                "metadata": None,
+            },
+            {
+                "name": None,
+                "field_name": "__index_level_0__",
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": None,
+            },
+        ],
+        "attributes": {},
+        "creator": {"library": "pyarrow", "version": pa.__version__},
+        "pandas_version": "2.2.0",
+    }
+    schema = pa.schema(
+        [("task_index", pa.int64()), ("__index_level_0__", pa.string())],
+        metadata={"pandas": json.dumps(pandas_meta)},
+    )
+    return pa.table(
+        [pa.array(range(len(tasks)), pa.int64()), pa.array(tasks, pa.string())], schema=schema
+    )
+
+
+def _stats_type(feature: _Feature, stat: str) -> pa.DataType:
+    import pyarrow as pa
+
+    if stat == "count":
+        return pa.list_(pa.int64())
+    if feature.stats == "image":
+        return pa.list_(pa.list_(pa.list_(pa.float64())))
+    if stat in ("min", "max") and feature.dtype.startswith(("int", "uint", "bool")):
+        return pa.list_(pa.int64())
+    return pa.list_(pa.float64())
+
+
+def write(
+    demos: Demonstrations,
+    path: Path,
+    *,
+    overwrite: bool,
+    task: str | None,
+    robot_type: str | None,
+    data_file_bytes: int,
+    chunks_size: int,
+    progress: Callable[[int, int], None] | None,
+) -> Path:
+    """Write a v3.0 directory atomically (see :func:`demosift.data.formats.lerobot.save`)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    _refuse_source(demos, path)
+    fps = _fps(demos)
+    features = _plan_features(demos)
+    schema = pa.schema(
+        [(f.name, f.arrow_type()) for f in features],
+        metadata={
+            "huggingface": json.dumps(
+                {"info": {"features": {f.name: f.hf_feature() for f in features}}}
+            )
+        },
+    )
+    default_task = _default_task(demos, task)
+    task_list: list[str] = []
+    lerobot = demos.attrs.get("lerobot") or {}
+    stats_features = [f for f in features if f.stats]
+    episode_rows: list[dict[str, Any]] = []
+    all_stats: dict[str, list[dict[str, np.ndarray]]] = {f.name: [] for f in stats_features}
+
+    with atomic_directory(path, overwrite=overwrite) as tmp:
+        chunk, file_index = 0, 0
+        writer: pq.ParquetWriter | None = None
+        file_path: Path | None = None
+        for i, sl in enumerate(demos.episode_slices()):
+            length = sl.stop - sl.start
+            meta = demos.episode_meta[i]
+            tasks = meta.get("tasks")
+            if not (isinstance(tasks, list) and tasks and all(isinstance(t, str) for t in tasks)):
+                tasks = [default_task]
+            for t in tasks:
+                if t not in task_list:
+                    task_list.append(t)
+            frame = np.arange(length, dtype=np.int64)
+            columns: dict[str, np.ndarray] = {
+                "timestamp": (frame / fps).astype(np.float32),
+                "frame_index": frame,
+                "episode_index": np.full(length, i, dtype=np.int64),
+                "index": np.arange(sl.start, sl.stop, dtype=np.int64),
+                "task_index": np.full(length, task_list.index(tasks[0]), dtype=np.int64),
+            }
+            arrays = []
+            for f in features:
+                if f.source == "action":
+                    values = np.asarray(demos.actions[sl])
+                elif f.source == "observation":
+                    values = np.asarray(demos.observations[f.key][sl])
+                elif f.source == "annotation":
+                    values = np.asarray(demos.annotations[f.key][sl])
+                else:
+                    values = columns[f.name]
+                arrays.append(f.to_arrow(values, start_frame=0))
+                if f.stats:
+                    all_stats[f.name].append(lerobot_stats.feature_stats(values, kind=f.stats))
+            table = pa.Table.from_arrays(arrays, schema=schema)
+            if (
+                writer is not None
+                and file_path is not None
+                and os.path.getsize(file_path) >= data_file_bytes
+            ):
+                writer.close()
+                writer = None
+                file_index += 1
+                if file_index >= chunks_size:
+                    chunk, file_index = chunk + 1, 0
+            if writer is None:
+                file_path = tmp / DATA_PATH.format(chunk_index=chunk, file_index=file_index)
+                file_path.parent.mkdir(parents=True, exist_ok=True)
+                writer = pq.ParquetWriter(file_path, schema)
+            writer.write_table(table)
+            row: dict[str, Any] = {
+                "episode_index": i,
+                "tasks": list(tasks),
+                "length": length,
+                "data/chunk_index": chunk,
+                "data/file_index": file_index,
+                "dataset_from_index": sl.start,
+                "dataset_to_index": sl.stop,
+            }
+            for f in stats_features:
+                stats = all_stats[f.name][-1]
+                for k in lerobot_stats.STAT_KEYS:
+                    row[f"stats/{f.name}/{k}"] = lerobot_stats.to_json({k: stats[k]})[k]
+            row["meta/episodes/chunk_index"] = 0
+            row["meta/episodes/file_index"] = 0
+            stored = {k: v for k, v in meta.items() if k not in ("name", "episode_index", "tasks")}
+            row["demosift/meta"] = json.dumps(to_jsonable(stored))
+            episode_rows.append(row)
+            if progress is not None:
+                progress(i + 1, demos.n_episodes)
+        if writer is not None:
+            writer.close()
+
+        episode_schema = pa.schema(
+            [
+                ("episode_index", pa.int64()),
+                ("tasks", pa.list_(pa.string())),
+                ("length", pa.int64()),
+                ("data/chunk_index", pa.int64()),
+                ("data/file_index", pa.int64()),
+                ("dataset_from_index", pa.int64()),
+                ("dataset_to_index", pa.int64()),
+                *[
+                    (f"stats/{f.name}/{k}", _stats_type(f, k))
+                    for f in stats_features
+                    for k in lerobot_stats.STAT_KEYS
+                ],
+                ("meta/episodes/chunk_index", pa.int64()),
+                ("meta/episodes/file_index", pa.int64()),
+                ("demosift/meta", pa.string()),
+            ]
+        )
+        episodes_path = tmp / EPISODES_PATH.format(chunk_index=0, file_index=0)
+        episodes_path.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(pa.Table.from_pylist(episode_rows, schema=episode_schema), episodes_path)
+        pq.write_table(_tasks_table(task_list), tmp / "meta" / "tasks.parquet")
+        stats = {
+            f.name: lerobot_stats.to_json(lerobot_stats.aggregate(all_stats[f.name]))
+            for f in stats_features
+        }
+        (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=4))
+        info = {
+            "codebase_version": CODEBASE_VERSION,
+            "robot_type": robot_type if robot_type is not None else lerobot.get("robot_type"),
+            "total_episodes": demos.n_episodes,
+            "total_frames": demos.n_frames,
+            "total_tasks": len(task_list),
+            "chunks_size": chunks_size,
+            "data_files_size_in_mb": max(1, round(data_file_bytes / 1024**2)),
+            "video_files_size_in_mb": 200,
+            "fps": fps,
+            "splits": {"train": f"0:{demos.n_episodes}"},
+            "data_path": DATA_PATH,
+            "video_path": None,
+            "features": {f.name: f.info() for f in features},
+        }
+        (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4))
+        meta = dataset_meta_to_json(demos, DEMOSIFT_FORMAT_VERSION)
+        meta.pop("episode_meta")
+        meta["attrs"] = {k: v for k, v in meta["attrs"].items() if k != "lerobot"}
+        (tmp / DEMOSIFT_META).write_text(json.dumps(meta, indent=2))
+    return path
