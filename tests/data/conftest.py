@@ -24,10 +24,10 @@ def assert_same_demos(
     """Every array bit for bit, and all metadata, equal (``ignore_*`` keys aside)."""
     assert same_array(a.actions, b.actions)
     assert same_array(a.episode_ends, b.episode_ends)
-    assert list(a.observations) == list(b.observations)
+    assert sorted(a.observations) == sorted(b.observations)  # key order is not data
     for k in a.observations:
         assert same_array(a.observations[k], b.observations[k]), k
-    assert list(a.annotations) == list(b.annotations)
+    assert sorted(a.annotations) == sorted(b.annotations)
     for k in a.annotations:
         assert same_array(a.annotations[k], b.annotations[k]), k
 
