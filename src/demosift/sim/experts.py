@@ -46,6 +46,8 @@ if TYPE_CHECKING:
     from demosift.data.demonstrations import Demonstrations
 
 PHASES = ("align", "insert", "sweep", "retract")
+SWEEP_SPEED = 3.0
+"""Magnitude of the sweep's desired rotation in action units (>1 means "as fast as possible")."""
 
 
 @dataclass(frozen=True)
@@ -141,8 +143,15 @@ class PartExtractionExpert:
 
         if inserted:
             if -0.03 <= lat_err <= 0.04 and r >= r_goal - 0.015:
+                # full speed: an increment well past one step, so that any operator's gain
+                # saturates the stick in this direction as the expert does
                 d_r = units(0.0, r_goal - r)[1]
-                return Plan("sweep", (-1.0, d_r), theta - ROTATION_PER_UNIT, r_goal)
+                return Plan(
+                    "sweep",
+                    (-SWEEP_SPEED, SWEEP_SPEED * d_r),
+                    theta - ROTATION_PER_UNIT,
+                    r_goal,
+                )
             if -0.025 <= lat_err <= 0.03:
                 return Plan("insert", units(theta_e - theta, r_goal - r), theta_e, r_goal)
             return Plan("retract", units(0.0, r_safe - r), theta, r_safe)

@@ -1,0 +1,626 @@
+"""Simulated human operators who teleoperate the part-extraction arm with an analog stick.
+
+Each operator wants what the scripted expert (:mod:`demosift.sim.experts`) wants, and gets it
+through a model of a person steering a thumbstick, plus occasional misaligned intentions. Every
+frame records the demonstrated control ``u_H`` (what the robot received), the intended control
+``u*`` (the expert's control at the true state: what the operator meant before any human error)
+and a ground-truth ``mistake`` label.
+
+Steering: a crossover-model operator (jitter)
+---------------------------------------------
+The stick commands pose deltas, so the arm's pose is the integral of the stick: a rate-control
+(``K/s``) element. McRuer's crossover model says a person closing a loop around a ``K/s`` element
+behaves like a gain with a time delay, ``Y_p = K_p exp(-tau s)``, followed by a neuromotor lag
+``1 / (T_N s + 1)``, with crossover frequencies of a few rad/s, effective delays of 0.1-0.3 s and
+``T_N`` near 0.1 s (McRuer and Jex, "A review of quasi-linear pilot models", IEEE Trans. Human
+Factors in Electronics, 1967). In code, at every 0.35 s step:
+
+1. **Reaction delay.** The operator sees the scene as it was ``delay`` seconds ago (their
+   visuomotor delay plus the video latency): the state is interpolated between the recorded
+   steps along the PD controller's critically damped step response (the arm moves early in each
+   step and is nearly still by its end), so delays below ~0.2 s barely matter and a 0.45 s delay
+   sees the previous step.
+2. **Intent and gain.** They compute the expert's desired pose change from that stale view and
+   push the stick by ``gain`` times it. ``gain = 1`` is dead-beat (the remaining error in one
+   step); the crossover frequency is ``gain / 0.35 s``, so a person who keeps the 3-5 rad/s
+   crossover they use on continuous tasks brings ``gain`` of 1.0-1.7 to this slowly sampled
+   system and over-corrects, while a practised, "move and wait" operator settles below 1.
+   Delay and gain together overshoot waypoints and oscillate around them (back-and-forth
+   motion), keep pushing the old direction after a phase switch (oversteer), and bias the
+   demonstrated control away from the intended one in a state-dependent way: the mean
+   demonstrated action at a state is not the intended action.
+3. **Remnant.** Observation noise multiplies each perceived error by ``1 + N(0, s_o)`` and motor
+   noise adds ``N(0, s_m |c|)`` to the command ``c`` (signal-dependent, as in Levison, Baron and
+   Kleinman's remnant model, whose observation and motor noise ratios of about -20 dB and
+   -25 dB are noise standard deviations of about 0.18 and 0.10 of the signal).
+4. **Stick.** The thumb cannot push past the stick's round gate (commands are clipped to the
+   unit disc, so a full diagonal is 0.71 on each axis), the hand follows the command through the
+   first-order neuromotor lag ``T_N`` (at 0.35 s sampling a 0.1-0.2 s lag blends in only
+   3-17% of the previous command), and the software's radial dead zone zeroes deflections below
+   8689/32767 = 0.265 of the travel and rescales the rest (Microsoft's recommended XInput
+   right-thumbstick dead zone; the paper's operators used an Xbox 360 controller's right stick).
+
+Misaligned intentions (obstructive actions, section V)
+------------------------------------------------------
+Each episode, each of four error modes happens at most once, with a per-operator probability;
+while one is active it replaces the operator's intent (and still goes through the steering
+model above):
+
+- ``overshoot_extension``: at the moment the gripper reaches the seam's depth the operator keeps
+  extending by a few centimetres (depth along the arm is what an overhead view shows worst), then
+  notices and pulls back: the paper's "exaggerated motion, where extension or approach overshot
+  the desired part".
+- ``overshoot_rotation``: when the gripper is lined up with the seam the operator keeps rotating
+  by several degrees, then comes back (figure 3: "the demonstrator moves left excessively").
+- ``early_sweep``: the operator starts the sweep before the gripper is deep enough, sweeps a few
+  steps (grazing or missing the part), realises it is not working and goes back to the approach
+  ("starting a behavior too early ... forced to self-correct").
+- ``backtrack``: the operator commits for a few steps to a move that would not succeed (rotating
+  the wrong way, or pushing outward instead of sweeping), then backtracks by reversing it
+  ("moved for some time in one direction, but decided to backtrack after finding that would not
+  be likely to succeed").
+
+Labels
+------
+A frame's ``mistake`` is ``none`` when its demonstrated control is within
+:data:`LABEL_TOLERANCE` (Euclidean, action units) of the intended one; otherwise ``obstructive``
+when an error mode was active at that frame and ``jitter`` when the deviation came from the
+steering model alone. So every labelled frame is one whose control is wrong, and the label says
+why.
+
+Numbers
+-------
+The steering parameters of :data:`OPERATOR_PROFILES` sit inside the ranges above. The error-mode
+probabilities and sizes are not measured quantities (the paper reports none); they are spread
+from a practised operator to an erratic novice, fixed before any cleaning method was run on the
+data and not adjusted since.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from demosift.data.demonstrations import Demonstrations
+from demosift.data.labels import MISTAKE_JITTER, MISTAKE_LABELS, MISTAKE_NONE, MISTAKE_OBSTRUCTIVE
+from demosift.errors import ConfigError
+from demosift.sim.experts import PartExtractionExpert, clip_to_disc
+from demosift.sim.part_extraction import (
+    EXTENSION_PER_UNIT,
+    MAX_STEPS,
+    PD_NATURAL_FREQUENCY,
+    ROTATION_PER_UNIT,
+    STATE_NAMES,
+    STEP_SECONDS,
+    InitialState,
+    PartExtractionEnv,
+    initial_states,
+)
+
+ENV_ID = "demosift/PartExtraction-v0"
+XINPUT_RIGHT_DEAD_ZONE = 8689 / 32767
+"""Microsoft's recommended XInput right-thumbstick dead zone, as a fraction of full travel."""
+LABEL_TOLERANCE = 0.25
+"""Deviation (action units, Euclidean) above which a frame is labelled as a mistake: a quarter of
+the stick's travel, about the size of the dead zone the interface itself treats as unintended."""
+ERROR_MODES = ("overshoot_extension", "overshoot_rotation", "early_sweep", "backtrack")
+
+
+@dataclass(frozen=True)
+class OperatorProfile:
+    """One simulated person: steering parameters and error-mode rates.
+
+    Attributes
+    ----------
+    name, description
+        Identifier (``op0``..) and a one-line portrait.
+    gain
+        Loop gain relative to dead-beat (crossover frequency = gain / 0.35 s).
+    delay
+        Effective reaction delay in seconds (visuomotor delay plus video latency).
+    neuromotor_lag
+        Time constant ``T_N`` of the hand's first-order lag, seconds.
+    observation_noise, motor_noise
+        Remnant noise standard deviations as fractions of the perceived error / the command.
+    dead_zone
+        Radial stick dead zone as a fraction of travel (the interface's, same for everyone).
+    p_overshoot_extension, p_overshoot_rotation, p_early_sweep, p_backtrack
+        Probability per episode of each error mode.
+    overshoot_extension_cm, overshoot_rotation_deg
+        Range (uniform) of the overshoot beyond the intended depth / angle.
+    early_sweep_cm
+        Range of the remaining depth (cm) at which a premature sweep starts.
+    early_sweep_steps, backtrack_steps
+        Range (inclusive integers) of steps spent on the premature sweep / the wrong move.
+    """
+
+    name: str
+    description: str
+    gain: float
+    delay: float
+    neuromotor_lag: float
+    observation_noise: float
+    motor_noise: float
+    p_overshoot_extension: float
+    p_overshoot_rotation: float
+    p_early_sweep: float
+    p_backtrack: float
+    dead_zone: float = XINPUT_RIGHT_DEAD_ZONE
+    overshoot_extension_cm: tuple[float, float] = (3.0, 7.0)
+    overshoot_rotation_deg: tuple[float, float] = (6.0, 15.0)
+    early_sweep_cm: tuple[float, float] = (2.0, 6.0)
+    early_sweep_steps: tuple[int, int] = (2, 5)
+    backtrack_steps: tuple[int, int] = (3, 6)
+
+    def __post_init__(self) -> None:
+        if not 0 < self.gain < 3:
+            raise ConfigError(f"{self.name}: gain must lie in (0, 3), got {self.gain}")
+        if not 0 <= self.delay < 2 * STEP_SECONDS:
+            raise ConfigError(f"{self.name}: delay must lie in [0, 0.7) s, got {self.delay}")
+        for key in ("p_overshoot_extension", "p_overshoot_rotation", "p_early_sweep"):
+            if not 0 <= getattr(self, key) <= 1:
+                raise ConfigError(f"{self.name}: {key} must be a probability")
+        if not 0 <= self.p_backtrack <= 1 or not 0 <= self.dead_zone < 1:
+            raise ConfigError(f"{self.name}: p_backtrack / dead_zone out of range")
+
+    def mode_probability(self, mode: str) -> float:
+        return float(getattr(self, f"p_{mode}"))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+OPERATOR_PROFILES: tuple[OperatorProfile, ...] = (
+    OperatorProfile(
+        "op0", "practised and cautious: moves, waits, looks (low gain, short delay, steady hand)",
+        gain=0.8, delay=0.25, neuromotor_lag=0.10, observation_noise=0.12, motor_noise=0.06,
+        p_overshoot_extension=0.10, p_overshoot_rotation=0.10, p_early_sweep=0.05,
+        p_backtrack=0.05,
+    ),
+    OperatorProfile(
+        "op1", "practised and brisk: near dead-beat gain, quick reactions",
+        gain=1.1, delay=0.25, neuromotor_lag=0.10, observation_noise=0.14, motor_noise=0.08,
+        p_overshoot_extension=0.15, p_overshoot_rotation=0.10, p_early_sweep=0.10,
+        p_backtrack=0.10,
+    ),
+    OperatorProfile(
+        "op2", "average: a little over-correcting, typical remnant",
+        gain=1.2, delay=0.30, neuromotor_lag=0.12, observation_noise=0.18, motor_noise=0.10,
+        p_overshoot_extension=0.25, p_overshoot_rotation=0.20, p_early_sweep=0.15,
+        p_backtrack=0.15,
+    ),
+    OperatorProfile(
+        "op3", "average with slow reactions: dead-beat gain but a long delay",
+        gain=1.0, delay=0.40, neuromotor_lag=0.15, observation_noise=0.18, motor_noise=0.10,
+        p_overshoot_extension=0.25, p_overshoot_rotation=0.20, p_early_sweep=0.20,
+        p_backtrack=0.15,
+    ),
+    OperatorProfile(
+        "op4", "over-corrector: high gain from continuous-control habits",
+        gain=1.5, delay=0.30, neuromotor_lag=0.10, observation_noise=0.18, motor_noise=0.12,
+        p_overshoot_extension=0.30, p_overshoot_rotation=0.30, p_early_sweep=0.20,
+        p_backtrack=0.20,
+    ),
+    OperatorProfile(
+        "op5", "hesitant novice: low gain, long delay, unsure plan",
+        gain=0.9, delay=0.45, neuromotor_lag=0.18, observation_noise=0.22, motor_noise=0.12,
+        p_overshoot_extension=0.35, p_overshoot_rotation=0.30, p_early_sweep=0.30,
+        p_backtrack=0.25,
+    ),
+    OperatorProfile(
+        "op6", "aggressive novice: high gain and long delay, overshoots and oscillates",
+        gain=1.6, delay=0.40, neuromotor_lag=0.12, observation_noise=0.22, motor_noise=0.15,
+        p_overshoot_extension=0.40, p_overshoot_rotation=0.35, p_early_sweep=0.30,
+        p_backtrack=0.30,
+    ),
+    OperatorProfile(
+        "op7", "erratic novice: everything at once, noisiest hand",
+        gain=1.4, delay=0.45, neuromotor_lag=0.15, observation_noise=0.25, motor_noise=0.18,
+        p_overshoot_extension=0.50, p_overshoot_rotation=0.40, p_early_sweep=0.40,
+        p_backtrack=0.35,
+    ),
+)  # fmt: skip
+"""The eight operator profiles, from most to least skilled (roughly)."""
+
+
+def apply_dead_zone(stick: np.ndarray, dead_zone: float) -> np.ndarray:
+    """Radial scaled dead zone: zero inside ``dead_zone``, rescaled to [0, 1] outside."""
+    norm = math.hypot(float(stick[0]), float(stick[1]))
+    if norm <= dead_zone:
+        return np.zeros(2)
+    scale = min((norm - dead_zone) / (1.0 - dead_zone), 1.0) / norm
+    return np.asarray(stick, dtype=np.float64) * scale
+
+
+def step_response(elapsed: float, natural_frequency: float = PD_NATURAL_FREQUENCY) -> float:
+    """Fraction of a commanded pose change completed ``elapsed`` seconds into a step."""
+    x = natural_frequency * max(elapsed, 0.0)
+    return 1.0 - (1.0 + x) * math.exp(-x)
+
+
+@dataclass
+class _Mode:
+    kind: str
+    start: int
+    steps_left: int
+    intent: tuple[float, float] | None = None  # fixed intent (early sweep / wrong move)
+    target: float | None = None  # overshoot target (r or theta)
+    direction: float = 0.0
+    replay: list[tuple[float, float]] | None = None  # backtrack: intents to undo, in order
+    undoing: bool = False
+
+
+class SimulatedOperator:
+    """One operator steering the arm; call :meth:`reset` per episode, then :meth:`act` per step.
+
+    Parameters
+    ----------
+    profile
+        The person's parameters.
+    expert
+        Whose intent they follow (default :class:`PartExtractionExpert`).
+    """
+
+    def __init__(self, profile: OperatorProfile, expert: PartExtractionExpert | None = None):
+        self.profile = profile
+        self.expert = expert or PartExtractionExpert()
+        self._lag = math.exp(-STEP_SECONDS / profile.neuromotor_lag)
+        self.events: list[dict[str, Any]] = []
+
+    def reset(self, state: np.ndarray, rng: np.random.Generator) -> None:
+        """Start an episode from ``state``; ``rng`` drives every random choice in it."""
+        p = self.profile
+        self._rng = rng
+        self._history = [np.asarray(state, dtype=np.float64)]
+        self._stick = np.zeros(2)
+        self._t = 0
+        self._mode: _Mode | None = None
+        self._pending = [m for m in ERROR_MODES if rng.random() < p.mode_probability(m)]
+        self._early_at = rng.uniform(*p.early_sweep_cm) * 0.01
+        self._backtrack_at = int(rng.integers(4, 40))
+        self._last_phase = None
+        self._align_direction = 1.0
+        self.events = []
+
+    # ------------------------------------------------------------ perception
+    def _perceived(self) -> np.ndarray:
+        delay = self.profile.delay
+        whole = int(delay // STEP_SECONDS)
+        frac = delay - whole * STEP_SECONDS
+        h = self._history
+        newer = h[max(len(h) - 1 - whole, 0)]
+        older = h[max(len(h) - 2 - whole, 0)]
+        if frac == 0.0:
+            return newer
+        w = step_response(STEP_SECONDS - frac)
+        return older + w * (newer - older)
+
+    # ------------------------------------------------------------ error modes
+    def _maybe_start_mode(self, plan, perceived: np.ndarray) -> None:
+        p, rng = self.profile, self._rng
+        theta, r = float(perceived[2]), float(perceived[3])
+        previous, self._last_phase = self._last_phase, plan.phase
+        for kind in list(self._pending):
+            mode = None
+            if kind == "overshoot_extension" and plan.phase == "sweep" and previous == "insert":
+                # the gripper just reached the seam's depth: keep extending
+                extra = rng.uniform(*p.overshoot_extension_cm) * 0.01
+                mode = _Mode(kind, self._t, 12, target=r + extra)
+            elif kind == "overshoot_rotation" and plan.phase == "insert" and previous == "align":
+                # just lined up with the seam: keep rotating the way it was going
+                direction = self._align_direction
+                extra = math.radians(rng.uniform(*p.overshoot_rotation_deg))
+                mode = _Mode(
+                    kind, self._t, 12, target=theta + direction * extra, direction=direction
+                )
+            elif kind == "early_sweep" and plan.phase == "insert":
+                if 0 < plan.target_r - r <= self._early_at:
+                    n = int(rng.integers(p.early_sweep_steps[0], p.early_sweep_steps[1] + 1))
+                    mode = _Mode(kind, self._t, n, intent=(-1.0, 0.0))
+            elif kind == "backtrack" and self._t >= self._backtrack_at:
+                if plan.phase in ("insert", "sweep"):
+                    n = int(rng.integers(p.backtrack_steps[0], p.backtrack_steps[1] + 1))
+                    if plan.phase == "sweep":
+                        wrong = (0.0, 1.0)  # push outward instead of sweeping
+                    else:
+                        wrong = (-1.0, 0.0) if rng.random() < 0.5 else (1.0, 0.0)
+                    mode = _Mode(kind, self._t, n, intent=wrong, replay=[])
+            if mode is not None:
+                self._pending.remove(kind)
+                self._mode = mode
+                self.events.append({"mode": kind, "start": self._t})
+                return
+
+    def _mode_intent(self, plan, perceived: np.ndarray) -> np.ndarray | None:
+        """The misaligned intent (pose change in action units) of the active mode, if any."""
+        m = self._mode
+        if m is None:
+            return None
+        theta, r = float(perceived[2]), float(perceived[3])
+        intent: tuple[float, float] | None
+        if m.kind == "overshoot_extension":
+            remaining = (m.target - r) / EXTENSION_PER_UNIT
+            intent = None if remaining <= 0.3 else (0.0, remaining)
+        elif m.kind == "overshoot_rotation":
+            remaining = (m.target - theta) / ROTATION_PER_UNIT
+            intent = None if remaining * m.direction <= 0.3 else (remaining, 0.0)
+        elif m.kind == "early_sweep":
+            intent = m.intent
+        else:  # backtrack: the wrong move, then the same moves undone in reverse order
+            if not m.undoing:
+                intent = m.intent
+                m.replay.append(m.intent)
+            elif m.replay:
+                a = m.replay.pop()
+                intent = (-a[0], -a[1])
+            else:
+                intent = None
+        m.steps_left -= 1
+        if m.kind == "backtrack" and not m.undoing and m.steps_left <= 0:
+            m.undoing = True
+            m.steps_left = len(m.replay) + 1
+        if intent is None or m.steps_left < 0:
+            self.events[-1]["end"] = self._t
+            self._mode = None
+            return None
+        return np.asarray(intent, dtype=np.float64)
+
+    # ------------------------------------------------------------ acting
+    def act(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """One step: ``(demonstrated control, intended control, mistake code)``.
+
+        ``state`` is the true current state; the operator sees a delayed version of it.
+        """
+        state = np.asarray(state, dtype=np.float64)
+        if self._t > 0:
+            self._history.append(state)
+            if len(self._history) > 4:
+                self._history.pop(0)
+        p, rng = self.profile, self._rng
+        intended = clip_to_disc(self.expert.plan(state).increment)
+        perceived = self._perceived()
+        plan = self.expert.plan(perceived)
+        if plan.phase == "align" and plan.increment[0] != 0:
+            self._align_direction = math.copysign(1.0, plan.increment[0])
+        if self._mode is None and self._pending:
+            self._maybe_start_mode(plan, perceived)
+        else:
+            self._last_phase = plan.phase
+        mode_intent = self._mode_intent(plan, perceived)
+        in_mode = mode_intent is not None
+        error = np.asarray(plan.increment if mode_intent is None else mode_intent, dtype=float)
+        error = error * (1.0 + p.observation_noise * rng.standard_normal(2))
+        command = p.gain * error
+        command = command + p.motor_noise * math.hypot(*command) * rng.standard_normal(2)
+        gated = clip_to_disc(command).astype(np.float64)
+        self._stick = self._lag * self._stick + (1.0 - self._lag) * gated
+        demonstrated = apply_dead_zone(self._stick, p.dead_zone).astype(np.float32)
+        self._t += 1
+        if float(np.hypot(*(demonstrated - intended))) <= LABEL_TOLERANCE:
+            label = MISTAKE_NONE
+        else:
+            label = MISTAKE_OBSTRUCTIVE if in_mode else MISTAKE_JITTER
+        return demonstrated, intended, label
+
+
+# ---------------------------------------------------------------- datasets
+def run_episode(
+    env: PartExtractionEnv,
+    operator: SimulatedOperator,
+    initial_state: InitialState,
+    rng: np.random.Generator,
+    *,
+    images: bool = True,
+) -> dict[str, Any]:
+    """Let ``operator`` demonstrate once from ``initial_state``; returns per-frame arrays.
+
+    Frames are ``(observation before the step, control)`` pairs; the episode ends on the step
+    that extracts a part or after ``env.max_steps`` steps.
+    """
+    obs, info = env.reset(options={"initial_state": initial_state})
+    operator.reset(obs["state"], rng)
+    states, frames, actions, intended, labels = [], [], [], [], []
+    success = False
+    for _ in range(env.max_steps):
+        u, u_star, label = operator.act(obs["state"])
+        states.append(obs["state"])
+        if images:
+            frames.append(obs["image"])
+        actions.append(u)
+        intended.append(u_star)
+        labels.append(label)
+        obs, _, terminated, truncated, info = env.step(u)
+        if terminated or truncated:
+            success = bool(info["success"])
+            break
+    out: dict[str, Any] = {
+        "state": np.asarray(states, dtype=np.float32),
+        "actions": np.asarray(actions, dtype=np.float32),
+        "intended_actions": np.asarray(intended, dtype=np.float32),
+        "mistake": np.asarray(labels, dtype=np.int8),
+        "success": success,
+        "events": list(operator.events),
+    }
+    if images:
+        out["image"] = np.asarray(frames, dtype=np.uint8)
+    return out
+
+
+def _episode_seed(seed: int, operator: int, episode: int) -> np.random.SeedSequence:
+    return np.random.SeedSequence([int(seed), int(operator), int(episode)])
+
+
+def _simulate_chunk(
+    profile: OperatorProfile,
+    operator_index: int,
+    states: Sequence[InitialState],
+    image_size: int,
+    images: bool,
+    seed: int,
+) -> list[dict[str, Any]]:
+    env = PartExtractionEnv(image_size=image_size, obs_mode="both" if images else "state")
+    operator = SimulatedOperator(profile)
+    out = []
+    for s in states:
+        rng = np.random.default_rng(_episode_seed(seed, operator_index, s.index))
+        episode = run_episode(env, operator, s, rng, images=images)
+        episode["index"] = s.index
+        episode["initial_state"] = s.to_dict()
+        out.append(episode)
+    env.close()
+    return out
+
+
+def simulate_demonstrations(
+    n_operators: int = 8,
+    n_episodes: int = 60,
+    image_size: int = 64,
+    seed: int = 0,
+    obs_mode: str = "both",
+    progress: Callable[[int, int], None] | None = None,
+    n_jobs: int = 1,
+    *,
+    profiles: Sequence[OperatorProfile] | None = None,
+    states: Sequence[InitialState] | None = None,
+) -> Demonstrations:
+    """Simulate the paper's data collection: every operator demonstrates the same states.
+
+    Parameters
+    ----------
+    n_operators
+        How many of :data:`OPERATOR_PROFILES` (or of ``profiles``) demonstrate, in order.
+    n_episodes
+        Episodes per operator: the first ``n_episodes`` training initial states (at most 60).
+    image_size
+        Side of the ``image`` observation.
+    seed
+        Seeds the operators' randomness (episode ``i`` of operator ``k`` draws from
+        ``SeedSequence([seed, k, i])``, so the data do not depend on ``n_jobs``). The initial
+        states are the fixed training set (``initial_states("train", 0)``) unless ``states``
+        is given.
+    obs_mode
+        ``"both"``, ``"state"`` or ``"image"``: which observations to store.
+    progress
+        Called as ``progress(episodes_done, episodes_total)`` as work completes.
+    n_jobs
+        Worker processes (joblib); 1 runs in this process.
+    profiles
+        Operator profiles to use instead of :data:`OPERATOR_PROFILES`.
+    states
+        Initial states to use instead of the training set (``n_episodes`` is then ignored).
+
+    Returns
+    -------
+    Demonstrations
+        Episodes ordered by operator, then initial state, with annotations ``mistake`` (int8,
+        :data:`demosift.data.labels.MISTAKE_LABELS`), ``gripper_xy`` (N x 2 metres) and
+        ``intended_actions`` (N x 2), and episode metadata ``operator``, ``index``, ``success``,
+        ``source`` (``"sim"``), ``initial_state`` and ``events`` (the error modes that occurred,
+        with their start and end steps).
+    """
+    profiles = tuple(OPERATOR_PROFILES if profiles is None else profiles)
+    if not 1 <= n_operators <= len(profiles):
+        raise ConfigError(f"n_operators must lie in [1, {len(profiles)}], got {n_operators}")
+    if obs_mode not in ("both", "state", "image"):
+        raise ConfigError(f"obs_mode must be 'both', 'state' or 'image', got {obs_mode!r}")
+    if states is None:
+        train = initial_states("train")
+        if not 1 <= n_episodes <= len(train):
+            raise ConfigError(
+                f"n_episodes must lie in [1, {len(train)}] (the training initial states), "
+                f"got {n_episodes}"
+            )
+        states = train[:n_episodes]
+    states = list(states)
+    images = obs_mode in ("both", "image")
+    chunk = 10
+    tasks = [
+        (profiles[k], k, states[i : i + chunk])
+        for k in range(n_operators)
+        for i in range(0, len(states), chunk)
+    ]
+    total = n_operators * len(states)
+    results: list[list[dict[str, Any]]] = []
+    done = 0
+    if n_jobs == 1:
+        for profile, k, part in tasks:
+            episodes = []
+            for s in part:  # one episode at a time, for a finer progress bar
+                episodes.extend(_simulate_chunk(profile, k, [s], image_size, images, seed))
+                done += 1
+                if progress is not None:
+                    progress(done, total)
+            results.append(episodes)
+    else:
+        from joblib import Parallel, delayed
+
+        runner = Parallel(n_jobs=n_jobs, return_as="generator")
+        jobs = (
+            delayed(_simulate_chunk)(profile, k, part, image_size, images, seed)
+            for profile, k, part in tasks
+        )
+        for episodes in runner(jobs):
+            results.append(episodes)
+            done += len(episodes)
+            if progress is not None:
+                progress(done, total)
+    flat = [(task[1], ep) for task, eps in zip(tasks, results) for ep in eps]
+    return _assemble(flat, profiles, image_size, obs_mode, seed)
+
+
+def _assemble(
+    episodes: list[tuple[int, dict[str, Any]]],
+    profiles: Sequence[OperatorProfile],
+    image_size: int,
+    obs_mode: str,
+    seed: int,
+) -> Demonstrations:
+    lengths = np.array([len(ep["actions"]) for _, ep in episodes], dtype=np.int64)
+    state = np.concatenate([ep["state"] for _, ep in episodes])
+    observations: dict[str, np.ndarray] = {}
+    if obs_mode in ("both", "state"):
+        observations["state"] = state
+    if obs_mode in ("both", "image"):
+        observations["image"] = np.concatenate([ep["image"] for _, ep in episodes])
+    meta = [
+        {
+            "operator": profiles[k].name,
+            "index": int(ep["index"]),
+            "success": bool(ep["success"]),
+            "source": "sim",
+            "initial_state": ep["initial_state"],
+            "events": ep["events"],
+        }
+        for k, ep in episodes
+    ]
+    used = sorted({k for k, _ in episodes})
+    return Demonstrations(
+        actions=np.concatenate([ep["actions"] for _, ep in episodes]),
+        episode_ends=np.cumsum(lengths),
+        observations=observations,
+        annotations={
+            "mistake": np.concatenate([ep["mistake"] for _, ep in episodes]),
+            "gripper_xy": state[:, :2].copy(),
+            "intended_actions": np.concatenate([ep["intended_actions"] for _, ep in episodes]),
+        },
+        episode_meta=meta,
+        control_hz=1.0 / STEP_SECONDS,
+        action_low=-np.ones(2),
+        action_high=np.ones(2),
+        action_names=["rotation", "extension"],
+        attrs={
+            "env_id": ENV_ID,
+            "image_size": int(image_size),
+            "state_names": list(STATE_NAMES),
+            "label_names": {"mistake": list(MISTAKE_LABELS)},
+            "generator": "demosift.sim.operators.simulate_demonstrations",
+            "seed": int(seed),
+            "label_tolerance": LABEL_TOLERANCE,
+            "max_steps": MAX_STEPS,
+            "operators": {profiles[k].name: profiles[k].to_dict() for k in used},
+        },
+    )
