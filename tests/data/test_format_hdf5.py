@@ -206,3 +206,14 @@ def test_bad_keys_are_refused(tmp_path, small_demos):
     with pytest.raises(DatasetError, match="cannot be stored"):
         bad.save(tmp_path / "bad.h5")
     assert not (tmp_path / "bad.h5").exists()
+
+
+def test_sparse_and_dense_lazy_reads_match(tmp_path, small_demos):
+    path = small_demos.save(tmp_path / "d.h5")
+    images = demosift.load(path).observations["image"]
+    full = small_demos.observations["image"]
+    rng = np.random.default_rng(1)
+    for n in (1, 3, 40, len(full)):
+        rows = np.sort(rng.choice(len(full), n, replace=False))
+        assert np.array_equal(images[rows], full[rows])
+    assert np.array_equal(images[[9, 2, 2, 0]], full[[9, 2, 2, 0]])

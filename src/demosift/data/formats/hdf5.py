@@ -107,8 +107,24 @@ class H5Frames:
     def __len__(self) -> int:
         return self.shape[0]
 
+    def _read_rows(self, rows: np.ndarray) -> np.ndarray:
+        # h5py's point selection is slow (one hyperslab per row); read covering slices instead:
+        # the whole span when it is dense, else one slice per run of consecutive rows.
+        if rows.size == 0:
+            return self.dataset[0:0]
+        lo, hi = int(rows[0]), int(rows[-1]) + 1
+        if hi - lo <= 2 * rows.size:
+            return self.dataset[lo:hi][rows - lo]
+        breaks = np.flatnonzero(np.diff(rows) != 1) + 1
+        runs = np.split(rows, breaks)
+        return np.concatenate([self.dataset[int(r[0]) : int(r[-1]) + 1] for r in runs])
+
     def __getitem__(self, index: Any) -> np.ndarray:
         try:
+            if isinstance(index, (list, np.ndarray)) and np.asarray(index).dtype != bool:
+                rows = np.asarray(index, dtype=np.int64)
+                if rows.ndim == 1 and (rows.size < 2 or np.all(np.diff(rows) > 0)):
+                    return self._read_rows(rows)
             return self.dataset[index]
         except (OSError, RuntimeError, KeyError) as exc:
             if not self.dataset.id.valid:
