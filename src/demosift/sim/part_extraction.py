@@ -52,7 +52,7 @@ import pymunk
 from gymnasium import spaces
 
 from demosift.errors import ConfigError
-from demosift.sim.rendering import VIEW, render_scene
+from demosift.sim.rendering import VIEW, draw_scene, render_scene
 
 # ---------------------------------------------------------------- task constants
 STEP_SECONDS = 0.35
@@ -219,6 +219,22 @@ def canonical_slots(centres: np.ndarray) -> list[int]:
     for row in (near, far):
         order.extend(int(i) for i in row[np.argsort(theta[row], kind="stable")])
     return order
+
+
+def draw_state(state: np.ndarray, slot_order: list[int], size: int):
+    """Draw the scene a ``state`` vector describes as a :class:`PIL.Image.Image` of ``size``.
+
+    ``slot_order`` names the part identity in each state slot (``InitialState.slot_order``,
+    stored in episode metadata as ``initial_state["slot_order"]``), which fixes each part's shape.
+    """
+    s = np.asarray(state, dtype=np.float64)
+    parts = []
+    for k, identity in enumerate(slot_order):
+        x, y, c, sn = s[PART_OFFSET + 4 * k : PART_OFFSET + 4 * k + 4]
+        parts.append(transform(PART_SHAPES[identity], x, y, math.atan2(sn, c)))
+    return draw_scene(
+        size, arm_polygons(s[2], s[3]), parts, robot_polygon=np.asarray(ROBOT_HOUSING)
+    )
 
 
 # ---------------------------------------------------------------- initial states

@@ -123,3 +123,63 @@ def draw_scene(
     if supersample > 1:
         image = image.reduce(supersample)
     return image
+
+
+# ---------------------------------------------------------------- episodes (figure 3 style)
+LABEL_RGB = {"none": (20, 20, 20), "jitter": (235, 140, 0), "obstructive": (30, 90, 235)}
+"""Path colours per mistake label (the paper circles inconsistent stretches in blue)."""
+_OTHER_RGB = (150, 0, 160)
+
+
+def draw_episode_frame(
+    background: Image.Image,
+    path_xy: np.ndarray,
+    labels: Sequence[str],
+    *,
+    upto: int | None = None,
+    view: View = VIEW,
+    title: str = "",
+) -> Image.Image:
+    """Overlay the gripper's path on ``background``, each segment coloured by its frame's label.
+
+    Parameters
+    ----------
+    background
+        The scene (any size; the path is scaled to it).
+    path_xy
+        T x 2 gripper positions in workspace metres.
+    labels
+        T label names (``none``, ``jitter``, ``obstructive`` or others, drawn purple).
+    upto
+        Draw the path up to this frame (inclusive) and mark the gripper there; None = all.
+    title
+        Text written in the top-left corner.
+    """
+    image = background.copy()
+    size = image.size[0]
+    draw = ImageDraw.Draw(image)
+    pts = view.to_pixels(np.asarray(path_xy, dtype=np.float64), size)
+    last = len(pts) - 1 if upto is None else int(upto)
+    width = max(1, size // 160)
+    for t in range(min(last, len(pts) - 1)):
+        colour = LABEL_RGB.get(labels[t], _OTHER_RGB)
+        draw.line([tuple(pts[t]), tuple(pts[t + 1])], fill=colour, width=width + 1)
+    dot = max(1, size // 120)
+    for t in range(last + 1):
+        colour = LABEL_RGB.get(labels[t], _OTHER_RGB)
+        x, y = pts[t]
+        draw.ellipse([x - dot, y - dot, x + dot, y + dot], fill=colour)
+    if upto is not None:
+        x, y = pts[last]
+        ring = 3 * dot
+        draw.ellipse([x - ring, y - ring, x + ring, y + ring], outline=(255, 255, 255), width=2)
+    if title:
+        draw.rectangle([0, 0, size, 14], fill=(255, 255, 255))
+        draw.text((3, 1), title, fill=(0, 0, 0))
+    legend_y = size - 14
+    x = 3
+    for name, colour in LABEL_RGB.items():
+        draw.rectangle([x, legend_y + 3, x + 8, legend_y + 11], fill=colour)
+        draw.text((x + 11, legend_y), name, fill=(255, 255, 255))
+        x += 14 + 7 * len(name)
+    return image
