@@ -1,9 +1,75 @@
-"""CLI commands of the reproduce_remy group (filled in by the issue that builds them)."""
+"""``demosift reproduce remy2009 -o report/``: the coherence-based filtering experiment."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+from demosift.cli.reproduce import reproduce_app
 
 
 def register(app: typer.Typer) -> None:
-    """Add this group's commands to the main app."""
+    """Add ``remy2009`` to the ``reproduce`` group."""
+    reproduce_app.command("remy2009")(remy2009)
+
+
+def remy2009(
+    out: Path = typer.Option(..., "-o", "--out", help="Report folder to write."),
+    seeds: str = typer.Option(
+        "10,11,12,13,14", help="Comma-separated seeds of data generation (one run each)."
+    ),
+    rollouts: int = typer.Option(200, help="Rollouts per set and seed (the first 9/12 = paper)."),
+    epochs: int = typer.Option(200, help="Training epochs of the per-axis networks."),
+    quick: bool = typer.Option(
+        False, "--quick", help="A seconds-long run (1 seed, 3 epochs, 12 rollouts): a smoke test."
+    ),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing report."),
+) -> None:
+    """Reproduce Remy et al.: CBF on simulated reach-to-grasp demos, Tables I-III, figures."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from demosift.cli import console
+    from demosift.errors import ConfigError
+    from demosift.experiments.remy2009 import Remy2009Config, run_remy2009
+    from demosift.experiments.remy2009_report import table1, table3, write_remy2009_report
+
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"{out} exists; pass --overwrite or choose another folder")
+    if quick:
+        config = Remy2009Config.small()
+    else:
+        try:
+            seed_list = tuple(int(s) for s in seeds.split(",") if s.strip())
+        except ValueError:
+            raise ConfigError(f"--seeds must be comma-separated integers, got {seeds!r}") from None
+        config = Remy2009Config(seeds=seed_list, rollouts=rollouts, epochs=epochs)
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        console=console,
+    ) as bar:
+        tasks: dict[str, int] = {}
+
+        def progress(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total)
+            bar.update(tasks[stage], completed=done, total=total)
+
+        results = run_remy2009(config, progress=progress)
+    path = write_remy2009_report(results, out, overwrite=overwrite)
+    from rich.table import Table
+
+    for title, (header, rows) in (
+        ("Table I (ours vs paper)", table1(results)),
+        ("Table III (ours vs paper)", table3(results)),
+    ):
+        t = Table(title=title)
+        for h in header:
+            t.add_column(h)
+        for r in rows:
+            t.add_row(*r)
+        console.print(t)
+    console.print(f"report written to {path / 'report.html'} and {path / 'report.md'}")

@@ -1,0 +1,450 @@
+"""The Remy et al. reproduction's report: tables beside the paper's, figures, Markdown and HTML.
+
+:func:`write_remy2009_report` writes, atomically, a folder with ``report.md``, ``report.html``
+(self-contained: figures embedded), ``results.json`` (every number, recomputable), ``config.json``
+and ``figures/*.png``:
+
+- ``fig05_good_demo.png`` / ``fig06_bad_demo.png``: end-effector paths of a good and a bad
+  demonstration (the paper's figures 5 and 6);
+- ``fig12_candidate_sets_b1.png`` / ``fig13_candidate_sets_b2.png``: the CBF graphs (edges = pairs
+  the test did not reject) and candidate sets of each behaviour (figures 12 and 13);
+- ``fig14_rollout_C.png`` / ``fig15_rollout_E.png``: a rollout of the networks trained on sets C
+  and E from the same target (figures 14 and 15);
+- ``success_rates.png``: Table III as bars with 95% intervals, ours beside the paper's.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demosift.experiments.remy2009 import (
+    PAPER_EQUIVALENT,
+    PAPER_TABLE1,
+    PAPER_TABLE2,
+    PAPER_TABLE3,
+    SETS,
+    Remy2009Results,
+)
+
+Table = tuple[list[str], list[list[str]]]
+
+
+def _pm(mean: float, std: float, digits: int = 1, n: int = 1) -> str:
+    return f"{mean:.{digits}f}" if n < 2 else f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+# ------------------------------------------------------------------------------ tables
+def table1(results: Remy2009Results) -> Table:
+    t = results.table1()
+    n = len(results.runs)
+    header = [
+        "Behaviour",
+        "Type I (α) ours",
+        "paper",
+        "Type II (β) ours",
+        "paper",
+        "seeds with the exact split",
+    ]
+    if results.config.alpha_ablation is not None:
+        header += [f"ablation p < {results.config.alpha_ablation}: Type I / Type II"]
+    rows = []
+    for b in (1, 2):
+        r = t[b]
+        p = PAPER_TABLE1[b]
+        row = [
+            str(b),
+            f"{_pm(r['type_i_mean'], r['type_i_std'], 2, n)} / {r['n_good']}"
+            f" (per seed {', '.join(str(int(v)) for v in r['type_i'])})",
+            f"{p['type_i'][0]}/{p['type_i'][1]}",
+            f"{_pm(r['type_ii_mean'], r['type_ii_std'], 2, n)} / {r['n_bad']}"
+            f" (per seed {', '.join(str(int(v)) for v in r['type_ii'])})",
+            f"{p['type_ii'][0]}/{p['type_ii'][1]}",
+            f"{r['exact']} of {n}",
+        ]
+        if "alpha" in r:
+            row.append(f"{r['alpha']['type_i_mean']:.2f} / {r['alpha']['type_ii_mean']:.2f}")
+        rows.append(row)
+    return header, rows
+
+
+def table2(results: Remy2009Results) -> Table:
+    t = results.table2()
+    n = len(results.runs)
+    header = ["Set", "paper set", "Tolerance"]
+    header += [f"learn rate {a} % ours (paper)" for a in "XYZ"]
+    header += [f"MSE {a} ours (paper)" for a in "XYZ"]
+    rows = []
+    for names in SETS.values():
+        for name in names:
+            paper = PAPER_TABLE2.get(PAPER_EQUIVALENT[name], {})
+            for tol, v in t[name].items():
+                p = paper.get(tol)
+                row = [name, PAPER_EQUIVALENT[name], f"{tol:g}"]
+                for a in range(3):
+                    ours = _pm(v["learn_rate_mean"][a], v["learn_rate_std"][a], 1, n)
+                    row.append(f"{ours} ({p[a]:.1f})" if p else ours)
+                for a in range(3):
+                    ours = _pm(v["mse_mean"][a], v["mse_std"][a], 4, n)
+                    row.append(f"{ours} ({p[3 + a]:.3f})" if p else ours)
+                rows.append(row)
+    return header, rows
+
+
+def table3(results: Remy2009Results) -> Table:
+    t = results.table3()
+    n = len(results.runs)
+    header = [
+        "Set",
+        "trained on",
+        "ours, paper-size test (rate; successes per seed)",
+        "paper",
+        f"ours, {results.config.rollouts} targets x {n} seeds (pooled rate, 95% CI)",
+        "spread over seeds (std)",
+    ]
+    rows = []
+    for names in SETS.values():
+        for name in names:
+            r = t[name]
+            ps, lg = r["paper_size"], r["large"]
+            traj = results.runs[0]["sets"][name]["trajectories"]
+            paper = PAPER_TABLE3[PAPER_EQUIVALENT[name]]
+            per_seed = ", ".join(f"{s}/{ps['n']}" for s in ps["successes"])
+            rows.append(
+                [
+                    name,
+                    f"{results.runs[0]['sets'][name]['role']} ({len(traj)} demos in seed "
+                    f"{results.runs[0]['seed']})",
+                    f"{100 * ps['rate_mean']:.0f}% ({per_seed})",
+                    f"{paper[0]}/{paper[1]} = {100 * paper[0] / paper[1]:.0f}%",
+                    f"{100 * lg['rate_pooled']:.1f}% [{100 * lg['ci95'][0]:.1f}, "
+                    f"{100 * lg['ci95'][1]:.1f}]",
+                    f"{100 * lg['rate_std']:.1f} pts",
+                ]
+            )
+    return header, rows
+
+
+def table_paired(results: Remy2009Results) -> Table:
+    header = ["Difference (same targets)", "success difference, pooled", "SE", "rollouts"]
+    rows = [
+        [k, f"{100 * v['mean']:+.1f} pts", f"{100 * v['se']:.1f}", str(v["n"])]
+        for k, v in results.paired_differences().items()
+    ]
+    return header, rows
+
+
+def table_cbf_runs(results: Remy2009Results) -> Table:
+    header = ["Seed", "Behaviour", "median D", "candidate sets (trajectory numbers)", "kept"]
+    rows = []
+    for r in results.runs:
+        for b in (1, 2):
+            c = r["cbf"][b]
+            sets = "; ".join("{" + ", ".join(map(str, s)) + "}" for s in c["candidate_sets"])
+            thr = c["threshold_value"]
+            rows.append(
+                [
+                    str(r["seed"]),
+                    str(b),
+                    "-" if thr is None else f"{thr:.3f}",
+                    sets,
+                    ", ".join(map(str, c["kept"])),
+                ]
+            )
+    return header, rows
+
+
+# ------------------------------------------------------------------------------ figures
+def _plot_path(ax, path: np.ndarray, label: str, color: str) -> None:
+    ax.plot(path[:, 0], path[:, 1], path[:, 2], color=color, label=label)
+    ax.scatter(*path[0], color=color, marker="o", s=20)
+    ax.scatter(*path[-1], color=color, marker="x", s=40)
+
+
+def figure_demo(results: Remy2009Results, trajectory: int, path: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    demo = results.runs[0]["examples"]["demos"][trajectory]
+    ee = np.asarray(demo["ee"])
+    fig = plt.figure(figsize=(9, 4))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    _plot_path(
+        ax, ee, f"trajectory {trajectory}", "tab:blue" if demo["label"] == "good" else "tab:red"
+    )
+    ax.scatter(*demo["target"], -26.0, color="k", marker="*", s=60, label="object")
+    ax.set_xlabel("x (cm)")
+    ax.set_ylabel("y (cm)")
+    ax.set_zlabel("z (cm)")
+    ax.legend(loc="upper left", fontsize=7)
+    ax2 = fig.add_subplot(1, 2, 2)
+    t = np.arange(len(ee)) / 10.0
+    for k, name in enumerate("xyz"):
+        ax2.plot(t, ee[:, k], label=name)
+    ax2.set_xlabel("time (s)")
+    ax2.set_ylabel("position (cm)")
+    ax2.legend(fontsize=7)
+    fig.suptitle(f"{title}: {len(ee)} steps ({len(ee) / 10:.1f} s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_graph(results: Remy2009Results, behaviour: int, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = results.runs[0]["cbf"][behaviour]
+    traj = c["trajectories"]
+    labels = dict(zip(traj, c["labels"]))
+    adj = np.asarray(c["adjacency"], bool)
+    pos: dict[int, tuple[float, float]] = {}
+    x0 = 0.0
+    for s in c["candidate_sets"]:
+        r = 0.0 if len(s) == 1 else 0.4 + 0.08 * len(s)
+        for k, t in enumerate(s):
+            a = 2 * np.pi * k / len(s)
+            pos[t] = (x0 + r * np.cos(a), r * np.sin(a))
+        x0 += 2 * r + 1.0
+    fig, ax = plt.subplots(figsize=(max(5, 0.9 * x0 + 1), 4))
+    for i, ti in enumerate(traj):
+        for j, tj in enumerate(traj):
+            if j > i and adj[i, j]:
+                ax.plot(*zip(pos[ti], pos[tj]), color="0.6", lw=0.8, zorder=1)
+    for t, (x, y) in pos.items():
+        good = labels[t] == "good"
+        ax.scatter(
+            x,
+            y,
+            s=420,
+            color="tab:blue" if good else "tab:red",
+            zorder=2,
+            edgecolor="k",
+            linewidth=2 if t in c["kept"] else 0.5,
+        )
+        ax.text(x, y, str(t), ha="center", va="center", color="w", fontsize=9, zorder=3)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    kept = ", ".join(map(str, c["kept"]))
+    ax.set_title(
+        f"Behaviour {behaviour}, seed {results.runs[0]['seed']}: CBF candidate sets\n"
+        f"blue = good, red = bad; thick outline = kept ({kept})",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_rollout(results: Remy2009Results, set_name: str, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run = results.runs[0]
+    entry = run["sets"][set_name]
+    b = entry["behaviour"]
+    p = np.asarray(entry["example_paths"][0])
+    target = run["examples"]["targets"][b][0]
+    outcome = entry["outcome_kinds"][0]
+    fig = plt.figure(figsize=(5, 4))
+    ax = fig.add_subplot(projection="3d")
+    _plot_path(ax, p, f"network trained on {set_name}", "tab:green")
+    ax.scatter(*target, -26.0, color="k", marker="*", s=60, label="object")
+    ax.set_xlabel("x (cm)")
+    ax.set_ylabel("y (cm)")
+    ax.set_zlabel("z (cm)")
+    ax.legend(fontsize=7)
+    ax.set_title(f"Set {set_name}: {outcome}, execution time {(len(p) - 1) / 10:.1f} s", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_success(results: Remy2009Results, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = results.table3()
+    names = [n for names in SETS.values() for n in names]
+    ours = [100 * t[n]["large"]["rate_pooled"] for n in names]
+    lo = [100 * (t[n]["large"]["rate_pooled"] - t[n]["large"]["ci95"][0]) for n in names]
+    hi = [100 * (t[n]["large"]["ci95"][1] - t[n]["large"]["rate_pooled"]) for n in names]
+    paper = [
+        100 * PAPER_TABLE3[PAPER_EQUIVALENT[n]][0] / PAPER_TABLE3[PAPER_EQUIVALENT[n]][1]
+        for n in names
+    ]
+    x = np.arange(len(names))
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.bar(x - 0.2, ours, 0.4, yerr=[lo, hi], capsize=3, label="ours (pooled, 95% CI)")
+    ax.bar(x + 0.2, paper, 0.4, label="paper (9 or 12 robot tests)", color="0.6")
+    ax.set_xticks(x, names)
+    ax.set_ylabel("grasp success (%)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ------------------------------------------------------------------------------ documents
+def _md_table(table: Table) -> str:
+    header, rows = table
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _html_table(table: Table) -> str:
+    header, rows = table
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows
+    )
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _sections(results: Remy2009Results, figures: dict[str, Path]) -> list[tuple[str, list[Any]]]:
+    cfg = results.config
+    n = len(results.runs)
+    intro = (
+        f"Simulated reproduction of Remy, Park & Howard (coherence-based filtering, CBF) on "
+        f"`demosift/ReachGrasp-v0`: {n} seed(s) of data generation ({list(cfg.seeds)}), "
+        f"{cfg.n_good} good + {cfg.n_bad} bad expert demonstrations per behaviour, CBF with "
+        f"{json.dumps(cfg.cbf)}, three per-axis networks ({cfg.n_hidden} hidden sigmoid units, "
+        f"learning rate {cfg.learning_rate}, {cfg.epochs} epochs, batch {cfg.batch_size}), "
+        f"rollouts from random targets in the 15 x 10 cm area (the paper's {cfg.rollouts_paper} "
+        f"and {cfg.rollouts} per set and seed). Ours are means ± standard deviations over seeds; "
+        "the paper's numbers are in parentheses or in their own column. The paper's sets were "
+        "measured on one physical robot with one data set; ours on a simulator, so only the "
+        "direction and rough size of the effects can be compared."
+    )
+    timing = ", ".join(f"{k} {v:.1f} s" for k, v in results.timings.items())
+    return [
+        ("Setup", [intro, f"Time spent: {timing}."]),
+        ("Table I: CBF errors by behaviour", [table1(results)]),
+        ("CBF candidate sets per seed", [table_cbf_runs(results)]),
+        (
+            "Table II: learning rates and errors",
+            [
+                "Learn rate = % of training samples within the tolerance; MSE in cm² per step², "
+                "the actions' units (the paper does not state its output scaling, so only the "
+                "ordering of sets is comparable).",
+                table2(results),
+            ],
+        ),
+        ("Table III: success rates", [table3(results), table_paired(results)]),
+        ("Figures", [("figure", k, p) for k, p in figures.items()]),
+    ]
+
+
+FIGURE_CAPTIONS = {
+    "fig05": "Figure 5 analogue: a good demonstration (behaviour 1).",
+    "fig06": "Figure 6 analogue: a bad demonstration with extra x, y, z motion (behaviour 1).",
+    "fig12": "Figure 12 analogue: CBF candidate sets, behaviour 1 (edges: not rejected).",
+    "fig13": "Figure 13 analogue: CBF candidate sets, behaviour 2.",
+    "fig14": "Figure 14 analogue: the network trained on C, one rollout.",
+    "fig15": "Figure 15 analogue: the network trained on E, same target.",
+    "success": "Table III as bars: our pooled success with 95% Wilson intervals; the paper's.",
+}
+
+
+def render_markdown(results: Remy2009Results, figures: dict[str, Path]) -> str:
+    out = ["# Reproduction: Remy et al., coherence-based filtering (simulated)", ""]
+    for title, items in _sections(results, figures):
+        out += [f"## {title}", ""]
+        for item in items:
+            if isinstance(item, str):
+                out += [item, ""]
+            elif isinstance(item, tuple) and item and item[0] == "figure":
+                _, key, p = item
+                out += [
+                    f"![{FIGURE_CAPTIONS.get(key, key)}](figures/{p.name})",
+                    "",
+                    f"*{FIGURE_CAPTIONS.get(key, key)}*",
+                    "",
+                ]
+            else:
+                out += [_md_table(item), ""]
+    return "\n".join(out)
+
+
+def render_html(results: Remy2009Results, figures: dict[str, Path]) -> str:
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        "<title>Remy et al. reproduction</title><style>",
+        "body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}",
+        "table{border-collapse:collapse;margin:1em 0;font-size:13px}",
+        "td,th{border:1px solid #bbb;padding:3px 6px;text-align:left}th{background:#eee}",
+        "img{max-width:100%}figure{margin:1em 0}</style></head><body>",
+        "<h1>Reproduction: Remy et al., coherence-based filtering (simulated)</h1>",
+    ]
+    for title, items in _sections(results, figures):
+        parts.append(f"<h2>{html.escape(title)}</h2>")
+        for item in items:
+            if isinstance(item, str):
+                parts.append(f"<p>{html.escape(item)}</p>")
+            elif isinstance(item, tuple) and item and item[0] == "figure":
+                _, key, p = item
+                data = base64.b64encode(Path(p).read_bytes()).decode("ascii")
+                cap = html.escape(FIGURE_CAPTIONS.get(key, key))
+                parts.append(
+                    f"<figure><img alt='{cap}' src='data:image/png;base64,{data}'>"
+                    f"<figcaption>{cap}</figcaption></figure>"
+                )
+            else:
+                parts.append(_html_table(item))
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def write_remy2009_report(
+    results: Remy2009Results, out_dir: str | Path, *, overwrite: bool = False
+) -> Path:
+    """Write the report folder atomically; returns its path (see the module docstring)."""
+    from demosift.data.atomic import atomic_directory
+
+    out_dir = Path(out_dir)
+    with atomic_directory(out_dir, overwrite=overwrite) as tmp:
+        fig_dir = tmp / "figures"
+        fig_dir.mkdir()
+        figures = {
+            "fig05": figure_demo(
+                results, 1, fig_dir / "fig05_good_demo.png", "Good demonstration 1"
+            ),
+        }
+        bad_b1 = [
+            t
+            for t, d in results.runs[0]["examples"]["demos"].items()
+            if d["label"] == "bad" and d["behaviour"] == 1
+        ]
+        if bad_b1:
+            figures["fig06"] = figure_demo(
+                results, bad_b1[0], fig_dir / "fig06_bad_demo.png", f"Bad demonstration {bad_b1[0]}"
+            )
+        figures["fig12"] = figure_graph(results, 1, fig_dir / "fig12_candidate_sets_b1.png")
+        figures["fig13"] = figure_graph(results, 2, fig_dir / "fig13_candidate_sets_b2.png")
+        figures["fig14"] = figure_rollout(results, "C", fig_dir / "fig14_rollout_C.png")
+        figures["fig15"] = figure_rollout(results, "E", fig_dir / "fig15_rollout_E.png")
+        figures["success"] = figure_success(results, fig_dir / "success_rates.png")
+        (tmp / "results.json").write_text(json.dumps(results.to_dict()))
+        (tmp / "config.json").write_text(json.dumps(results.config.to_dict(), indent=2))
+        (tmp / "report.md").write_text(render_markdown(results, figures))
+        (tmp / "report.html").write_text(render_html(results, figures))
+    return out_dir

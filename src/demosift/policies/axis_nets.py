@@ -1,0 +1,317 @@
+"""The paper's learner: three independent one-hidden-layer networks, one per Cartesian axis.
+
+Remy et al., sec. III-D and IV-C-2 (figure 11): each network reads the end effector's (x, y, z)
+and the camera's (X, Y, W) and outputs "the proper differential value for the next movement" of
+its own axis; the networks are trained apart "in order to avoid the potential coupling of motion
+in the X, Y and Z axis". Back-propagation with learning rate 0.10 and an error limit (tolerance)
+of 0.01, 0.02, 0.05 or 0.1; "the best networks in terms of error" are kept.
+
+What each term means here
+-------------------------
+- **Tolerance (error limit)**: as in classic back-propagation tools, a training sample whose
+  output error is within the tolerance produces no weight change (its error counts as zero); one
+  network is trained per (axis, tolerance).
+- **Learn rate** (Table II): the percentage of training samples whose output is within the
+  tolerance after training. **Error**: the mean squared error over the training samples, in the
+  action's units (cm per 100 ms step; the actions are already normalised to [-1, 1]).
+- **Learning rate 0.10**: plain stochastic gradient descent on ``0.5 e^2`` per sample, summed over
+  a mini-batch of ``batch_size`` samples (so each sample moves the weights as in online
+  back-propagation with rate 0.10), for ``epochs`` passes in a seeded random order.
+- **Best network**: for each axis, the tolerance whose network has the lowest training MSE is the
+  one the controller uses.
+- **Inputs** are standardised with the training set's mean and standard deviation (stored with the
+  weights); hidden units are sigmoids (the classic three-layer network), the output is linear.
+- **Grasp**: the paper's networks output only the x, y, z increments. The controller closes the
+  gripper when the camera reading looks like the training demonstrations' own grasp frames: ``W``
+  at least their smallest (the marker as close as at any demonstrated grasp) and ``X``, ``Y``
+  within three standard deviations of their mean; a rule read from the same training set.
+
+All 12 networks (3 axes x 4 tolerances) train together as one batched PyTorch model; they share no
+weights and no gradients.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from demosift.data.demonstrations import Demonstrations
+from demosift.errors import ConfigError, DatasetError
+
+AXES = ("x", "y", "z")
+PAPER_TOLERANCES = (0.01, 0.02, 0.05, 0.1)
+
+
+@dataclass
+class AxisNetsConfig:
+    """Settings of :class:`AxisNets` (the paper's values where it gives them)."""
+
+    n_hidden: int = 10
+    learning_rate: float = 0.10
+    tolerances: tuple[float, ...] = PAPER_TOLERANCES
+    epochs: int = 200
+    batch_size: int = 8
+    seed: int = 0
+    obs_key: str = "state"
+
+    def __post_init__(self) -> None:
+        self.tolerances = tuple(float(t) for t in self.tolerances)
+        if self.n_hidden < 1 or self.epochs < 1 or self.batch_size < 1:
+            raise ConfigError("n_hidden, epochs and batch_size must be >= 1")
+        if not self.tolerances or min(self.tolerances) < 0:
+            raise ConfigError(f"tolerances must be non-negative, got {self.tolerances}")
+        if not self.learning_rate > 0:
+            raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
+
+
+@dataclass
+class AxisNetsFit:
+    """Training figures (the paper's Table II) of one :meth:`AxisNets.fit`.
+
+    ``learn_rate[t][a]`` is the percentage of training samples within tolerance ``t`` for axis
+    ``a`` (x, y, z); ``mse[t][a]`` the training mean squared error; ``chosen[a]`` the tolerance
+    whose network the controller uses; ``loss_curve[t][a]`` the MSE after each epoch.
+    """
+
+    tolerances: list[float]
+    learn_rate: list[list[float]]
+    mse: list[list[float]]
+    chosen: list[float]
+    n_samples: int
+    loss_curve: list[list[list[float]]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class AxisNets:
+    """Three per-axis networks (per tolerance) plus the grasp rule; a controller for ReachGrasp.
+
+    Parameters
+    ----------
+    config
+        :class:`AxisNetsConfig` (or keyword arguments for one).
+
+    Attributes
+    ----------
+    fit_
+        :class:`AxisNetsFit` after :meth:`fit`.
+    """
+
+    def __init__(self, config: AxisNetsConfig | None = None, **kwargs: Any) -> None:
+        self.config = config if config is not None else AxisNetsConfig(**kwargs)
+        n_nets = 3 * len(self.config.tolerances)
+        h = self.config.n_hidden
+        self._w1 = torch.zeros(n_nets, 6, h, dtype=torch.float64)
+        self._b1 = torch.zeros(n_nets, 1, h, dtype=torch.float64)
+        self._w2 = torch.zeros(n_nets, h, 1, dtype=torch.float64)
+        self._b2 = torch.zeros(n_nets, 1, 1, dtype=torch.float64)
+        self._mean = np.zeros(6)
+        self._std = np.ones(6)
+        self._chosen = np.zeros(3, dtype=np.int64)
+        self._grasp_low = np.full(3, np.inf)
+        self._grasp_high = np.full(3, -np.inf)
+
+    # ------------------------------------------------------------------ training
+    def _forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x: (n_nets, B, 6) -> (n_nets, B)."""
+        hidden = torch.sigmoid(torch.bmm(x, self._w1) + self._b1)
+        return (torch.bmm(hidden, self._w2) + self._b2)[..., 0]
+
+    def fit(
+        self, demos: Demonstrations, *, progress: Callable[[int, int], None] | None = None
+    ) -> AxisNetsFit:
+        """Train on every frame of ``demos`` (``state`` (6,) -> the first three actions)."""
+        cfg = self.config
+        states = np.asarray(demos.frames(cfg.obs_key), dtype=np.float64)
+        if states.ndim != 2 or states.shape[1] != 6:
+            raise DatasetError(
+                f"AxisNets needs a 6-column {cfg.obs_key!r} (ee x, y, z, image X, Y, W); "
+                f"got shape {states.shape}",
+                path=demos.source,
+                key=cfg.obs_key,
+            )
+        if demos.action_dim < 3:
+            raise DatasetError("AxisNets needs at least 3 action dimensions (dx, dy, dz)")
+        targets = np.asarray(demos.actions[:, :3], dtype=np.float64)
+        self._fit_grasp_rule(demos, states)
+        self._mean = states.mean(axis=0)
+        self._std = np.where(states.std(axis=0) > 0, states.std(axis=0), 1.0)
+        x_all = torch.from_numpy((states - self._mean) / self._std)
+        n = len(x_all)
+        tol = torch.tensor(cfg.tolerances, dtype=torch.float64)
+        n_tol = len(cfg.tolerances)
+        # net k = axis (k // n_tol), tolerance (k % n_tol)
+        axis_of = torch.arange(3).repeat_interleave(n_tol)
+        tol_of = tol.repeat(3)[:, None]
+        y_all = torch.from_numpy(targets).T[axis_of]  # (n_nets, N)
+        gen = torch.Generator().manual_seed(int(cfg.seed))
+        n_nets, h = 3 * n_tol, cfg.n_hidden
+        # classic initialisation: uniform in +-1/sqrt(fan-in)
+        self._w1 = (torch.rand(n_nets, 6, h, generator=gen, dtype=torch.float64) * 2 - 1) / 6**0.5
+        self._b1 = (torch.rand(n_nets, 1, h, generator=gen, dtype=torch.float64) * 2 - 1) / 6**0.5
+        self._w2 = (torch.rand(n_nets, h, 1, generator=gen, dtype=torch.float64) * 2 - 1) / h**0.5
+        self._b2 = torch.zeros(n_nets, 1, 1, dtype=torch.float64)
+        params = [self._w1, self._b1, self._w2, self._b2]
+        for p in params:
+            p.requires_grad_(True)
+        curve: list[list[float]] = []
+        for epoch in range(cfg.epochs):
+            order = torch.randperm(n, generator=gen)
+            for start in range(0, n, cfg.batch_size):
+                idx = order[start : start + cfg.batch_size]
+                xb = x_all[idx].expand(n_nets, -1, -1)
+                err = self._forward(xb) - y_all[:, idx]
+                err = torch.where(err.abs() > tol_of, err, torch.zeros_like(err))
+                loss = 0.5 * (err * err).sum()
+                grads = torch.autograd.grad(loss, params)
+                with torch.no_grad():
+                    for p, g in zip(params, grads):
+                        p -= cfg.learning_rate * g
+            with torch.no_grad():
+                err = self._forward(x_all.expand(n_nets, -1, -1)) - y_all
+                curve.append((err * err).mean(dim=1).tolist())
+            if progress is not None:
+                progress(epoch + 1, cfg.epochs)
+        for p in params:
+            p.requires_grad_(False)
+        with torch.no_grad():
+            err = (self._forward(x_all.expand(n_nets, -1, -1)) - y_all).numpy()
+        mse = (err**2).mean(axis=1).reshape(3, n_tol)
+        within = (np.abs(err) <= tol_of.numpy()).mean(axis=1).reshape(3, n_tol) * 100
+        self._chosen = np.argmin(mse, axis=1)
+        curves = np.asarray(curve).reshape(cfg.epochs, 3, n_tol).transpose(2, 1, 0)
+        self.fit_ = AxisNetsFit(
+            tolerances=list(cfg.tolerances),
+            learn_rate=within.T.tolist(),
+            mse=mse.T.tolist(),
+            chosen=[cfg.tolerances[k] for k in self._chosen],
+            n_samples=n,
+            loss_curve=curves.tolist(),
+        )
+        return self.fit_
+
+    def _fit_grasp_rule(self, demos: Demonstrations, states: np.ndarray) -> None:
+        grasp_rows = []
+        if demos.action_dim >= 4:
+            grasp_rows = np.flatnonzero(np.asarray(demos.actions[:, 3]) > 0)
+        if len(grasp_rows) == 0:  # no grasp command recorded: the episodes' last frames
+            grasp_rows = demos.episode_ends - 1
+        xyw = states[grasp_rows, 3:6]
+        spread = 3.0 * xyw.std(axis=0, ddof=1) if len(xyw) > 1 else np.zeros(3)
+        self._grasp_low = np.r_[xyw[:, :2].mean(axis=0) - spread[:2], xyw[:, 2].min()]
+        self._grasp_high = np.r_[xyw[:, :2].mean(axis=0) + spread[:2], np.inf]
+
+    # ------------------------------------------------------------------ control
+    def predict(self, states: Any, tolerance: float | None = None) -> np.ndarray:
+        """(N, 3) increments for (N, 6) states: each axis's chosen network (or one tolerance)."""
+        s = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        x = torch.from_numpy((s - self._mean) / self._std)
+        n_tol = len(self.config.tolerances)
+        if tolerance is None:
+            nets = [a * n_tol + int(self._chosen[a]) for a in range(3)]
+        else:
+            if tolerance not in self.config.tolerances:
+                raise ConfigError(f"no network for tolerance {tolerance}")
+            k = self.config.tolerances.index(tolerance)
+            nets = [a * n_tol + k for a in range(3)]
+        with torch.no_grad():
+            hidden = torch.sigmoid(torch.einsum("bi,kih->kbh", x, self._w1[nets]) + self._b1[nets])
+            out = torch.einsum("kbh,kho->kbo", hidden, self._w2[nets]) + self._b2[nets]
+        return out[..., 0].numpy().T
+
+    def wants_grasp(self, state: np.ndarray) -> bool:
+        """Whether the camera reading lies in the training grasps' box."""
+        xyw = np.asarray(state, dtype=np.float64)[3:6]
+        return bool(np.all(xyw >= self._grasp_low) and np.all(xyw <= self._grasp_high))
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """The (dx, dy, dz, grasp) action for a ReachGrasp observation."""
+        state = np.asarray(observation[self.config.obs_key], dtype=np.float64)
+        action = np.empty(4, dtype=np.float32)
+        action[:3] = np.clip(self.predict(state)[0], -1.0, 1.0)
+        action[3] = 1.0 if self.wants_grasp(state) else -1.0
+        return action
+
+    # ------------------------------------------------------------------ files
+    def save(self, path: str | Path) -> Path:
+        """Weights as ``.npz`` plus a JSON config beside it (``<path>.json``); no pickle."""
+        from demosift.data.atomic import atomic_file
+
+        path = Path(path)
+        arrays = {
+            "w1": self._w1.numpy(),
+            "b1": self._b1.numpy(),
+            "w2": self._w2.numpy(),
+            "b2": self._b2.numpy(),
+            "mean": self._mean,
+            "std": self._std,
+            "chosen": self._chosen,
+            "grasp_low": self._grasp_low,
+            "grasp_high": self._grasp_high,
+        }
+        with atomic_file(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
+        cfg = asdict(self.config)
+        cfg["tolerances"] = list(cfg["tolerances"])
+        with atomic_file(path.with_suffix(path.suffix + ".json")) as tmp:
+            tmp.write_text(json.dumps({"kind": "AxisNets", "config": cfg}, indent=2))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> AxisNets:
+        """Read what :meth:`save` wrote."""
+        path = Path(path)
+        meta = json.loads(path.with_suffix(path.suffix + ".json").read_text())
+        if meta.get("kind") != "AxisNets":
+            raise DatasetError("not an AxisNets file", path=path)
+        net = cls(AxisNetsConfig(**meta["config"]))
+        with np.load(path, allow_pickle=False) as f:
+            net._w1, net._b1 = torch.from_numpy(f["w1"]), torch.from_numpy(f["b1"])
+            net._w2, net._b2 = torch.from_numpy(f["w2"]), torch.from_numpy(f["b2"])
+            net._mean, net._std, net._chosen = f["mean"], f["std"], f["chosen"]
+            net._grasp_low, net._grasp_high = f["grasp_low"], f["grasp_high"]
+        return net
+
+
+@dataclass
+class Rollout:
+    """One controlled episode: outcome and the end effector's path."""
+
+    success: bool
+    outcome: str
+    steps: int
+    target: list[float]
+    path: np.ndarray
+
+
+def rollout(
+    policy: Any,
+    behaviour: int,
+    *,
+    target: Sequence[float],
+    start: Sequence[float] | None = None,
+    seed: int = 0,
+    max_steps: int = 300,
+) -> Rollout:
+    """Run ``policy.act`` on ``ReachGraspEnv(behaviour)`` from a given target (and start)."""
+    from demosift.sim.reach_grasp import ReachGraspEnv
+
+    env = ReachGraspEnv(behaviour=behaviour, max_steps=max_steps)
+    obs, info = env.reset(seed=seed, options={"target": target, "start": start})
+    path = [info["ee"]]
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy.act(obs))
+        path.append(info["ee"])
+        if terminated or truncated:
+            break
+    return Rollout(
+        bool(info["success"]), info["outcome"], info["steps"], list(target), np.array(path)
+    )

@@ -1,0 +1,155 @@
+"""The Remy et al. reproduction: a seconds-long configuration end to end; the full run is slow."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from demosift.experiments.remy2009 import (
+    PAPER_TABLE3,
+    Remy2009Config,
+    run_remy2009,
+    wilson_interval,
+)
+from demosift.experiments.remy2009_report import write_remy2009_report
+
+
+@pytest.fixture(scope="module")
+def small_results():
+    return run_remy2009(Remy2009Config.small())
+
+
+def test_small_run_structure(small_results):
+    r = small_results
+    assert len(r.runs) == 1
+    run = r.runs[0]
+    for b in (1, 2):
+        cbf = run["cbf"][b]
+        assert len(cbf["trajectories"]) == 12
+        assert 0 <= cbf["type_i"] <= 9 and 0 <= cbf["type_ii"] <= 3
+        # Type I / II are what the kept set says about the labels
+        kept = set(cbf["kept"])
+        labels = dict(zip(cbf["trajectories"], cbf["labels"]))
+        assert cbf["type_i"] == sum(labels[t] == "good" and t not in kept for t in labels)
+        assert cbf["type_ii"] == sum(labels[t] == "bad" and t in kept for t in labels)
+        assert sorted(t for s in cbf["candidate_sets"] for t in s) == sorted(cbf["trajectories"])
+    sets = run["sets"]
+    assert sets["A"]["trajectories"] == list(range(1, 10))
+    assert sets["B"]["trajectories"] == [*range(1, 10), 19, 20, 21]
+    assert sets["C"]["trajectories"] == list(range(10, 19))
+    assert sets["E"]["trajectories"] == sorted(run["cbf"][2]["kept"])
+    for name in ("A", "B", "CBF1", "C", "D", "E"):
+        assert len(sets[name]["outcomes"]) == 12
+        assert sets[name]["success_paper"] == sum(sets[name]["outcomes"][: sets[name]["n_paper"]])
+        fit = sets[name]["fit"]
+        assert np.array(fit["learn_rate"]).shape == (4, 3)
+        # a larger tolerance can only count more samples within it... for the same network;
+        # here each tolerance has its own network, so only the range is checked
+        assert np.all((np.array(fit["learn_rate"]) >= 0) & (np.array(fit["learn_rate"]) <= 100))
+    assert sets["A"]["n_paper"] == 9 and sets["C"]["n_paper"] == 12
+
+
+def test_tables_and_report(small_results, tmp_path):
+    t3 = small_results.table3()
+    assert set(t3) == set(PAPER_TABLE3) | {"CBF1"}
+    out = write_remy2009_report(small_results, tmp_path / "report")
+    names = sorted(p.name for p in (out / "figures").iterdir())
+    for fig in ("fig05", "fig06", "fig12", "fig13", "fig14", "fig15"):
+        assert any(n.startswith(fig) for n in names)
+    md = (out / "report.md").read_text()
+    assert "Table I" in md and "Table II" in md and "Table III" in md
+    assert "7/9 = 78%" in md  # the paper's number printed beside ours
+    html = (out / "report.html").read_text()
+    assert "data:image/png;base64," in html and "<img src='figures" not in html
+    data = json.loads((out / "results.json").read_text())
+    assert data["table1"]["1"]["n_good"] == 9
+    with pytest.raises(FileExistsError):
+        write_remy2009_report(small_results, out)
+
+
+def test_same_config_same_results():
+    cfg = Remy2009Config(seeds=(3,), epochs=1, rollouts=12, max_steps=60, alpha_ablation=None)
+    a, b = run_remy2009(cfg), run_remy2009(cfg)
+    assert a.runs[0]["cbf"] == b.runs[0]["cbf"]
+    assert a.runs[0]["sets"]["E"]["outcomes"] == b.runs[0]["sets"]["E"]["outcomes"]
+
+
+def test_wilson_interval():
+    low, high = wilson_interval(7, 9)
+    assert 0.4 < low < 0.78 < high < 0.97
+    assert wilson_interval(0, 10)[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_cli_quick(tmp_path):
+    from demosift.cli import app
+
+    out = tmp_path / "rep"
+    result = CliRunner().invoke(app, ["reproduce", "remy2009", "-o", str(out), "--quick"])
+    assert result.exit_code == 0, result.output
+    assert (out / "report.html").exists() and "Table III" in result.output
+
+
+@pytest.mark.slow
+def test_full_run(tmp_path):
+    results = run_remy2009(Remy2009Config())
+    out = write_remy2009_report(results, tmp_path / "full")
+    t1 = results.table1()
+    assert all(0 <= t1[b]["type_i_mean"] <= 9 for b in (1, 2))
+    assert (out / "report.md").exists()
+
+
+# ------------------------------------------------------------------ the paper's learner
+def _line_demos():
+    """Demos whose increments are smooth functions of the state, for the per-axis networks."""
+    from demosift.data.demonstrations import Demonstrations
+
+    rng = np.random.default_rng(0)
+    states = rng.uniform(-1, 1, size=(400, 6))
+    actions = np.c_[
+        0.5 * np.tanh(states[:, 0]),
+        -0.3 * states[:, 1],
+        0.2 * np.sin(states[:, 2]),
+        -np.ones(400),
+    ]
+    actions[[99, 199, 299, 399], 3] = 1.0
+    return Demonstrations(actions, [100, 200, 300, 400], observations={"state": states})
+
+
+def test_axis_nets_learn_and_report_table2(tmp_path):
+    from demosift.policies.axis_nets import AxisNets
+
+    demos = _line_demos()
+    net = AxisNets(epochs=25, n_hidden=8, seed=1)
+    fit = net.fit(demos)
+    mse = np.array(fit.mse)
+    assert mse.shape == (4, 3) and np.all(mse < 0.01)  # well below the targets' variance
+    # the learn rate is what it says: the share of samples within the tolerance
+    pred = net.predict(demos.observations["state"], tolerance=0.05)
+    within = (np.abs(pred - demos.actions[:, :3]) <= 0.05).mean(axis=0) * 100
+    assert np.allclose(within, fit.learn_rate[2])
+    assert fit.chosen == [fit.tolerances[int(np.argmin(mse[:, a]))] for a in range(3)]
+    # the grasp rule fires at the demonstrated grasp views, not at a far-off one
+    state = demos.observations["state"]
+    assert net.wants_grasp(state[99])
+    assert not net.wants_grasp(np.r_[state[99][:3], -50, -50, -50])
+    act = net.act({"state": np.r_[state[0][:3], 5.0, 5.0, 5.0]})
+    assert act.shape == (4,) and act[3] == -1.0
+    loaded = AxisNets.load(net.save(tmp_path / "nets.npz"))
+    assert np.array_equal(loaded.predict(state[:10]), net.predict(state[:10]))
+    # seeded: the same seed gives the same networks
+    again = AxisNets(epochs=25, n_hidden=8, seed=1)
+    again.fit(demos)
+    assert np.array_equal(again.predict(state[:10]), net.predict(state[:10]))
+
+
+def test_axis_nets_tolerance_zeroes_small_errors():
+    from demosift.policies.axis_nets import AxisNets
+
+    demos = _line_demos()
+    loose = AxisNets(epochs=8, tolerances=(0.5,), seed=0)
+    tight = AxisNets(epochs=8, tolerances=(0.0,), seed=0)
+    # with a 0.5 error limit almost every sample is "learnt" and barely moves the weights
+    assert np.mean(loose.fit(demos).mse) > np.mean(tight.fit(demos).mse)
