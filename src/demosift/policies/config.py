@@ -18,12 +18,23 @@ from typing import Any
 from demosift.errors import ConfigError, did_you_mean
 
 #: Minibatch steps per model. The paper compares training error at a fixed number of iterations,
-#: so this is a count of steps, never "until converged".
-DEFAULT_ITERATIONS = 1000
-#: Frames per minibatch, sampled without replacement within each pass over the training frames.
+#: so this is a count of steps, never "until converged". Measured on 60 expert demonstrations of
+#: demosift/PartExtraction-v0 (3,058 frames, 50 episodes to train, 10 held out): ConvPolicy's
+#: held-out error stopped improving after about 250-500 steps (0.06 at 500 vs 0.47 for predicting
+#: the mean; more steps overfit), MLPPolicy's kept improving slowly (0.034 at 500, 0.029 at 1000).
+#: 500 steps x 64 frames is about 10 passes over a 3,000-frame operator and takes ~4-8 s per conv
+#: fold model on one contended CPU core.
+DEFAULT_ITERATIONS = 500
+#: Frames per minibatch, sampled without replacement within each pass over the training frames
+#: (32 measured slightly worse held-out error than 64 at the same steps).
 DEFAULT_BATCH_SIZE = 64
-#: Adam step size.
-DEFAULT_LR = 1e-3
+#: Adam step size: 3e-3 gave lower training and held-out error than 1e-3 at 500 steps for both
+#: policies (conv held-out 0.05-0.07 vs 0.07-0.09 over three seeds).
+DEFAULT_LR = 3e-3
+#: Torch intra-op threads while training. One: on this 2-core machine two threads measured 3-5x
+#: *slower* than one for these small models under load; parallelism comes from the batched
+#: ensemble or from ``n_jobs`` worker processes instead. None leaves torch's setting alone.
+DEFAULT_NUM_THREADS: int | None = 1
 
 
 @dataclass(frozen=True)
@@ -33,11 +44,11 @@ class TrainConfig:
     Parameters
     ----------
     iterations
-        Minibatch steps (default 1000).
+        Minibatch steps (default 500).
     batch_size
         Frames per step (default 64). A training set smaller than this is used whole each step.
     lr
-        Adam learning rate (default 1e-3).
+        Adam learning rate (default 3e-3).
     weight_decay
         Adam's L2 weight decay (default 0: plain squared L2 loss, as in the paper).
     eval_batch_size

@@ -26,7 +26,7 @@ import torch
 
 from demosift.errors import ConfigError, DatasetError
 from demosift.policies.base import Policy
-from demosift.policies.config import TrainConfig
+from demosift.policies.config import DEFAULT_NUM_THREADS, TrainConfig
 from demosift.policies.factory import PolicyFactory, as_factory
 from demosift.policies.runtime import as_tensor, available_cpus, derive_seeds, torch_threads
 from demosift.policies.training import (
@@ -271,7 +271,7 @@ def cross_val_predict(
     holdout_test_fold: bool = True,
     backend: BackendChoice = "auto",
     n_jobs: int = 1,
-    num_threads: int | None = None,
+    num_threads: int | None = DEFAULT_NUM_THREADS,
     max_ensemble: int | None = DEFAULT_MAX_ENSEMBLE,
     progress: ProgressCallback | None = None,
 ) -> CrossValPrediction:
@@ -305,10 +305,11 @@ def cross_val_predict(
         (one after another) or ``"auto"`` (the faster of the two for this policy class, as
         measured by ``benchmarks/bench_crossval.py``).
     n_jobs
-        Worker processes (joblib); each trains a share of the fold models with
-        ``available CPUs // n_jobs`` torch threads unless ``num_threads`` says otherwise.
+        Worker processes (joblib, loky); each trains a share of the fold models.
     num_threads
-        Torch intra-op threads (default: leave torch's setting in-process).
+        Torch intra-op threads per process while training and predicting (default 1, measured
+        fastest here: :data:`~demosift.policies.config.DEFAULT_NUM_THREADS`). None: leave
+        torch's setting in-process, and give each worker ``available CPUs // n_jobs``.
     max_ensemble
         At most this many models in one batched ensemble (memory bound).
     progress
@@ -352,7 +353,7 @@ def cross_val_predict(
     else:
         from joblib import Parallel, delayed
 
-        threads = num_threads or max(1, available_cpus() // n_jobs)
+        threads = num_threads if num_threads is not None else max(1, available_cpus() // n_jobs)
         chunks = [c for c in np.array_split(np.arange(len(jobs)), n_jobs) if len(c)]
         tasks = (
             delayed(_train_chunk)(

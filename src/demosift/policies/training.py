@@ -23,7 +23,7 @@ import torch
 
 from demosift.errors import ConfigError, DatasetError
 from demosift.policies.base import Policy
-from demosift.policies.config import TrainConfig
+from demosift.policies.config import DEFAULT_NUM_THREADS, TrainConfig
 from demosift.policies.runtime import as_tensor, torch_threads
 
 Backend = Literal["ensemble", "sequential"]
@@ -243,7 +243,7 @@ def train(
     seed: int = 0,
     config: TrainConfig | None = None,
     rows: np.ndarray | None = None,
-    num_threads: int | None = None,
+    num_threads: int | None = DEFAULT_NUM_THREADS,
     progress: ProgressCallback | None = None,
 ) -> TrainResult:
     """Fit ``policy`` (in place) to a dataset's frames by behaviour cloning.
@@ -256,7 +256,7 @@ def train(
     demos
         A :class:`~demosift.data.Demonstrations` with the policy's observation key.
     iterations, batch_size, lr
-        Override the :class:`TrainConfig` defaults (1000 steps, 64 frames, 1e-3).
+        Override the :class:`TrainConfig` defaults (500 steps, 64 frames, 3e-3).
     seed
         Seeds the minibatch order (weights are seeded when the policy is built).
     config
@@ -264,7 +264,8 @@ def train(
     rows
         Train on these flat frame rows only (default: every frame).
     num_threads
-        Torch intra-op threads while training (default: leave torch's setting).
+        Torch intra-op threads while training (default 1, measured fastest for these models on
+        this machine; None leaves torch's setting).
     progress
         Called as ``progress(iterations_done, iterations)``.
 
