@@ -1,14 +1,20 @@
-"""A small scored dataset, built the way `demosift score` builds one (shared by the tests).
+"""Shared by the review tests: a scored dataset, and `demosift review` run as a real process.
 
-Held-out predictions come from a real fit (scikit-learn Ridge, cross-validated over episodes),
-not invented numbers; the scores file is a real IssueReport HDF5 file.
+The scored dataset is built the way `demosift score` builds one: held-out predictions come from a
+real fit (scikit-learn Ridge, cross-validated over episodes), not invented numbers, and the
+scores file is a real IssueReport HDF5 file.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+import httpx
 import numpy as np
 from sklearn.linear_model import Ridge
 from sklearn.model_selection import GroupKFold, cross_val_predict
@@ -75,3 +81,44 @@ def make_scored(
     )
     scores_path = report.save(directory / "scores.h5")
     return Scored(data=data, scores=scores_path, report=report)
+
+
+class ReviewServer:
+    """`python -m demosift review ... --port 0` as a subprocess; knows its URL and token."""
+
+    def __init__(self, *args: str) -> None:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "250"}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "demosift", "review", *args, "--port", "0"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+        )
+        self.lines: list[str] = []
+        found = threading.Event()
+
+        def read() -> None:
+            for line in self.proc.stdout:  # type: ignore[union-attr]
+                self.lines.append(line)
+                if "open http://" in line:
+                    found.set()
+            found.set()
+
+        threading.Thread(target=read, daemon=True).start()
+        if not found.wait(30) or not any("open http://" in x for x in self.lines):
+            self.proc.kill()
+            raise AssertionError(f"server did not start: {''.join(self.lines)}")
+        url = next(x for x in self.lines if "open http://" in x).split("open ", 1)[1].strip()
+        self.url = url
+        self.base, query = url.split("/?", 1)
+        self.token = query.removeprefix("token=")
+
+    def client(self, tab: str) -> httpx.Client:
+        headers = {"X-Review-Token": self.token, "X-Review-Client": tab}
+        return httpx.Client(base_url=self.base, headers=headers, timeout=20)
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(10)

@@ -44,6 +44,7 @@ from pydantic import BaseModel, ConfigDict, StrictFloat, StrictInt, ValidationEr
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
+from demosift.errors import ConfigError
 from demosift.review.session import ReviewRequestError, ReviewSession
 
 MAX_BODY_BYTES = 16 * 1024
@@ -303,7 +304,10 @@ def bind_socket(host: str, port: int) -> socket.socket:
         sock.bind((host.strip("[]"), port))
     except OSError as exc:
         sock.close()
-        raise OSError(f"cannot listen on {host}:{port} ({exc.strerror}); try --port 0") from None
+        raise ConfigError(
+            f"cannot listen on {host}:{port} ({exc.strerror or exc}); choose another --port, "
+            "or --port 0 for a free one"
+        ) from None
     sock.listen(128)
     sock.set_inheritable(True)
     return sock
@@ -326,13 +330,17 @@ def serve(
     loopback = host.strip("[]") in ("127.0.0.1", "localhost", "::1")
     allowed = list(LOOPBACK_HOSTS) if loopback else ["*"]
     app = create_app(session, token=token, allowed_hosts=allowed)
-    sock = bind_socket(host, port)
+    try:
+        sock = bind_socket(host, port)
+    except BaseException:
+        session.close()
+        raise
     url = session_url(host, sock.getsockname()[1], app.state.token)
     config = uvicorn.Config(app, log_level="warning", access_log=False, timeout_graceful_shutdown=3)
     server = uvicorn.Server(config)
-    if on_ready is not None:
-        on_ready(url)
     try:
+        if on_ready is not None:
+            on_ready(url)
         server.run(sockets=[sock])
     finally:
         sock.close()

@@ -18,8 +18,11 @@
   const FINE_STEP = 0.01;   // with Shift, 1%
 
   const $ = (id) => document.getElementById(id);
+  // what tests and measurements read: readiness, timings, save counts
   const stats = (window.__review = {
     ready: false, readyMs: null, firstFrameMs: null, latencies: [], saves: 0, errors: [],
+    idle: () => inflight === null && pending.size === 0,
+    currentRow: () => (current ? current.row : null),
   });
 
   // ------------------------------------------------------------------ state
