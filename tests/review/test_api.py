@@ -463,6 +463,13 @@ def test_dataset_with_annotations_can_be_reviewed(tmp_path, scored):
         session.close()
     with pytest.raises(DatasetError, match="cv_error"):
         ReviewSession.open(scored.data, corrections=tmp_path / "c.sqlite")
+    # what low-confidence correction writes: its low_confidence annotation is the flagged set
+    marked = annotated.with_annotations(low_confidence=scored.report.is_issue)
+    session = ReviewSession.open(marked.save(tmp_path / "marked.npz"))
+    try:
+        assert sorted(session.order) == np.flatnonzero(scored.report.is_issue).tolist()
+    finally:
+        session.close()
 
 
 def test_scores_file_problems_are_named(tmp_path, scored):

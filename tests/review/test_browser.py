@@ -243,6 +243,8 @@ def apply_with_demosift_clean(scored, db: Path, corrections: dict, out: Path) ->
             str(db),
             "--scores",  # the reviewed scores: the frames decided are the frames treated
             str(scored.scores),
+            "--quantile",  # the scores' own rule (make_scored flags the top 5%)
+            "0.95",
             "-o",
             str(out),
         ],
@@ -258,6 +260,9 @@ def apply_with_demosift_clean(scored, db: Path, corrections: dict, out: Path) ->
     ]
     keep_rows = np.setdiff1d(np.arange(before.n_frames), removed)
     assert after.n_frames == before.n_frames - len(removed)
+    # the clean run treated the frames the expert reviewed
+    flagged = scored.report.is_issue[keep_rows]
+    np.testing.assert_array_equal(after.annotations["low_confidence"], flagged)
     np.testing.assert_array_equal(after.annotations["original_actions"], before.actions[keep_rows])
     new_row = {int(r): i for i, r in enumerate(keep_rows)}
     for (e, f), (decision, action) in corrections.items():

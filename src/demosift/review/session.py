@@ -34,7 +34,7 @@ import numpy as np
 from demosift.clean import corrections as store
 from demosift.clean.corrections import Correction, Corrections, dataset_info
 from demosift.data.demonstrations import Demonstrations
-from demosift.errors import DatasetError, DemosiftError, FormatError
+from demosift.errors import ConfigError, DatasetError, DemosiftError, FormatError
 
 DEFAULT_TOP_FRACTION = 0.05
 """Share of highest-error frames flagged when a dataset carries no decision (Chuck et al.)."""
@@ -151,7 +151,9 @@ def inputs_from_annotations(
 ) -> ReviewInputs:
     """Scores from a dataset's ``cv_error`` (and ``heldout_predictions``) annotations.
 
-    The ``top_fraction`` highest-error scored frames are flagged (the paper flagged 5%).
+    The flagged frames are the ``low_confidence`` annotation when the dataset has one (what
+    low-confidence correction writes), else the ``top_fraction`` highest-error scored frames
+    (the paper flagged 5%).
     """
     source = Path(demos.source or "dataset")
     if "cv_error" not in demos.annotations:
@@ -161,7 +163,7 @@ def inputs_from_annotations(
             path=demos.source,
         )
     if not 0 < top_fraction <= 1:
-        raise ValueError(f"top_fraction must lie in (0, 1], got {top_fraction}")
+        raise ConfigError(f"top_fraction must lie in (0, 1], got {top_fraction}")
     n = demos.n_frames
     cv_error = _as_rows(demos.annotations["cv_error"], n, "cv_error", source).astype(np.float64)
     cv_error = cv_error.reshape(n, -1).sum(axis=1) if cv_error.ndim > 1 else cv_error
@@ -171,14 +173,20 @@ def inputs_from_annotations(
         ).astype(np.float64)
     else:
         preds = np.full((n, demos.action_dim), np.nan)
-    scored = np.isfinite(cv_error)
-    n_flag = int(math.ceil(top_fraction * scored.sum()))
-    is_issue = np.zeros(n, dtype=bool)
-    if n_flag:
-        candidates = np.flatnonzero(scored)
-        top = candidates[np.argsort(-cv_error[candidates], kind="stable")[:n_flag]]
-        is_issue[top] = True
-    info = {"threshold_rule": f"top {top_fraction:g} of cv_error", "source": "annotations"}
+    if "low_confidence" in demos.annotations:
+        flagged = _as_rows(demos.annotations["low_confidence"], n, "low_confidence", source)
+        is_issue = flagged.astype(bool).reshape(n)
+        rule = "the dataset's low_confidence annotation"
+    else:
+        scored = np.isfinite(cv_error)
+        n_flag = int(math.ceil(top_fraction * scored.sum()))
+        is_issue = np.zeros(n, dtype=bool)
+        if n_flag:
+            candidates = np.flatnonzero(scored)
+            top = candidates[np.argsort(-cv_error[candidates], kind="stable")[:n_flag]]
+            is_issue[top] = True
+        rule = f"top {top_fraction:g} of cv_error"
+    info = {"threshold_rule": rule, "source": "annotations"}
     return ReviewInputs(cv_error, is_issue, preds, cv_error=cv_error, info=info)
 
 
