@@ -1,0 +1,650 @@
+"""Tables, figures and the written report of the Chuck et al. 2017 reproduction.
+
+Every number printed here is computed from a :class:`~demosift.experiments.chuck2017.
+Chuck2017Results` (``results.json`` + ``curves.npz``); nothing is typed in except the paper's own
+numbers, which are labelled as the paper's.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demosift.data.atomic import atomic_file
+from demosift.experiments.chuck2017 import (
+    PAPER_DIFFERENCE,
+    PAPER_SUCCESS,
+    PAPER_TRAINING_ERROR,
+    TREATMENT_LABELS,
+    Chuck2017Results,
+    runs_table,
+)
+from demosift.experiments.stats import estimate, paired_difference
+
+FIGURES = {
+    "fig1_differences.png": "Figure 1: success difference to baseline per treatment",
+    "fig3_trajectories.png": "Figure 3: demonstrated paths with high-error frames",
+    "fig4_cv_error.png": "Figure 4: sorted normalised cross-validation error",
+    "fig5_jitter_change.png": "Figure 5: sorted normalised control change from jitter correction",
+    "fig6_treatments.png": "Figure 6: alternative treatments of low-confidence frames",
+    "fig7_experience.png": "Figure 7: error against the demonstration's index",
+    "cutoff_sweep.png": "Jitter-correction cutoff sweep: success and training error",
+    "success_by_operator.png": "Success per operator and treatment",
+}
+
+
+def label(treatment: str) -> str:
+    if treatment.startswith("jitter@"):
+        return f"JC {treatment.split('@')[1]} Hz"
+    return TREATMENT_LABELS.get(treatment, treatment)
+
+
+# ============================================================================ numbers
+def summarize(results: Chuck2017Results) -> dict[str, Any]:
+    """The report's tables as plain data (percent units where the paper uses them)."""
+    table = runs_table(results)
+    cfg = results.config
+    n_units = len(next(iter(table.values()))) if table else 0
+    treatments = list(table)
+    success = {t: estimate(table[t]).to_dict() for t in treatments}
+    diffs = {
+        t: paired_difference(table[t], table["baseline"]).to_dict()
+        for t in treatments
+        if t != "baseline"
+    }
+    train_err: dict[str, Any] = {}
+    for t in treatments:
+        errs = [r["training_error"] for r in results.runs if r["treatment"] == t]
+        train_err[t] = estimate(np.asarray(errs)).to_dict()
+    detection = _mean_over_operators(results, "lcc_detection")
+    jitter_detection = _mean_over_operators(results, "jitter_detection")
+    experience = {
+        "corr_cv": _mean_value(results, "experience", "corr_cv"),
+        "corr_jitter": _mean_value(results, "experience", "corr_jitter"),
+    }
+    sweep = []
+    cutoffs = [cfg["cutoff_hz"], *cfg["cutoff_sweep"]]
+    for c in sorted(set(cutoffs)):
+        name = "jitter" if c == cfg["cutoff_hz"] else f"jitter@{c:g}"
+        if name in table:
+            sweep.append(
+                {
+                    "cutoff_hz": c,
+                    "treatment": name,
+                    "success": success[name],
+                    "difference": diffs[name],
+                    "training_error": train_err[name],
+                }
+            )
+    per_seed = {}
+    for s in sorted({r["train_seed"] for r in results.runs}):
+        rates = [
+            r["success_rate"]
+            for r in results.runs
+            if r["train_seed"] == s and r["treatment"] == "baseline"
+        ]
+        per_seed[str(s)] = float(np.mean(rates))
+    small = n_units < 8 or cfg["n_test_states"] < 30 or cfg["n_episodes"] < 60
+    demo_quality = {
+        k: _mean_value(results, None, k)
+        for k in ("demo_success", "share_jitter", "share_obstructive", "mean_length")
+    }
+    return {
+        "n_units": n_units,
+        "units": "operator x data seed (success averaged over training seeds)",
+        "small_sample": small,
+        "success": success,
+        "difference_to_baseline": diffs,
+        "training_error": train_err,
+        "lcc_detection": detection,
+        "jitter_detection": jitter_detection,
+        "experience": experience,
+        "cutoff_sweep": sweep,
+        "baseline_success_per_training_seed": per_seed,
+        "expert_success": results.expert.get("success_rate"),
+        "demonstrations": demo_quality,
+        "paper": {
+            "success": PAPER_SUCCESS,
+            "difference": PAPER_DIFFERENCE,
+            "training_error": PAPER_TRAINING_ERROR,
+        },
+        "wall_seconds": results.wall_seconds,
+    }
+
+
+def _mean_over_operators(results: Chuck2017Results, key: str) -> dict[str, float]:
+    rows = [o[key] for o in results.operators if key in o]
+    if not rows:
+        return {}
+    out = {}
+    for k in rows[0]:
+        vals = [r[k] for r in rows if isinstance(r.get(k), (int, float)) and r[k] is not None]
+        vals = [v for v in vals if not (isinstance(v, float) and math.isnan(v))]
+        if vals:
+            out[k] = float(np.mean(vals))
+    return out
+
+
+def _mean_value(results: Chuck2017Results, key: str | None, field: str) -> float | None:
+    vals = []
+    for o in results.operators:
+        src = o if key is None else o.get(key, {})
+        v = src.get(field)
+        if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v)):
+            vals.append(v)
+    return float(np.mean(vals)) if vals else None
+
+
+# ============================================================================ figures
+def _fig(width: float = 6.5, height: float = 4.0):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width, height), dpi=110, layout="constrained")
+
+
+def _save(fig, path: Path) -> Path:
+    from demosift.plots import save_figure
+
+    return save_figure(fig, path)
+
+
+def make_figures(results: Chuck2017Results, summary: dict[str, Any], out: Path) -> list[str]:
+    """Write every figure as PNG into ``out``; returns the file names written."""
+    written = []
+    diffs = summary["difference_to_baseline"]
+    main = [t for t in diffs if not t.startswith("jitter@")]
+    if main:
+        fig = _fig(max(5.0, 0.9 * len(main) + 2), 4.0)
+        ax = fig.add_subplot(1, 1, 1)
+        means = [100 * diffs[t]["mean"] for t in main]
+        errs = [100 * diffs[t]["se"] for t in main]
+        colors = ["tab:green" if m > 0 else "tab:red" for m in means]
+        ax.bar(range(len(main)), means, yerr=errs, capsize=4, color=colors, label="ours")
+        paper = [PAPER_DIFFERENCE.get(t, (np.nan, np.nan)) for t in main]
+        ax.errorbar(
+            range(len(main)),
+            [p[0] for p in paper],
+            yerr=[p[1] for p in paper],
+            fmt="D",
+            color="black",
+            capsize=3,
+            label="paper",
+        )
+        ax.axhline(0, color="grey", lw=0.8)
+        ax.set_xticks(range(len(main)), [label(t) for t in main], rotation=30, ha="right")
+        ax.set_ylabel("success difference to baseline (points)")
+        base = summary["success"]["baseline"]
+        ax.set_title(
+            f"Difference to baseline ({100 * base['mean']:.1f}% ± "
+            f"{100 * base['se']:.1f}); bars: SE over {summary['n_units']} units"
+        )
+        ax.legend()
+        written.append(_save(fig, out / "fig1_differences.png").name)
+
+    paths = [k for k in results.curves if k.endswith("fig3_lcc_xy")]
+    if paths:
+        fig = _fig(9.5, 4.2)
+        prefix = paths[0][: -len("fig3_lcc_xy")]
+        for i, (tag, title) in enumerate(
+            (("lcc", "high cross-validation error"), ("jc", "high jitter-correction change"))
+        ):
+            ax = fig.add_subplot(1, 2, i + 1)
+            xy = results.curves.get(f"{prefix}fig3_{tag}_xy")
+            score = results.curves.get(f"{prefix}fig3_{tag}_score")
+            mistake = results.curves.get(f"{prefix}fig3_{tag}_mistake")
+            if xy is None:
+                continue
+            ax.plot(xy[:, 0], xy[:, 1], color="black", lw=1)
+            sc = ax.scatter(xy[:, 0], xy[:, 1], c=score, cmap="viridis", s=14, zorder=3)
+            top = score >= np.quantile(score, 0.9)
+            ax.scatter(
+                xy[top, 0],
+                xy[top, 1],
+                s=120,
+                facecolors="none",
+                edgecolors="tab:blue",
+                lw=1.5,
+                zorder=4,
+                label="top 10% score",
+            )
+            bad = mistake > 0
+            ax.scatter(
+                xy[bad, 0],
+                xy[bad, 1],
+                marker="x",
+                color="tab:red",
+                s=18,
+                zorder=5,
+                label="labelled mistake",
+            )
+            ax.set_aspect("equal")
+            ax.set_title(f"{prefix.rstrip('_')}: {title}", fontsize=9)
+            ax.set_xlabel("x (m)")
+            ax.set_ylabel("y (m)")
+            fig.colorbar(sc, ax=ax, shrink=0.8)
+            ax.legend(fontsize=7, loc="best")
+        written.append(_save(fig, out / "fig3_trajectories.png").name)
+
+    for key, name, title, thr in (
+        (
+            "cv_error",
+            "fig4_cv_error.png",
+            "Sorted normalised cross-validation error",
+            summary["lcc_detection"].get("threshold"),
+        ),
+        (
+            "jitter_change",
+            "fig5_jitter_change.png",
+            "Sorted normalised control change (jitter correction)",
+            None,
+        ),
+    ):
+        curves = [v for k, v in results.curves.items() if k.endswith("_" + key)]
+        if not curves:
+            continue
+        values = np.sort(np.concatenate(curves))
+        fig = _fig()
+        ax = fig.add_subplot(1, 1, 1)
+        ax.plot(np.arange(len(values)), values, color="tab:blue")
+        if thr is not None and np.isfinite(thr):
+            ax.axhline(thr, color="tab:red", ls="--", label=f"threshold {thr:.3g}")
+            above = values > thr
+            if above.any():
+                first = int(np.argmax(above))
+                ax.axvspan(
+                    first,
+                    len(values),
+                    color="tab:red",
+                    alpha=0.12,
+                    label=f"{above.mean():.1%} of {len(values)} frames flagged",
+                )
+            ax.legend()
+        ax.set_xlabel("frames sorted by value")
+        ax.set_ylabel("normalised value")
+        ax.set_title(title)
+        written.append(_save(fig, out / name).name)
+
+    alt = [t for t in ("lcc_remove", "lcc_select", "lcc_robot", "lcc") if t in diffs]
+    if alt:
+        fig = _fig(5.5, 4.0)
+        ax = fig.add_subplot(1, 1, 1)
+        ax.bar(
+            range(len(alt)),
+            [100 * diffs[t]["mean"] for t in alt],
+            yerr=[100 * diffs[t]["se"] for t in alt],
+            capsize=4,
+            color="tab:purple",
+        )
+        ax.axhline(0, color="grey", lw=0.8)
+        ax.set_xticks(
+            range(len(alt)),
+            ["R-A", "R-S", "Robot", "Correction"][: len(alt)]
+            if alt == ["lcc_remove", "lcc_select", "lcc_robot", "lcc"]
+            else [label(t) for t in alt],
+        )
+        ax.set_ylabel("success difference to baseline (points)")
+        ax.set_title("Treatments of low-confidence frames (fig. 6)")
+        written.append(_save(fig, out / "fig6_treatments.png").name)
+
+    exp = [o["experience"] for o in results.operators if "experience" in o]
+    if exp:
+        fig = _fig(9.0, 3.8)
+        for i, (key, title) in enumerate(
+            (("cv_error", "cross-validation error"), ("jitter_change", "jitter correction change"))
+        ):
+            ax = fig.add_subplot(1, 2, i + 1)
+            x = np.concatenate([np.asarray(e["index"], float) for e in exp])
+            y = np.concatenate([np.asarray(e[key], float) for e in exp])
+            ok = np.isfinite(y)
+            ax.scatter(x[ok], y[ok], s=8, alpha=0.6)
+            if ok.sum() > 2:
+                slope, icpt = np.polyfit(x[ok], y[ok], 1)
+                xs = np.array([x.min(), x.max()])
+                ax.plot(
+                    xs,
+                    slope * xs + icpt,
+                    color="tab:red",
+                    label=f"slope {slope:.2e}, r = {np.corrcoef(x[ok], y[ok])[0, 1]:.2f}",
+                )
+                ax.legend(fontsize=8)
+            ax.set_xlabel("demonstration index (experience)")
+            ax.set_ylabel(f"mean {title}")
+        written.append(_save(fig, out / "fig7_experience.png").name)
+
+    sweep = summary["cutoff_sweep"]
+    if len(sweep) > 1:
+        fig = _fig(6.5, 4.0)
+        ax = fig.add_subplot(1, 1, 1)
+        cs = [s["cutoff_hz"] for s in sweep]
+        ax.errorbar(
+            cs,
+            [100 * s["success"]["mean"] for s in sweep],
+            yerr=[100 * s["success"]["se"] for s in sweep],
+            marker="o",
+            capsize=3,
+            label="JC success",
+        )
+        base = summary["success"]["baseline"]
+        ax.axhspan(
+            100 * (base["mean"] - base["se"]),
+            100 * (base["mean"] + base["se"]),
+            color="grey",
+            alpha=0.25,
+            label="baseline ± SE",
+        )
+        ax.set_xlabel("Butterworth cutoff (Hz, single-pass -3 dB)")
+        ax.set_ylabel("success (%)")
+        ax2 = ax.twinx()
+        ax2.plot(
+            cs,
+            [s["training_error"]["mean"] for s in sweep],
+            color="tab:orange",
+            marker="s",
+            ls="--",
+            label="training error",
+        )
+        ax2.set_ylabel("training error (MSE)", color="tab:orange")
+        ax.legend(loc="lower right", fontsize=8)
+        ax.set_title("Jitter-correction cutoff sweep")
+        written.append(_save(fig, out / "cutoff_sweep.png").name)
+
+    table = runs_table(results)
+    if table:
+        fig = _fig(max(6.0, 0.7 * len(table) + 2), 4.0)
+        ax = fig.add_subplot(1, 1, 1)
+        names = list(table)
+        data = np.array([table[t] for t in names])
+        for j in range(data.shape[1]):
+            ax.plot(range(len(names)), 100 * data[:, j], marker="o", alpha=0.6, lw=0.8)
+        ax.set_xticks(range(len(names)), [label(t) for t in names], rotation=35, ha="right")
+        ax.set_ylabel("success (%)")
+        ax.set_title("Success per unit (operator x data seed)")
+        written.append(_save(fig, out / "success_by_operator.png").name)
+    return written
+
+
+# ============================================================================ text
+def _pct(e: dict[str, Any] | None) -> str:
+    if not e:
+        return "-"
+    return f"{100 * e['mean']:.1f} ± {100 * e['se']:.1f}"
+
+
+def _ci(e: dict[str, Any]) -> str:
+    return f"[{100 * e['ci_low']:+.1f}, {100 * e['ci_high']:+.1f}]"
+
+
+def _num(v: Any, fmt: str = ".3f") -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    return format(v, fmt)
+
+
+def headline_rows(summary: dict[str, Any]) -> list[list[str]]:
+    """Rows of the headline table: treatment, success, difference, 95% CI, paper."""
+    rows = []
+    for t, s in summary["success"].items():
+        d = summary["difference_to_baseline"].get(t)
+        paper_s = PAPER_SUCCESS.get(t)
+        paper_d = PAPER_DIFFERENCE.get(t)
+        rows.append(
+            [
+                label(t),
+                _pct(s),
+                "-" if d is None else f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f}",
+                "-" if d is None else _ci(d),
+                "-" if paper_s is None else f"{paper_s:.1f}",
+                "-" if paper_d is None else f"{paper_d[0]:+.1f} ± {paper_d[1]:.1f}",
+            ]
+        )
+    return rows
+
+
+HEADLINE_COLUMNS = [
+    "treatment",
+    "success % (±SE)",
+    "diff. to baseline (pts ±SE)",
+    "95% bootstrap CI",
+    "paper success %",
+    "paper diff.",
+]
+
+
+def _md_table(columns: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def findings(summary: dict[str, Any]) -> list[str]:
+    """Plain statements of what the numbers show, derived from the numbers."""
+    out = []
+    diffs = summary["difference_to_baseline"]
+    for t, d in diffs.items():
+        lo, hi = d["ci_low"], d["ci_high"]
+        verdict = "helped" if lo > 0 else "hurt" if hi < 0 else "made no difference we can resolve"
+        out.append(
+            f"{label(t)} {verdict}: {100 * d['mean']:+.1f} points "
+            f"(95% CI {100 * lo:+.1f} to {100 * hi:+.1f})."
+        )
+    sweep = summary["cutoff_sweep"]
+    if len(sweep) > 1:
+        best = max(sweep, key=lambda s: s["success"]["mean"])
+        out.append(
+            f"Across the cutoff sweep, success peaked at {best['cutoff_hz']:g} Hz "
+            f"({_pct(best['success'])}%); the paper's 0.2 Hz gave "
+            f"{_pct(next((s['success'] for s in sweep if s['cutoff_hz'] == 0.2), None))}%."
+        )
+    det = summary["lcc_detection"]
+    if det:
+        out.append(
+            f"LCC flagged {100 * det.get('flagged_share', float('nan')):.1f}% of scored "
+            f"frames; against the simulator's obstructive labels: precision "
+            f"{_num(det.get('precision'), '.2f')}, recall {_num(det.get('recall'), '.2f')},"
+            f" AUROC {_num(det.get('auroc'), '.2f')}."
+        )
+    if summary["small_sample"]:
+        out.append(
+            "This is a small-sample run (fewer operators, demonstrations or test states "
+            "than the paper): treat differences as indicative only."
+        )
+    return out
+
+
+def write_markdown(
+    results: Chuck2017Results, summary: dict[str, Any], figures: list[str], out: Path
+) -> Path:
+    cfg = results.config
+    parts = [
+        "# Chuck et al. 2017 reproduced on the simulated part-extraction task",
+        "",
+        (
+            "**Small-sample run** — numbers are indicative only.\n"
+            if summary["small_sample"]
+            else ""
+        ),
+        f"Configuration: {cfg['n_operators']} operators x {cfg['n_episodes']} demonstrations, "
+        f"{cfg['n_test_states']} test states x {cfg['max_steps']} steps, policy "
+        f"`{cfg['policy']}`"
+        + (
+            f" on {cfg['image_size']}x{cfg['image_size']} images"
+            if cfg["policy"] == "conv"
+            else " on the state vector"
+        )
+        + f", data seeds {cfg['data_seeds']}, training seeds {cfg['train_seeds']}, "
+        f"K = {cfg['n_folds']}, threshold {cfg['threshold']}, cutoff {cfg['cutoff_hz']} Hz. "
+        f"Wall time {results.wall_seconds / 60:.1f} min ({results.cached_jobs} jobs from cache).",
+        "",
+        "## Headline (figure 1)",
+        "",
+        "Success averaged over units (operator x data seed; each unit averaged over training "
+        f"seeds), n = {summary['n_units']}. Differences are paired (same operator, same test "
+        "states).",
+        "",
+        _md_table(HEADLINE_COLUMNS, headline_rows(summary)),
+        "",
+        f"The scripted expert itself succeeds on "
+        f"{100 * (summary['expert_success'] or 0):.1f}% of the test states. The operators' own "
+        f"demonstrations succeed {100 * (summary['demonstrations']['demo_success'] or 0):.1f}% "
+        f"of the time; {100 * (summary['demonstrations']['share_obstructive'] or 0):.1f}% of "
+        "frames are labelled obstructive and "
+        f"{100 * (summary['demonstrations']['share_jitter'] or 0):.1f}% jitter.",
+        "",
+        "## What the numbers say",
+        "",
+        *[f"- {f}" for f in findings(summary)],
+        "",
+        "## Training error at fixed iterations (table I)",
+        "",
+        _md_table(
+            ["treatment", "training MSE (±SE)", "paper (%)"],
+            [
+                [
+                    label(t),
+                    f"{e['mean']:.4f} ± {e['se']:.4f}",
+                    "-"
+                    if t not in PAPER_TRAINING_ERROR
+                    else f"{PAPER_TRAINING_ERROR[t][0]:.2f} ± {PAPER_TRAINING_ERROR[t][1]:.2f}",
+                ]
+                for t, e in summary["training_error"].items()
+            ],
+        ),
+        "",
+        "The paper reports training error in percent of an unstated scale; ours is the mean "
+        "squared L2 error in normalised action units, so compare the ordering, not the values.",
+        "",
+        "## Detection against the simulator's labels",
+        "",
+        _md_table(
+            ["metric", "LCC vs obstructive"],
+            [[k, _num(v)] for k, v in summary["lcc_detection"].items()],
+        ),
+        "",
+        f"Jitter correction's per-frame change vs the jitter label: AUROC "
+        f"{_num(summary['jitter_detection'].get('auroc_vs_jitter'))}.",
+        "",
+        "## Experience (figure 7)",
+        "",
+        f"Correlation of a demonstration's index with its mean CV error: "
+        f"{_num(summary['experience']['corr_cv'], '.3f')}; with its jitter change: "
+        f"{_num(summary['experience']['corr_jitter'], '.3f')} (paper: near zero for both).",
+        "",
+        "## Cutoff sweep",
+        "",
+        _md_table(
+            ["cutoff (Hz)", "success %", "diff. to baseline", "training MSE"],
+            [
+                [
+                    f"{s['cutoff_hz']:g}",
+                    _pct(s["success"]),
+                    f"{100 * s['difference']['mean']:+.1f} ± {100 * s['difference']['se']:.1f}",
+                    f"{s['training_error']['mean']:.4f}",
+                ]
+                for s in summary["cutoff_sweep"]
+            ],
+        ),
+        "",
+        "## Seeds",
+        "",
+        "Baseline success per training seed: "
+        + ", ".join(
+            f"seed {k}: {100 * v:.1f}%"
+            for k, v in summary["baseline_success_per_training_seed"].items()
+        ),
+        "",
+        "## Figures",
+        "",
+        *[f"![{FIGURES.get(f, f)}]({f})\n\n*{FIGURES.get(f, f)}*\n" for f in figures],
+        "## Files",
+        "",
+        "- `results.json`: every run (per operator, treatment and seed, with per-test-state "
+        "outcomes), per-operator detection numbers, the configuration and this summary.",
+        "- `curves.npz`: the sorted error curves and example paths behind figures 3-5.",
+    ]
+    path = out / "README.md"
+    with atomic_file(path) as tmp:
+        tmp.write_text("\n".join(parts) + "\n")
+    return path
+
+
+def write_html(markdown_path: Path, out: Path) -> Path:
+    """A self-contained HTML page (images inlined) rendered from the Markdown report."""
+    lines = markdown_path.read_text().splitlines()
+    body: list[str] = []
+    in_table = False
+    for line in lines:
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            if set("".join(cells)) <= set("-"):
+                continue
+            tag = "th" if not in_table else "td"
+            if not in_table:
+                body.append("<table>")
+                in_table = True
+            body.append("<tr>" + "".join(f"<{tag}>{_inline(c)}</{tag}>" for c in cells) + "</tr>")
+            continue
+        if in_table:
+            body.append("</table>")
+            in_table = False
+        if line.startswith("!["):
+            name = line[line.index("(") + 1 : line.rindex(")")]
+            data = base64.b64encode((out / name).read_bytes()).decode()
+            body.append(f'<img alt="{html.escape(name)}" src="data:image/png;base64,{data}">')
+        elif line.startswith("## "):
+            body.append(f"<h2>{_inline(line[3:])}</h2>")
+        elif line.startswith("# "):
+            body.append(f"<h1>{_inline(line[2:])}</h1>")
+        elif line.startswith("- "):
+            body.append(f"<li>{_inline(line[2:])}</li>")
+        elif line.strip():
+            body.append(f"<p>{_inline(line)}</p>")
+    if in_table:
+        body.append("</table>")
+    style = (
+        "body{font-family:system-ui,sans-serif;max-width:60rem;margin:2rem auto;"
+        "padding:0 1rem;line-height:1.45}table{border-collapse:collapse;margin:1rem 0}"
+        "td,th{border:1px solid #ccc;padding:.25rem .6rem;text-align:right}"
+        "th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}"
+        "img{max-width:100%;border:1px solid #eee;margin:.5rem 0}"
+    )
+    doc = (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>demosift: Chuck et al. "
+        f"2017 reproduction</title><style>{style}</style></head><body>"
+        + "\n".join(body)
+        + "</body></html>"
+    )
+    path = out / "index.html"
+    with atomic_file(path) as tmp:
+        tmp.write_text(doc)
+    return path
+
+
+def _inline(text: str) -> str:
+    import re
+
+    text = html.escape(text)
+    text = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", text)
+    text = re.sub(r"\*(.+?)\*", r"<i>\1</i>", text)
+    return re.sub(r"`(.+?)`", r"<code>\1</code>", text)
+
+
+def write_report(results: Chuck2017Results, out: str | Path) -> dict[str, Any]:
+    """Write results.json, curves.npz, figures, README.md and index.html into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(results)
+    results.save(out)
+    doc = json.loads((out / "results.json").read_text())
+    doc["summary"] = summary
+    with atomic_file(out / "results.json") as tmp:
+        tmp.write_text(json.dumps(doc, indent=1, default=float))
+    figures = make_figures(results, summary, out)
+    md = write_markdown(results, summary, figures, out)
+    write_html(md, out)
+    return summary

@@ -1,0 +1,101 @@
+"""The Chuck et al. experiment at a tiny size: structure, provenance of every number, caching."""
+
+import json
+
+import numpy as np
+import pytest
+
+from demosift.errors import ConfigError
+from demosift.experiments.chuck2017 import Chuck2017Config, Chuck2017Results, run_chuck2017
+from demosift.experiments.chuck2017_report import summarize, write_report
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("chuck")
+    config = Chuck2017Config.tiny()
+    calls = []
+    results = run_chuck2017(
+        config, cache_dir=root / "cache", progress=lambda d, t, s: calls.append((d, t))
+    )
+    summary = write_report(results, root / "report")
+    return config, results, summary, root, calls
+
+
+def test_every_treatment_operator_and_seed_was_run(tiny_run):
+    config, results, _, _, calls = tiny_run
+    expected = {
+        (d, op, t, s)
+        for d in config.data_seeds
+        for op in range(config.n_operators)
+        for t in config.all_treatments
+        for s in config.train_seeds
+    }
+    got = {
+        (r["data_seed"], r["operator_index"], r["treatment"], r["train_seed"]) for r in results.runs
+    }
+    assert got == expected
+    for r in results.runs:
+        assert len(r["successes"]) == config.n_test_states
+        assert r["success_rate"] == pytest.approx(np.mean(r["successes"]))
+        assert np.isfinite(r["training_error"])
+    assert calls[-1][0] == calls[-1][1]  # progress reached its total
+
+
+def test_treatments_change_what_they_say(tiny_run):
+    _, results, _, _, _ = tiny_run
+    by = {(r["operator_index"], r["treatment"]): r for r in results.runs}
+    for op in (0, 1):
+        assert by[(op, "baseline")]["frames_changed"] == 0
+        assert by[(op, "baseline")]["frames_removed"] == 0
+        assert by[(op, "jitter")]["frames_changed"] > 0
+        assert by[(op, "oracle")]["frames_changed"] > 0
+        assert by[(op, "lcc_remove")]["frames_removed"] >= 0
+        assert by[(op, "lcc_remove")]["frames_changed"] == 0
+
+
+def test_report_numbers_come_from_the_runs(tiny_run):
+    _, results, summary, root, _ = tiny_run
+    report = root / "report"
+    for name in (
+        "README.md",
+        "index.html",
+        "results.json",
+        "curves.npz",
+        "fig1_differences.png",
+        "fig4_cv_error.png",
+        "fig5_jitter_change.png",
+    ):
+        assert (report / name).exists(), name
+    doc = json.loads((report / "results.json").read_text())
+    assert doc["summary"]["n_units"] == 2
+    # recompute the baseline mean from the raw runs
+    rates = {}
+    for r in doc["runs"]:
+        if r["treatment"] == "baseline":
+            rates.setdefault(r["operator"], []).append(r["success_rate"])
+    mean = np.mean([np.mean(v) for v in rates.values()])
+    assert doc["summary"]["success"]["baseline"]["mean"] == pytest.approx(mean)
+    text = (report / "README.md").read_text()
+    assert "Small-sample run" in text
+    assert f"{100 * mean:.1f}" in text
+    html = (report / "index.html").read_text()
+    assert "data:image/png;base64," in html and "<table>" in html
+
+
+def test_rerun_uses_cache_and_gives_the_same_numbers(tiny_run):
+    config, results, _, root, _ = tiny_run
+    again = run_chuck2017(config, cache_dir=root / "cache")
+    assert again.cached_jobs == config.n_operators * len(config.data_seeds)
+    assert [r["successes"] for r in again.runs] == [r["successes"] for r in results.runs]
+    reloaded = Chuck2017Results.load(root / "report")
+    assert summarize(reloaded)["success"] == summarize(results)["success"]
+
+
+def test_config_rejects_unknown_names():
+    with pytest.raises(ConfigError, match="Did you mean 'jitter'"):
+        Chuck2017Config(treatments=("jiter",))
+    with pytest.raises(ConfigError, match="unknown setting"):
+        Chuck2017Config.from_dict({"n_operator": 3})
+    with pytest.raises(ConfigError, match="Nyquist"):
+        Chuck2017Config(cutoff_hz=2.0)
