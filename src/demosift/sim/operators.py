@@ -30,9 +30,12 @@ Factors in Electronics, 1967). In code, at every 0.35 s step:
    demonstrated control away from the intended one in a state-dependent way: the mean
    demonstrated action at a state is not the intended action.
 3. **Remnant.** Observation noise multiplies each perceived error by ``1 + N(0, s_o)`` and motor
-   noise adds ``N(0, s_m |c|)`` to the command ``c`` (signal-dependent, as in Levison, Baron and
-   Kleinman's remnant model, whose observation and motor noise ratios of about -20 dB and
-   -25 dB are noise standard deviations of about 0.18 and 0.10 of the signal).
+   noise adds ``N(0, s_m |c|)`` to the command ``c``: noise that scales with the signal, as in
+   Levison, Baron and Kleinman's remnant model ("A model for human controller remnant", IEEE
+   Trans. Man-Machine Systems, 1969), whose normalised observation and motor noise ratios are
+   about 0.01 (-20 dB) and 0.003 (-25 dB). We use per-step standard deviations of 0.12-0.25
+   (observation) and 0.06-0.18 (motor) of the signal, the order of ``sqrt(pi rho)`` for those
+   ratios; turning a spectral ratio into a per-step deviation at 0.35 s is approximate.
 4. **Stick.** The thumb cannot push past the stick's round gate (commands are clipped to the
    unit disc, so a full diagonal is 0.71 on each axis), the hand follows the command through the
    first-order neuromotor lag ``T_N`` (at 0.35 s sampling a 0.1-0.2 s lag blends in only

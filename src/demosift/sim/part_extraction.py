@@ -57,8 +57,9 @@ from demosift.sim.rendering import VIEW, draw_scene, render_scene
 # ---------------------------------------------------------------- task constants
 STEP_SECONDS = 0.35
 """Duration of one control step (section III)."""
-SUBSTEPS = 35
-"""Physics substeps per control step (10 ms each)."""
+SUBSTEPS = 20
+"""Physics substeps per control step (17.5 ms each, about pymunk's customary 60 Hz; 35 substeps
+of 10 ms gave the same expert success and tracking error at 40% lower speed)."""
 MAX_STEPS = 100
 ROTATION_PER_UNIT = math.radians(1.5)
 """Base rotation of a unit action (radians)."""
@@ -166,6 +167,7 @@ def _centred(vertices) -> np.ndarray:
 
 PART_SHAPES: tuple[np.ndarray, ...] = tuple(_centred(v) for v in _PART_VERTICES)
 """The four parts' vertices (metres) about their centroids, counter-clockwise."""
+_PART_VERTEX_LISTS = tuple([tuple(map(float, v)) for v in shape] for shape in PART_SHAPES)
 PART_RADIUS = float(np.mean([np.linalg.norm(v, axis=1).mean() for v in PART_SHAPES]))
 """Mean centroid-to-vertex distance of the parts (metres), the expert's nominal part radius."""
 
@@ -189,10 +191,20 @@ def transform(vertices: np.ndarray, x: float, y: float, angle: float) -> np.ndar
     return np.stack([x + c * v[:, 0] - s * v[:, 1], y + s * v[:, 0] + c * v[:, 1]], axis=1)
 
 
+def _place(vertices, x: float, y: float, angle: float) -> list[tuple[float, float]]:
+    """:func:`transform` in plain Python, for the renderer's few vertices."""
+    c, s = math.cos(angle), math.sin(angle)
+    return [(x + c * vx - s * vy, y + s * vx + c * vy) for vx, vy in vertices]
+
+
 def arm_polygons(theta: float, r: float) -> list[np.ndarray]:
     """The arm's polygons (link, palm, fingers) in the workspace frame at pose ``(theta, r)``."""
+    return [np.asarray(p) for p in _arm_vertices(theta, r)]
+
+
+def _arm_vertices(theta: float, r: float) -> list[list[tuple[float, float]]]:
     gx, gy = gripper_position(theta, r)
-    return [transform(np.asarray(s), gx, gy, theta) for s in ARM_SHAPES]
+    return [_place(s, gx, gy, theta) for s in ARM_SHAPES]
 
 
 def nearest_neighbour_distances(centres: np.ndarray) -> np.ndarray:
@@ -559,16 +571,18 @@ class PartExtractionEnv(gym.Env):
         return float(nearest_neighbour_distances(centres).max())
 
     def _image(self) -> np.ndarray:
-        theta, r, _, _ = self.arm_pose()
-        parts = [
-            transform(PART_SHAPES[i], b.position.x, b.position.y, b.angle)
-            for i, (b, _) in enumerate(self._parts)
-        ]
+        theta = self._turret.angle
+        fx, fy = arm_forward(theta)
+        px, py = self._slider.position
+        parts = []
+        for (body, _), vertices in zip(self._parts, _PART_VERTEX_LISTS):
+            x, y = body.position
+            parts.append(_place(vertices, x, y, body.angle))
         return render_scene(
             self.image_size,
-            arm_polygons(theta, r),
+            _arm_vertices(theta, px * fx + py * fy),
             parts,
-            robot_polygon=np.asarray(ROBOT_HOUSING),
+            robot_polygon=ROBOT_HOUSING,
         )
 
     def _observation(self) -> dict[str, np.ndarray]:
@@ -639,22 +653,35 @@ class PartExtractionEnv(gym.Env):
         return self._observation(), float(success), success, truncated, info
 
     def _track(self, target_theta: float, target_r: float) -> None:
-        """PD pose control for one step: torque about the base, force along the arm."""
+        """PD pose control for one step: torque about the base, force along the arm.
+
+        The loop reads the bodies' raw attributes (this is the simulator's hot path): the arm's
+        extension and its rate come from the slider's origin, the gripper point.
+        """
         dt = STEP_SECONDS / SUBSTEPS
         wn = PD_NATURAL_FREQUENCY
         kp, kd = wn * wn, 2.0 * wn
         turret, slider, space = self._turret, self._slider, self._space
         mass = slider.mass
+        base_inertia = TURRET_MOMENT + slider.moment
+        cx, cy = slider.center_of_gravity
+        sin, cos = math.sin, math.cos
         for _ in range(SUBSTEPS):
-            theta, r, w, v = self.arm_pose()
-            cog = slider.local_to_world(slider.center_of_gravity)
-            inertia = TURRET_MOMENT + slider.moment + mass * (cog.x * cog.x + cog.y * cog.y)
-            torque = inertia * (kp * (target_theta - theta) - kd * w)
+            theta = turret.angle
+            fx, fy = -sin(theta), cos(theta)
+            px, py = slider.position
+            ca, sa = cos(slider.angle), sin(slider.angle)
+            gx, gy = px + ca * cx - sa * cy, py + sa * cx + ca * cy  # centre of gravity
+            vx, vy = slider.velocity  # of the centre of gravity
+            spin = slider.angular_velocity
+            v = (vx - spin * (py - gy)) * fx + (vy + spin * (px - gx)) * fy
+            r = px * fx + py * fy
+            inertia = base_inertia + mass * (gx * gx + gy * gy)
+            torque = inertia * (kp * (target_theta - theta) - kd * turret.angular_velocity)
             turret.torque = min(max(torque, -MAX_TORQUE), MAX_TORQUE)
             force = mass * (kp * (target_r - r) - kd * v)
             force = min(max(force, -MAX_FORCE), MAX_FORCE)
-            fx, fy = arm_forward(theta)
-            slider.apply_force_at_world_point((force * fx, force * fy), cog)
+            slider.force = (force * fx, force * fy)  # applied at the centre of gravity
             space.step(dt)
 
     def render(self) -> np.ndarray | None:

@@ -70,8 +70,8 @@ def render_scene(
     size
         Output side length in pixels.
     arm_polygons
-        World-frame vertex arrays (k x 2, metres) of the arm: the link first, then palm and
-        fingers (drawn darker).
+        World-frame vertices (k x 2 arrays or sequences of pairs, metres) of the arm: the
+        link first, then palm and fingers (drawn darker).
     part_polygons
         World-frame vertex arrays of the parts.
     robot_polygon
@@ -110,9 +110,13 @@ def draw_scene(
     draw = ImageDraw.Draw(image)
     outline = canvas >= 160
 
-    def poly(vertices: np.ndarray, fill: tuple[int, int, int], edge=None) -> None:
-        pts = view.to_pixels(vertices, canvas)
-        draw.polygon([tuple(p) for p in pts.tolist()], fill=fill, outline=edge if outline else None)
+    scale = canvas / view.extent
+    left, top = view.x_min, view.y_min + view.extent
+
+    def poly(vertices, fill: tuple[int, int, int], edge=None) -> None:
+        # plain Python on a dozen vertices is several times faster than numpy here
+        pts = [((x - left) * scale, (top - y) * scale) for x, y in vertices]
+        draw.polygon(pts, fill=fill, outline=edge if outline else None)
 
     if robot_polygon is not None:
         poly(robot_polygon, ROBOT_RGB)
