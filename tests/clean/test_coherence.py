@@ -127,6 +127,18 @@ def test_group_by_runs_each_group_alone():
     assert len(report.info["groups"]) == 2
 
 
+def test_cleaned_dataset_saves_with_its_provenance(tmp_path):
+    demos, _ = _two_behaviours(seed=8)
+    f = CoherenceFilter(reducer=lambda x: x[:, 0], threshold=0.5)
+    out = f.clean(demos).demos
+    path = out.save(tmp_path / "kept.npz")
+    from demosift.data.io import load
+
+    again = load(path)
+    assert again.provenance[-1]["step"] == "coherence_filter"
+    assert again.provenance[-1]["params"]["threshold"] == 0.5
+
+
 def test_split_gives_one_dataset_per_set():
     demos, _ = _two_behaviours(seed=5)
     f = CoherenceFilter()

@@ -268,6 +268,15 @@ def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -
     return best, why
 
 
+def _plain(value: Any) -> Any:
+    """A JSON-able form of a parameter (objects and callables by their repr)."""
+    if value is None or isinstance(value, (str, int, float, bool)):
+        return value
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return repr(value)
+
+
 def _stamp(step: dict[str, Any]) -> dict[str, Any]:
     import datetime as dt
 
@@ -558,7 +567,7 @@ class CoherenceFilter(CleaningMethod):
         kept = np.flatnonzero(~report.is_issue)
         step = {
             "step": "coherence_filter",
-            "params": {k: v for k, v in self.get_params().items() if k != "reducer"},
+            "params": {k: _plain(v) for k, v in self.get_params().items()},
             "kept_episodes": kept.tolist(),
             "removed_episodes": np.flatnonzero(report.is_issue).tolist(),
             "why": [g["why"] for g in report.info["groups"]],
