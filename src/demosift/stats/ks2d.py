@@ -103,7 +103,7 @@ def _pair_maxima(
 ) -> tuple[float, float]:
     """(d1, d2) of the pooled points ``x, y`` whose first ``n1`` rows are sample 1.
 
-    ``order_x`` / ``order_y`` are stable argsorts of ``x`` / ``y``; the other arrays are scratch
+    ``order_x`` / ``order_y`` are argsorts of ``x`` / ``y``; the other arrays are scratch
     space of at least ``len(x) + 1`` rows. One sweep in increasing x with a Fenwick tree per sample
     over the dense y-ranks counts, for every origin, each sample's points with ``x <= X and
     y <= Y``; the marginal counts (``x <= X``, ``y <= Y``) come from the sweep position and from
@@ -176,26 +176,6 @@ def _pair_maxima(
                 d2 = m
         k = end
     return d1, d2
-
-
-@njit(cache=True, nogil=True)
-def _one_pair(x1, y1, x2, y2):
-    n1 = x1.shape[0]
-    n = n1 + x2.shape[0]
-    x = np.empty(n)
-    y = np.empty(n)
-    x[:n1] = x1
-    x[n1:] = x2
-    y[:n1] = y1
-    y[n1:] = y2
-    order_x = np.argsort(x, kind="mergesort")
-    order_y = np.argsort(y, kind="mergesort")
-    ranks = np.empty(n, np.int64)
-    tree1 = np.empty(n + 1, np.int64)
-    tree2 = np.empty(n + 1, np.int64)
-    cum1 = np.empty(n + 1, np.int64)
-    cum2 = np.empty(n + 1, np.int64)
-    return _pair_maxima(x, y, n1, order_x, order_y, ranks, tree1, tree2, cum1, cum2)
 
 
 @njit(cache=True, nogil=True)
@@ -296,6 +276,19 @@ def _all_pairs(xs, ys, offsets, order_x, order_y, n_chunks):
     return out
 
 
+def _one_pair(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(d1, d2) of two validated samples; numpy sorts (introsort), the numba kernel sweeps."""
+    n1 = len(a)
+    n = n1 + len(b)
+    x = np.concatenate([a[:, 0], b[:, 0]])
+    y = np.concatenate([a[:, 1], b[:, 1]])
+    order_x = np.argsort(x)  # stability is not needed: equal x form one group, ranks are dense
+    order_y = np.argsort(y)
+    ranks = np.empty(n, np.int64)
+    scratch = [np.empty(n + 1, np.int64) for _ in range(4)]
+    return _pair_maxima(x, y, n1, order_x, order_y, ranks, *scratch)
+
+
 # ------------------------------------------------------------------------------ inputs
 def _as_sample(sample: Any, name: str) -> np.ndarray:
     arr = np.asarray(sample, dtype=np.float64)
@@ -394,7 +387,7 @@ def ks2d_statistic(sample1: Any, sample2: Any) -> float:
     """
     a = _as_sample(sample1, "sample1")
     b = _as_sample(sample2, "sample2")
-    d1, d2 = _one_pair(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+    d1, d2 = _one_pair(a, b)
     return 0.5 * (d1 + d2)
 
 
@@ -420,7 +413,7 @@ def ks2d_2samp(sample1: Any, sample2: Any) -> KS2DResult:
     """
     a = _as_sample(sample1, "sample1")
     b = _as_sample(sample2, "sample2")
-    d1, d2 = _one_pair(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+    d1, d2 = _one_pair(a, b)
     r1, r2 = _correlations([a, b])
     d = 0.5 * (d1 + d2)
     return KS2DResult(d, float(ks2d_pvalue(d, len(a), len(b), r1, r2)), d1, d2, r1, r2)
