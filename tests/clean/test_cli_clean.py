@@ -73,3 +73,32 @@ def test_clean_refuses_bad_requests(data, tmp_path, capsys):
     )
     assert code == 2
     assert "choose one threshold rule" in capsys.readouterr().err
+
+
+def test_clean_applies_a_reviewers_corrections_from_a_scores_file(tmp_path):
+    from demosift.clean import LowConfidenceCorrection
+    from demosift.clean.corrections import Correction, Corrections, dataset_info, write_json
+
+    demos = make_demos(6, 20, seed=1)
+    data = demos.save(tmp_path / "d.npz")
+    demos = load(data)
+    preds = demos.actions.astype(np.float64).copy()
+    bad = [5, 6, 47]  # episode 0 frames 5, 6; episode 2 frame 7
+    preds[bad] = -preds[bad]
+    report = LowConfidenceCorrection().report_from_predictions(
+        demos, preds, np.zeros(demos.n_frames, int)
+    )
+    assert np.flatnonzero(report.is_issue).tolist() == bad
+    scores = report.save(tmp_path / "scores.h5")
+    items = [Correction(0, 5, "correct", (0.1, 0.2)), Correction(2, 7, "remove")]
+    corrections = write_json(Corrections(items, dataset_info(demos)), tmp_path / "c.json")
+    out = tmp_path / "out.npz"
+    args = ["clean", data, "-o", out, "--lcc", "--scores", scores, "--corrections", corrections]
+    assert run(args) == 0
+    cleaned = load(out)
+    assert cleaned.n_frames == demos.n_frames - 1
+    np.testing.assert_allclose(cleaned.actions[5], [0.1, 0.2])
+    np.testing.assert_array_equal(cleaned.actions[6], demos.actions[6])  # unreviewed: kept
+    keep = np.setdiff1d(np.arange(demos.n_frames), [5, 47])
+    np.testing.assert_array_equal(np.delete(cleaned.actions, 5, axis=0), demos.actions[keep])
+    assert run(["clean", data, "-o", tmp_path / "o2.npz", "--lcc", "--oracle"]) == 2

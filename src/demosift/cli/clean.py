@@ -296,6 +296,11 @@ def clean(
                     "--oracle (simulated data); or choose --treatment robot, remove or select"
                 )
     demos = load(data)
+    if oracle and demos.attrs.get("env_id") != "demosift/PartExtraction-v0":
+        raise ConfigError(
+            "--oracle is the part-extraction simulator's expert; this dataset's env_id is "
+            f"{demos.attrs.get('env_id')!r}, not 'demosift/PartExtraction-v0'. Use --corrections"
+        )
     methods: list[tuple[str, Any]] = []
     if lcc:
         methods.append(
