@@ -37,7 +37,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -115,7 +114,10 @@ class Chuck2017Config:
     n_folds
         ``K`` for low-confidence cross-validation (paper: 11 training folds + 1 test fold).
     threshold
-        LCC threshold: a number (normalised error, paper 0.65), ``"knee"`` or ``"q0.95"``.
+        LCC threshold: a number (normalised error), ``"knee"`` or ``"q0.95"``. Default
+        ``"q0.95"``: the paper selected "only 5% of the highest-error data" and reports that its
+        0.65 normalised error did that; its normalisation is unstated, so the share is the part
+        we can reproduce. The share our 0.65 would flag is reported beside it.
     cutoff_hz, filter_order
         Jitter correction's Butterworth cutoff and order (paper: 0.2 Hz, 5).
     iterations, batch_size, lr
@@ -141,7 +143,7 @@ class Chuck2017Config:
     data_seeds: tuple[int, ...] = (0,)
     train_seeds: tuple[int, ...] = (0, 1, 2)
     n_folds: int = 11
-    threshold: float | str = 0.65
+    threshold: float | str = "q0.95"
     cutoff_hz: float = 0.2
     filter_order: int = 5
     iterations: int | None = None
@@ -393,7 +395,10 @@ def run_chuck2017(
         worker = delayed(_run_job)
         n_jobs = max(1, min(config.n_jobs, len(pending)))
         stream = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-            worker(config, d, op, None if cache is None else str(cache)) for d, op in pending
+            worker(config, d, op, name, demos)
+            for d, op, name, demos in _operator_datasets(
+                config, pending, cache, progress, (done, total)
+            )
         )
         for out in stream:
             key = (out["data_seed"], out["operator_index"])
@@ -401,7 +406,7 @@ def run_chuck2017(
             _write_job(cache, key, out)
             done += 1
             if progress:
-                progress(done, total, f"data seed {key[0]}, operator {key[1]}")
+                progress(done, total, f"data seed {key[0]}, operator {key[1]} done")
     for job in jobs:
         out = outputs[job]
         results.runs.extend(out["runs"])
@@ -414,6 +419,21 @@ def run_chuck2017(
         progress(done, total, "expert baseline")
     results.wall_seconds = time.perf_counter() - start
     return results
+
+
+def _operator_datasets(config, pending, cache, progress, counts):
+    """Yield ``(data seed, operator index, name, that operator's demos)`` for pending jobs,
+    simulating each data seed once (in parallel, cached) before its jobs start.
+    """
+    for d in sorted({job[0] for job in pending}):
+        if progress:
+            progress(counts[0], counts[1], f"simulating data seed {d}")
+        demos = simulate_dataset(config, d, cache)
+        groups = demos.group_indices("operator")
+        names = list(groups)
+        for seed, op in pending:
+            if seed == d:
+                yield d, op, names[op], demos.select(groups[names[op]])
 
 
 def _job_path(cache: Path | None, job: tuple[int, int]) -> Path | None:
@@ -450,39 +470,26 @@ def simulate_dataset(config: Chuck2017Config, data_seed: int, cache: Path | None
             return load(path, lazy=False)
         except Exception:  # noqa: BLE001 - a damaged cache file is regenerated
             path.unlink(missing_ok=True)
-    obs_mode = "both"
     demos = simulate_demonstrations(
         n_operators=config.n_operators,
         n_episodes=config.n_episodes,
         image_size=config.image_size,
         seed=data_seed,
-        obs_mode=obs_mode,
-        n_jobs=1,
+        obs_mode="both",
+        n_jobs=config.n_jobs,
     )
     if path is not None:
-        lock = path.with_suffix(".lock")
-        try:  # the first worker to get here writes the cache; the others just use their copy
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-            os.close(fd)
-        except FileExistsError:
-            return demos
-        try:
-            demos.save(path)
-        finally:
-            lock.unlink(missing_ok=True)
+        demos.save(path)
     return demos
 
 
-def _run_job(config: Chuck2017Config, data_seed: int, operator: int, cache: str | None):
-    """Score, treat, train and evaluate one operator of one data seed."""
+def _run_job(
+    config: Chuck2017Config, data_seed: int, operator: int, op_name: str, op: Demonstrations
+) -> dict[str, Any]:
+    """Score, treat, train and evaluate one operator of one data seed (in a worker)."""
     import torch
 
     torch.set_num_threads(1)
-    cache_path = None if cache is None else Path(cache)
-    demos = simulate_dataset(config, data_seed, cache_path)
-    groups = demos.group_indices("operator")
-    op_name = list(groups)[operator]
-    op = demos.select(groups[op_name])
     op = op.with_annotations(source_row=np.arange(op.n_frames, dtype=np.int64))
     treated, info, curves = build_treatments(config, op, data_seed)
     runs = train_and_evaluate(config, op, treated, data_seed)
@@ -578,6 +585,7 @@ def build_treatments(config: Chuck2017Config, op: Demonstrations, data_seed: int
             "threshold": report.info.get("threshold"),
             "scored_frames": int(scored.sum()),
             "flagged_share": float(report.is_issue[scored].mean()) if scored.any() else 0.0,
+            "share_above_0.65": float((scores[scored] > 0.65).mean()) if scored.any() else 0.0,
         }
         info["experience"] = _experience(op, scores, change)
         curves.update(_example_paths(op, scores, change))
