@@ -46,6 +46,7 @@ import json
 import re
 import shutil
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -89,15 +90,57 @@ def is_frame_like(shape: Sequence[int]) -> bool:
     return len(shape) >= 3
 
 
+class DatasetPool:
+    """The open file behind a lazy dataset, and a few of its datasets kept open.
+
+    HDF5 gives every open dataset its own chunk cache (8 MiB by default in HDF5 2.0), so
+    keeping one open per episode would grow memory with the number of episodes read. The pool
+    keeps at most ``size`` datasets open (least recently used first out), which bounds the
+    caches while frame-by-frame reads within an episode still hit the cache.
+    """
+
+    def __init__(self, file: h5py.File, size: int = 4) -> None:
+        self.file = file
+        self.size = size
+        self._open: OrderedDict[str, h5py.Dataset] = OrderedDict()
+
+    def get(self, name: str) -> h5py.Dataset:
+        ds = self._open.pop(name, None)
+        if ds is None:
+            ds = self.file[name]
+            while len(self._open) >= self.size:
+                self._open.popitem(last=False)
+        self._open[name] = ds
+        return ds
+
+    @property
+    def valid(self) -> bool:
+        return bool(self.file.id.valid)
+
+    def close(self) -> None:
+        self._open.clear()
+        if self.valid:
+            self.file.close()
+
+
 class H5Frames:
-    """One episode's rows of an ``h5py.Dataset``, read on demand for :class:`ConcatFrames`.
+    """One episode's rows of an HDF5 dataset, read on demand for :class:`ConcatFrames`.
 
     Read errors from HDF5 (a corrupt or truncated chunk) become a :class:`FormatError` naming
     the file, the episode and the key.
     """
 
-    def __init__(self, dataset: h5py.Dataset, path: Path, episode: str, key: str) -> None:
-        self.dataset = dataset
+    def __init__(
+        self,
+        pool: DatasetPool,
+        name: str,
+        dataset: h5py.Dataset,
+        path: Path,
+        episode: str,
+        key: str,
+    ) -> None:
+        self.pool = pool
+        self.name = name
         self.path = path
         self.episode = episode
         self.key = key
@@ -107,43 +150,40 @@ class H5Frames:
     def __len__(self) -> int:
         return self.shape[0]
 
-    def _read_rows(self, rows: np.ndarray) -> np.ndarray:
+    def _read_rows(self, dataset: h5py.Dataset, rows: np.ndarray) -> np.ndarray:
         # h5py's point selection is slow (one hyperslab per row); read covering slices instead:
         # the whole span when it is dense, else one slice per run of consecutive rows.
         if rows.size == 0:
-            return self.dataset[0:0]
+            return dataset[0:0]
         lo, hi = int(rows[0]), int(rows[-1]) + 1
         if hi - lo <= 2 * rows.size:
-            return self.dataset[lo:hi][rows - lo]
+            return dataset[lo:hi][rows - lo]
         breaks = np.flatnonzero(np.diff(rows) != 1) + 1
         runs = np.split(rows, breaks)
-        return np.concatenate([self.dataset[int(r[0]) : int(r[-1]) + 1] for r in runs])
+        return np.concatenate([dataset[int(r[0]) : int(r[-1]) + 1] for r in runs])
 
     def __getitem__(self, index: Any) -> np.ndarray:
+        if not self.pool.valid:
+            raise FormatError(
+                "the file behind this lazily read dataset was closed; load it again",
+                path=self.path,
+                episode=self.episode,
+                key=self.key,
+            )
         try:
+            dataset = self.pool.get(self.name)
             if isinstance(index, (list, np.ndarray)) and np.asarray(index).dtype != bool:
                 rows = np.asarray(index, dtype=np.int64)
                 if rows.ndim == 1 and (rows.size < 2 or np.all(np.diff(rows) > 0)):
-                    return self._read_rows(rows)
-            return self.dataset[index]
+                    return self._read_rows(dataset, rows)
+            return dataset[index]
         except (OSError, RuntimeError, KeyError) as exc:
-            if not self.dataset.id.valid:
-                raise FormatError(
-                    "the file behind this lazily read dataset was closed; load it again",
-                    path=self.path,
-                    episode=self.episode,
-                    key=self.key,
-                ) from None
             raise FormatError(
                 f"cannot read frames ({exc}); the file may be corrupt or truncated",
                 path=self.path,
                 episode=self.episode,
                 key=self.key,
             ) from None
-
-    @property
-    def file(self) -> h5py.File:
-        return self.dataset.file
 
 
 def _require_h5py() -> Any:
@@ -207,7 +247,7 @@ def _plain(value: Any) -> Any:
 
 def _read_array(dataset: h5py.Dataset, path: Path, episode: str, key: str) -> np.ndarray:
     try:
-        if dataset.dtype.kind == "O" or h5py_string(dataset):
+        if dataset.dtype.kind in "OS" and h5py_string(dataset):
             stored = dataset.attrs.get("numpy_dtype")
             values = dataset.asstr()[()]
             return np.asarray(values, dtype=_attr_str(stored) if stored is not None else None)
@@ -324,7 +364,8 @@ def load(
                 "the file has no episodes (no groups under 'data'); record at least one",
                 path=path,
             )
-        episodes = [_read_episode(data, name, path, lazy) for name in selected]
+        pool = DatasetPool(f) if lazy else None
+        episodes = [_read_episode(data, name, path, pool) for name in selected]
         _check_across_episodes(episodes, path)
 
         positions = {name: i for i, name in enumerate(selected)}
@@ -383,7 +424,9 @@ def _read_masks(f: h5py.File, path: Path, names: list[str]) -> dict[str, list[st
     return masks
 
 
-def _read_episode(data: h5py.Group, name: str, path: Path, lazy: bool) -> dict[str, Any]:
+def _read_episode(
+    data: h5py.Group, name: str, path: Path, pool: DatasetPool | None
+) -> dict[str, Any]:
     h5py = _require_h5py()
     group = data[name]
     if not isinstance(group, h5py.Group):
@@ -392,9 +435,10 @@ def _read_episode(data: h5py.Group, name: str, path: Path, lazy: bool) -> dict[s
             path=path,
             episode=name,
         )
-    if "actions" not in group:
+    members = list(group)  # one listing; every lookup below reuses it
+    if "actions" not in members:
         raise DatasetError(
-            f"episode has no 'actions' array (it has {sorted(group)}); every episode needs "
+            f"episode has no 'actions' array (it has {sorted(members)}); every episode needs "
             "data/<demo>/actions, T x d",
             path=path,
             episode=name,
@@ -402,17 +446,17 @@ def _read_episode(data: h5py.Group, name: str, path: Path, lazy: bool) -> dict[s
         )
     actions = _read_array(group["actions"], path, name, "actions")
     obs: dict[str, Any] = {}
-    if "obs" in group:
+    if "obs" in members:
         for key, ds in _walk_arrays(group["obs"]).items():
-            if lazy and is_frame_like(ds.shape):
-                obs[key] = H5Frames(ds, path, name, key)
+            if pool is not None and is_frame_like(ds.shape):
+                obs[key] = H5Frames(pool, ds.name, ds, path, name, key)
             else:
                 obs[key] = _read_array(ds, path, name, f"obs/{key}")
     annotations: dict[str, np.ndarray] = {}
-    if "annotations" in group:
+    if "annotations" in members:
         for key, ds in _walk_arrays(group["annotations"]).items():
             annotations[key] = _read_array(ds, path, name, f"annotations/{key}")
-    for item_name in sorted(group, key=natural_key):  # robomimic: rewards, dones, next_obs, ...
+    for item_name in sorted(members, key=natural_key):  # robomimic: rewards, dones, next_obs
         if item_name in _RESERVED_DEMO_ITEMS:
             continue
         item = group[item_name]
@@ -423,16 +467,17 @@ def _read_episode(data: h5py.Group, name: str, path: Path, lazy: bool) -> dict[s
         )
         for key, ds in found.items():
             annotations.setdefault(key, _read_array(ds, path, name, key))
-    meta = _json_attr(group.attrs, "meta", path, f"data/{name}") or {}
-    for attr, value in group.attrs.items():
+    attrs = dict(group.attrs.items())
+    meta = _json_attr(attrs, "meta", path, f"data/{name}") or {}
+    for attr, value in attrs.items():
         if attr not in ("meta", "num_samples"):
             meta.setdefault(attr, _plain(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
-    if "num_samples" in group.attrs and int(group.attrs["num_samples"]) != len(actions):
+    if "num_samples" in attrs and int(attrs["num_samples"]) != len(actions):
         warnings.warn(
             f"file {path}: episode {name}: attribute num_samples = "
-            f"{int(group.attrs['num_samples'])} but actions have {len(actions)} rows; "
+            f"{int(attrs['num_samples'])} but actions have {len(actions)} rows; "
             "using the arrays",
             DatasetWarning,
             stacklevel=4,
@@ -484,8 +529,8 @@ def close(demos: Demonstrations) -> None:
     for arr in demos.observations.values():
         if isinstance(arr, ConcatFrames):
             for part in arr._parts:
-                if isinstance(part, H5Frames) and part.dataset.id.valid:
-                    part.file.close()
+                if isinstance(part, H5Frames):
+                    part.pool.close()
 
 
 # ---------------------------------------------------------------------------- writing

@@ -51,25 +51,39 @@ def downsample_image(images: np.ndarray) -> np.ndarray:
     return images[:, ::factor, ::factor]
 
 
-def _histogram_quantiles(column: np.ndarray, low: float, high: float) -> list[float]:
-    edges = np.linspace(low - 1e-10, high + 1e-10, HISTOGRAM_BINS + 1)
-    counts, _ = np.histogram(column, bins=edges)
-    cumulative = np.cumsum(counts)
-    out = []
-    for q in QUANTILES:
-        target = q * len(column)
-        i = int(np.searchsorted(cumulative, target))
-        if i == 0:
-            out.append(float(edges[0]))
-        elif i >= len(cumulative):
-            out.append(float(edges[-1]))
-        else:
-            before = cumulative[i - 1]
-            inside = cumulative[i] - before
-            if inside == 0:
-                out.append(float(edges[i]))
-            else:
-                out.append(float(edges[i] + (target - before) / inside * (edges[i + 1] - edges[i])))
+def _histogram_quantiles(values: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """LeRobot's histogram quantiles of every column of ``values`` (n x D): a (Q, D) array.
+
+    Bins are ``HISTOGRAM_BINS`` equal parts of ``[low - 1e-10, high + 1e-10]`` (the edges of
+    ``numpy.linspace``), half open except the last, as ``numpy.histogram`` bins them; a quantile
+    is the first bin whose cumulative count reaches ``q * n``, interpolated linearly inside that
+    bin (the lowest bin gives its left edge). Computed from the sorted values' bin numbers, which
+    gives the same result as building the 5000-bin histogram, at a fraction of the cost.
+    """
+    n, dims = values.shape
+    bins = HISTOGRAM_BINS
+    start, stop = low - 1e-10, high + 1e-10
+    step = (stop - start) / bins
+
+    def edge(i: np.ndarray) -> np.ndarray:  # numpy.linspace(start, stop, bins + 1)[i]
+        return np.where(i >= bins, stop, i * step + start)
+
+    ordered = np.sort(values, axis=0)
+    scale = np.divide(1.0, step, out=np.zeros_like(step), where=step > 0)
+    index = np.clip(((ordered - start) * scale).astype(np.int64), 0, bins - 1)
+    index -= ordered < edge(index)  # exact comparisons with the edges, as numpy.histogram
+    index = np.clip(index, 0, bins - 1)
+    index += (ordered >= edge(index + 1)) & (index != bins - 1)
+    out = np.empty((len(QUANTILES), dims))
+    for qi, q in enumerate(QUANTILES):
+        target = q * n
+        k = min(n, max(1, int(np.ceil(target))))
+        i = index[k - 1]  # the bin holding the k-th smallest value
+        below = (index < i).sum(axis=0)
+        inside = (index == i).sum(axis=0)
+        left = edge(i)
+        value = left + (target - below) / np.maximum(inside, 1) * (edge(i + 1) - left)
+        out[qi] = np.where(i == 0, start, value)
     return out
 
 
@@ -78,27 +92,25 @@ def _vector_stats(values: np.ndarray) -> dict[str, np.ndarray]:
     n, dims = values.shape
     as_float = values.astype(np.float64)
     finite = np.isfinite(as_float)
-    stats: dict[str, list[Any]] = {k: [] for k in STAT_KEYS if k != "count"}
-    for j in range(dims):
-        col = as_float[finite[:, j], j]
-        if col.size == 0:
-            for k in stats:
-                stats[k].append(np.nan)
+    if finite.all():
+        columns = [(slice(None), as_float)]
+    else:  # columns with non-finite values: one at a time, over their finite values
+        columns = [(slice(j, j + 1), as_float[finite[:, j], j][:, None]) for j in range(dims)]
+    out = {k: np.full(dims, np.nan) for k in STAT_KEYS if k != "count"}
+    for where, block in columns:
+        if block.shape[0] == 0:
             continue
-        low, high = float(col.min()), float(col.max())
-        mean = float(col.mean())
-        stats["min"].append(low)
-        stats["max"].append(high)
-        stats["mean"].append(mean)
-        if col.size < 2:
-            stats["std"].append(0.0)
-            quantiles = [mean] * len(QUANTILES)
+        low, high = block.min(axis=0), block.max(axis=0)
+        mean = block.mean(axis=0)
+        out["min"][where], out["max"][where], out["mean"][where] = low, high, mean
+        if block.shape[0] < 2:
+            out["std"][where] = 0.0
+            quantiles = np.broadcast_to(mean, (len(QUANTILES), block.shape[1]))
         else:
-            stats["std"].append(float(np.sqrt(max(0.0, float((col**2).mean()) - mean**2))))
-            quantiles = _histogram_quantiles(col, low, high)
-        for k, v in zip(QUANTILE_KEYS, quantiles):
-            stats[k].append(v)
-    out = {k: np.asarray(v, dtype=np.float64) for k, v in stats.items()}
+            out["std"][where] = np.sqrt(np.maximum(0.0, (block**2).mean(axis=0) - mean**2))
+            quantiles = _histogram_quantiles(block, low, high)
+        for k, q in zip(QUANTILE_KEYS, quantiles):
+            out[k][where] = q
     if np.issubdtype(values.dtype, np.integer) or values.dtype == bool:
         for k in ("min", "max"):
             out[k] = out[k].astype(np.int64)
@@ -136,6 +148,69 @@ def feature_stats(values: np.ndarray, *, kind: str) -> dict[str, np.ndarray]:
         return out
     flat = values.reshape(len(values), -1) if values.ndim != 1 else values.reshape(-1, 1)
     return _vector_stats(flat)
+
+
+def episode_stats(values: np.ndarray, lengths: Sequence[int]) -> list[dict[str, np.ndarray]]:
+    """:func:`feature_stats` (``kind="vector"``) of every episode of a flat N-row array at once.
+
+    Equal to calling :func:`feature_stats` on each episode's rows, vectorised over episodes
+    (one sort per column for all of them), which matters for datasets of many short episodes.
+    """
+    values = np.asarray(values)
+    lengths = np.asarray(lengths, dtype=np.int64)
+    flat = (values.reshape(len(values), -1) if values.ndim != 1 else values[:, None]).astype(
+        np.float64
+    )
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    if len(lengths) == 0 or lengths.min() < 2 or not np.isfinite(flat).all():
+        return [feature_stats(values[s : s + n], kind="vector") for s, n in zip(starts, lengths)]
+    n_ep, dims = len(lengths), flat.shape[1]
+    count = lengths[:, None].astype(np.float64)
+    low = np.minimum.reduceat(flat, starts, axis=0)
+    high = np.maximum.reduceat(flat, starts, axis=0)
+    mean = np.add.reduceat(flat, starts, axis=0) / count
+    std = np.sqrt(np.maximum(0.0, np.add.reduceat(flat**2, starts, axis=0) / count - mean**2))
+    bins = HISTOGRAM_BINS
+    episode = np.repeat(np.arange(n_ep), lengths)
+    quantiles = np.empty((len(QUANTILES), n_ep, dims))
+    for j in range(dims):
+        ordered = flat[np.lexsort((flat[:, j], episode)), j]
+        start_e, stop_e = low[:, j] - 1e-10, high[:, j] + 1e-10
+        step_e = (stop_e - start_e) / bins
+        start, stop, step = start_e[episode], stop_e[episode], step_e[episode]
+        scale = np.divide(1.0, step, out=np.zeros_like(step), where=step > 0)
+        index = np.clip(((ordered - start) * scale).astype(np.int64), 0, bins - 1)
+        index -= ordered < np.where(index >= bins, stop, index * step + start)
+        index = np.clip(index, 0, bins - 1)
+        upper = np.where(index + 1 >= bins, stop, (index + 1) * step + start)
+        index += (ordered >= upper) & (index != bins - 1)
+        key = episode * (bins + 1) + index  # non-decreasing: episodes in order, values sorted
+        for qi, q in enumerate(QUANTILES):
+            target = q * lengths
+            k = np.clip(np.ceil(target).astype(np.int64), 1, lengths)
+            i = index[starts + k - 1]
+            lo = np.searchsorted(key, np.arange(n_ep) * (bins + 1) + i, side="left")
+            hi = np.searchsorted(key, np.arange(n_ep) * (bins + 1) + i, side="right")
+            below, inside = lo - starts, hi - lo
+            left = np.where(i >= bins, stop_e, i * step_e + start_e)
+            right = np.where(i + 1 >= bins, stop_e, (i + 1) * step_e + start_e)
+            value = left + (target - below) / np.maximum(inside, 1) * (right - left)
+            quantiles[qi, :, j] = np.where(i == 0, start_e, value)
+    integer = np.issubdtype(values.dtype, np.integer) or values.dtype == bool
+    out = []
+    for e in range(n_ep):
+        stats = {
+            "min": low[e].astype(np.int64) if integer else low[e],
+            "max": high[e].astype(np.int64) if integer else high[e],
+            "mean": mean[e],
+            "std": std[e],
+            "count": np.array([lengths[e]], dtype=np.int64),
+        }
+        for qi, k in enumerate(QUANTILE_KEYS):
+            stats[k] = quantiles[qi, e]
+        stats["_finite"] = np.full(dims, float(lengths[e]))
+        out.append({k: stats[k] for k in (*STAT_KEYS, "_finite")})
+    return out
 
 
 def aggregate(stats: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -195,4 +270,8 @@ def to_json(stats: dict[str, np.ndarray]) -> dict[str, Any]:
             return None
         return value
 
-    return {k: clean(np.asarray(v).tolist()) for k, v in stats.items() if not k.startswith("_")}
+    return {
+        k: (np.asarray(v).tolist() if np.isfinite(v).all() else clean(np.asarray(v).tolist()))
+        for k, v in stats.items()
+        if not k.startswith("_")
+    }

@@ -457,6 +457,40 @@ def write(
     episode_rows: list[dict[str, Any]] = []
     all_stats: dict[str, list[dict[str, np.ndarray]]] = {f.name: [] for f in stats_features}
 
+    # per-episode tasks, and the standard columns for all frames at once
+    episode_tasks: list[list[str]] = []
+    for meta in demos.episode_meta:
+        tasks = meta.get("tasks")
+        if not (isinstance(tasks, list) and tasks and all(isinstance(t, str) for t in tasks)):
+            tasks = [default_task]
+        episode_tasks.append(list(tasks))
+        task_list.extend(t for t in tasks if t not in task_list)
+    lengths = demos.episode_lengths
+    frame_index = demos.frame_in_episode
+    standard = {
+        "timestamp": (frame_index / fps).astype(np.float32),
+        "frame_index": frame_index,
+        "episode_index": demos.episode_index.astype(np.int64),
+        "index": np.arange(demos.n_frames, dtype=np.int64),
+        "task_index": np.repeat(
+            np.array([task_list.index(t[0]) for t in episode_tasks], dtype=np.int64), lengths
+        ),
+    }
+
+    def flat_values(f: _Feature) -> Any:
+        if f.source == "action":
+            return demos.actions
+        if f.source == "observation":
+            return demos.observations[f.key]
+        if f.source == "annotation":
+            return demos.annotations[f.key]
+        return standard[f.name]
+
+    # statistics of scalar and vector features: every episode at once (image ones per episode)
+    for f in stats_features:
+        if f.stats == "vector":
+            all_stats[f.name] = lerobot_stats.episode_stats(np.asarray(flat_values(f)), lengths)
+
     with atomic_directory(path, overwrite=overwrite) as tmp:
         chunk, file_index = 0, 0
         writer: pq.ParquetWriter | None = None
@@ -464,33 +498,13 @@ def write(
         for i, sl in enumerate(demos.episode_slices()):
             length = sl.stop - sl.start
             meta = demos.episode_meta[i]
-            tasks = meta.get("tasks")
-            if not (isinstance(tasks, list) and tasks and all(isinstance(t, str) for t in tasks)):
-                tasks = [default_task]
-            for t in tasks:
-                if t not in task_list:
-                    task_list.append(t)
-            frame = np.arange(length, dtype=np.int64)
-            columns: dict[str, np.ndarray] = {
-                "timestamp": (frame / fps).astype(np.float32),
-                "frame_index": frame,
-                "episode_index": np.full(length, i, dtype=np.int64),
-                "index": np.arange(sl.start, sl.stop, dtype=np.int64),
-                "task_index": np.full(length, task_list.index(tasks[0]), dtype=np.int64),
-            }
+            tasks = episode_tasks[i]
             arrays = []
             for f in features:
-                if f.source == "action":
-                    values = np.asarray(demos.actions[sl])
-                elif f.source == "observation":
-                    values = np.asarray(demos.observations[f.key][sl])
-                elif f.source == "annotation":
-                    values = np.asarray(demos.annotations[f.key][sl])
-                else:
-                    values = columns[f.name]
+                values = np.asarray(flat_values(f)[sl])
                 arrays.append(f.to_arrow(values, start_frame=0))
-                if f.stats:
-                    all_stats[f.name].append(lerobot_stats.feature_stats(values, kind=f.stats))
+                if f.stats == "image":
+                    all_stats[f.name].append(lerobot_stats.feature_stats(values, kind="image"))
             table = pa.Table.from_arrays(arrays, schema=schema)
             if (
                 writer is not None
@@ -517,9 +531,9 @@ def write(
                 "dataset_to_index": sl.stop,
             }
             for f in stats_features:
-                stats = all_stats[f.name][-1]
+                stats = lerobot_stats.to_json(all_stats[f.name][i])
                 for k in lerobot_stats.STAT_KEYS:
-                    row[f"stats/{f.name}/{k}"] = lerobot_stats.to_json({k: stats[k]})[k]
+                    row[f"stats/{f.name}/{k}"] = stats[k]
             row["meta/episodes/chunk_index"] = 0
             row["meta/episodes/file_index"] = 0
             stored = {k: v for k, v in meta.items() if k not in ("name", "episode_index", "tasks")}
