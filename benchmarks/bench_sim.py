@@ -205,12 +205,35 @@ def report_operators(demos) -> None:
             + " | ".join(str(modes[m]) for m in ERROR_MODES)
             + f" | {size:.3f} | ({bias[0]:+.3f}, {bias[1]:+.3f}) |"
         )
+    report_phase_switches(demos)
     shares = [f"{np.mean(mistake == k):.1%}" for k in range(len(MISTAKE_LABELS))]
     print(
         f"\nall: {demos.n_frames} frames, success "
         f"{np.mean([m['success'] for m in demos.episode_meta]):.1%}, labels "
         + ", ".join(f"{n} {s}" for n, s in zip(MISTAKE_LABELS, shares))
     )
+
+
+def report_phase_switches(demos) -> None:
+    """Deviation from the intent at the expert's phase switches versus elsewhere (oversteer)."""
+    from demosift.sim.experts import PartExtractionExpert
+
+    expert = PartExtractionExpert()
+    states = demos.frames("state")
+    phases = np.array([expert.plan(s).phase for s in states])
+    switch = np.zeros(demos.n_frames, dtype=bool)
+    switch[1:] = phases[1:] != phases[:-1]
+    switch[demos.episode_starts] = False
+    near = switch.copy()  # the switch frame and the two after it
+    near[1:] |= switch[:-1]
+    near[2:] |= switch[:-2]
+    deviation = np.hypot(*(demos.actions - demos.annotations["intended_actions"]).T)
+    print("\nmean |u_H - u*| within 2 steps after an expert phase switch vs elsewhere:\n")
+    for op, idx in demos.group_indices("operator").items():
+        rows = np.isin(demos.episode_index, idx)
+        print(
+            f"- {op}: {deviation[rows & near].mean():.3f} vs {deviation[rows & ~near].mean():.3f}"
+        )
 
 
 def main() -> None:

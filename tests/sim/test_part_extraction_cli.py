@@ -23,7 +23,7 @@ def dataset(tmp_path_factory):
     with pytest.raises(SystemExit) as exc:
         main(
             ["simulate", "part-extraction", "--operators", "2", "--episodes", "2",
-             "--image-size", "32", "--seed", "1", "-o", str(path)]
+             "--image-size", "32", "--seed", "1", "--jobs", "1", "-o", str(path)]
         )  # fmt: skip
     assert exc.value.code == 0
     return path
@@ -41,7 +41,7 @@ def test_simulate_to_npz_state_only(tmp_path, capsys):
     path = tmp_path / "d.npz"
     code, out, _ = run(
         capsys, "simulate", "part-extraction", "--operators", "1", "--episodes", "1",
-        "--obs-mode", "state", "-o", str(path),
+        "--obs-mode", "state", "--jobs", "1", "-o", str(path),
     )  # fmt: skip
     assert code == 0 and "op0" in out
     assert set(load(path).observations) == {"state"}

@@ -75,3 +75,11 @@ def test_correct_rejects_datasets_without_a_part_extraction_state():
         expert.correct(no_state, [0])
     with pytest.raises(ValueError):
         expert.act(np.zeros(STATE_DIM + 1))
+
+
+@pytest.mark.slow
+def test_expert_succeeds_on_at_least_95_percent_of_200_random_states():
+    rng = np.random.default_rng(20170)  # the benchmark's seed
+    env, expert = PartExtractionEnv(obs_mode="state"), PartExtractionExpert()
+    results = [_rollout(expert, env, sample_initial_state(rng))[3] for _ in range(200)]
+    assert np.mean(results) >= 0.95

@@ -33,7 +33,7 @@ def part_extraction(
     image_size: int = typer.Option(64, "--image-size", help="Side of the overhead image."),
     seed: int = typer.Option(0, "--seed", help="Seed of the operators' randomness."),
     obs_mode: str = typer.Option("both", "--obs-mode", help="both, state or image."),
-    jobs: int = typer.Option(1, "--jobs", "-j", help="Worker processes (-1 = all cores)."),
+    jobs: int = typer.Option(-1, "--jobs", "-j", help="Worker processes (-1 = all cores)."),
 ) -> None:
     """Simulate the paper's protocol: every operator demonstrates the same training states."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
