@@ -104,7 +104,7 @@ def test_rethreshold_changes_decisions_not_scores(tmp_path):
     assert rethreshold(loaded, 1e9).is_issue.sum() == 0
 
 
-@pytest.mark.parametrize("treatment", ["remove", "robot", "none"])
+@pytest.mark.parametrize("treatment", ["remove", "robot", "select", "none"])
 def test_treat_applies_the_threshold_and_treatment_from_a_report(treatment):
     demos = make_demos(6, 20, seed=4)
     before = demos.actions.copy()
@@ -113,12 +113,15 @@ def test_treat_applies_the_threshold_and_treatment_from_a_report(treatment):
     report = LowConfidenceCorrection().report_from_predictions(
         demos, preds, np.zeros(demos.n_frames, int)
     )
-    result = LowConfidenceCorrection(treatment=treatment).treat(demos, report)
+    reviewer = (lambda d, rows: rows == rows.min()) if treatment == "select" else None
+    result = LowConfidenceCorrection(treatment=treatment, reviewer=reviewer).treat(demos, report)
     assert np.array_equal(demos.actions, before)
     out = result.demos
     np.testing.assert_array_equal(np.flatnonzero(result.report.is_issue), bad)
     if treatment == "remove":
         np.testing.assert_array_equal(out.actions, np.delete(before, bad, axis=0))
+    elif treatment == "select":  # the reviewer removes only the first flagged frame
+        np.testing.assert_array_equal(out.actions, np.delete(before, [2], axis=0))
     elif treatment == "robot":
         np.testing.assert_allclose(out.actions[bad], preds[bad].astype(np.float32))
         keep = np.setdiff1d(np.arange(demos.n_frames), bad)
@@ -138,7 +141,9 @@ def test_bad_configuration_errors():
         LowConfidenceCorrection(treatment="remov").treat(demos, report)
     with pytest.raises(ConfigError, match="needs an expert"):
         LowConfidenceCorrection(treatment="expert", threshold=-1).treat(demos, report)
+    with pytest.raises(ConfigError, match="needs reviewer"):
+        LowConfidenceCorrection(treatment="select").clean(demos)  # before any training
     with pytest.raises(DatasetError, match="score this dataset"):
-        LowConfidenceCorrection().treat(make_demos(3, 10), report)
+        LowConfidenceCorrection(treatment="none").treat(make_demos(3, 10), report)
     with pytest.raises(ConfigError, match="fewer than the 12 folds"):
         LowConfidenceCorrection(n_folds=11, group_by=None).score(demos)

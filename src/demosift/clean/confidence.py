@@ -480,6 +480,7 @@ class LowConfidenceCorrection(CleaningMethod):
         from demosift.clean.treatments import apply_treatment
 
         self._check()
+        self._check_treatment()
         if report.level != "frame" or len(report.scores) != demos.n_frames:
             raise DatasetError(
                 f"the scores cover {len(report.scores)} {report.level}s but the dataset has "
@@ -509,6 +510,25 @@ class LowConfidenceCorrection(CleaningMethod):
         report.info["treatment"] = self.treatment
         return CleaningResult(cleaned, [report])
 
+    def _check_treatment(self) -> None:
+        """Fail before any training when the treatment lacks what it needs."""
+        if self.treatment == "expert" and not callable(getattr(self.expert, "correct", None)):
+            raise ConfigError(
+                "treatment 'expert' needs an expert with correct(demos, rows) -> actions: e.g. "
+                "the simulator's PartExtractionExpert() or CorrectionsExpert('corrections.json')"
+                "; or choose treatment 'robot', 'remove', 'select' or 'none'"
+            )
+        if self.treatment == "select" and self.reviewer is None:
+            raise ConfigError(
+                "treatment 'select' needs reviewer=: a callable (demos, rows) -> bool array "
+                "(True = remove) or CorrectionsExpert('corrections.json')"
+            )
+
     def clean(self, demos: Demonstrations) -> CleaningResult:
-        """Score, flag and treat the flagged frames; returns the repaired copy and the report."""
+        """Score, flag and treat the flagged frames; returns the repaired copy and the report.
+
+        The treatment's requirements (an ``expert``, a ``reviewer``) are checked before training.
+        """
+        self._check()
+        self._check_treatment()
         return self.treat(demos, self.score(demos))
