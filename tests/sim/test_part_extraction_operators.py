@@ -158,3 +158,16 @@ def test_profiles_are_documented_and_validated():
         simulate_demonstrations(n_operators=9)
     with pytest.raises(ConfigError):
         simulate_demonstrations(n_episodes=61)
+
+
+def test_more_episodes_leave_the_first_ones_unchanged_and_custom_states_work():
+    two = simulate_demonstrations(n_operators=1, n_episodes=2, obs_mode="state")
+    three = simulate_demonstrations(n_operators=1, n_episodes=3, obs_mode="state")
+    np.testing.assert_array_equal(two.actions, three.actions[: two.n_frames])
+    rng = np.random.default_rng(8)
+    from demosift.sim.part_extraction import sample_initial_state
+
+    states = [sample_initial_state(rng) for _ in range(2)]
+    custom = simulate_demonstrations(n_operators=1, obs_mode="image", states=states)
+    assert [m["index"] for m in custom.episode_meta] == [0, 1]
+    assert set(custom.observations) == {"image"} and "gripper_xy" in custom.annotations

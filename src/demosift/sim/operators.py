@@ -460,18 +460,19 @@ def _episode_seed(seed: int, operator: int, episode: int) -> np.random.SeedSeque
 def _simulate_chunk(
     profile: OperatorProfile,
     operator_index: int,
-    states: Sequence[InitialState],
+    states: Sequence[tuple[int, InitialState]],
     image_size: int,
     images: bool,
     seed: int,
 ) -> list[dict[str, Any]]:
+    """Episodes of one operator; ``states`` are (position in the state list, state) pairs."""
     env = PartExtractionEnv(image_size=image_size, obs_mode="both" if images else "state")
     operator = SimulatedOperator(profile)
     out = []
-    for s in states:
-        rng = np.random.default_rng(_episode_seed(seed, operator_index, s.index))
+    for position, s in states:
+        rng = np.random.default_rng(_episode_seed(seed, operator_index, position))
         episode = run_episode(env, operator, s, rng, images=images)
-        episode["index"] = s.index
+        episode["index"] = s.index if s.index >= 0 else position
         episode["initial_state"] = s.to_dict()
         out.append(episode)
     env.close()
@@ -501,8 +502,9 @@ def simulate_demonstrations(
     image_size
         Side of the ``image`` observation.
     seed
-        Seeds the operators' randomness (episode ``i`` of operator ``k`` draws from
-        ``SeedSequence([seed, k, i])``, so the data do not depend on ``n_jobs``). The initial
+        Seeds the operators' randomness (the episode on the ``i``-th initial state by operator
+        ``k`` draws from ``SeedSequence([seed, k, i])``, so the data do not depend on
+        ``n_jobs``, and the first episodes do not change when ``n_episodes`` grows). The initial
         states are the fixed training set (``initial_states("train", 0)``) unless ``states``
         is given.
     obs_mode
@@ -538,15 +540,17 @@ def simulate_demonstrations(
                 f"got {n_episodes}"
             )
         states = train[:n_episodes]
-    states = list(states)
+    numbered = list(enumerate(states))
+    if not numbered:
+        raise ConfigError("states is empty: give at least one initial state")
     images = obs_mode in ("both", "image")
     chunk = 10
     tasks = [
-        (profiles[k], k, states[i : i + chunk])
+        (profiles[k], k, numbered[i : i + chunk])
         for k in range(n_operators)
-        for i in range(0, len(states), chunk)
+        for i in range(0, len(numbered), chunk)
     ]
-    total = n_operators * len(states)
+    total = n_operators * len(numbered)
     results: list[list[dict[str, Any]]] = []
     done = 0
     if n_jobs == 1:
