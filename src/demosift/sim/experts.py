@@ -1,10 +1,10 @@
 """The scripted expert of the part-extraction task: an oracle that works from the state alone.
 
-The expert always extracts the part in state slot 0, the near-right part, which it pushes to
-the right and outward (the paper's operators were told to move the part toward the upper right
-of the workspace; its figure 3 moves the bottom-right part to the right). Its plan, recomputed
-from the state at every step (no memory, so it can act on any frame of anybody's
-demonstration):
+The expert always extracts the part in state slot 0, the near-right part, which it sweeps to
+the right, away from the group (the paper's operators were told to move the part toward the
+upper right of the workspace; its figure 3 moves the bottom-right part to the right). Its
+plan, recomputed from the state at every step (no memory, so it can act on any frame of
+anybody's demonstration):
 
 1. **align**: with the gripper short of the parts it would hit, rotate until the gripper's right
    finger lines up just left of the target (in the seam between the target and its left

@@ -26,9 +26,10 @@ Observation
 -----------
 ``state`` (float32, :data:`STATE_NAMES`): gripper x/y, theta, r, their velocities, then for each
 part slot its x, y, cos and sin of its angle. Slots follow a canonical spatial order fixed at
-reset: 0 = the near-right part (the one operators are told to move to the upper right), 1 =
-near-left, 2 = far-right, 3 = far-left ("near" = the two parts closest to the base pivot,
-"right" = smaller theta). ``image``: an overhead RGB view (:mod:`demosift.sim.rendering`).
+reset: 0 = the near-right part (the one the expert and the operators extract, figure 3's
+bottom-right part), 1 = near-left, 2 = far-right, 3 = far-left ("near" = the two parts
+closest to the base pivot, "right" = smaller theta). ``image``: an overhead RGB view
+(:mod:`demosift.sim.rendering`).
 
 Glossary (paper -> code): ``x`` -> ``observation["image"]``, ``u`` -> ``action``, the 13 cm
 criterion -> :data:`SUCCESS_DISTANCE`, ``T_i <= 100`` -> ``max_steps``.
