@@ -338,7 +338,7 @@ class SimulatedOperator:
                 self.events.append({"mode": kind, "start": self._t})
                 return
 
-    def _mode_intent(self, plan, perceived: np.ndarray) -> np.ndarray | None:
+    def _mode_intent(self, perceived: np.ndarray) -> np.ndarray | None:
         """The misaligned intent (pose change in action units) of the active mode, if any."""
         m = self._mode
         if m is None:
@@ -393,7 +393,7 @@ class SimulatedOperator:
             self._maybe_start_mode(plan, perceived)
         else:
             self._last_phase = plan.phase
-        mode_intent = self._mode_intent(plan, perceived)
+        mode_intent = self._mode_intent(perceived)
         in_mode = mode_intent is not None
         error = np.asarray(plan.increment if mode_intent is None else mode_intent, dtype=float)
         error = error * (1.0 + p.observation_noise * rng.standard_normal(2))
