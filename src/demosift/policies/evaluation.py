@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from demosift.errors import ConfigError
+from demosift.policies.config import DEFAULT_NUM_THREADS
+from demosift.policies.runtime import torch_threads
 
 
 @dataclass
@@ -96,6 +98,7 @@ def evaluate(
     *,
     seed: int = 0,
     max_steps: int | None = None,
+    num_threads: int | None = DEFAULT_NUM_THREADS,
     progress: Callable[[int, int], None] | None = None,
 ) -> EvaluationResult:
     """Run one rollout of ``policy`` per initial state and record the outcomes.
@@ -115,6 +118,8 @@ def evaluate(
     max_steps
         Stop a rollout after this many steps even if the environment has not (default: only
         the environment ends rollouts).
+    num_threads
+        Torch threads while rolling out (default 1; None leaves torch's setting).
     progress
         Called as ``progress(rollouts_done, n)``.
 
@@ -133,23 +138,16 @@ def evaluate(
         raise ConfigError(f"max_steps must be at least 1, got {max_steps}")
     successes, lengths, returns, infos, seeds = [], [], [], [], []
     start = time.perf_counter()
-    for i, state in enumerate(states):
-        options = None if state is None else {"initial_state": state}
-        obs, info = env.reset(seed=seed + i, options=options)
-        total, steps, done = 0.0, 0, False
-        while not done:
-            action = np.asarray(policy.act(obs), dtype=np.float32)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += float(reward)
-            steps += 1
-            done = bool(terminated or truncated) or (max_steps is not None and steps >= max_steps)
-        successes.append(bool(info.get("success", False)))
-        lengths.append(steps)
-        returns.append(total)
-        infos.append(_jsonable_info(info))
-        seeds.append(seed + i)
-        if progress is not None:
-            progress(i + 1, len(states))
+    with torch_threads(num_threads):
+        for i, state in enumerate(states):
+            success, steps, total, info = _rollout(policy, env, state, seed + i, max_steps)
+            successes.append(success)
+            lengths.append(steps)
+            returns.append(total)
+            infos.append(_jsonable_info(info))
+            seeds.append(seed + i)
+            if progress is not None:
+                progress(i + 1, len(states))
     return EvaluationResult(
         successes=np.asarray(successes, dtype=bool),
         lengths=np.asarray(lengths, dtype=np.int64),
@@ -159,3 +157,19 @@ def evaluate(
         seconds=time.perf_counter() - start,
         infos=infos,
     )
+
+
+def _rollout(
+    policy: Any, env: Any, state: Any, seed: int, max_steps: int | None
+) -> tuple[bool, int, float, dict[str, Any]]:
+    """One rollout: (success, steps, summed reward, last info)."""
+    options = None if state is None else {"initial_state": state}
+    obs, info = env.reset(seed=seed, options=options)
+    total, steps, done = 0.0, 0, False
+    while not done:
+        action = np.asarray(policy.act(obs), dtype=np.float32)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += float(reward)
+        steps += 1
+        done = bool(terminated or truncated) or (max_steps is not None and steps >= max_steps)
+    return bool(info.get("success", False)), steps, total, info

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import warnings
 from collections.abc import Iterator
 
 import numpy as np
@@ -49,13 +50,22 @@ def torch_threads(n_threads: int | None) -> Iterator[None]:
 
 
 def as_tensor(values: np.ndarray) -> torch.Tensor:
-    """A CPU tensor sharing memory with ``values`` where possible (float64 becomes float32)."""
+    """A CPU tensor sharing memory with ``values`` where possible (float64 becomes float32).
+
+    Read-only arrays (a dataset's frames) are shared, not copied: demosift's training code
+    only ever reads these tensors (minibatches are gathered copies), so torch's warning about
+    non-writable arrays does not apply and is silenced here.
+    """
     arr = np.asarray(values)
     if arr.dtype == np.float64:
         arr = arr.astype(np.float32)
-    if not arr.flags.c_contiguous or not arr.flags.writeable:
-        arr = np.array(arr, order="C", copy=True)
-    return torch.from_numpy(arr)
+    if not arr.flags.c_contiguous:
+        arr = np.ascontiguousarray(arr)
+    if arr.flags.writeable:
+        return torch.from_numpy(arr)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return torch.from_numpy(arr)
 
 
 def derive_seeds(seed: int, *path: int) -> tuple[int, int]:

@@ -187,7 +187,8 @@ def fit_policies(
         rows = np.asarray(rows, dtype=np.int64)
         order = batch_schedule(len(rows), config.iterations, config.batch_size, int(seed))
         schedules.append(torch.from_numpy(rows[order]))
-        policy.fit_normalization(x[torch.from_numpy(rows)])
+        if type(policy).fit_normalization is not Policy.fit_normalization:
+            policy.fit_normalization(x[torch.from_numpy(rows)])
     curves: list[np.ndarray] = []
     if backend == "sequential":
         for policy, schedule in zip(policies, schedules):
