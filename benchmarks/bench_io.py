@@ -3,13 +3,15 @@
 Run: ``python benchmarks/bench_io.py`` (add ``--quick`` for a 3,000-frame smoke run).
 
 (a) Writes a 30,000-frame HDF5 dataset of 96 x 96 x 3 images (generated on demand, streamed to
-    disk episode by episode, never all in memory) once with gzip (level 4, the default) and once
-    with lzf, then in a fresh process per measurement: opens it lazily, iterates over every frame
-    in batches of 1,024 computing a per-frame score, and (gzip file) drops a third of the frames
-    and writes the rest to a new file from the lazy source. Each child reports its own peak
-    resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss``); the raw image bytes are
-    printed beside it (830 MB at 96 x 96: the 1 GB bound would not prove laziness on its own, so
-    the bench also runs the same pass with ``lazy=False`` for contrast).
+    disk episode by episode, never all in memory) with gzip (level 4, the default) and with lzf,
+    for two kinds of image: "rendered" (flat colours, as the simulator draws) and "camera"
+    (per-pixel sensor noise, the worst case for compression). In a fresh process per
+    measurement it opens each file lazily and iterates over every frame in batches of 1,024
+    computing a per-frame score; on the rendered gzip file it also runs the same pass with
+    ``lazy=False`` for contrast (the raw images are 830 MB, so the 1 GB bound alone would not
+    prove laziness), and drops a third of the frames and writes the rest to a new file from the
+    lazy source. Each child reports its own peak resident memory
+    (``resource.getrusage(RUSAGE_SELF).ru_maxrss``).
 (b) Round trip (save, then load) of 1,000 episodes x 60 frames (state (8,) + action (2,) +
     a ``mistake`` annotation) in HDF5, LeRobot v3 and NPZ: seconds (median of 3) and bytes on
     disk, side by side, checking that what comes back equals what went in.
@@ -43,14 +45,19 @@ GENERATE = textwrap.dedent(
     from demosift.data.demonstrations import Demonstrations
     from demosift.data.frames import ConcatFrames
 
-    path, n_frames, size, ep_len, compression = sys.argv[1:6]
+    path, n_frames, size, ep_len, compression, kind = sys.argv[1:7]
     n_frames, size, ep_len = int(n_frames), int(size), int(ep_len)
     compression = None if compression == "none" else compression
     rng = np.random.default_rng(0)
-    noise = rng.integers(0, 6, (64, size, size, 3), dtype=np.uint8)  # sensor-like noise bank
-    yy, xx = np.mgrid[0:size, 0:size]
-    background = np.stack([xx * 255 // size, yy * 255 // size, (xx + yy) * 127 // size], -1)
-    background = background.astype(np.uint8)
+    if kind == "camera":  # a gradient under per-pixel sensor noise: gzip finds little to gain
+        noise = rng.integers(0, 6, (64, size, size, 3), dtype=np.uint8)
+        yy, xx = np.mgrid[0:size, 0:size]
+        background = np.stack([xx * 255 // size, yy * 255 // size, (xx + yy) * 127 // size], -1)
+        background = background.astype(np.uint8)
+    else:  # "rendered": flat colours, as the planar simulator draws its scenes
+        noise = np.zeros((64, size, size, 3), dtype=np.uint8)
+        background = np.full((size, size, 3), (235, 235, 225), dtype=np.uint8)
+        background[size // 2 :, :] = (90, 90, 110)
 
     class Camera:
         '''One episode of generated camera frames: a moving square on a noisy gradient.'''
@@ -104,7 +111,7 @@ ITERATE = textwrap.dedent(
     t1 = time.perf_counter()
     for start in range(0, len(images), batch):
         block = np.asarray(images[start : start + batch])
-        scores[start : start + len(block)] = block.reshape(len(block), -1).mean(axis=1)
+        scores[start : start + len(block)] = block.max(axis=(1, 2, 3))  # a cheap stand-in score
     seconds = time.perf_counter() - t1
     print(json.dumps({
         "open_seconds": opened, "iterate_seconds": seconds, "frames": len(images),
@@ -155,37 +162,47 @@ def _size(path: Path) -> int:
 def bench_lazy_images(work: Path, n_frames: int, size: int) -> dict:
     raw_mb = n_frames * size * size * 3 / 1e6
     print(f"\n(a) {n_frames:,} frames of {size}x{size}x3 uint8 images ({raw_mb:,.0f} MB raw)")
-    results = {}
-    for compression in ("gzip", "lzf"):
-        path = work / f"images_{compression}.h5"
-        w = _child(GENERATE, path, n_frames, size, 100, compression)
-        it = _child(ITERATE, path, "lazy", 1024)
-        results[compression] = {"write": w, "iterate": it, "bytes": _size(path)}
-        print(
-            f"  {compression:4s}  write {w['seconds']:6.1f} s (peak RSS {w['peak_rss_mb']:5.0f} MB)"
-            f"   file {_size(path) / 1e6:6.0f} MB ({_size(path) / 1e6 / raw_mb:.2f} of raw)"
-            f"   lazy iterate {it['fps']:8,.0f} frames/s, peak RSS {it['peak_rss_mb']:5.0f} MB"
-            f" (after import {it['import_rss_mb']:.0f} MB, open {it['open_seconds']:.2f} s)"
-        )
-    gz, lz = results["gzip"], results["lzf"]
-    print(
-        f"  lzf / gzip: write time {lz['write']['seconds'] / gz['write']['seconds']:.2f}, "
-        f"size {lz['bytes'] / gz['bytes']:.2f}, "
-        f"read throughput {lz['iterate']['fps'] / gz['iterate']['fps']:.2f}"
-    )
-    eager = _child(ITERATE, work / "images_gzip.h5", "eager", 1024)
+    results: dict = {}
+    for kind in ("rendered", "camera"):
+        for compression in ("gzip", "lzf"):
+            path = work / f"{kind}_{compression}.h5"
+            w = _child(GENERATE, path, n_frames, size, 100, compression, kind)
+            it = _child(ITERATE, path, "lazy", 1024)
+            results[f"{kind}/{compression}"] = {"write": w, "iterate": it, "bytes": _size(path)}
+            print(
+                f"  {kind:8s} {compression:4s}  write {w['seconds']:5.1f} s "
+                f"(peak RSS {w['peak_rss_mb']:4.0f} MB)  file {_size(path) / 1e6:5.0f} MB "
+                f"({_size(path) / 1e6 / raw_mb:.2f} of raw)  lazy pass {it['fps']:7,.0f} "
+                f"frames/s, peak RSS {it['peak_rss_mb']:4.0f} MB (open {it['open_seconds']:.2f} s)"
+            )
+            if compression == "lzf":
+                gz, lz = results[f"{kind}/gzip"], results[f"{kind}/lzf"]
+                print(
+                    f"  {kind:8s} lzf / gzip: write time "
+                    f"{lz['write']['seconds'] / gz['write']['seconds']:.2f}, size "
+                    f"{lz['bytes'] / gz['bytes']:.2f}, read throughput "
+                    f"{lz['iterate']['fps'] / gz['iterate']['fps']:.2f}"
+                )
+            if kind == "camera":
+                path.unlink()  # keep disk use down; the rendered gzip file is reused below
+    print(f"  (a fresh process imports demosift in {it['import_rss_mb']:.0f} MB)")
+    gz = results["rendered/gzip"]
+    eager = _child(ITERATE, work / "rendered_gzip.h5", "eager", 1024)
     results["eager"] = eager
     print(
         f"  contrast, lazy=False (all frames in memory): peak RSS {eager['peak_rss_mb']:.0f} MB, "
         f"lazy/eager peak RSS {gz['iterate']['peak_rss_mb'] / eager['peak_rss_mb']:.2f}"
     )
-    rw = _child(REWRITE, work / "images_gzip.h5", work / "rewritten.h5")
+    rw = _child(REWRITE, work / "rendered_gzip.h5", work / "rewritten.h5")
     results["rewrite"] = rw
     print(
         f"  drop 1/3 of the frames and write from the lazy source: {rw['seconds']:.1f} s, "
         f"{rw['frames_written']:,} frames, peak RSS {rw['peak_rss_mb']:.0f} MB"
     )
-    worst = max(gz["iterate"]["peak_rss_mb"], lz["iterate"]["peak_rss_mb"], rw["peak_rss_mb"])
+    worst = max(
+        [r["iterate"]["peak_rss_mb"] for r in results.values() if "iterate" in r]
+        + [rw["peak_rss_mb"]]
+    )
     print(f"  lazy peak RSS {worst:.0f} MB {'<' if worst < 1024 else '>='} 1 GB bound")
     return results
 

@@ -217,3 +217,15 @@ def test_sparse_and_dense_lazy_reads_match(tmp_path, small_demos):
         rows = np.sort(rng.choice(len(full), n, replace=False))
         assert np.array_equal(images[rows], full[rows])
     assert np.array_equal(images[[9, 2, 2, 0]], full[[9, 2, 2, 0]])
+
+
+def test_lazy_reads_keep_few_datasets_open(tmp_path, small_demos):
+    """Every open HDF5 dataset holds its own chunk cache; the pool bounds how many stay open."""
+    path = small_demos.save(tmp_path / "d.h5")
+    images = demosift.load(path).observations["image"]
+    for batch in images.iter_batches(7):  # touches every episode
+        assert len(batch)
+    pools = {id(p.pool): p.pool for p in images._parts}
+    assert len(pools) == 1
+    pool = next(iter(pools.values()))
+    assert 1 <= len(pool._open) <= pool.size

@@ -457,3 +457,11 @@ def test_directory_without_info_json(tmp_path):
     (tmp_path / "meta").mkdir()
     with pytest.raises(FormatError, match="not a dataset demosift can read"):
         demosift.load(tmp_path)
+
+
+def test_filter_keys_are_episode_lists(tmp_path, small_demos):
+    out = small_demos.save(tmp_path / "fk")
+    stored = json.loads((out / "meta/demosift.json").read_text())
+    assert stored["filter_keys"] == {"odd": [1, 3, 5, 7]}
+    subset = demosift.load(out, filter_key="odd")
+    assert [m["episode_index"] for m in subset.episode_meta] == [1, 3, 5, 7]
