@@ -40,8 +40,9 @@ def make_scored(
     flag_fraction: float = 0.05,
     n_folds: int = 6,
     seed: int = 0,
+    data_name: str = "demos.npz",
 ) -> Scored:
-    """Save a make_demos dataset (.npz) and its low-confidence scores file (.h5)."""
+    """Save a make_demos dataset (``data_name``: .npz or .h5) and its scores file (.h5)."""
     demos = make_demos(
         n_episodes=n_episodes,
         length=length,
@@ -49,7 +50,7 @@ def make_scored(
         outlier_fraction=outlier_fraction,
         seed=seed,
     )
-    data = directory / "demos.npz"
+    data = directory / data_name
     demos.save(data)
     state = np.asarray(demos.observations["state"], dtype=np.float64)
     groups = demos.episode_index

@@ -502,3 +502,19 @@ def test_scores_file_problems_are_named(tmp_path, scored):
         ReviewSession.open(short.save(tmp_path / "short.h5"))
     with pytest.raises(FormatError, match="no such"):
         ReviewSession.open(tmp_path / "missing.h5")
+
+
+def test_hdf5_dataset_images_are_read_one_frame_at_a_time(tmp_path):
+    from demosift.data.frames import ConcatFrames
+
+    s = make_scored(tmp_path, data_name="demos.h5")
+    session = ReviewSession.open(s.scores)
+    try:
+        assert isinstance(session.demos.observations["image"], ConcatFrames)  # lazy
+        with TestClient(create_app(session, token=TOKEN), base_url="http://127.0.0.1") as c:
+            res = c.get("/api/frames/321/image.png")
+        pixels = np.asarray(Image.open(io.BytesIO(res.content)))
+        expected = make_demos(n_episodes=24, length=40, image_size=32, outlier_fraction=0.1)
+        np.testing.assert_array_equal(pixels, expected.observations["image"][321])
+    finally:
+        session.close()

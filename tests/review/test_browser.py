@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -271,6 +272,39 @@ def apply_with_demosift_clean(scored, db: Path, corrections: dict, out: Path) ->
                 after.actions[new_row[before.flat_index(e, f).item()]], action
             )
     assert json.dumps(after.provenance)  # a record of what changed and why
+
+
+def test_two_tabs_correcting_at_once(browser, tmp_path):
+    scored = make_scored(tmp_path)
+    db = default_corrections_path(scored.scores)
+    server = ReviewServer(str(scored.scores))
+    try:
+        a, errors_a = open_page(browser, server.url)
+        b, errors_b = open_page(browser, server.url)
+        row = a.evaluate("window.__review.currentRow()")
+        assert b.evaluate("window.__review.currentRow()") == row  # both resume at the top
+        with server.client("test") as api:
+            frame = api.get(f"/api/frames/{row}").json()
+        demo = np.asarray(frame["demonstrated"])
+        a.keyboard.press("ArrowRight")
+        wait_saved(a)
+        b.keyboard.press("ArrowLeft")  # b has not seen a's write yet: it starts from u_H too
+        wait_saved(b)
+        key = (frame["episode"], frame["frame"])
+        _, action = stored(db)[key]
+        np.testing.assert_allclose(action, np.clip(demo - [0.1, 0], -1, 1), atol=2e-4)
+        # tab a learns of b's later write from the journal and shows it
+        wait_js(
+            a,
+            f"(window.__review.decisionOf({row}) || {{action: [9]}}).action[0] === {action[0]}",
+        )
+        conn = sqlite3.connect(db)
+        clients = [c for (c,) in conn.execute("SELECT client FROM journal ORDER BY id")]
+        conn.close()
+        assert len(clients) == 2 and clients[0] != clients[1]  # both writes journalled
+        assert errors_a == errors_b == []
+    finally:
+        server.stop()
 
 
 def test_page_with_1500_flagged_frames(browser, tmp_path):

@@ -146,5 +146,5 @@ def path_png(
             rm = 5 * supersample
             draw.ellipse([cx - rm, cy - rm, cx + rm, cy + rm], fill=MARK_COLOUR, outline="white")
     if supersample > 1:
-        img = img.resize((size, size), Image.Resampling.LANCZOS)
+        img = img.reduce(supersample)  # box-filter average: the cheap way to smooth edges
     return _png(img)

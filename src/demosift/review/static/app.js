@@ -23,6 +23,7 @@
     ready: false, readyMs: null, firstFrameMs: null, latencies: [], saves: 0, errors: [],
     idle: () => inflight === null && pending.size === 0,
     currentRow: () => (current ? current.row : null),
+    decisionOf: (row) => decisions.get(row) || null,
   });
 
   // ------------------------------------------------------------------ state
@@ -39,6 +40,7 @@
   const undoStack = [];
   const pending = new Map();    // row -> {body, t0}: the next write per frame
   let inflight = null;          // row being written
+  const ackedAt = new Map();    // row -> journal id when this tab's last write to it was saved
   let frameRequest = null;
   const fixInputs = [];         // one number box per action dimension (exact entry)
 
@@ -239,7 +241,7 @@
   }
 
   // ------------------------------------------------------------------ navigation
-  async function goto(row) {
+  async function goto(row) {   // show a frame; false when it cannot be shown
     if (frameRequest) frameRequest.abort();
     frameRequest = new AbortController();
     let frame;
@@ -247,7 +249,7 @@
       frame = await api(`/api/frames/${row}`, { signal: frameRequest.signal });
     } catch (e) {
       if (e.name !== "AbortError") setStatus(`cannot show frame ${row}: ${e.message}`, "error");
-      return;
+      return false;
     }
     current = frame;
     draft = null;
@@ -272,6 +274,7 @@
     history.replaceState(null, "", `${location.pathname}${location.search}#row=${row}`);
     prefetch(row);
     await loaded;
+    return true;
   }
 
   function prefetch(row) {
@@ -344,6 +347,7 @@
         ? await api(`/api/corrections/${item.episode}/${item.frame}`, { method: "DELETE", write: true })
         : await api("/api/corrections", { method: "POST", body: item.body, write: true });
       reviewed = res.reviewed;
+      ackedAt.set(row, res.journal_id);
       stats.saves += 1;
       stats.latencies.push(performance.now() - item.t0);
       stats.lastSaved = { row, decision: item.body ? item.body.decision : "undo", journal: res.journal_id };
@@ -498,6 +502,7 @@
     if (gp && current) {
       const ax = gp.axes[0] || 0;
       const ay = dim() > 1 ? gp.axes[1] || 0 : 0;
+      const held = JSON.stringify(stickDraft);
       if (Math.hypot(ax, ay) > DEAD_ZONE) {
         // stick position = control, as the operators demonstrated: full deflection = the bound
         const a = baseAction().slice();
@@ -508,7 +513,7 @@
         }
         stickDraft = clamp(a);
       } else stickDraft = null;
-      drawControls();
+      if (JSON.stringify(stickDraft) !== held) drawControls();
       const pressed = gp.buttons.map((b) => (typeof b === "object" ? b.pressed : b > 0.5));
       const edge = (i) => pressed[i] && !lastButtons[i];
       const t0 = performance.now();
@@ -529,7 +534,8 @@
       const res = await api(`/api/changes?since=${journalId}`);
       let touched = false;
       for (const c of res.changes) {
-        if (pending.has(c.row) || inflight === c.row) continue;
+        if (pending.has(c.row) || inflight === c.row) continue;   // ours is newer
+        if (c.id < (ackedAt.get(c.row) || 0)) continue;            // older than ours
         if (c.decision === "undo") decisions.delete(c.row);
         else decisions.set(c.row, { decision: c.decision, action: c.action });
         touched = true;
@@ -622,10 +628,9 @@
     snapshot.row.forEach((row, i) => decisions.set(row, { decision: snapshot.decision[i], action: snapshot.action[i] }));
     journalId = Math.max(journalId, snapshot.journal_id);
     const hash = /#row=(\d+)/.exec(location.hash);
-    const row = hash ? Number(hash[1]) : S.resume_row;
-    const shown = row === null || row === undefined ? Promise.resolve() : goto(row).then(() => {
-      stats.firstFrameMs = performance.now();
-    });
+    const shown = (hash ? goto(Number(hash[1])) : Promise.resolve(false))   // reload: same frame
+      .then((ok) => (ok || S.resume_row === null ? ok : goto(S.resume_row)))   // else resume
+      .then(() => { stats.firstFrameMs = performance.now(); });
     drawList();
     for (let offset = PAGE; offset < first.total; offset += PAGE) {
       addPage(await api(`/api/flagged?offset=${offset}&limit=${PAGE}`));
