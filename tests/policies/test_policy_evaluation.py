@@ -130,3 +130,40 @@ def test_part_extraction_expert_rollouts_succeed():
 class Still2:
     def act(self, observation):
         return np.zeros(2, np.float32)
+
+
+@pytest.mark.slow
+def test_behaviour_cloning_the_part_extraction_expert_succeeds():
+    """End to end: 60 expert demonstrations -> MLPPolicy -> rollouts on the 30 test states.
+
+    Measured when written: 87% success (conv from 64 x 64 images: 63%); untrained policies
+    and a motionless one extract nothing.
+    """
+    pe = pytest.importorskip("demosift.sim.part_extraction")
+    experts = pytest.importorskip("demosift.sim.experts")
+    import demosift.sim  # noqa: F401
+
+    torch.set_num_threads(1)
+    env = gym.make("demosift/PartExtraction-v0", obs_mode="state")
+    oracle = experts.PartExtractionExpert()
+    episodes = []
+    for i, state in enumerate(pe.initial_states("train")):
+        obs, _ = env.reset(seed=i, options={"initial_state": state})
+        states, actions, done = [], [], False
+        while not done:
+            a = oracle.act(obs["state"]).astype(np.float32)
+            states.append(obs["state"])
+            actions.append(a)
+            obs, _, term, trunc, _ = env.step(a)
+            done = term or trunc
+        episodes.append(
+            Episode(actions=np.array(actions), observations={"state": np.array(states)})
+        )
+    demos = Demonstrations.from_episodes(episodes, action_low=[-1, -1], action_high=[1, 1])
+    policy = MLPPolicy.from_demos(demos)
+    train(policy, demos)
+    cloned = evaluate(policy, env, pe.initial_states("test"))
+    untrained = evaluate(MLPPolicy.from_demos(demos, seed=1), env, pe.initial_states("test")[:5])
+    env.close()
+    assert cloned.success_rate >= 0.5
+    assert cloned.success_rate > untrained.success_rate

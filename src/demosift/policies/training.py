@@ -9,6 +9,11 @@ to floating-point rounding. Cross-validation (:mod:`demosift.policies.crossval`)
 Loss (Chuck et al. 2017, section III): ``||u_R - u_H||_2^2`` summed over action dimensions and
 averaged over the minibatch. The training error reported is the same quantity averaged over every
 training frame after the last step.
+
+Determinism: weights are seeded when a policy is built (or re-initialised), the minibatch order
+by ``seed``; on CPU the same seeds and the same number of torch threads give bit-identical
+weights. A different thread count changes the order of floating-point sums and so the last
+bits, which training can amplify (the default is one thread).
 """
 
 from __future__ import annotations
