@@ -7,11 +7,11 @@ Run: ``python benchmarks/bench_io.py`` (add ``--quick`` for a 3,000-frame smoke 
     for two kinds of image: "rendered" (flat colours, as the simulator draws) and "camera"
     (per-pixel sensor noise, the worst case for compression). In a fresh process per
     measurement it opens each file lazily and iterates over every frame in batches of 1,024
-    computing a per-frame score; on the rendered gzip file it also runs the same pass with
-    ``lazy=False`` for contrast (the raw images are 830 MB, so the 1 GB bound alone would not
-    prove laziness), and drops a third of the frames and writes the rest to a new file from the
-    lazy source. Each child reports its own peak resident memory
-    (``resource.getrusage(RUSAGE_SELF).ru_maxrss``).
+    computing a per-frame score (the faster of two passes is printed); on the rendered gzip
+    file it also runs the same pass with ``lazy=False`` for contrast (the raw images are 830 MB,
+    so the 1 GB bound alone would not prove laziness), and drops a third of the frames and
+    writes the rest to a new file from the lazy source. Each child reports its own peak
+    resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss``).
 (b) Round trip (save, then load) of 1,000 episodes x 60 frames (state (8,) + action (2,) +
     a ``mistake`` annotation) in HDF5, LeRobot v3 and NPZ: seconds (median of 3) and bytes on
     disk, side by side, checking that what comes back equals what went in.
@@ -167,7 +167,10 @@ def bench_lazy_images(work: Path, n_frames: int, size: int) -> dict:
         for compression in ("gzip", "lzf"):
             path = work / f"{kind}_{compression}.h5"
             w = _child(GENERATE, path, n_frames, size, 100, compression, kind)
-            it = _child(ITERATE, path, "lazy", 1024)
+            # two passes, each in a fresh process; the faster one (the machine is shared)
+            it = min(
+                (_child(ITERATE, path, "lazy", 1024) for _ in range(2)), key=lambda r: -r["fps"]
+            )
             results[f"{kind}/{compression}"] = {"write": w, "iterate": it, "bytes": _size(path)}
             print(
                 f"  {kind:8s} {compression:4s}  write {w['seconds']:5.1f} s "

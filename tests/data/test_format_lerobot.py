@@ -465,3 +465,13 @@ def test_filter_keys_are_episode_lists(tmp_path, small_demos):
     assert stored["filter_keys"] == {"odd": [1, 3, 5, 7]}
     subset = demosift.load(out, filter_key="odd")
     assert [m["episode_index"] for m in subset.episode_meta] == [1, 3, 5, 7]
+
+
+def test_rows_out_of_order_are_sorted_by_episode_and_frame(tmp_path, assert_same):
+    root = _copy(tmp_path)
+    path = root / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    pq.write_table(table.take(pa.array(np.arange(table.num_rows)[::-1])), path)
+    shuffled, original = demosift.load(root), demosift.load(V3)
+    assert np.array_equal(shuffled.actions, original.actions)
+    assert np.array_equal(shuffled.observations["image"][:], original.observations["image"][:])

@@ -257,7 +257,8 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         raise FormatError(
             f"frames name episodes {unknown[:5]} that meta/episodes does not list", path=root
         )
-    ep_pos = np.array([position[int(e)] for e in ep_col], dtype=np.int64) if len(ep_col) else ep_col
+    sorted_indices = np.array([e.episode_index for e in episodes], dtype=np.int64)
+    ep_pos = np.searchsorted(sorted_indices, ep_col)  # episodes are sorted by episode_index
     order = np.lexsort((frame_col, ep_pos))
     if np.array_equal(order, np.arange(len(order))):
         order = None
@@ -300,11 +301,11 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
             column = table.column(name).combine_chunks()
             images = column.field("bytes").to_pylist()
             paths = column.field("path").to_pylist()
+            if order is not None:
+                images, paths = [images[r] for r in order], [paths[r] for r in order]
             frames = EncodedFrames(
-                images, spec["shape"], paths=paths, root=root, path=root, key=name
+                images, spec["shape"], paths=paths, root=root, labels=labels, path=root, key=name
             )
-            frames = frames if order is None else frames.take(order)
-            frames._labels = labels
             observations[key] = ConcatFrames([frames]) if lazy else frames[:]
             keys["observations"][key] = name
             continue
