@@ -20,6 +20,7 @@ from sklearn.linear_model import Ridge
 from sklearn.model_selection import GroupKFold, cross_val_predict
 
 from demosift.clean.base import IssueReport
+from demosift.clean.corrections import dataset_fingerprint
 from demosift.data.synthetic import make_demos
 
 
@@ -69,6 +70,7 @@ def make_scored(
         is_issue=scores > threshold,
         info={
             "dataset_path": str(data.resolve()),
+            "dataset_fingerprint": dataset_fingerprint(demos),
             "threshold": threshold,
             "threshold_rule": f"quantile {1 - flag_fraction:g}",
             "n_folds": n_folds,

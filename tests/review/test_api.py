@@ -502,6 +502,10 @@ def test_scores_file_problems_are_named(tmp_path, scored):
         ReviewSession.open(short.save(tmp_path / "short.h5"))
     with pytest.raises(FormatError, match="no such"):
         ReviewSession.open(tmp_path / "missing.h5")
+    (tmp_path / "other").mkdir()
+    other = make_scored(tmp_path / "other", seed=3)  # same shape, other actions
+    with pytest.raises(DatasetError, match="different dataset"):
+        ReviewSession.open(scored.scores, data=other.data)
 
 
 def test_hdf5_dataset_images_are_read_one_frame_at_a_time(tmp_path):

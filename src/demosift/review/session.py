@@ -32,7 +32,13 @@ from typing import Any
 import numpy as np
 
 from demosift.clean import corrections as store
-from demosift.clean.corrections import Correction, Corrections, dataset_info
+from demosift.clean.base import IssueReport
+from demosift.clean.corrections import (
+    Correction,
+    Corrections,
+    dataset_fingerprint,
+    dataset_info,
+)
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError, DemosiftError, FormatError
 
@@ -110,15 +116,23 @@ def _as_rows(array: Any, n: int, name: str, source: Path, *, ndim: int | None = 
     return arr
 
 
-def inputs_from_report(path: Path, demos: Demonstrations) -> ReviewInputs:
-    """Read a scores file (``demosift score``) for ``demos``; checks it matches row for row."""
-    from demosift.clean.base import IssueReport
+def inputs_from_report(report: IssueReport, demos: Demonstrations, path: Path) -> ReviewInputs:
+    """Take the scores of a scores file (``demosift score``, read from ``path``) for ``demos``.
 
-    report = IssueReport.load(path)
+    Checks that the report is frame-level low-confidence scores of this very dataset.
+    """
     if report.method != "low_confidence" or report.level != "frame":
         raise FormatError(
             f"this is a {report.method!r} report at {report.level!r} level; the review app "
             "needs frame-level low-confidence scores (made by `demosift score`)",
+            path=path,
+        )
+    expected = report.info.get("dataset_fingerprint")
+    if expected and expected != dataset_fingerprint(demos):
+        raise DatasetError(
+            f"the scores were computed on a different dataset (fingerprint {expected}, "
+            f"{demos.source} has {dataset_fingerprint(demos)}); score this dataset, or pass the "
+            "scored one with --data",
             path=path,
         )
     n, d = demos.n_frames, demos.action_dim
@@ -283,11 +297,15 @@ class ReviewSession:
         if not path.exists():
             raise FormatError("no such scores file or dataset", path=path)
         if is_scores_file(path):
-            dataset_path = Path(data) if data is not None else _dataset_path_of(path)
-            demos = load(dataset_path)
-            inputs = inputs_from_report(path, demos)
+            report = IssueReport.load(path)
+            demos = load(Path(data) if data is not None else _dataset_path_of(report, path))
+            inputs = inputs_from_report(report, demos, path)
+        elif data is not None:
+            raise ConfigError(
+                f"--data names the dataset of a scores file, but {path} is a dataset already"
+            )
         else:
-            demos = load(path if data is None else Path(data))
+            demos = load(path)
             inputs = inputs_from_annotations(demos, top_fraction=top_fraction)
         return cls(
             demos,
@@ -694,11 +712,8 @@ def _correction_json(c: Correction) -> dict[str, Any]:
     }
 
 
-def _dataset_path_of(scores_path: Path) -> Path:
-    from demosift.clean.base import IssueReport
-
-    info = IssueReport.load(scores_path).info
-    named = info.get("dataset_path")
+def _dataset_path_of(report: IssueReport, scores_path: Path) -> Path:
+    named = report.info.get("dataset_path")
     if not named:
         raise FormatError(
             "scores file does not say which dataset it scores (no info['dataset_path']); "
