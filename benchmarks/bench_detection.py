@@ -7,7 +7,8 @@ over the same frames (the frames LCC scores, i.e. not the held-out test fold):
 
 - **LCC** (``LowConfidenceCorrection``: an ``MLPPolicy`` on ``state``, episode folds per
   operator, K = ``--folds``): precision, recall and F1 of the frames flagged by the absolute
-  0.65 rule, the top-5% quantile and the knee; AUROC of the normalised CV error;
+  0.65 rule, the top-5% quantile and the knee; AUROC of the normalised CV error; and the
+  same 0.65 on the alternative box normalisation (``(high - low)^2`` scale);
 - **cleanlab** (``cleanlab.regression.learn.CleanLearning``, a benchmark-only dependency:
   ``pip install cleanlab``): its ``find_label_issues`` per operator and per action dimension on the
   same ``state`` features (a frame is flagged when any dimension is; its score is ``1 - min``
@@ -33,9 +34,10 @@ from pathlib import Path
 import numpy as np
 
 from demosift.clean import LowConfidenceCorrection, rethreshold
+from demosift.clean.confidence import action_scale, normalised_squared_error
 from demosift.data.labels import MISTAKE_OBSTRUCTIVE
 from demosift.experiments.stats import auroc, precision_recall
-from demosift.stats.thresholds import AbsoluteThreshold, KneeThreshold, QuantileThreshold
+from demosift.stats.thresholds import AbsoluteThreshold, KneeThreshold, QuantileThreshold, flag
 
 
 def load_data(source: str, operators: int, episodes: int, seed: int):
@@ -137,6 +139,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=2, help="torch / OpenMP threads")
     parser.add_argument("--json", type=Path, help="also write the results here")
+    parser.add_argument("--save-scores", type=Path, help="write the LCC scores file here")
     args = parser.parse_args()
 
     import torch
@@ -178,6 +181,20 @@ def main() -> None:
             report.scores,
             lcc_seconds,
         )
+    # the alternative normalisation (declared action box) at the same 0.65, for comparison
+    preds = report.arrays["heldout_predictions"]
+    box_scale = action_scale(
+        demos.actions, method="box", low=demos.action_low, high=demos.action_high
+    )
+    box = normalised_squared_error(preds, demos.actions, box_scale)
+    add("LCC, box-normalised", "absolute 0.65", flag(box, 0.65), box, lcc_seconds)
+    print(
+        f"mean normalised CV error: {np.nanmean(report.scores):.3f} (std scale "
+        f"{np.round(report.info['scale'], 3).tolist()}), {np.nanmean(box):.4f} (box scale "
+        f"{box_scale.tolist()})"
+    )
+    if args.save_scores:
+        report.save(args.save_scores)
     if not args.no_cleanlab:
         try:
             flagged, cl_scores, cl_seconds = run_cleanlab(
@@ -202,12 +219,12 @@ def main() -> None:
             )
 
     print(
-        f"{'method':<18}{'rule':<44}{'flagged':>8}{'prec':>7}{'recall':>7}{'F1':>7}"
+        f"{'method':<22}{'rule':<44}{'flagged':>8}{'prec':>7}{'recall':>7}{'F1':>7}"
         f"{'AUROC':>7}{'s':>8}"
     )
     for r in rows:
         print(
-            f"{r['method']:<18}{r['rule']:<44}{r['flagged']:>8}{r['precision']:>7.3f}"
+            f"{r['method']:<22}{r['rule']:<44}{r['flagged']:>8}{r['precision']:>7.3f}"
             f"{r['recall']:>7.3f}{r['f1']:>7.3f}{r['auroc']:>7.3f}{r['seconds']:>8.1f}"
         )
     if args.json:
