@@ -397,26 +397,6 @@ def test_two_tabs_last_write_wins_and_both_are_journalled(client, session):
     assert client.get("/api/changes?since=-1").status_code == 400
 
 
-def test_export_endpoint_is_the_json_exchange_document(client, session, tmp_path):
-    client.post(
-        "/api/corrections", json={"episode": 1, "frame": 2, "decision": "remove"}, headers=AUTH
-    )
-    client.post(
-        "/api/corrections",
-        json={"episode": 4, "frame": 3, "decision": "correct", "action": [0.5, -1]},
-        headers=AUTH,
-    )
-    doc = client.get("/api/export").json()
-    path = tmp_path / "exported.json"
-    path.write_text(json.dumps(doc))
-    loaded = load_corrections(path)
-    assert {k: (c.decision, c.action) for k, c in loaded.items()} == {
-        (1, 2): ("remove", None),
-        (4, 3): ("correct", (0.5, -1.0)),
-    }
-    assert loaded.dataset["fingerprint"] == session.export_corrections().dataset["fingerprint"]
-
-
 # ---------------------------------------------------------------------- resuming
 def test_reopening_resumes_where_the_expert_left_off(scored, session, client):
     order = client.get("/api/flagged?limit=2000").json()

@@ -12,7 +12,6 @@ Read endpoints (no token needed; the server binds to 127.0.0.1 and checks the Ho
     GET  /api/frames/<row>/image.png        its image (or a plot of its state), read on demand
     GET  /api/episodes/<e>                  an episode's rows and flagged frames
     GET  /api/episodes/<e>/path.png?mark=t  its gripper path, flagged frames circled, t marked
-    GET  /api/export                        the corrections as the JSON exchange document
 
 Write endpoints (header ``X-Review-Token: <the token printed in the URL>``; optional
 ``X-Review-Client: <tab id>``, stored in the journal)::
@@ -228,26 +227,6 @@ def create_app(
             session.path_png(episode, mark, size),
             media_type="image/png",
             headers={"Cache-Control": IMAGE_CACHE},
-        )
-
-    @app.get("/api/export")
-    def get_export() -> Response:
-        from dataclasses import asdict
-
-        from demosift.clean.corrections import FORMAT, FORMAT_VERSION
-
-        corrections = session.export_corrections()
-        doc = {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
-            "dataset": corrections.dataset,
-            "corrections": [
-                {**asdict(c), "action": None if c.action is None else list(c.action)}
-                for c in (corrections[k] for k in corrections)
-            ],
-        }
-        return JSONResponse(
-            doc, headers={"Content-Disposition": 'attachment; filename="corrections.json"'}
         )
 
     # ------------------------------------------------------------------ writes

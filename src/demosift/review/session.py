@@ -35,7 +35,6 @@ from demosift.clean import corrections as store
 from demosift.clean.base import IssueReport
 from demosift.clean.corrections import (
     Correction,
-    Corrections,
     dataset_fingerprint,
     dataset_info,
 )
@@ -360,7 +359,6 @@ class ReviewSession:
     def summary(self) -> dict[str, Any]:
         """What the page needs first: sizes, action names and bounds, progress, resume row."""
         demos = self.demos
-        reviewed = self._reviewed_rows()
         info = self.inputs.info or {}
         return {
             "title": self.title,
@@ -369,7 +367,7 @@ class ReviewSession:
             "n_frames": demos.n_frames,
             "n_episodes": demos.n_episodes,
             "n_flagged": self.n_flagged,
-            "reviewed": int(np.count_nonzero(self.rank[reviewed] >= 0)) if reviewed.size else 0,
+            "reviewed": self.reviewed_count(),
             "action_dim": demos.action_dim,
             "action_names": demos.action_names,
             "action_low": _json_action(self.pad_low),
@@ -506,6 +504,7 @@ class ReviewSession:
         return {"changes": changes, "journal_id": head, "reviewed": self.reviewed_count()}
 
     def reviewed_count(self) -> int:
+        """How many flagged frames have a decision."""
         reviewed = self._reviewed_rows()
         return int(np.count_nonzero(self.rank[reviewed] >= 0)) if reviewed.size else 0
 
@@ -636,10 +635,6 @@ class ReviewSession:
             "journal_id": head,
             "reviewed": self.reviewed_count(),
         }
-
-    def export_corrections(self) -> Corrections:
-        """The stored corrections (latest per frame) with the dataset header."""
-        return store.load_corrections(self.corrections_path)
 
     # ------------------------------------------------------------------ internals
     def _correction_at(self, episode: int, frame: int) -> dict[str, Any] | None:
