@@ -3,11 +3,11 @@
 Run: ``python benchmarks/bench_io.py`` (add ``--quick`` for a 3,000-frame smoke run).
 
 (a) Writes a 30,000-frame HDF5 dataset of 96 x 96 x 3 images (generated on demand, streamed to
-    disk episode by episode, never all in memory) with gzip (level 4, the default) and with lzf,
+    disk episode by episode, never all in memory) with lzf (the default) and with gzip level 4,
     for two kinds of image: "rendered" (flat colours, as the simulator draws) and "camera"
     (per-pixel sensor noise, the worst case for compression). In a fresh process per
     measurement it opens each file lazily and iterates over every frame in batches of 1,024
-    computing a per-frame score (the faster of two passes is printed); on the rendered gzip
+    computing a per-frame score (the faster of two passes is printed); on the camera lzf
     file it also runs the same pass with ``lazy=False`` for contrast (the raw images are 830 MB,
     so the 1 GB bound alone would not prove laziness), and drops a third of the frames and
     writes the rest to a new file from the lazy source. Each child reports its own peak
@@ -186,17 +186,17 @@ def bench_lazy_images(work: Path, n_frames: int, size: int) -> dict:
                     f"{lz['bytes'] / gz['bytes']:.2f}, read throughput "
                     f"{lz['iterate']['fps'] / gz['iterate']['fps']:.2f}"
                 )
-            if kind == "camera":
-                path.unlink()  # keep disk use down; the rendered gzip file is reused below
+            if kind == "camera" and compression == "gzip":
+                path.unlink()  # keep disk use down; the camera lzf file is reused below
     print(f"  (a fresh process imports demosift in {it['import_rss_mb']:.0f} MB)")
-    gz = results["rendered/gzip"]
-    eager = _child(ITERATE, work / "rendered_gzip.h5", "eager", 1024)
+    default = results["camera/lzf"]
+    eager = _child(ITERATE, work / "camera_lzf.h5", "eager", 1024)
     results["eager"] = eager
     print(
-        f"  contrast, lazy=False (all frames in memory): peak RSS {eager['peak_rss_mb']:.0f} MB, "
-        f"lazy/eager peak RSS {gz['iterate']['peak_rss_mb'] / eager['peak_rss_mb']:.2f}"
+        f"  camera lzf, lazy=False (all frames in memory): peak RSS {eager['peak_rss_mb']:.0f} MB, "
+        f"lazy/eager peak RSS {default['iterate']['peak_rss_mb'] / eager['peak_rss_mb']:.2f}"
     )
-    rw = _child(REWRITE, work / "rendered_gzip.h5", work / "rewritten.h5")
+    rw = _child(REWRITE, work / "camera_lzf.h5", work / "rewritten.h5")
     results["rewrite"] = rw
     print(
         f"  drop 1/3 of the frames and write from the lazy source: {rw['seconds']:.1f} s, "

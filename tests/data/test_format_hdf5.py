@@ -54,7 +54,7 @@ def test_layout_is_robomimic(tmp_path, small_demos):
         assert demo["obs/state"].dtype == np.float32
         assert demo["annotations/mistake"].dtype == np.int8
         image = demo["obs/image"]
-        assert image.compression == "gzip"
+        assert image.compression == "lzf"
         assert image.chunks[1:] == (16, 16, 3)
         assert 1 <= image.chunks[0] <= image.shape[0]
         assert demo["actions"].compression is None
@@ -66,10 +66,10 @@ def test_image_chunks_hold_a_few_frames(tmp_path):
     from demosift.data.synthetic import make_demos
 
     demos = make_demos(2, 40, image_size=250, seed=0)
-    path = demos.save(tmp_path / "big.h5", compression="lzf")
+    path = demos.save(tmp_path / "big.h5", compression="gzip")
     with h5py.File(path, "r") as f:
         ds = f["data/demo_0/obs/image"]
-        assert ds.compression == "lzf"
+        assert ds.compression == "gzip" and ds.compression_opts == 4
         assert ds.chunks == (2, 250, 250, 3)  # 187.5 kB per frame, 512 KiB chunks
 
 

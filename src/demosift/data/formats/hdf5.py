@@ -30,7 +30,9 @@ Files written by robomimic itself (no ``format_version``) are read too: ``env_ar
 Writing
 -------
 Frame-like arrays are stored chunked (a few frames per chunk, about ``chunk_bytes`` each) and
-compressed (``gzip`` level 4 by default; ``lzf`` is faster but only h5py reads it); other arrays
+compressed (``lzf`` by default; ``compression="gzip"`` for files any HDF5 tool reads without a
+plugin, at about a third of the write speed and a fifth of the read speed on camera-like images:
+see ``benchmarks/bench_io.py``); other arrays
 are stored contiguous and uncompressed. A lazy source is written episode by episode in blocks,
 never all at once. Saving is atomic (a temporary file beside the target, renamed into place);
 saving onto the very file a lazy dataset is reading from is safe on POSIX systems: the reader
@@ -69,7 +71,9 @@ EXTENSIONS = (".h5", ".hdf5")
 FORMAT_VERSION = 1
 """Version of the layout above; files with a higher ``format_version`` are refused."""
 
-DEFAULT_COMPRESSION = "gzip"
+DEFAULT_COMPRESSION = "lzf"
+"""lzf: measured 3x faster to write and up to 7x faster to read than gzip-4 (bench_io.py), for
+5% more bytes on camera-like images; h5py always ships it, other HDF5 readers need the plugin."""
 DEFAULT_COMPRESSION_OPTS = 4
 DEFAULT_CHUNK_BYTES = 512 * 1024
 WRITE_BLOCK_BYTES = 64 * 1024 * 1024
@@ -596,8 +600,8 @@ def save(
     path
         Target file; any previous file there stays intact until the new one is complete.
     compression
-        Filter for frame-like arrays: ``"gzip"`` (default, level ``compression_opts`` = 4),
-        ``"lzf"`` or None.
+        Filter for frame-like arrays: ``"lzf"`` (default), ``"gzip"`` (level
+        ``compression_opts``, default 4; portable to every HDF5 reader) or None.
     chunk_bytes
         Target size of one chunk of a frame-like array (at least one frame per chunk).
     progress
