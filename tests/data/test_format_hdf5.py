@@ -124,7 +124,7 @@ def test_close_releases_the_file(tmp_path, small_demos):
     path = small_demos.save(tmp_path / "d.h5")
     lazy = demosift.load(path)
     derived = lazy.select([1])
-    hdf5.close(lazy)
+    demosift.data.io.close(lazy)
     with pytest.raises(FormatError, match="closed"):
         derived.observations["image"][0]
 

@@ -106,3 +106,15 @@ def save(
     """Write ``demos`` atomically; returns the path written."""
     name = format_for_output(path, format)
     return format_module(name).save(demos, Path(path), **options)
+
+
+def close(demos: Demonstrations) -> None:
+    """Release the files a lazily loaded dataset keeps open (HDF5); nothing to do otherwise.
+
+    Every dataset derived from ``demos`` shares those files: reading their lazy arrays
+    afterwards raises :class:`~demosift.errors.FormatError`. Without this call the file is
+    closed when the last dataset using it is garbage-collected.
+    """
+    from demosift.data.formats import hdf5
+
+    hdf5.close(demos)
