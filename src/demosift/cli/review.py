@@ -93,6 +93,13 @@ def review(
             highlight=False,
         )
         console.print(f"corrections are saved to {session.corrections_path}", highlight=False)
+        if host.strip("[]") not in ("127.0.0.1", "localhost", "::1"):
+            console.print(
+                f"warning: listening on {host}: whoever reaches this machine can read the "
+                "dataset's frames (writes still need the token in the URL)",
+                style="yellow",
+                highlight=False,
+            )
         console.print(f"open {url}", highlight=False, soft_wrap=True)
         console.print("press Ctrl-C to stop", style="dim")
         sys.stdout.flush()
