@@ -315,9 +315,15 @@ class ReviewSession:
         )
 
     def close(self) -> None:
-        """Close the corrections database (every saved correction is already on disk)."""
+        """Close the corrections database and release the dataset's files.
+
+        Every saved correction is already on disk; closing loses nothing.
+        """
+        from demosift.data.io import close as close_dataset
+
         with self._lock:
             self._conn.close()
+        close_dataset(self.demos)
 
     # ------------------------------------------------------------------ identifying frames
     @property
