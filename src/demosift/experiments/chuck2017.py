@@ -203,8 +203,12 @@ class Chuck2017Config:
         return cls(**converted)
 
     def fingerprint(self) -> str:
-        """Hash of every setting that changes results (not ``n_jobs``)."""
-        values = {k: v for k, v in self.to_dict().items() if k != "n_jobs"}
+        """Hash of every setting that changes a job's result.
+
+        Leaves out ``n_jobs`` and ``data_seeds``: a job is one data seed, so adding seeds to a
+        run reuses the jobs already cached.
+        """
+        values = {k: v for k, v in self.to_dict().items() if k not in ("n_jobs", "data_seeds")}
         text = json.dumps({"v": CACHE_VERSION, **values}, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
