@@ -68,6 +68,15 @@ def test_tables_and_report(small_results, tmp_path):
     assert data["table1"]["1"]["n_good"] == 9
     with pytest.raises(FileExistsError):
         write_remy2009_report(small_results, out)
+    # the report can be re-rendered from results.json alone
+    from demosift.experiments.remy2009_report import load_remy2009_results
+
+    again = load_remy2009_results(out)
+    assert again.table1() == small_results.table1()
+    assert again.table3() == small_results.table3()
+    ranking = again.score_ranking()
+    assert 0 <= ranking[1]["auroc_mean"] <= 1
+    write_remy2009_report(again, out, overwrite=True)
 
 
 def test_same_config_same_results():

@@ -281,6 +281,73 @@ class Remy2009Results:
                 out[label] = {"mean": float(diffs.mean()), "se": se, "n": int(len(diffs))}
         return out
 
+    def score_ranking(self) -> dict[int, dict[str, Any]]:
+        """How well CBF's episode score (mean D to the others) ranks bad above good.
+
+        Per behaviour and seed: the AUROC (probability a bad demonstration scores above a good
+        one; 0.5 = no signal), whether the 3 top-scored are the bad ones, and the median D of
+        good-good and good-bad pairs beside the median threshold. Separates "the statistic
+        sees the difference" from "the graph rule turns it into the right sets".
+        """
+        out = {}
+        for b in (1, 2):
+            rows = []
+            for r in self.runs:
+                c = r["cbf"][b]
+                d = np.asarray(c["ks_statistic"], dtype=float)
+                lab = np.asarray(c["labels"])
+                score = d.sum(axis=1) / max(len(d) - 1, 1)
+                good, bad = score[lab == "good"], score[lab == "bad"]
+                if len(bad) == 0 or len(good) == 0:
+                    continue
+                auc = float(
+                    ((bad[:, None] > good[None, :]) + 0.5 * (bad[:, None] == good[None, :])).mean()
+                )
+                g = lab == "good"
+                gg = d[np.ix_(g, g)][np.triu_indices(int(g.sum()), 1)]
+                gb = d[np.ix_(g, ~g)].ravel()
+                top = set(np.argsort(-score, kind="stable")[: len(bad)].tolist())
+                rows.append(
+                    {
+                        "seed": r["seed"],
+                        "auroc": auc,
+                        "bad_are_top": top == set(np.flatnonzero(~g).tolist()),
+                        "median_d_good_good": float(np.median(gg)),
+                        "median_d_good_bad": float(np.median(gb)),
+                        "threshold": c["threshold_value"],
+                        "closest_good_d_per_bad": d[np.ix_(~g, g)].min(axis=1).tolist(),
+                    }
+                )
+            aucs = np.array([row["auroc"] for row in rows])
+            out[b] = {
+                "per_seed": rows,
+                "auroc_mean": float(aucs.mean()) if len(aucs) else float("nan"),
+                "auroc_std": float(aucs.std(ddof=1)) if len(aucs) > 1 else 0.0,
+            }
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Remy2009Results:
+        """Rebuild from :meth:`to_dict` output (``results.json``), e.g. to re-render a report."""
+        cfg_data = dict(data["config"])
+        cfg_data["cbf"] = {
+            k: tuple(v) if k == "levels" and v is not None else v
+            for k, v in cfg_data["cbf"].items()
+        }
+        config = Remy2009Config(**cfg_data)
+        runs = []
+        for r in data["runs"]:
+            r = dict(r)
+            r["cbf"] = {int(k): v for k, v in r["cbf"].items()}
+            ex = dict(r.get("examples", {}))
+            if "targets" in ex:
+                ex["targets"] = {int(k): v for k, v in ex["targets"].items()}
+            if "demos" in ex:
+                ex["demos"] = {int(k): v for k, v in ex["demos"].items()}
+            r["examples"] = ex
+            runs.append(r)
+        return cls(config, runs, dict(data.get("timings", {})))
+
     def to_dict(self) -> dict[str, Any]:
         from demosift.data.metadata import to_jsonable
 
@@ -292,6 +359,7 @@ class Remy2009Results:
                 "table2": {k: {str(t): v for t, v in d.items()} for k, d in self.table2().items()},
                 "table3": self.table3(),
                 "paired_differences": self.paired_differences(),
+                "score_ranking": self.score_ranking(),
                 "runs": self.runs,
             }
         )

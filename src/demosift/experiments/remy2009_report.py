@@ -139,6 +139,45 @@ def table_paired(results: Remy2009Results) -> Table:
     return header, rows
 
 
+RANKING_TEXT = (
+    "CBF's episode score (mean D to the other episodes of the behaviour) ranked against the "
+    "expert's labels, from the same D matrices. A high AUROC with a poor Table I means the 2-D "
+    "KS statistic separates the demonstrations but the graph rule (an edge for every pair at "
+    "or below the median D, sets = connected components) lets a bad demonstration join "
+    "through a single close good one."
+)
+
+
+def table_ranking(results: Remy2009Results) -> Table:
+    t = results.score_ranking()
+    header = [
+        "Behaviour",
+        "AUROC of the mean-D score, bad vs good (mean ± std; per seed)",
+        "seeds whose 3 top scores are the bad demos",
+        "median D good-good / good-bad / threshold (per seed)",
+    ]
+    rows = []
+    for b in (1, 2):
+        r = t[b]
+        n = len(r["per_seed"])
+        rows.append(
+            [
+                str(b),
+                f"{_pm(r['auroc_mean'], r['auroc_std'], 2, n)} ("
+                + ", ".join(f"{row['auroc']:.2f}" for row in r["per_seed"])
+                + ")",
+                f"{sum(row['bad_are_top'] for row in r['per_seed'])} of {n}",
+                "; ".join(
+                    f"{row['median_d_good_good']:.3f} / {row['median_d_good_bad']:.3f} / "
+                    f"{row['threshold']:.3f}"
+                    for row in r["per_seed"]
+                    if row["threshold"] is not None
+                ),
+            ]
+        )
+    return header, rows
+
+
 def table_cbf_runs(results: Remy2009Results) -> Table:
     header = ["Seed", "Behaviour", "median D", "candidate sets (trajectory numbers)", "kept"]
     rows = []
@@ -341,6 +380,13 @@ def _sections(results: Remy2009Results, figures: dict[str, Path]) -> list[tuple[
         ("Table I: CBF errors by behaviour", [table1(results)]),
         ("CBF candidate sets per seed", [table_cbf_runs(results)]),
         (
+            "Does the statistic see the bad demonstrations?",
+            [
+                RANKING_TEXT,
+                table_ranking(results),
+            ],
+        ),
+        (
             "Table II: learning rates and errors",
             [
                 "Learn rate = % of training samples within the tolerance; MSE in cm² per step², "
@@ -412,6 +458,14 @@ def render_html(results: Remy2009Results, figures: dict[str, Path]) -> str:
                 parts.append(_html_table(item))
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+def load_remy2009_results(path: str | Path) -> Remy2009Results:
+    """Read ``results.json`` back (a report folder or the file itself)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "results.json"
+    return Remy2009Results.from_dict(json.loads(path.read_text()))
 
 
 def write_remy2009_report(
