@@ -102,3 +102,48 @@ def test_clean_applies_a_reviewers_corrections_from_a_scores_file(tmp_path):
     keep = np.setdiff1d(np.arange(demos.n_frames), [5, 47])
     np.testing.assert_array_equal(np.delete(cleaned.actions, 5, axis=0), demos.actions[keep])
     assert run(["clean", data, "-o", tmp_path / "o2.npz", "--lcc", "--oracle"]) == 2
+
+
+def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_path, capsys):
+    """A scores file's own threshold is reused when no rule is given; corrections on frames
+    this run does not flag are reported, not silently dropped."""
+    from demosift.clean import corrections as C
+    from demosift.clean.base import IssueReport
+
+    demos = make_demos(12, 30, outlier_fraction=0.1, seed=1)
+    path = demos.save(tmp_path / "demos.npz")
+    scores = tmp_path / "scores.h5"
+    args = ["score", path, "-o", scores, "--folds", "3", "--iterations", "40", "--quantile", "0.9"]
+    assert run(args) == 0
+    report = IssueReport.load(scores)
+    flagged = np.flatnonzero(report.is_issue)
+    unflagged = np.flatnonzero(~report.is_issue & np.isfinite(report.scores))
+    ep, fr = demos.locate(np.array([flagged[0], unflagged[0]]))
+    store = tmp_path / "c.sqlite"
+    conn = C.connect(store, C.dataset_info(demos))
+    C.record(conn, C.Correction(int(ep[0]), int(fr[0]), "correct", (0.5, -0.5)))
+    C.record(conn, C.Correction(int(ep[1]), int(fr[1]), "correct", (0.25, 0.25)))
+    conn.close()
+    out = tmp_path / "clean.npz"
+    capsys.readouterr()
+    code = run(
+        [
+            "clean",
+            path,
+            "-o",
+            out,
+            "--lcc",
+            "--treatment",
+            "expert",
+            "--scores",
+            scores,
+            "--corrections",
+            store,
+        ]
+    )
+    assert code == 0
+    assert "1 correction(s) name frames this run did not flag" in capsys.readouterr().err
+    cleaned = load(out)
+    np.testing.assert_allclose(cleaned.actions[flagged[0]], [0.5, -0.5])
+    np.testing.assert_array_equal(cleaned.actions[unflagged[0]], demos.actions[unflagged[0]])
+    np.testing.assert_array_equal(cleaned.annotations["low_confidence"], report.is_issue)

@@ -9,28 +9,42 @@
 """
 
 from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
-from demosift.clean.confidence import (
-    LowConfidenceCorrection,
-    action_scale,
-    cv_scores,
-    low_confidence_frames,
-    rethreshold,
-)
-from demosift.clean.jitter import JitterCorrection, butterworth_sos, filter_episodes
-from demosift.clean.pipeline import Pipeline
-from demosift.clean.treatments import (
-    CorrectionsExpert,
-    Expert,
-    apply_treatment,
-    remove_flagged,
-    remove_selected,
-    replace_with_expert,
-    replace_with_robot,
-)
+
+# The methods import scipy.signal, torch and numba; load them on first use so that light
+# users of this package (the review server reading corrections) start quickly (PEP 562).
+_LAZY = {
+    "LowConfidenceCorrection": "confidence",
+    "action_scale": "confidence",
+    "cv_scores": "confidence",
+    "low_confidence_frames": "confidence",
+    "rethreshold": "confidence",
+    "JitterCorrection": "jitter",
+    "butterworth_sos": "jitter",
+    "filter_episodes": "jitter",
+    "Pipeline": "pipeline",
+    "CorrectionsExpert": "treatments",
+    "Expert": "treatments",
+    "apply_treatment": "treatments",
+    "remove_flagged": "treatments",
+    "remove_selected": "treatments",
+    "replace_with_expert": "treatments",
+    "replace_with_robot": "treatments",
+    "CoherenceFilter": "coherence",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f"demosift.clean.{_LAZY[name]}"), name)
+    raise AttributeError(f"module 'demosift.clean' has no attribute {name!r}")
+
 
 __all__ = [
     "CleaningMethod",
     "CleaningResult",
+    "CoherenceFilter",
     "CorrectionsExpert",
     "Expert",
     "IssueReport",

@@ -337,6 +337,11 @@ def clean(
             if scores is not None:
                 report = IssueReport.load(scores)
                 _check_scores(report, current, scores)
+                if threshold is None and quantile is None and not knee:
+                    # No rule given: keep the scores file's own flags (the frames reviewed).
+                    from demosift.stats.thresholds import AbsoluteThreshold
+
+                    method.threshold = AbsoluteThreshold(float(report.info["threshold"]))
                 result = method.treat(current, report)
             else:
                 with training_progress("training fold policies") as progress:
@@ -344,6 +349,7 @@ def clean(
                     result = method.clean(current)
             if save_scores is not None:
                 result.report.save(save_scores)
+            _warn_unapplied(expert or reviewer, current, result.report)
         else:
             result = method.clean(current)
         current = result.demos
@@ -360,6 +366,23 @@ def clean(
             name = "fig4_cv_error.png" if report.method == "low_confidence" else "fig5_jitter.png"
             plot_report(report, plots / name)
     console.print(f"wrote {output} ({current.n_episodes} episodes, {current.n_frames} frames)")
+
+
+def _warn_unapplied(expert: Any, demos: Any, report: Any) -> None:
+    """Say so when reviewed corrections fall on frames this run did not flag."""
+    from demosift.clean.treatments import CorrectionsExpert
+    from demosift.cli import err_console
+
+    if not isinstance(expert, CorrectionsExpert):
+        return
+    missed = expert.unflagged(demos, report.is_issue)
+    if missed:
+        err_console.print(
+            f"[yellow]warning:[/] {missed} correction(s) name frames this run did not flag, so "
+            "they were not applied. Pass the reviewed scores file with --scores (and no "
+            "threshold option) to treat exactly the frames that were reviewed.",
+            highlight=False,
+        )
 
 
 def _check_scores(report: Any, demos: Any, path: Path) -> None:
