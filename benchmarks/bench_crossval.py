@@ -29,6 +29,18 @@ It measures, in one run:
 
 The machine's 2 cores are shared with other work while this runs: absolute times are under
 contention and vary run to run; the ratios, measured side by side, are the result.
+
+Measured when written (torch 2.13 CPU, 2 shared cores, load average 5-8; simulated 8 x 60
+episodes = 26,053 frames; 500 steps x 64 frames, lr 3e-3):
+
+- (b), 100 steps, min of 2: conv sequential 18.1 s, ensemble 25.3 s (x0.72), 2 workers
+  sequential 32.9 s (x0.55), 2 workers ensemble 25.6 s (x0.71); MLP sequential 2.5 s, ensemble
+  1.0 s (x2.41), 2 workers 3.0 s (x0.83) / 1.3 s (x1.89). A ``--quick`` run gave conv ensemble
+  x0.92, MLP ensemble x6.26, and with 2 torch threads x0.11 (conv) and x0.05 (MLP): hence the
+  defaults (conv: sequential, MLP: ensemble, 1 thread, n_jobs=1).
+- (c): conv 373 s (88 models, AUROC 0.870 against ``obstructive`` frames), MLP 7.6 s (AUROC
+  0.925).
+- (a): conv 3,000-6,300 frames/s, MLP 58,000-67,000 frames/s (three runs each, 1 thread).
 """
 
 from __future__ import annotations

@@ -22,8 +22,8 @@ from demosift.errors import ConfigError, did_you_mean
 #: demosift/PartExtraction-v0 (3,058 frames, 50 episodes to train, 10 held out): ConvPolicy's
 #: held-out error stopped improving after about 250-500 steps (0.06 at 500 vs 0.47 for predicting
 #: the mean; more steps overfit), MLPPolicy's kept improving slowly (0.034 at 500, 0.029 at 1000).
-#: 500 steps x 64 frames is about 10 passes over a 3,000-frame operator and takes ~4-8 s per conv
-#: fold model on one contended CPU core.
+#: 500 steps x 64 frames is about 10 passes over a 3,000-frame operator; at paper scale (88 fold
+#: models) conv scoring took 373 s (4.2 s per model) and MLP scoring 7.6 s on 2 contended cores.
 DEFAULT_ITERATIONS = 500
 #: Frames per minibatch, sampled without replacement within each pass over the training frames
 #: (32 measured slightly worse held-out error than 64 at the same steps).

@@ -65,8 +65,10 @@ class ConvPolicy(Policy):
 
     kind = "conv"
     obs_key = "image"
-    # Convolution is compute-bound on CPU: K plain convolutions per step beat the batched
-    # ensemble here (benchmarks/bench_crossval.py), unlike the small MLP.
+    # Convolution is compute- and cache-bound on CPU: training the K fold models one after
+    # another measured faster than the batched ensemble (ensemble 0.72x and 0.92x of sequential
+    # speed in two runs of benchmarks/bench_crossval.py; 2 joblib workers 0.55-0.71x), unlike
+    # the small MLP, whose ensemble is 2.4-6.3x faster.
     preferred_backend = "sequential"
 
     def __init__(

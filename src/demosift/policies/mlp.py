@@ -38,6 +38,9 @@ class MLPPolicy(Policy):
 
     kind = "mlp"
     obs_key = "state"
+    # Small layers: per-step cost is dispatch overhead, so K models batched into one ensemble
+    # train 2.4-6.3x faster than one after another (benchmarks/bench_crossval.py).
+    preferred_backend = "ensemble"
 
     def __init__(
         self,
