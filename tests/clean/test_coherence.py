@@ -101,6 +101,9 @@ def test_choose_breaks_ties_by_coherence():
     d[2, 3] = d[3, 2] = 0.1
     best, why = choose_candidate_set([[0, 1], [2, 3]], d)
     assert best == 1 and "tied" in why
+    d[0, 2] = d[2, 0] = 0.3
+    best, why = choose_candidate_set([[0], [1], [2], [3]], d)
+    assert best == 3 and "most central" in why  # mean D to the others: 0.8/3, 0.5/3, 0.4/3, 0.1/3
 
 
 def test_input_not_mutated_and_mark_mode():

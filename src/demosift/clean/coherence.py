@@ -30,7 +30,8 @@ Steps, and where each is configured
    ``D`` of all pairs (the paper), ``threshold="alpha"`` when its p-value is below ``alpha``, a
    float when ``D`` exceeds that value.
 5. Candidate sets = connected components; the kept set is the largest (ties: the lower mean
-   within-set ``D``, then the lowest episode position).
+   within-set ``D``, for single episodes the lower mean ``D`` to the others, then the lowest
+   episode position).
 
 Glossary (paper -> code): ``B_i`` -> episode ``i``; ``s_j``, ``a_j`` -> the 1-D sensing and action
 values of frame ``j`` (``points_[i]`` columns 0 and 1); ``D_{n,m}`` -> ``ks_statistic[i, j]``;
@@ -243,16 +244,23 @@ def candidate_sets(adjacency: np.ndarray) -> list[list[int]]:
 
 
 def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -> tuple[int, str]:
-    """Pick the largest set (ties: lower mean within-set D, then lowest member); say why."""
+    """Pick the largest set; say why.
 
-    def within(s):
+    Ties go to the set with the lowest mean within-set D (for single episodes: the lowest mean D
+    to all the other episodes, the most central one), then to the lowest episode position.
+    """
+    n = statistic.shape[0]
+
+    def coherence(s):
         s = np.asarray(s)
         if len(s) < 2:
-            return np.inf
+            return float(statistic[s[0]].sum() / max(n - 1, 1))
         sub = statistic[np.ix_(s, s)]
         return float(sub[np.triu_indices(len(s), k=1)].mean())
 
-    order = sorted(range(len(sets)), key=lambda k: (-len(sets[k]), within(sets[k]), min(sets[k])))
+    order = sorted(
+        range(len(sets)), key=lambda k: (-len(sets[k]), coherence(sets[k]), min(sets[k]))
+    )
     best = order[0]
     size = len(sets[best])
     runner = len(sets[order[1]]) if len(order) > 1 else 0
@@ -260,10 +268,15 @@ def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -
         why = f"the only candidate set ({size} episodes): every episode is connected"
     elif runner < size:
         why = f"the largest candidate set ({size} episodes; the next largest has {runner})"
+    elif size == 1:
+        why = (
+            "every episode is its own candidate set; kept the most central one (lowest mean D "
+            f"to the others, {coherence(sets[best]):.4f})"
+        )
     else:
         why = (
             f"tied for largest ({size} episodes); kept the one with the lowest mean within-set D "
-            f"({within(sets[best]):.4f})"
+            f"({coherence(sets[best]):.4f})"
         )
     return best, why
 
