@@ -130,6 +130,27 @@ def table3(results: Remy2009Results) -> Table:
     return header, rows
 
 
+def table_outcomes(results: Remy2009Results) -> Table:
+    kinds = ("grasped", "missed", "out_of_view", "timeout")
+    header = ["Set", *(f"{k} (%)" for k in kinds), "median steps of successes"]
+    rows = []
+    for names in SETS.values():
+        for name in names:
+            seen = [k for r in results.runs for k in r["sets"][name]["outcome_kinds"]]
+            steps = [
+                s
+                for r in results.runs
+                for s, ok in zip(r["sets"][name]["steps"], r["sets"][name]["outcomes"])
+                if ok
+            ]
+            rows.append(
+                [name]
+                + [f"{100 * seen.count(k) / max(len(seen), 1):.1f}" for k in kinds]
+                + [f"{np.median(steps):.0f}" if steps else "-"]
+            )
+    return header, rows
+
+
 def table_paired(results: Remy2009Results) -> Table:
     header = ["Difference (same targets)", "success difference, pooled", "SE", "rollouts"]
     rows = [
@@ -395,7 +416,16 @@ def _sections(results: Remy2009Results, figures: dict[str, Path]) -> list[tuple[
                 table2(results),
             ],
         ),
-        ("Table III: success rates", [table3(results), table_paired(results)]),
+        (
+            "Table III: success rates",
+            [
+                table3(results),
+                "How the rollouts ended (all seeds and targets pooled):",
+                table_outcomes(results),
+                "Paired differences on the same targets and seeds:",
+                table_paired(results),
+            ],
+        ),
         ("Figures", [("figure", k, p) for k, p in figures.items()]),
     ]
 
