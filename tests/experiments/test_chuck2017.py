@@ -45,13 +45,34 @@ def test_every_treatment_operator_and_seed_was_run(tiny_run):
 def test_treatments_change_what_they_say(tiny_run):
     _, results, _, _, _ = tiny_run
     by = {(r["operator_index"], r["treatment"]): r for r in results.runs}
+    ops = {o["operator_index"]: o for o in results.operators}
     for op in (0, 1):
+        flagged = ops[op]["lcc_detection"]["flagged"]
+        assert flagged > 0
         assert by[(op, "baseline")]["frames_changed"] == 0
         assert by[(op, "baseline")]["frames_removed"] == 0
         assert by[(op, "jitter")]["frames_changed"] > 0
-        assert by[(op, "oracle")]["frames_changed"] > 0
-        assert by[(op, "lcc_remove")]["frames_removed"] >= 0
+        assert by[(op, "jitter")]["frames_removed"] == 0
+        assert by[(op, "oracle")]["frames_changed"] > flagged
+        # remove-all drops exactly the flagged frames and changes no control
+        assert by[(op, "lcc_remove")]["frames_removed"] == flagged
         assert by[(op, "lcc_remove")]["frames_changed"] == 0
+        # robot and expert replace at most the flagged frames, remove none
+        for t in ("lcc_robot", "lcc"):
+            assert 0 < by[(op, t)]["frames_changed"] <= flagged
+            assert by[(op, t)]["frames_removed"] == 0
+        # the reviewer removes a subset of the flagged frames
+        assert 0 <= by[(op, "lcc_select")]["frames_removed"] <= flagged
+        assert by[(op, "cbf")]["frames_changed"] == 0
+
+
+def test_one_threshold_over_all_operators(tiny_run):
+    """The paper applies one threshold to every frame, so operators get different shares."""
+    _, results, _, _, _ = tiny_run
+    thresholds = {o["lcc_detection"]["threshold"] for o in results.operators}
+    assert len(thresholds) == 1
+    shares = [o["lcc_detection"]["flagged_share"] for o in results.operators]
+    assert shares[0] != shares[1]
 
 
 def test_report_numbers_come_from_the_runs(tiny_run):
@@ -83,11 +104,17 @@ def test_report_numbers_come_from_the_runs(tiny_run):
     assert "data:image/png;base64," in html and "<table>" in html
 
 
-def test_rerun_uses_cache_and_gives_the_same_numbers(tiny_run):
+def test_rerun_uses_cache_and_a_fresh_run_gives_the_same_numbers(tiny_run, tmp_path):
     config, results, _, root, _ = tiny_run
     again = run_chuck2017(config, cache_dir=root / "cache")
     assert again.cached_jobs == config.n_operators * len(config.data_seeds)
     assert [r["successes"] for r in again.runs] == [r["successes"] for r in results.runs]
+    fresh = run_chuck2017(config, cache_dir=tmp_path / "fresh")  # recomputed from scratch
+    assert fresh.cached_jobs == 0
+    key = lambda r: (r["operator"], r["treatment"], r["train_seed"])  # noqa: E731
+    got = {key(r): (r["successes"], r["training_error"]) for r in fresh.runs}
+    want = {key(r): (r["successes"], r["training_error"]) for r in results.runs}
+    assert got == want
     reloaded = Chuck2017Results.load(root / "report")
     assert summarize(reloaded)["success"] == summarize(results)["success"]
 

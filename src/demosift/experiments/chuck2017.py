@@ -86,7 +86,8 @@ PAPER_TRAINING_ERROR = {  # table I, percent, with SE
     "combined": (10.89, 0.42),
     "baseline": (20.31, 0.41),
 }
-CACHE_VERSION = 1
+CACHE_VERSION = 2
+LCC_TREATMENTS = frozenset({"lcc", "combined", "lcc_remove", "lcc_select", "lcc_robot"})
 
 
 @dataclass(frozen=True)
@@ -209,6 +210,7 @@ class Chuck2017Config:
         run reuses the jobs already cached.
         """
         values = {k: v for k, v in self.to_dict().items() if k not in ("n_jobs", "data_seeds")}
+        values["code"] = code_fingerprint()
         text = json.dumps({"v": CACHE_VERSION, **values}, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
@@ -266,6 +268,16 @@ class Chuck2017Config:
         )
         values.update(changes)
         return cls(**values)
+
+
+def code_fingerprint() -> str:
+    """Hash of demosift's own source files: a code change invalidates cached results."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
 
 
 def sweep_name(cutoff_hz: float) -> str:
@@ -399,8 +411,8 @@ def run_chuck2017(
         worker = delayed(_run_job)
         n_jobs = max(1, min(config.n_jobs, len(pending)))
         stream = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-            worker(config, d, op, name, demos)
-            for d, op, name, demos in _operator_datasets(
+            worker(config, d, op, name, demos, report)
+            for d, op, name, demos, report in _operator_datasets(
                 config, pending, cache, progress, (done, total)
             )
         )
@@ -426,18 +438,96 @@ def run_chuck2017(
 
 
 def _operator_datasets(config, pending, cache, progress, counts):
-    """Yield ``(data seed, operator index, name, that operator's demos)`` for pending jobs,
-    simulating each data seed once (in parallel, cached) before its jobs start.
+    """Yield each pending job's arguments, simulating and scoring each data seed once first.
+
+    Low-confidence scores of all operators of a data seed are computed together (one fold set
+    and K models per operator, trained concurrently) and thresholded **once over the pooled
+    frames**, as the paper applied one threshold to all 29,610 frames: a careless operator gets
+    more flagged frames than a careful one.
     """
     for d in sorted({job[0] for job in pending}):
         if progress:
             progress(counts[0], counts[1], f"simulating data seed {d}")
         demos = simulate_dataset(config, d, cache)
+        report = None
+        if set(config.all_treatments) & LCC_TREATMENTS:
+            if progress:
+                progress(counts[0], counts[1], f"low-confidence scoring, data seed {d}")
+            report = score_dataset(config, demos, d, cache)
         groups = demos.group_indices("operator")
         names = list(groups)
         for seed, op in pending:
-            if seed == d:
-                yield d, op, names[op], demos.select(groups[names[op]])
+            if seed != d:
+                continue
+            episodes = groups[names[op]]
+            op_report = None if report is None else slice_report(demos, report, episodes)
+            yield d, op, names[op], demos.select(episodes), op_report
+
+
+def slice_report(demos: Demonstrations, report: Any, episodes: np.ndarray) -> Any:
+    """The frame-level report's rows for some episodes (in that order)."""
+    from demosift.clean.base import IssueReport
+
+    rows = np.concatenate(
+        [np.arange(s.start, s.stop) for s in (demos.episode_slices()[i] for i in episodes)]
+    )
+    n = len(report.scores)
+    return IssueReport(
+        method=report.method,
+        level=report.level,
+        scores=report.scores[rows],
+        is_issue=report.is_issue[rows],
+        info=dict(report.info),
+        arrays={k: np.asarray(v)[rows] for k, v in report.arrays.items() if len(v) == n},
+        summary={},
+    )
+
+
+def _lcc(config: Chuck2017Config, data_seed: int, expert: Any, **changes: Any) -> Any:
+    """The low-confidence correction every job uses (the expert treatment by default)."""
+    from demosift.clean.confidence import LowConfidenceCorrection
+
+    train_kwargs = {
+        k: v
+        for k, v in dict(
+            iterations=config.scoring_iterations or config.iterations,
+            batch_size=config.batch_size,
+            lr=config.lr,
+        ).items()
+        if v is not None
+    }
+    params: dict[str, Any] = dict(
+        n_folds=config.n_folds,
+        threshold=config.threshold,
+        treatment="expert",
+        expert=expert,
+        reviewer=_simulated_reviewer(expert, config.reviewer_tolerance),
+        group_by="operator",
+        make_policy=config.policy,
+        train_kwargs=train_kwargs,
+        seed=data_seed,
+    )
+    params.update(changes)
+    return LowConfidenceCorrection(**params)
+
+
+def score_dataset(
+    config: Chuck2017Config, demos: Demonstrations, data_seed: int, cache: Path | None = None
+) -> Any:
+    """Low-confidence scores of every operator of one data seed (cached as a scores file)."""
+    from demosift.clean.base import IssueReport
+    from demosift.sim.experts import PartExtractionExpert
+
+    path = None if cache is None else cache / f"scores_d{data_seed}.h5"
+    if path is not None and path.exists():
+        try:
+            return IssueReport.load(path)
+        except Exception:  # noqa: BLE001 - a damaged cache file is recomputed
+            path.unlink(missing_ok=True)
+    report = _lcc(config, data_seed, PartExtractionExpert(), n_jobs=config.n_jobs).score(demos)
+    if path is not None:
+        report.save(path)
+    return report
 
 
 def _job_path(cache: Path | None, job: tuple[int, int]) -> Path | None:
@@ -488,14 +578,19 @@ def simulate_dataset(config: Chuck2017Config, data_seed: int, cache: Path | None
 
 
 def _run_job(
-    config: Chuck2017Config, data_seed: int, operator: int, op_name: str, op: Demonstrations
+    config: Chuck2017Config,
+    data_seed: int,
+    operator: int,
+    op_name: str,
+    op: Demonstrations,
+    report: Any,
 ) -> dict[str, Any]:
-    """Score, treat, train and evaluate one operator of one data seed (in a worker)."""
+    """Treat, train and evaluate one operator of one data seed (in a worker process)."""
     import torch
 
     torch.set_num_threads(1)
     op = op.with_annotations(source_row=np.arange(op.n_frames, dtype=np.int64))
-    treated, info, curves = build_treatments(config, op, data_seed)
+    treated, info, curves = build_treatments(config, op, data_seed, report)
     runs = train_and_evaluate(config, op, treated, data_seed)
     for r in runs:
         r["operator"] = op_name
@@ -525,34 +620,25 @@ def _simulated_reviewer(expert: Any, tolerance: float) -> Callable[[Demonstratio
     return review
 
 
-def build_treatments(config: Chuck2017Config, op: Demonstrations, data_seed: int):
-    """Every treated version of one operator's data, plus detection info and curves."""
+def build_treatments(
+    config: Chuck2017Config, op: Demonstrations, data_seed: int, report: Any = None
+):
+    """Every treated version of one operator's data, plus detection info and curves.
+
+    ``report`` is the operator's slice of the data seed's low-confidence scores, flagged with
+    the threshold computed over all operators (see :func:`_operator_datasets`).
+    """
     from demosift.clean.coherence import CoherenceFilter
-    from demosift.clean.confidence import LowConfidenceCorrection
     from demosift.clean.jitter import JitterCorrection
     from demosift.sim.experts import PartExtractionExpert
+    from demosift.stats.thresholds import AbsoluteThreshold
 
     expert = PartExtractionExpert()
-    train_kwargs = {
-        k: v
-        for k, v in dict(
-            iterations=config.scoring_iterations or config.iterations,
-            batch_size=config.batch_size,
-            lr=config.lr,
-        ).items()
-        if v is not None
-    }
-    lcc = LowConfidenceCorrection(
-        n_folds=config.n_folds,
-        threshold=config.threshold,
-        treatment="expert",
-        expert=expert,
-        reviewer=_simulated_reviewer(expert, config.reviewer_tolerance),
-        group_by=None,
-        make_policy=config.policy,
-        train_kwargs=train_kwargs,
-        seed=data_seed,
-    )
+    lcc = None
+    if report is not None:  # flag exactly what the pooled threshold flagged
+        lcc = _lcc(
+            config, data_seed, expert, threshold=AbsoluteThreshold(float(report.info["threshold"]))
+        )
     wanted = set(config.all_treatments)
     treated: dict[str, Demonstrations] = {"baseline": op}
     info: dict[str, Any] = _demo_quality(op)
@@ -576,9 +662,9 @@ def build_treatments(config: Chuck2017Config, op: Demonstrations, data_seed: int
                 JitterCorrection(order=config.filter_order, cutoff_hz=cutoff).clean(op).demos
             )
 
-    lcc_names = {"lcc", "combined", "lcc_remove", "lcc_select", "lcc_robot"}
-    if wanted & lcc_names:
-        report = lcc.score(op)
+    if wanted & LCC_TREATMENTS:
+        if report is None or lcc is None:
+            raise ValueError("LCC treatments need the data seed's low-confidence report")
         scores = np.asarray(report.scores)
         scored = np.isfinite(scores)
         curves["cv_error"] = np.sort(scores[scored])[::-1]
@@ -607,7 +693,7 @@ def build_treatments(config: Chuck2017Config, op: Demonstrations, data_seed: int
         if "lcc" not in wanted:
             treated.pop("lcc", None)
     if "cbf" in wanted:
-        result = CoherenceFilter(seed=data_seed).clean(op)
+        result = CoherenceFilter(seed=data_seed, n_jobs=1).clean(op)
         treated["cbf"] = result.demos
         dropped = np.asarray(result.report.is_issue, dtype=bool)
         per_episode_obstructive = np.array(
@@ -826,25 +912,18 @@ def _expert_success(config: Chuck2017Config) -> dict[str, Any]:
     }
 
 
-def runs_table(results: Chuck2017Results) -> dict[str, np.ndarray]:
-    """Success per (unit, treatment): units are (data seed, operator), averaged over seeds.
+def runs_table(results: Chuck2017Results, metric: str = "success_rate") -> dict[str, np.ndarray]:
+    """One metric per (unit, treatment); units are (data seed, operator), seeds averaged.
 
-    Returns a dict ``treatment -> (n_units,)`` array in a fixed unit order.
+    Returns a dict ``treatment -> (n_units,)`` array, units in a fixed order, so differences
+    between treatments are paired by unit.
     """
     units = sorted({(r["data_seed"], r["operator"]) for r in results.runs})
-    table: dict[str, np.ndarray] = {}
+    values: dict[tuple[str, tuple[int, str]], list[float]] = {}
+    for r in results.runs:
+        values.setdefault((r["treatment"], (r["data_seed"], r["operator"])), []).append(r[metric])
     treatments = list(dict.fromkeys(r["treatment"] for r in results.runs))
-    for t in treatments:
-        vals = []
-        for u in units:
-            rates = [
-                r["success_rate"]
-                for r in results.runs
-                if r["treatment"] == t and (r["data_seed"], r["operator"]) == u
-            ]
-            vals.append(np.mean(rates) if rates else np.nan)
-        table[t] = np.asarray(vals)
-    return table
+    return {t: np.array([np.mean(values.get((t, u), [np.nan])) for u in units]) for t in treatments}
 
 
 def seeds_of(results: Chuck2017Results) -> Sequence[int]:

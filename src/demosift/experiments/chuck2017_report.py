@@ -27,6 +27,9 @@ from demosift.experiments.chuck2017 import (
 )
 from demosift.experiments.stats import estimate, paired_difference
 
+#: Below this many units (operator x data seed) a difference gets no helped/hurt verdict.
+MIN_UNITS_FOR_VERDICT = 5
+
 FIGURES = {
     "fig1_differences.png": "Figure 1: success difference to baseline per treatment",
     "fig3_trajectories.png": "Figure 3: demonstrated paths with high-error frames",
@@ -58,10 +61,13 @@ def summarize(results: Chuck2017Results) -> dict[str, Any]:
         for t in treatments
         if t != "baseline"
     }
-    train_err: dict[str, Any] = {}
-    for t in treatments:
-        errs = [r["training_error"] for r in results.runs if r["treatment"] == t]
-        train_err[t] = estimate(np.asarray(errs)).to_dict()
+    error_table = runs_table(results, "training_error")
+    train_err = {t: estimate(error_table[t]).to_dict() for t in treatments}
+    train_err_diff = {
+        t: paired_difference(error_table[t], error_table["baseline"]).to_dict()
+        for t in treatments
+        if t != "baseline"
+    }
     detection = _mean_over_operators(results, "lcc_detection")
     jitter_detection = _mean_over_operators(results, "jitter_detection")
     experience = {
@@ -102,6 +108,7 @@ def summarize(results: Chuck2017Results) -> dict[str, Any]:
         "success": success,
         "difference_to_baseline": diffs,
         "training_error": train_err,
+        "training_error_difference": train_err_diff,
         "lcc_detection": detection,
         "jitter_detection": jitter_detection,
         "experience": experience,
@@ -115,6 +122,7 @@ def summarize(results: Chuck2017Results) -> dict[str, Any]:
             "training_error": PAPER_TRAINING_ERROR,
         },
         "wall_seconds": results.wall_seconds,
+        "cutoff_hz": cfg["cutoff_hz"],
     }
 
 
@@ -422,12 +430,22 @@ def _md_table(columns: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
+def _at_cutoff(sweep: list[dict[str, Any]], cutoff: float) -> dict[str, Any] | None:
+    return next((s["success"] for s in sweep if s["cutoff_hz"] == cutoff), None)
+
+
 def findings(summary: dict[str, Any]) -> list[str]:
     """Plain statements of what the numbers show, derived from the numbers."""
     out = []
     diffs = summary["difference_to_baseline"]
     for t, d in diffs.items():
         lo, hi = d["ci_low"], d["ci_high"]
+        if d["n"] < MIN_UNITS_FOR_VERDICT:
+            out.append(
+                f"{label(t)}: {100 * d['mean']:+.1f} points over only {d['n']} unit(s): "
+                "too few to call."
+            )
+            continue
         verdict = "helped" if lo > 0 else "hurt" if hi < 0 else "made no difference we can resolve"
         out.append(
             f"{label(t)} {verdict}: {100 * d['mean']:+.1f} points "
@@ -438,8 +456,9 @@ def findings(summary: dict[str, Any]) -> list[str]:
         best = max(sweep, key=lambda s: s["success"]["mean"])
         out.append(
             f"Across the cutoff sweep, success peaked at {best['cutoff_hz']:g} Hz "
-            f"({_pct(best['success'])}%); the paper's 0.2 Hz gave "
-            f"{_pct(next((s['success'] for s in sweep if s['cutoff_hz'] == 0.2), None))}%."
+            f"({_pct(best['success'])}%); the configured {summary['cutoff_hz']:g} Hz "
+            f"(paper: 0.2 Hz) gave "
+            f"{_pct(_at_cutoff(sweep, summary['cutoff_hz']))}%."
         )
     det = summary["lcc_detection"]
     if det:
