@@ -368,9 +368,15 @@ class JitterCorrection(CleaningMethod):
         )
         clipped = np.zeros(demos.n_frames, dtype=bool)
         if demos.action_low is not None or demos.action_high is not None:
-            low = -np.inf if demos.action_low is None else demos.action_low.astype(np.float64)
-            high = np.inf if demos.action_high is None else demos.action_high.astype(np.float64)
-            bounded = np.clip(filtered, low, high)
+            d = demos.action_dim
+            low = np.full(d, -np.inf) if demos.action_low is None else demos.action_low
+            high = np.full(d, np.inf) if demos.action_high is None else demos.action_high
+            bounded = filtered.copy()  # only filtered columns are clipped: excluded stay as-is
+            bounded[:, columns] = np.clip(
+                filtered[:, columns],
+                np.asarray(low, np.float64)[columns],
+                np.asarray(high, np.float64)[columns],
+            )
             clipped = np.any(bounded != filtered, axis=1)
             filtered = bounded
         new_actions = filtered.astype(np.float32)

@@ -41,17 +41,25 @@ META_KEYS = ("operator", "index", "success", "source")
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
-    view = array.view()
+    """A read-only array nobody else can change: writable input is copied, read-only shared.
+
+    Actions and annotations are small, so owning them costs little and makes "inputs are never
+    mutated" hold both ways (the caller's later writes cannot reach the dataset).
+    """
+    view = np.array(array, copy=True) if array.flags.writeable else array.view()
     view.flags.writeable = False
     return view
 
 
 def _frame_array(value: Any) -> FrameArray:
+    """Observations are shared, not copied (images can be gigabytes); marked read-only."""
     from demosift.data.frames import ConcatFrames
 
     if isinstance(value, ConcatFrames):
         return value
-    return _readonly(np.asarray(value))
+    view = np.asarray(value).view()
+    view.flags.writeable = False
+    return view
 
 
 @dataclass
