@@ -368,7 +368,7 @@ def load(
                 "the file has no episodes (no groups under 'data'); record at least one",
                 path=path,
             )
-        pool = DatasetPool(f) if lazy else None
+        pool = DatasetPool(f)  # frame-like arrays are read through it, now or later
         episodes = [_read_episode(data, name, path, pool) for name in selected]
         _check_across_episodes(episodes, path)
 
@@ -381,9 +381,16 @@ def load(
         observations: dict[str, Any] = {}
         for key in episodes[0]["obs"]:
             parts = [ep["obs"][key] for ep in episodes]
-            if any(isinstance(p, H5Frames) for p in parts):
+            if any(isinstance(p, H5Frames) for p in parts) and lazy:
                 observations[key] = ConcatFrames(parts)
                 keep_open = True
+            elif any(isinstance(p, H5Frames) for p in parts):  # eager: one copy, filled in place
+                out = np.empty((int(lengths.sum()), *parts[0].shape[1:]), dtype=parts[0].dtype)
+                for part, start, stop in zip(
+                    parts, np.cumsum(lengths) - lengths, np.cumsum(lengths)
+                ):
+                    out[start:stop] = part[:]
+                observations[key] = out
             else:
                 observations[key] = np.concatenate(parts)
         annotations = {
@@ -428,9 +435,7 @@ def _read_masks(f: h5py.File, path: Path, names: list[str]) -> dict[str, list[st
     return masks
 
 
-def _read_episode(
-    data: h5py.Group, name: str, path: Path, pool: DatasetPool | None
-) -> dict[str, Any]:
+def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) -> dict[str, Any]:
     h5py = _require_h5py()
     group = data[name]
     if not isinstance(group, h5py.Group):
@@ -452,7 +457,7 @@ def _read_episode(
     obs: dict[str, Any] = {}
     if "obs" in members:
         for key, ds in _walk_arrays(group["obs"]).items():
-            if pool is not None and is_frame_like(ds.shape):
+            if is_frame_like(ds.shape):
                 obs[key] = H5Frames(pool, ds.name, ds, path, name, key)
             else:
                 obs[key] = _read_array(ds, path, name, f"obs/{key}")
