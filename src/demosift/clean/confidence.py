@@ -59,6 +59,7 @@ import numpy as np
 
 from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
 from demosift.clean.corrections import dataset_fingerprint
+from demosift.clean.treatments import TREATMENTS
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError, did_you_mean
 from demosift.stats.thresholds import (
@@ -232,7 +233,7 @@ def _flagged_per_group(names: list[Any], group: np.ndarray, is_issue: np.ndarray
 
 
 # ------------------------------------------------------------------------------ the method
-TREATMENT_NAMES = ("remove", "select", "robot", "expert", "none")
+TREATMENT_NAMES = TREATMENTS
 
 
 class LowConfidenceCorrection(CleaningMethod):

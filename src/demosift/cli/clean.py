@@ -11,12 +11,12 @@ treatment are applied again).
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import typer
 
+from demosift.cli.progress import progress_bar
 from demosift.errors import ConfigError
 
 GROUP_HELP = "Episode metadata key to score per group ('operator'); 'none' scores all at once."
@@ -63,37 +63,6 @@ def train_options(iterations: int | None, batch_size: int | None, lr: float | No
         for k, v in (("iterations", iterations), ("batch_size", batch_size), ("lr", lr))
         if v is not None
     }
-
-
-@contextmanager
-def training_progress(description: str):
-    """A rich progress bar fed by a ``progress(done, total)`` callback (yielded)."""
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    from demosift.cli import err_console
-
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        transient=False,
-    ) as bar:
-        task = bar.add_task(description, total=None)
-
-        def update(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        yield update
 
 
 def _check_output(data: Path, output: Path, overwrite: bool) -> None:
@@ -199,7 +168,7 @@ def score(
     _check_output(data, output, overwrite)
     rule = threshold_rule(threshold, quantile, knee)
     demos = load(data)
-    with training_progress("training fold policies") as progress:
+    with progress_bar("training fold policies") as progress:
         lcc = LowConfidenceCorrection(
             n_folds=folds,
             threshold=rule,
@@ -344,7 +313,7 @@ def clean(
                     method.threshold = AbsoluteThreshold(float(report.info["threshold"]))
                 result = method.treat(current, report)
             else:
-                with training_progress("training fold policies") as progress:
+                with progress_bar("training fold policies") as progress:
                     method.progress = progress
                     result = method.clean(current)
             if save_scores is not None:

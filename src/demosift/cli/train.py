@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import inspect
 import json
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import typer
 
+from demosift.cli.progress import progress_bar
 from demosift.errors import ConfigError
 
 
@@ -27,40 +26,6 @@ def register(app: typer.Typer) -> None:
     """Add ``train`` and ``evaluate`` to the main app."""
     app.command("train")(train)
     app.command("evaluate")(evaluate)
-
-
-@contextmanager
-def _progress_bar(description: str, enabled: bool = True) -> Iterator[Callable[[int, int], None]]:
-    """A rich progress bar fed by a ``progress(done, total)`` callback (on stderr)."""
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    from demosift.cli import err_console
-
-    if not enabled:
-        yield lambda done, total: None
-        return
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        transient=False,
-    ) as bar:
-        task = bar.add_task(description, total=None)
-
-        def update(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        yield update
 
 
 def train(
@@ -96,7 +61,7 @@ def train(
     demos = load(data)
     config = TrainConfig().replace(iterations=iterations, batch_size=batch_size, lr=lr)
     model = build_policy(policy, demos, seed=seed)
-    with _progress_bar(f"training {model.kind} policy", enabled=not quiet) as progress:
+    with progress_bar(f"training {model.kind} policy", enabled=not quiet) as progress:
         result = train_policy(
             model, demos, config=config, seed=seed, num_threads=threads, progress=progress
         )
@@ -202,7 +167,7 @@ def evaluate(
                 )
             starts = available[:episodes]
             source = f"{episodes} of {len(available)} {split!r} initial states"
-        with _progress_bar("rollouts", enabled=not quiet) as progress:
+        with progress_bar("rollouts", enabled=not quiet) as progress:
             result = evaluate_policy(
                 model, env, starts, seed=seed, max_steps=max_steps, progress=progress
             )

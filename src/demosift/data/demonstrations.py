@@ -482,14 +482,8 @@ class Demonstrations:
         """
         if not 1 <= n_folds <= self.n_episodes:
             raise ValueError(f"n_folds must lie in [1, {self.n_episodes}] episodes, got {n_folds}")
-        order = np.arange(self.n_episodes)
-        if shuffle:
-            rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-            order = rng.permutation(self.n_episodes)
-        folds = np.empty(self.n_episodes, dtype=np.int64)
-        for f, chunk in enumerate(np.array_split(order, n_folds)):
-            folds[chunk] = f
-        return folds
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        return assign_folds(self.n_episodes, n_folds, rng if shuffle else None)
 
     def folds(
         self, n_folds: int, *, seed: int | np.random.Generator | None = 0, shuffle: bool = True
@@ -667,6 +661,17 @@ class Demonstrations:
     def map_episodes(self, fn: Callable[[Episode], np.ndarray]) -> np.ndarray:
         """Apply ``fn`` to every episode and concatenate its per-frame outputs (N rows)."""
         return np.concatenate([np.asarray(fn(ep)) for ep in self])
+
+
+def assign_folds(n_episodes: int, n_folds: int, rng: np.random.Generator | None) -> np.ndarray:
+    """Fold ids for ``n_episodes`` episodes: a permutation (identity without ``rng``) cut into
+    ``n_folds`` near-equal folds; sizes differ by at most one, the first folds take the extra.
+    """
+    order = np.arange(n_episodes) if rng is None else rng.permutation(n_episodes)
+    folds = np.empty(n_episodes, dtype=np.int64)
+    for f, chunk in enumerate(np.array_split(order, n_folds)):
+        folds[chunk] = f
+    return folds
 
 
 def _stamp(step: Mapping[str, Any]) -> dict[str, Any]:

@@ -24,6 +24,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
+from demosift.data.demonstrations import assign_folds
 from demosift.errors import ConfigError, DatasetError
 from demosift.policies.base import Policy
 from demosift.policies.config import DEFAULT_NUM_THREADS, TrainConfig
@@ -142,19 +143,6 @@ def _episode_rows(starts: np.ndarray, lengths: np.ndarray, episodes: np.ndarray)
     if len(episodes) == 0:
         return np.zeros(0, dtype=np.int64)
     return np.concatenate([np.arange(starts[e], starts[e] + lengths[e]) for e in episodes])
-
-
-def assign_folds(n_episodes: int, n_folds: int, rng: np.random.Generator) -> np.ndarray:
-    """Fold ids for ``n_episodes`` episodes: a random permutation cut into near-equal folds.
-
-    The same rule as :meth:`Demonstrations.fold_assignment` (fold sizes differ by at most one;
-    the first folds take the extra episodes).
-    """
-    order = rng.permutation(n_episodes)
-    folds = np.empty(n_episodes, dtype=np.int64)
-    for f, chunk in enumerate(np.array_split(order, n_folds)):
-        folds[chunk] = f
-    return folds
 
 
 def _groups_of(demos: Any, groups: str | Sequence[Any] | None) -> tuple[list[Any], np.ndarray]:
