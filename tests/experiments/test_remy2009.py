@@ -59,10 +59,10 @@ def test_tables_and_report(small_results, tmp_path):
     names = sorted(p.name for p in (out / "figures").iterdir())
     for fig in ("fig05", "fig06", "fig12", "fig13", "fig14", "fig15"):
         assert any(n.startswith(fig) for n in names)
-    md = (out / "report.md").read_text()
+    md = (out / "README.md").read_text()
     assert "Table I" in md and "Table II" in md and "Table III" in md
     assert "7/9 = 78%" in md  # the paper's number printed beside ours
-    html = (out / "report.html").read_text()
+    html = (out / "index.html").read_text()
     assert "data:image/png;base64," in html and "<img src='figures" not in html
     data = json.loads((out / "results.json").read_text())
     assert data["table1"]["1"]["n_good"] == 9
@@ -98,7 +98,7 @@ def test_cli_quick(tmp_path):
     out = tmp_path / "rep"
     result = CliRunner().invoke(app, ["reproduce", "remy2009", "-o", str(out), "--quick"])
     assert result.exit_code == 0, result.output
-    assert (out / "report.html").exists() and "Table III" in result.output
+    assert (out / "index.html").exists() and "Table III" in result.output
 
 
 @pytest.mark.slow
@@ -107,7 +107,7 @@ def test_full_run(tmp_path):
     out = write_remy2009_report(results, tmp_path / "full")
     t1 = results.table1()
     assert all(0 <= t1[b]["type_i_mean"] <= 9 for b in (1, 2))
-    assert (out / "report.md").exists()
+    assert (out / "README.md").exists()
 
 
 # ------------------------------------------------------------------ the paper's learner

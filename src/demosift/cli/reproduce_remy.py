@@ -72,4 +72,4 @@ def remy2009(
         for r in rows:
             t.add_row(*r)
         console.print(t)
-    console.print(f"report written to {path / 'report.html'} and {path / 'report.md'}")
+    console.print(f"report written to {path / 'index.html'} and {path / 'README.md'}")

@@ -1,6 +1,6 @@
 """The Remy et al. reproduction's report: tables beside the paper's, figures, Markdown and HTML.
 
-:func:`write_remy2009_report` writes, atomically, a folder with ``report.md``, ``report.html``
+:func:`write_remy2009_report` writes, atomically, a folder with ``README.md``, ``index.html``
 (self-contained: figures embedded), ``results.json`` (every number, recomputable), ``config.json``
 and ``figures/*.png``:
 
@@ -529,6 +529,6 @@ def write_remy2009_report(
         figures["success"] = figure_success(results, fig_dir / "success_rates.png")
         (tmp / "results.json").write_text(json.dumps(results.to_dict()))
         (tmp / "config.json").write_text(json.dumps(results.config.to_dict(), indent=2))
-        (tmp / "report.md").write_text(render_markdown(results, figures))
-        (tmp / "report.html").write_text(render_html(results, figures))
+        (tmp / "README.md").write_text(render_markdown(results, figures))
+        (tmp / "index.html").write_text(render_html(results, figures))
     return out_dir
