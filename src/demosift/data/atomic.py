@@ -21,10 +21,19 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
-def _default_mode(directory: bool) -> int:
+def _read_umask() -> int:
+    # os.umask can only be read by setting it; do that once, at import, before any threads
+    # (the review server's) could create files in the window where it is 0.
     umask = os.umask(0)
     os.umask(umask)
-    return (0o777 if directory else 0o666) & ~umask
+    return umask
+
+
+_UMASK = _read_umask()
+
+
+def _default_mode(directory: bool) -> int:
+    return (0o777 if directory else 0o666) & ~_UMASK
 
 
 def _fsync_directory(directory: Path) -> None:

@@ -272,9 +272,18 @@ class Demonstrations:
         """Map ``(episode position, frame within episode)`` to flat rows (inverse of locate)."""
         ep = np.asarray(episode, dtype=np.int64)
         fr = np.asarray(frame, dtype=np.int64)
+        if ep.size and (ep.min() < 0 or ep.max() >= self.n_episodes):
+            bad = int(ep[(ep < 0) | (ep >= self.n_episodes)].reshape(-1)[0])
+            raise IndexError(f"episode {bad} out of range for {self.n_episodes} episodes")
         lengths = self.episode_lengths[ep]
-        if np.any(fr < 0) or np.any(fr >= lengths):
-            raise IndexError("frame index outside its episode")
+        outside = (fr < 0) | (fr >= lengths)
+        if np.any(outside):
+            i = np.flatnonzero(np.broadcast_to(outside, np.broadcast(ep, fr).shape).reshape(-1))[0]
+            e = int(np.broadcast_to(ep, outside.shape).reshape(-1)[i])
+            f = int(np.broadcast_to(fr, outside.shape).reshape(-1)[i])
+            raise IndexError(
+                f"frame {f} outside episode {e}, which has {int(self.episode_lengths[e])} frames"
+            )
         return self.episode_starts[ep] + fr
 
     def split_by_episode(self, values: Any) -> list[np.ndarray]:

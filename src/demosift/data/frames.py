@@ -41,6 +41,16 @@ class ConcatFrames:
         self._trailing = tuple(first.shape[1:])
 
     @property
+    def parts(self) -> list[Any]:
+        """The per-episode arrays this view reads from (rows selection not applied)."""
+        return list(self._parts)
+
+    @property
+    def is_selection(self) -> bool:
+        """True when the view shows a subset or reordering of its parts' rows."""
+        return self._rows is not None
+
+    @property
     def shape(self) -> tuple[int, ...]:
         n = int(self._offsets[-1]) if self._rows is None else len(self._rows)
         return (n, *self._trailing)

@@ -537,7 +537,7 @@ def close(demos: Demonstrations) -> None:
     """
     for arr in demos.observations.values():
         if isinstance(arr, ConcatFrames):
-            for part in arr._parts:
+            for part in arr.parts:
                 if isinstance(part, H5Frames):
                     part.pool.close()
 

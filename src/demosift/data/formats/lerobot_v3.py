@@ -330,7 +330,7 @@ def _read_sources(demos: Demonstrations) -> list[Path]:
     sources = [Path(demos.source)] if demos.source else []
     for arr in demos.observations.values():
         if isinstance(arr, ConcatFrames):
-            for part in arr._parts:
+            for part in arr.parts:
                 for attr in ("path", "_path", "_root"):
                     value = getattr(part, attr, None)
                     if isinstance(value, Path):

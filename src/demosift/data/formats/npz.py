@@ -56,8 +56,8 @@ def load(path: Path, **_: Any) -> Demonstrations:
 
     try:
         with np.load(path, allow_pickle=False) as z:
-            files = set(z.files)
-            missing = {"actions", "episode_ends", "meta"} - files
+            files = list(z.files)  # stored order: keys keep their order
+            missing = {"actions", "episode_ends", "meta"} - set(files)
             if missing:
                 raise FormatError(
                     f"missing arrays {sorted(missing)}; not a demosift NPZ", path=path
