@@ -74,8 +74,7 @@ def test_tables_and_report(small_results, tmp_path):
     again = load_remy2009_results(out)
     assert again.table1() == small_results.table1()
     assert again.table3() == small_results.table3()
-    ranking = again.score_ranking()
-    assert 0 <= ranking[1]["auroc_mean"] <= 1
+    assert again.score_ranking() == small_results.score_ranking()
     write_remy2009_report(again, out, overwrite=True)
 
 

@@ -246,11 +246,13 @@ def test_corrections_are_stored_at_once_and_journalled(client, session):
     rows, n_journal = db_state(session.corrections_path)
     assert len(rows) == 1 and n_journal == 2
     # a frame that was not flagged may be corrected too; it does not count as progress
+    row = int(np.flatnonzero(np.asarray(session.rank) < 0)[0])
+    ep, fr = (int(v) for v in session.demos.locate(row))
     other = client.post(
-        "/api/corrections", json={"episode": 0, "frame": 0, "decision": "keep"}, headers=AUTH
+        "/api/corrections", json={"episode": ep, "frame": fr, "decision": "keep"}, headers=AUTH
     )
     assert other.status_code == 200
-    assert other.json()["reviewed"] == (1 if not session.rank[0] >= 0 else 2)
+    assert other.json()["reviewed"] == 1
 
 
 def test_undo_forgets_a_frame_and_is_journalled(client, session):
