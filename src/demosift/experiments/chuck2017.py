@@ -222,16 +222,17 @@ class Chuck2017Config:
 
     @classmethod
     def demo(cls, **changes: Any) -> Chuck2017Config:
-        """A few-minute version for ``demosift demo``: 3 operators x 24 demos, state policy."""
+        """A few-minute version for ``demosift demo``: 4 operators x 30 demos, state policy,
+        every treatment, 3 training seeds (about 2 minutes on 2 cores).
+        """
         values: dict[str, Any] = dict(
-            n_operators=3,
-            n_episodes=24,
-            n_test_states=20,
+            n_operators=4,
+            n_episodes=30,
+            n_test_states=30,
             image_size=32,
             policy="mlp",
-            treatments=("baseline", "jitter", "lcc", "combined", "lcc_remove", "oracle"),
             cutoff_sweep=(0.7,),
-            train_seeds=(0, 1),
+            train_seeds=(0, 1, 2),
             n_folds=5,
             iterations=600,
         )

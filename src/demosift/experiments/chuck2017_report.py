@@ -419,7 +419,7 @@ HEADLINE_COLUMNS = [
     "success % (±SE)",
     "diff. to baseline (pts ±SE)",
     "95% bootstrap CI",
-    "paper success %",
+    "paper success % †",
     "paper diff.",
 ]
 
@@ -432,6 +432,58 @@ def _md_table(columns: list[str], rows: list[list[str]]) -> str:
 
 def _at_cutoff(sweep: list[dict[str, Any]], cutoff: float) -> dict[str, Any] | None:
     return next((s["success"] for s in sweep if s["cutoff_hz"] == cutoff), None)
+
+
+COUNT_KEYS = {"flagged", "positives", "true_positives", "scored_frames"}
+
+
+def discussion(summary: dict[str, Any]) -> list[str]:
+    """Where our numbers differ from the paper's, and the likely reasons, as far as the
+    numbers of this run can say; hypotheses are labelled as such.
+    """
+    out = []
+    diffs = summary["difference_to_baseline"]
+    err = summary["training_error"]
+    jc, base = diffs.get("jitter"), summary["success"]["baseline"]
+    out.append(
+        f"Baseline: {100 * base['mean']:.1f}% here against the paper's 62.5%. Our operators, "
+        "physics and 64 x 64 renderer are simulated, so only the direction and rough size of "
+        "each treatment's effect are comparable, not absolute success."
+    )
+    if jc is not None and "jitter" in err:
+        fell = err["jitter"]["mean"] < err["baseline"]["mean"]
+        out.append(
+            f"Jitter correction {'lowers' if fell else 'does not lower'} the training error "
+            f"({err['baseline']['mean']:.4f} -> {err['jitter']['mean']:.4f}; the paper: 20.3% "
+            f"-> 9.9%), but changes success by {100 * jc['mean']:+.1f} points (paper +7.5). "
+            "A smoother target is easier to fit; whether it is a better target depends on "
+            "whether the removed high frequencies were noise or the task's sharp switch from "
+            "extending to sweeping (hypothesis: our expert's switch is sharp, so the 0.2 Hz "
+            "low-pass also delays the intended sweep; see the cutoff sweep)."
+        )
+    lcc, oracle = diffs.get("lcc"), diffs.get("oracle")
+    det = summary["lcc_detection"]
+    if lcc is not None and det:
+        out.append(
+            f"Low-confidence correction changes success by {100 * lcc['mean']:+.1f} points "
+            f"(paper +7.8). At the paper's budget ({100 * det.get('flagged_share', 0):.1f}% of "
+            f"frames) it finds {100 * det.get('recall', 0):.0f}% of the obstructive frames "
+            f"with precision {det.get('precision', 0):.2f}: most obstructive frames stay in "
+            "the data, and a correction of the few found barely moves the policy."
+        )
+    if oracle is not None:
+        out.append(
+            f"Relabelling every frame with the expert gains {100 * oracle['mean']:+.1f} points: "
+            "that is the room any cleaning of controls has here; the paper had no such bound."
+        )
+    out.append(
+        "Other differences from the paper: its normalisation of the cross-validation error is "
+        "unstated (our 0.65 would flag "
+        f"{100 * (det.get('share_above_0.65') or 0):.0f}% of frames, so the paper's 5% share is "
+        "used as the threshold); its expert was a person, ours is the scripted oracle; its "
+        "training error is in percent of an unstated scale."
+    )
+    return out
 
 
 def findings(summary: dict[str, Any]) -> list[str]:
@@ -508,6 +560,9 @@ def write_markdown(
         "",
         _md_table(HEADLINE_COLUMNS, headline_rows(summary)),
         "",
+        "† The paper states the baseline (62.5%), the combined result (73.7%) and the "
+        "differences; JC's and LCC's absolute rates are the baseline plus the difference.",
+        "",
         f"The scripted expert itself succeeds on "
         f"{100 * (summary['expert_success'] or 0):.1f}% of the test states. The operators' own "
         f"demonstrations succeed {100 * (summary['demonstrations']['demo_success'] or 0):.1f}% "
@@ -518,6 +573,10 @@ def write_markdown(
         "## What the numbers say",
         "",
         *[f"- {f}" for f in findings(summary)],
+        "",
+        "## Where our numbers differ from the paper's, and why",
+        "",
+        *[f"- {d}" for d in discussion(summary)],
         "",
         "## Training error at fixed iterations (table I)",
         "",
@@ -541,8 +600,11 @@ def write_markdown(
         "## Detection against the simulator's labels",
         "",
         _md_table(
-            ["metric", "LCC vs obstructive"],
-            [[k, _num(v)] for k, v in summary["lcc_detection"].items()],
+            ["metric", "LCC vs obstructive (mean over units)"],
+            [
+                [k, _num(v, ".1f" if k in COUNT_KEYS else ".3f")]
+                for k, v in summary["lcc_detection"].items()
+            ],
         ),
         "",
         f"Jitter correction's per-frame change vs the jitter label: AUROC "
