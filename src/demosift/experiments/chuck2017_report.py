@@ -96,6 +96,14 @@ def summarize(results: Chuck2017Results) -> dict[str, Any]:
             if r["train_seed"] == s and r["treatment"] == "baseline"
         ]
         per_seed[str(s)] = float(np.mean(rates))
+    per_data_seed = {}
+    for d in sorted({r["data_seed"] for r in results.runs}):
+        rates = [
+            r["success_rate"]
+            for r in results.runs
+            if r["data_seed"] == d and r["treatment"] == "baseline"
+        ]
+        per_data_seed[str(d)] = float(np.mean(rates))
     small = n_units < 8 or cfg["n_test_states"] < 30 or cfg["n_episodes"] < 60
     demo_quality = {
         k: _mean_value(results, None, k)
@@ -114,6 +122,7 @@ def summarize(results: Chuck2017Results) -> dict[str, Any]:
         "experience": experience,
         "cutoff_sweep": sweep,
         "baseline_success_per_training_seed": per_seed,
+        "baseline_success_per_data_seed": per_data_seed,
         "expert_success": results.expert.get("success_rate"),
         "demonstrations": demo_quality,
         "paper": {
@@ -637,6 +646,12 @@ def write_markdown(
         + ", ".join(
             f"seed {k}: {100 * v:.1f}%"
             for k, v in summary["baseline_success_per_training_seed"].items()
+        ),
+        "",
+        "Baseline success per data seed: "
+        + ", ".join(
+            f"seed {k}: {100 * v:.1f}%"
+            for k, v in summary["baseline_success_per_data_seed"].items()
         ),
         "",
         "## Figures",
