@@ -126,3 +126,14 @@ def test_config_rejects_unknown_names():
         Chuck2017Config.from_dict({"n_operator": 3})
     with pytest.raises(ConfigError, match="Nyquist"):
         Chuck2017Config(cutoff_hz=2.0)
+
+
+def test_several_data_seeds_in_parallel_workers(tmp_path):
+    """Each data seed is simulated and scored outside the job pool (a nested pool deadlocked)."""
+    config = Chuck2017Config.tiny(
+        data_seeds=(0, 1), n_jobs=2, treatments=("baseline", "lcc"), cutoff_sweep=()
+    )
+    results = run_chuck2017(config, cache_dir=tmp_path)
+    assert {(r["data_seed"], r["operator_index"]) for r in results.runs} == {
+        (d, op) for d in (0, 1) for op in (0, 1)
+    }

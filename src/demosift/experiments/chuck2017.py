@@ -408,14 +408,14 @@ def run_chuck2017(
         progress(done, total, f"{len(cached)} jobs from cache")
 
     outputs: dict[tuple[int, int], dict[str, Any]] = dict(cached)
-    if pending:
-        worker = delayed(_run_job)
-        n_jobs = max(1, min(config.n_jobs, len(pending)))
+    # One data seed at a time: simulation and scoring run their own worker pools, so they must
+    # not run inside the job pool's dispatch (a nested pool there deadlocks loky).
+    for d in sorted({job[0] for job in pending}):
+        seed_jobs = [job for job in pending if job[0] == d]
+        job_args = list(_operator_datasets(config, seed_jobs, cache, progress, (done, total)))
+        n_jobs = max(1, min(config.n_jobs, len(job_args)))
         stream = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-            worker(config, d, op, name, demos, report)
-            for d, op, name, demos, report in _operator_datasets(
-                config, pending, cache, progress, (done, total)
-            )
+            delayed(_run_job)(config, *args) for args in job_args
         )
         for out in stream:
             key = (out["data_seed"], out["operator_index"])
