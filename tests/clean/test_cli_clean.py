@@ -147,3 +147,37 @@ def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_pat
     np.testing.assert_allclose(cleaned.actions[flagged[0]], [0.5, -0.5])
     np.testing.assert_array_equal(cleaned.actions[unflagged[0]], demos.actions[unflagged[0]])
     np.testing.assert_array_equal(cleaned.annotations["low_confidence"], report.is_issue)
+
+
+def test_clean_cbf_drops_or_marks_incoherent_episodes(tmp_path, capsys):
+    """Episodes that react the opposite way to the same sensing are dropped (or marked)."""
+    from demosift import Demonstrations
+
+    rng = np.random.default_rng(0)
+    states, actions = [], []
+    for i in range(12):
+        t = np.arange(rng.integers(60, 90))
+        u = np.sin(rng.uniform(0.3, 0.6) * t + rng.uniform(0, 2 * np.pi))
+        v = np.sin(rng.uniform(0.3, 0.6) * t + rng.uniform(0, 2 * np.pi))
+        a = np.c_[np.tanh(1.5 * u), 0.5 * np.tanh(1.5 * u)] * (-1 if i >= 9 else 1)
+        states.append(np.c_[u, 0.8 * u + 0.2 * v, v])
+        actions.append(a + rng.normal(0, 0.02, a.shape))
+    demos = Demonstrations(
+        np.concatenate(actions),
+        np.cumsum([len(a) for a in actions]),
+        observations={"state": np.concatenate(states).astype(np.float32)},
+    )
+    path = demos.save(tmp_path / "mixed.npz")
+    out = tmp_path / "coherent.npz"
+    assert run(["clean", path, "-o", out, "--cbf"]) == 0
+    assert "3 of 12 episodes dropped" in capsys.readouterr().out
+    kept = load(out)
+    assert kept.n_episodes == 9
+    np.testing.assert_array_equal(kept.actions, demos.actions[: demos.episode_ends[8]])
+    assert kept.provenance[-1]["step"] == "coherence_filter"
+    marked = tmp_path / "marked.npz"
+    assert run(["clean", path, "-o", marked, "--cbf", "--cbf-mark"]) == 0
+    m = load(marked)
+    assert m.n_episodes == 12
+    np.testing.assert_array_equal(m.filter_keys["coherent"], np.arange(9))
+    assert run(["clean", path, "-o", tmp_path / "x.npz", "--cbf-mark"]) == 2

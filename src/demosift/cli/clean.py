@@ -240,15 +240,26 @@ def clean(
     ),
     plots: Path | None = typer.Option(None, "--plots", help="Write figure 4/5 PNGs here."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
+    cbf: bool = typer.Option(
+        False,
+        "--cbf",
+        help="Coherence-based filtering (Remy et al.) first: keep the largest "
+        "set of mutually coherent episodes.",
+    ),
+    cbf_mark: bool = typer.Option(
+        False, "--cbf-mark", help="With --cbf: keep every episode, write filter keys instead."
+    ),
 ) -> None:
-    """Clean a dataset: low-confidence correction and/or jitter correction, originals kept."""
+    """Clean a dataset: coherence filtering, low-confidence and/or jitter correction."""
     from demosift.clean import IssueReport, JitterCorrection, LowConfidenceCorrection
     from demosift.clean.treatments import CorrectionsExpert
     from demosift.cli import console
     from demosift.data.io import load
 
-    if not (jitter or lcc):
-        raise ConfigError("nothing to do: pass --jitter, --lcc or both")
+    if not (jitter or lcc or cbf):
+        raise ConfigError("nothing to do: pass --jitter, --lcc, --cbf or a combination")
+    if cbf_mark and not cbf:
+        raise ConfigError("--cbf-mark needs --cbf")
     _check_output(data, output, overwrite)
     rule = threshold_rule(threshold, quantile, knee)
     expert = reviewer = None
@@ -299,6 +310,10 @@ def clean(
             normalisation=normalisation,
         )
         methods.insert(0 if jitter_first else len(methods), ("jitter", jc))
+    if cbf:
+        from demosift.clean.coherence import CoherenceFilter
+
+        methods.insert(0, ("cbf", CoherenceFilter(mode="mark" if cbf_mark else "drop", seed=seed)))
     reports = []
     current = demos
     for kind, method in methods:
@@ -327,6 +342,13 @@ def clean(
     for report in reports:
         if report.method == "low_confidence":
             _print_lcc_summary(report)
+        elif report.level == "episode":
+            console.print(
+                f"coherence filtering: {report.n_issues} of {len(report.scores)} episodes "
+                f"{'marked' if cbf_mark else 'dropped'} as incoherent "
+                f"(kept {'; '.join(g['why'] for g in report.info.get('groups', []))})",
+                highlight=False,
+            )
         else:
             _print_jitter_summary(report)
         if plots is not None:
