@@ -67,7 +67,7 @@ def test_report_layout_matches_the_scores_file_contract(tmp_path):
     preds = _predictions(demos, bad)
     fold = np.repeat(np.array([0, 1, 2, 0, 1, 2]), 20)
     preds[fold == 2] = np.nan
-    lcc = LowConfidenceCorrection(n_folds=2)
+    lcc = LowConfidenceCorrection(n_folds=2, threshold=0.65, holdout_test_fold=True)
     report = lcc.report_from_predictions(demos, preds, fold)
     assert report.method == "low_confidence" and report.level == "frame"
     assert set(report.arrays) >= {"heldout_predictions", "cv_error", "fold"}
@@ -114,7 +114,8 @@ def test_treat_applies_the_threshold_and_treatment_from_a_report(treatment):
         demos, preds, np.zeros(demos.n_frames, int)
     )
     reviewer = (lambda d, rows: rows == rows.min()) if treatment == "select" else None
-    result = LowConfidenceCorrection(treatment=treatment, reviewer=reviewer).treat(demos, report)
+    lcc = LowConfidenceCorrection(treatment=treatment, reviewer=reviewer, threshold=0.65)
+    result = lcc.treat(demos, report)
     assert np.array_equal(demos.actions, before)
     out = result.demos
     np.testing.assert_array_equal(np.flatnonzero(result.report.is_issue), bad)
@@ -145,5 +146,5 @@ def test_bad_configuration_errors():
         LowConfidenceCorrection(treatment="select").clean(demos)  # before any training
     with pytest.raises(DatasetError, match="score this dataset"):
         LowConfidenceCorrection(treatment="none").treat(make_demos(3, 10), report)
-    with pytest.raises(ConfigError, match="fewer than the 12 folds"):
+    with pytest.raises(ConfigError, match="fewer than the 11 folds"):
         LowConfidenceCorrection(n_folds=11, group_by=None).score(demos)

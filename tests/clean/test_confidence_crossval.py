@@ -20,7 +20,12 @@ def planted():
 @pytest.fixture(scope="module")
 def scored(planted):
     lcc = LowConfidenceCorrection(
-        n_folds=5, group_by=None, train_kwargs=TINY, treatment="none", seed=0
+        n_folds=5,
+        group_by=None,
+        train_kwargs=TINY,
+        treatment="none",
+        seed=0,
+        holdout_test_fold=True,
     )
     return lcc.score(planted)
 
@@ -55,7 +60,9 @@ def test_folds_never_split_an_episode_and_the_test_fold_is_unscored(planted, sco
 
 
 def test_per_operator_scoring_gives_each_operator_its_folds(planted):
-    lcc = LowConfidenceCorrection(n_folds=3, train_kwargs={"iterations": 50}, treatment="none")
+    lcc = LowConfidenceCorrection(
+        n_folds=3, train_kwargs={"iterations": 50}, treatment="none", holdout_test_fold=True
+    )
     report = lcc.score(planted)
     assert report.info["groups"] == ["op0", "op1"]
     ops = np.array([m["operator"] for m in planted.episode_meta])[planted.episode_index]
@@ -68,7 +75,12 @@ def test_per_operator_scoring_gives_each_operator_its_folds(planted):
 
 def test_same_seed_same_scores(planted, scored):
     again = LowConfidenceCorrection(
-        n_folds=5, group_by=None, train_kwargs=TINY, treatment="none", seed=0
+        n_folds=5,
+        group_by=None,
+        train_kwargs=TINY,
+        treatment="none",
+        seed=0,
+        holdout_test_fold=True,
     ).score(planted)
     np.testing.assert_array_equal(again.scores, scored.scores)
 

@@ -3,7 +3,7 @@ import pytest
 import scipy.signal
 
 from demosift.clean import JitterCorrection
-from demosift.clean.confidence import action_scale
+from demosift.clean.action_error import action_scale
 from demosift.clean.jitter import (
     butterworth_sos,
     default_padlen,

@@ -14,7 +14,7 @@ from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
 # users of this package (the review server reading corrections) start quickly (PEP 562).
 _LAZY = {
     "LowConfidenceCorrection": "confidence",
-    "action_scale": "confidence",
+    "action_scale": "action_error",
     "cv_scores": "confidence",
     "low_confidence_frames": "confidence",
     "rethreshold": "confidence",

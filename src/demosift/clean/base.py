@@ -21,6 +21,19 @@ import numpy as np
 from demosift.data.demonstrations import Demonstrations
 
 REPORT_FORMAT_VERSION = 1
+SEGMENT_DTYPE = np.dtype([("episode", "i8"), ("start", "i8"), ("stop", "i8"), ("score", "f8")])
+"""Contract 3: one row per segment (repeated in :mod:`demosift.clean.segments`)."""
+
+
+def _as_segments(value: Any) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.dtype == SEGMENT_DTYPE:
+        return arr
+    out = np.zeros(len(arr), dtype=SEGMENT_DTYPE)
+    if len(arr):
+        for name in SEGMENT_DTYPE.names:
+            out[name] = arr[name]
+    return out
 
 
 @dataclass
@@ -43,6 +56,11 @@ class IssueReport:
         Other per-row arrays worth keeping (``heldout_predictions``, ``control_change``...).
     summary
         Dataset-level figures (counts, shares, threshold value).
+    segments
+        Contiguous suspect runs (:data:`demosift.clean.segments.SEGMENT_DTYPE`: ``episode``,
+        ``start``, ``stop`` flat rows of the scored dataset, stop exclusive, ``score``), sorted
+        by score descending; 0 rows when the method does not segment. ``arrays["segment"]``
+        (int64, -1 = none) indexes each frame into it.
     """
 
     method: str
@@ -52,8 +70,10 @@ class IssueReport:
     info: dict[str, Any] = field(default_factory=dict)
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
+    segments: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=SEGMENT_DTYPE))
 
     def __post_init__(self) -> None:
+        self.segments = _as_segments(self.segments)
         self.scores = np.asarray(self.scores, dtype=np.float64)
         self.is_issue = np.asarray(self.is_issue, dtype=bool)
         if self.scores.shape != self.is_issue.shape:
@@ -70,7 +90,8 @@ class IssueReport:
     def save(self, path: str | Path) -> Path:
         """Write the report to an HDF5 file (group ``report``), atomically.
 
-        Layout: ``report/scores``, ``report/is_issue``, ``report/arrays/<name>``; attributes
+        Layout: ``report/scores``, ``report/is_issue``, ``report/segments`` (compound
+        :data:`SEGMENT_DTYPE`), ``report/arrays/<name>``; attributes
         ``method``, ``level``, ``info`` and ``summary`` (JSON strings), ``format_version``.
         """
         import h5py
@@ -88,6 +109,7 @@ class IssueReport:
             g.attrs["summary"] = json.dumps(to_jsonable(self.summary))
             g.create_dataset("scores", data=self.scores)
             g.create_dataset("is_issue", data=self.is_issue)
+            g.create_dataset("segments", data=self.segments)
             arrays = g.create_group("arrays")
             for name, arr in self.arrays.items():
                 arrays.create_dataset(name, data=np.asarray(arr))
@@ -121,6 +143,7 @@ class IssueReport:
                     info=json.loads(g.attrs["info"]),
                     arrays={k: v[:] for k, v in g["arrays"].items()},
                     summary=json.loads(g.attrs["summary"]),
+                    segments=g["segments"][:] if "segments" in g else np.zeros(0, SEGMENT_DTYPE),
                 )
         except OSError as exc:
             raise FormatError(f"cannot read scores file ({exc})", path=path) from None

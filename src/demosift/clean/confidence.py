@@ -40,8 +40,9 @@ Unscored frames
 ---------------
 Frames of the held-out test fold have no held-out prediction: their ``heldout_predictions`` are
 NaN, their score is NaN, they are never flagged and never treated (Algorithm 1 loops over the
-``K`` training folds only). Thresholds are computed over the scored frames. Pass
-``holdout_test_fold=False`` to score every frame (``K + 1``-fold cross-validation, no test fold).
+``K`` training folds only). Thresholds are computed over the scored frames. This is the
+experiments' evaluation device (``holdout_test_fold=True``); by default every frame is scored
+(``K``-fold cross-validation, no test fold).
 
 References
 ----------
@@ -57,6 +58,12 @@ from typing import Any
 
 import numpy as np
 
+from demosift.clean.action_error import (
+    NORMALISATIONS,
+    action_scale,
+    normalised_squared_error,
+    squared_error,
+)
 from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
 from demosift.clean.corrections import dataset_fingerprint
 from demosift.clean.treatments import TREATMENTS
@@ -69,71 +76,10 @@ from demosift.stats.thresholds import (
     rule_info,
 )
 
-NORMALISATIONS = ("std", "box")
 UNSCORED_NOTE = "frames of the held-out test fold: score NaN, never flagged or treated"
 
 
 # ------------------------------------------------------------------------------ pure functions
-def action_scale(
-    actions: Any, *, method: str = "std", low: Any = None, high: Any = None
-) -> np.ndarray:
-    """Per-dimension scale ``s`` (d,) that normalises squared control errors.
-
-    Parameters
-    ----------
-    actions
-        N x d demonstrated controls.
-    method
-        ``"std"``: each dimension's standard deviation; ``"box"``: ``high - low`` (the observed
-        range ``max - min`` where a bound is missing or infinite).
-    low, high
-        Declared action bounds (d,), or None.
-
-    Returns
-    -------
-    numpy.ndarray
-        (d,) float64, zeros replaced by 1.
-    """
-    acts = np.asarray(actions, dtype=np.float64)
-    if acts.ndim != 2:
-        raise ValueError(f"actions must be N x d, got shape {acts.shape}")
-    if method == "std":
-        scale = acts.std(axis=0) if len(acts) else np.ones(acts.shape[1])
-    elif method == "box":
-        observed_low = acts.min(axis=0) if len(acts) else np.zeros(acts.shape[1])
-        observed_high = acts.max(axis=0) if len(acts) else np.ones(acts.shape[1])
-        lo = observed_low if low is None else np.asarray(low, dtype=np.float64).reshape(-1)
-        hi = observed_high if high is None else np.asarray(high, dtype=np.float64).reshape(-1)
-        lo = np.where(np.isfinite(lo), lo, observed_low)
-        hi = np.where(np.isfinite(hi), hi, observed_high)
-        scale = hi - lo
-    else:
-        raise ConfigError(
-            f"normalisation must be one of {NORMALISATIONS}, got {method!r}."
-            + did_you_mean(str(method), NORMALISATIONS)
-        )
-    return np.where(scale > 0, scale, 1.0)
-
-
-def squared_error(actions: Any, predictions: Any) -> np.ndarray:
-    """Raw cross-validation error ``||u_R - u_H||_2^2`` per frame (N,); NaN where unpredicted."""
-    a = np.asarray(actions, dtype=np.float64)
-    p = np.asarray(predictions, dtype=np.float64)
-    if a.shape != p.shape:
-        raise ValueError(f"actions {a.shape} and predictions {p.shape} differ in shape")
-    return ((p - a) ** 2).sum(axis=1)
-
-
-def normalised_squared_error(a: Any, b: Any, scale: Any) -> np.ndarray:
-    """``mean_j ((a_j - b_j) / scale_j) ** 2`` per row (N,); NaN rows stay NaN."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    if a.shape != b.shape:
-        raise ValueError(f"arrays {a.shape} and {b.shape} differ in shape")
-    s = np.asarray(scale, dtype=np.float64).reshape(1, -1)
-    return (((a - b) / s) ** 2).mean(axis=1)
-
-
 def cv_scores(
     actions: Any, heldout_predictions: Any, *, scale: Any = None, normalisation: str = "std"
 ) -> np.ndarray:
@@ -245,8 +191,12 @@ class LowConfidenceCorrection(CleaningMethod):
         ``K``: the number of training folds (paper: 11, plus one test fold = 12 folds of 5
         episodes per operator).
     threshold
-        ``tau``: a number (absolute normalised error, paper 0.65), ``"knee"``, ``"q0.95"`` or a
-        rule from :mod:`demosift.stats.thresholds`.
+        ``tau``: a number (absolute normalised error, paper 0.65), ``"knee"``, ``"q0.95"``,
+        ``"null"`` / ``"null:0.01"`` or a rule from :mod:`demosift.stats.thresholds`. Default
+        ``"null"``: the score a correct frame exceeds with probability 1% under a Gamma null
+        fitted to the lower half of the scores (:mod:`demosift.stats.null`), so the share
+        flagged follows the share of frames that are wrong, on any task (the paper's absolute
+        0.65 flags 24% of our part-extraction frames).
     treatment
         ``"expert"`` (default: the expert's corrected control), ``"robot"`` (the
         cross-validated policy's control), ``"remove"`` (R-A), ``"select"`` (R-S: ``reviewer``
@@ -271,7 +221,9 @@ class LowConfidenceCorrection(CleaningMethod):
     normalisation
         ``"std"`` (default) or ``"box"``; see the module docstring.
     holdout_test_fold
-        Keep the ``(K + 1)``-th fold as an unscored test set (default, the paper).
+        Keep a ``(K + 1)``-th fold as an unscored, untreated test set (the paper's protocol and
+        the experiments'). Default False: every frame is scored (``K`` folds), as a user cleaning
+        their own data wants.
     seed
         Seeds the fold assignment and training.
     n_jobs
@@ -285,7 +237,7 @@ class LowConfidenceCorrection(CleaningMethod):
     def __init__(
         self,
         n_folds: int = 11,
-        threshold: float | str | ThresholdRule = 0.65,
+        threshold: float | str | ThresholdRule = "null",
         treatment: str = "expert",
         expert: Any = None,
         *,
@@ -294,7 +246,7 @@ class LowConfidenceCorrection(CleaningMethod):
         make_policy: str | Callable[..., Any] | None = None,
         train_kwargs: dict[str, Any] | None = None,
         normalisation: str = "std",
-        holdout_test_fold: bool = True,
+        holdout_test_fold: bool = False,
         seed: int = 0,
         n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,

@@ -44,7 +44,7 @@ Control change (figure 5)
 -------------------------
 ``control_change[i] = mean_j ((u_new[i, j] - u_old[i, j]) / s_j) ** 2`` over all ``d`` action
 dimensions (excluded ones contribute 0), with the scale ``s`` of
-:func:`demosift.clean.confidence.action_scale` -- the same normalisation as the low-confidence
+:func:`demosift.clean.action_error.action_scale` -- the same normalisation as the low-confidence
 cross-validation error, so figures 4 and 5 share one axis.
 
 References
@@ -60,8 +60,8 @@ from typing import Any, Literal
 import numpy as np
 import scipy.signal
 
+from demosift.clean.action_error import action_scale, normalised_squared_error
 from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
-from demosift.clean.confidence import action_scale, normalised_squared_error
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError, did_you_mean
 
@@ -299,7 +299,7 @@ class JitterCorrection(CleaningMethod):
         Sampling rate to use when the dataset declares none (or to override it).
     normalisation
         Scale of the reported control change: ``"std"`` (default) or ``"box"``; see
-        :func:`demosift.clean.confidence.action_scale`.
+        :func:`demosift.clean.action_error.action_scale`.
 
     Notes
     -----

@@ -506,6 +506,7 @@ def _lcc(config: Chuck2017Config, data_seed: int, expert: Any, **changes: Any) -
         group_by="operator",
         make_policy=config.policy,
         train_kwargs=train_kwargs,
+        holdout_test_fold=True,  # the paper's protocol: the (K + 1)-th fold is never treated
         seed=data_seed,
     )
     params.update(changes)

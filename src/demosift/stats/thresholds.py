@@ -23,7 +23,11 @@ Rules
     score at the knee, so the frames beyond it are flagged.
 
 :func:`parse_threshold` reads the CLI's spellings: ``"0.65"``, ``"q0.95"`` / ``"quantile:0.95"``,
-``"knee"``.
+``"knee"``, ``"null"`` / ``"null:0.01"``.
+
+``NullThreshold(0.01)``
+    The score a correct frame exceeds with probability ``p`` under a Gamma null fitted to the
+    lower half of the scores (:mod:`demosift.stats.null`); the default of ``demosift score``.
 """
 
 from __future__ import annotations
@@ -165,8 +169,37 @@ class KneeThreshold:
         return "knee of the sorted curve (Kneedle)"
 
 
-ThresholdRule = AbsoluteThreshold | QuantileThreshold | KneeThreshold
-"""Any of the three rules; each has ``rule``, ``compute(scores)`` and ``describe()``."""
+@dataclass(frozen=True)
+class NullThreshold:
+    """The score a correct frame exceeds with probability ``p``, under a Gamma null fitted to
+    the lower half of the scores (:mod:`demosift.stats.null`): the same meaning on any task,
+    and the share it flags grows with the share of frames that are wrong.
+    """
+
+    p: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not 0.0 < float(self.p) < 1.0:
+            raise ConfigError(f"null probability must lie strictly between 0 and 1, got {self.p}")
+
+    @property
+    def rule(self) -> str:
+        return "null"
+
+    def compute(self, scores: Any) -> float:
+        from demosift.stats.null import fit_gamma_null, null_quantile
+
+        values = _finite(scores)
+        if values.size < 4:
+            raise ConfigError(f"the null threshold needs at least 4 scores, got {values.size}")
+        return null_quantile(fit_gamma_null(values), float(self.p))
+
+    def describe(self) -> str:
+        return f"null p {self.p:g} (a correct frame exceeds it with probability {self.p:g})"
+
+
+ThresholdRule = AbsoluteThreshold | QuantileThreshold | KneeThreshold | NullThreshold
+"""Any of the rules; each has ``rule``, ``compute(scores)`` and ``describe()``."""
 
 
 def as_threshold_rule(spec: Any) -> ThresholdRule:
@@ -177,7 +210,7 @@ def as_threshold_rule(spec: Any) -> ThresholdRule:
     spec
         A number (absolute), ``"knee"``, a string accepted by :func:`parse_threshold`, or a rule.
     """
-    if isinstance(spec, (AbsoluteThreshold, QuantileThreshold, KneeThreshold)):
+    if isinstance(spec, (AbsoluteThreshold, QuantileThreshold, KneeThreshold, NullThreshold)):
         return spec
     if isinstance(spec, str):
         return parse_threshold(spec)
@@ -193,6 +226,10 @@ def parse_threshold(text: str) -> ThresholdRule:
     s = text.strip().lower()
     if s == "knee":
         return KneeThreshold()
+    if s == "null":
+        return NullThreshold()
+    if s.startswith("null:"):
+        return NullThreshold(_parse_float(s[len("null:") :], text))
     for prefix in ("quantile:", "quantile=", "q"):
         if s.startswith(prefix):
             q = _parse_float(s[len(prefix) :], text)
@@ -205,13 +242,18 @@ def _parse_float(s: str, text: str) -> float:
         return float(s)
     except ValueError:
         raise ConfigError(
-            f"cannot read threshold {text!r}; use a number (0.65), a quantile (q0.95) or 'knee'"
+            f"cannot read threshold {text!r}; use a number (0.65), a quantile (q0.95), 'knee' "
+            "or 'null' / 'null:0.01'"
         ) from None
 
 
 def rule_info(rule: ThresholdRule) -> dict[str, Any]:
     """JSON-able description of a rule: ``{"rule": ..., "parameter": ...}``."""
-    parameter = {"absolute": getattr(rule, "value", None), "quantile": getattr(rule, "q", None)}
+    parameter = {
+        "absolute": getattr(rule, "value", None),
+        "quantile": getattr(rule, "q", None),
+        "null": getattr(rule, "p", None),
+    }
     return {"rule": rule.rule, "parameter": parameter.get(rule.rule)}
 
 
@@ -224,4 +266,6 @@ def rule_from_info(info: dict[str, Any]) -> ThresholdRule:
         return QuantileThreshold(float(info["parameter"]))
     if name == "knee":
         return KneeThreshold()
-    raise ConfigError(f"unknown threshold rule {name!r}; expected absolute, quantile or knee")
+    if name == "null":
+        return NullThreshold(float(info["parameter"]))
+    raise ConfigError(f"unknown threshold rule {name!r}; expected absolute, quantile, knee or null")

@@ -1,0 +1,544 @@
+"""The recommended pipeline: segments, an expert queue under a budget, rounds until stable.
+
+:class:`AutoClean` is what ``demosift clean DATA -o OUT --auto`` runs. Each **round**:
+
+1. **Score** every frame with the cross-validated policy error of low-confidence correction
+   (:class:`~demosift.clean.confidence.LowConfidenceCorrection`, every frame scored, no test
+   fold), on the data the previous round cleaned.
+2. **Thresholds** (round 1 only, then kept fixed so rounds can converge): a Gamma null fitted to
+   the lower half of the round-1 scores gives the seed threshold ``high`` (a correct frame
+   exceeds it with probability ``seed_p`` = 1%) and the growth threshold ``low``
+   (``grow_p`` = 20%) (:func:`demosift.clean.segments.null_thresholds`).
+3. **Episodes** whose median frame score exceeds ``high`` are dropped whole
+   (:mod:`demosift.clean.episodes`).
+4. **Segments**: seeded above ``high``, grown over the neighbours while above ``low``, at most
+   ``max_grow`` frames beyond a seed (:func:`demosift.clean.segments.hysteresis_segments`).
+5. **Expert queue** (when an expert is given): segments in order of their mean score (the
+   expected error a correction removes per frame asked), each asked about whole while the
+   budget lasts. When the expert's control at a segment's edge frame disagrees with the
+   demonstrated one (normalised squared difference above ``low``), the mistake goes on past
+   the edge: the next frame outward is asked too, up to ``max_grow`` frames (``extend``). So
+   the expert's answers find the mistake's extent, and every asked frame takes the expert's
+   control.
+6. **Fallback** for the segments the expert did not review: ``remove`` (default), ``robot``
+   (the cross-validated policy's control) or ``keep``.
+
+Rounds stop when a round flags no frame that an earlier round had not flagged, or after
+``max_rounds``. Frames an expert answered are never asked about or treated again.
+
+Budget
+------
+``budget`` is the share of the input's frames the expert may be asked about (every asked frame
+counts, the extension probes too), over all rounds. ``"auto"``: the expert reviews the queue
+in order until the answers show that it has run dry: once the asked frames of the most recent
+segments (at least ``max(20, 1%)`` of the frames) were mostly left unchanged by the expert
+(fewer than half of them disagreed with the demonstration), the queue stops; the rest falls
+back. Without an expert there is no queue and every segment gets the fallback.
+
+Frame identity
+--------------
+Rounds are joined on the frames' identities: ``Demonstrations.frame_ids`` where the dataset
+has them, else the input's row numbers carried through the rounds in a temporary annotation
+(removed from the output).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from demosift.clean.action_error import action_scale, normalised_squared_error
+from demosift.clean.base import SEGMENT_DTYPE, CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.episodes import bad_episodes, episode_scores
+from demosift.clean.segments import (
+    DEFAULT_GROW_P,
+    DEFAULT_MAX_GROW,
+    DEFAULT_SEED_P,
+    hysteresis_segments,
+    null_thresholds,
+)
+from demosift.data.demonstrations import Demonstrations
+from demosift.errors import ConfigError, did_you_mean
+
+FALLBACKS = ("remove", "robot", "keep")
+_ROW = "_auto_input_row"
+#: Per-frame treatment codes in the report's ``arrays["treatment"]``.
+TREATMENT_CODES = {
+    "none": 0,
+    "expert": 1,
+    "robot": 2,
+    "removed": 3,
+    "kept": 4,
+    "episode_dropped": 5,
+    "expert_removed": 6,
+}
+AUTO_WINDOW_SHARE = 0.01
+AUTO_WINDOW_MIN = 20
+AUTO_MIN_HIT_RATE = 0.5
+
+
+class AutoClean(CleaningMethod):
+    """Segments, an expert queue under a budget, and rounds until the flags stop changing.
+
+    Parameters
+    ----------
+    budget
+        Share of the input's frames the expert may be asked about (``0.1`` = 10%), ``"auto"``
+        (see the module docstring) or None (no expert: every segment gets ``fallback``).
+    expert
+        An :class:`~demosift.clean.treatments.Expert` (``correct(demos, rows)``, optionally
+        ``removals(demos, rows)``); required with a budget.
+    fallback
+        What happens to flagged segments the expert does not review: ``"remove"`` (default),
+        ``"robot"`` or ``"keep"``.
+    max_rounds
+        Round limit (default 3).
+    seed_p, grow_p, max_grow
+        The segment thresholds' null probabilities and the growth bound
+        (:mod:`demosift.clean.segments`).
+    drop_episodes
+        Apply the episode rule (default True).
+    extend
+        Let the expert's disagreement at a segment's edge grow the segment (default True).
+    thresholds
+        ``{"high": ..., "low": ...}`` to use instead of fitting them on round 1 (e.g. pooled
+        over a larger dataset).
+    n_folds, group_by, make_policy, train_kwargs, normalisation, seed, n_jobs, progress
+        Passed to :class:`~demosift.clean.confidence.LowConfidenceCorrection` for scoring.
+    holdout_test_fold
+        Keep the experiments' held-out fold unscored and untreated (default False: score
+        every frame).
+    """
+
+    name = "auto"
+
+    def __init__(
+        self,
+        *,
+        budget: float | str | None = None,
+        expert: Any = None,
+        fallback: str = "remove",
+        max_rounds: int = 3,
+        seed_p: float = DEFAULT_SEED_P,
+        grow_p: float = DEFAULT_GROW_P,
+        max_grow: int | None = DEFAULT_MAX_GROW,
+        drop_episodes: bool = True,
+        extend: bool = True,
+        thresholds: dict[str, float] | None = None,
+        n_folds: int = 11,
+        group_by: str | None = "operator",
+        make_policy: str | Callable[..., Any] | None = None,
+        train_kwargs: dict[str, Any] | None = None,
+        normalisation: str = "std",
+        holdout_test_fold: bool = False,
+        seed: int = 0,
+        n_jobs: int = 1,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> None:
+        self.budget = budget
+        self.expert = expert
+        self.fallback = fallback
+        self.max_rounds = max_rounds
+        self.seed_p = seed_p
+        self.grow_p = grow_p
+        self.max_grow = max_grow
+        self.drop_episodes = drop_episodes
+        self.extend = extend
+        self.thresholds = thresholds
+        self.n_folds = n_folds
+        self.group_by = group_by
+        self.make_policy = make_policy
+        self.train_kwargs = train_kwargs
+        self.normalisation = normalisation
+        self.holdout_test_fold = holdout_test_fold
+        self.seed = seed
+        self.n_jobs = n_jobs
+        self.progress = progress
+
+    # ------------------------------------------------------------------ checks
+    def _check(self) -> None:
+        if self.fallback not in FALLBACKS:
+            raise ConfigError(
+                f"fallback must be one of {FALLBACKS}, got {self.fallback!r}."
+                + did_you_mean(str(self.fallback), FALLBACKS)
+            )
+        if int(self.max_rounds) != self.max_rounds or self.max_rounds < 1:
+            raise ConfigError(f"max_rounds must be a positive integer, got {self.max_rounds!r}")
+        if self.budget is not None:
+            if isinstance(self.budget, str):
+                if self.budget != "auto":
+                    raise ConfigError(
+                        f"budget must be a share in (0, 1] or 'auto', got {self.budget!r}"
+                    )
+            elif not 0 < float(self.budget) <= 1:
+                raise ConfigError(
+                    f"budget must be a share in (0, 1] or 'auto', got {self.budget!r}"
+                )
+            if not callable(getattr(self.expert, "correct", None)):
+                raise ConfigError(
+                    "a budget needs an expert with correct(demos, rows) -> actions: "
+                    "--corrections FILE (from `demosift review`) or --oracle (simulated data)"
+                )
+        if self.fallback == "robot" and self.holdout_test_fold:
+            pass  # robot needs held-out predictions; the test fold has none and is never treated
+
+    def _scorer(self) -> Any:
+        from demosift.clean.confidence import LowConfidenceCorrection
+
+        return LowConfidenceCorrection(
+            n_folds=self.n_folds,
+            threshold="null",
+            treatment="none",
+            group_by=self.group_by,
+            make_policy=self.make_policy,
+            train_kwargs=self.train_kwargs,
+            normalisation=self.normalisation,
+            holdout_test_fold=self.holdout_test_fold,
+            seed=self.seed,
+            n_jobs=self.n_jobs,
+            progress=self.progress,
+        )
+
+    # ------------------------------------------------------------------ running
+    def score(self, demos: Demonstrations) -> IssueReport:
+        """Round 1's scores and segments, nothing treated (the report a reviewer works from)."""
+        self._check()
+        report = self._scorer().score(demos)
+        thresholds = self.thresholds or null_thresholds(
+            report.scores, seed_p=self.seed_p, grow_p=self.grow_p
+        )
+        segments, segment = hysteresis_segments(
+            report.scores, demos.episode_ends, thresholds["high"], thresholds["low"],
+            max_grow=self.max_grow,
+        )  # fmt: skip
+        report.segments = segments
+        report.arrays["segment"] = segment
+        report.is_issue = segment >= 0
+        report.info["segment_thresholds"] = thresholds
+        report.summary["segments"] = int(len(segments))
+        report.summary["frames_in_segments"] = int((segment >= 0).sum())
+        return report
+
+    def clean(
+        self, demos: Demonstrations, *, first_report: IssueReport | None = None
+    ) -> CleaningResult:
+        """Run the rounds; returns the cleaned copy, each round's scores report and the summary.
+
+        Parameters
+        ----------
+        demos
+            The input (never modified).
+        first_report
+            Round 1's low-confidence scores of ``demos`` computed elsewhere (e.g. a scores
+            file, or scores pooled over a larger dataset); later rounds rescore.
+        """
+        self._check()
+        n = demos.n_frames
+        ids_given = getattr(demos, "frame_ids", None) is not None
+        current = demos.with_annotations(**{_ROW: np.arange(n, dtype=np.int64)})
+        scale = action_scale(
+            demos.actions, method=self.normalisation, low=demos.action_low, high=demos.action_high
+        )
+        budget_frames = self._budget_frames(n)
+        treatment = np.zeros(n, dtype=np.int8)  # per input row, TREATMENT_CODES
+        flagged_round = np.full(n, -1, dtype=np.int64)  # first round that flagged the row
+        answered = np.zeros(n, dtype=bool)  # rows the expert answered (never treated again)
+        first_scores = np.full(n, np.nan)
+        first_preds = None
+        all_segments: list[tuple[int, int, int, float]] = []
+        rounds: list[dict[str, Any]] = []
+        reports: list[IssueReport] = []
+        thresholds = dict(self.thresholds) if self.thresholds else None
+        queries = 0
+        queue_open = True
+        history: list[tuple[int, int]] = []  # (asked, disagreed) per reviewed segment
+        stop_reason = "round limit"
+        for r in range(int(self.max_rounds)):
+            if r == 0 and first_report is not None:
+                report = first_report
+            else:
+                report = self._scorer().score(current)
+            rows_in = np.asarray(current.annotations[_ROW], dtype=np.int64)
+            scores = np.asarray(report.scores, dtype=np.float64)
+            if r == 0:
+                first_scores[rows_in] = scores
+                first_preds = report.arrays.get("heldout_predictions")
+                if thresholds is None:
+                    thresholds = null_thresholds(scores, seed_p=self.seed_p, grow_p=self.grow_p)
+            high, low = float(thresholds["high"]), float(thresholds["low"])
+            exclude = answered[rows_in]
+            # episodes wrong throughout
+            drop_ep = np.zeros(current.n_episodes, dtype=bool)
+            if self.drop_episodes:
+                ep_score = episode_scores(np.where(exclude, np.nan, scores), current.episode_ends)
+                drop_ep = bad_episodes(ep_score, high)
+            in_dropped = drop_ep[current.episode_index]
+            segments, segment = hysteresis_segments(
+                scores, current.episode_ends, high, low, max_grow=self.max_grow,
+                exclude=exclude | in_dropped,
+            )  # fmt: skip
+            flagged = (segment >= 0) | in_dropped
+            new = flagged & (flagged_round[rows_in] < 0)
+            round_info: dict[str, Any] = {
+                "round": r + 1,
+                "frames": int(current.n_frames),
+                "frames_scored": int(np.isfinite(scores).sum()),
+                "segments": int(len(segments)),
+                "frames_in_segments": int((segment >= 0).sum()),
+                "episodes_dropped": int(drop_ep.sum()),
+                "frames_flagged": int(flagged.sum()),
+                "frames_newly_flagged": int(new.sum()),
+                "mean_score": float(np.nanmean(scores)),
+            }
+            report.segments = segments
+            report.arrays["segment"] = segment
+            report.info["segment_thresholds"] = thresholds
+            report.info["round"] = r + 1
+            reports.append(report)
+            if not new.any():
+                rounds.append(round_info)
+                stop_reason = "flags stopped changing"
+                break
+            flagged_round[rows_in[new]] = r + 1
+            for s in segments:
+                a, b = rows_in[s["start"]], rows_in[s["stop"] - 1] + 1
+                all_segments.append(
+                    (int(demos.episode_index[a]), int(a), int(b), float(s["score"]))
+                )
+            # ---- the expert queue
+            new_actions = np.array(current.actions, dtype=np.float32, copy=True)
+            remove = in_dropped.copy()
+            reviewed_seg = np.zeros(len(segments), dtype=bool)
+            asked_rows: list[int] = []
+            expert_drop: list[int] = []
+            if self.expert is not None and self.budget is not None and queue_open:
+                asked_now = np.zeros(current.n_frames, dtype=bool)
+                for k, s in enumerate(segments):
+                    if budget_frames is not None and queries >= budget_frames:
+                        queue_open = False
+                        break
+                    rows = np.arange(s["start"], s["stop"])
+                    rows = rows[~asked_now[rows]]  # an earlier extension may have asked some
+                    if rows.size == 0:
+                        reviewed_seg[k] = True
+                        continue
+                    if budget_frames is not None and queries + len(rows) > budget_frames:
+                        continue  # a smaller segment further down may still fit
+                    got, extra, disagreed = self._ask(
+                        current, rows, scale, low, exclude | in_dropped | asked_now,
+                        None if budget_frames is None else budget_frames - queries - len(rows),
+                    )  # fmt: skip
+                    asked = np.r_[rows, extra].astype(np.int64)
+                    asked_now[asked] = True
+                    queries += len(asked)
+                    new_actions[asked] = got
+                    asked_rows.extend(asked.tolist())
+                    reviewed_seg[k] = True
+                    removals = getattr(self.expert, "removals", None)
+                    if callable(removals):
+                        drop = np.asarray(removals(current, asked), dtype=bool)
+                        expert_drop.extend(asked[drop].tolist())
+                    history.append((len(asked), int(disagreed)))
+                    if self.budget == "auto" and self._queue_dry(history, n):
+                        queue_open = False
+                        break
+            asked_arr = np.asarray(asked_rows, dtype=np.int64)
+            answered[rows_in[asked_arr]] = True
+            treatment[rows_in[asked_arr]] = TREATMENT_CODES["expert"]
+            # ---- the fallback for unreviewed segments
+            unreviewed = np.zeros(current.n_frames, dtype=bool)
+            for k in np.flatnonzero(~reviewed_seg):
+                unreviewed[segments["start"][k] : segments["stop"][k]] = True
+            unreviewed[asked_arr] = False
+            code = {"remove": "removed", "robot": "robot", "keep": "kept"}[self.fallback]
+            treatment[rows_in[unreviewed]] = TREATMENT_CODES[code]
+            if self.fallback == "remove":
+                remove |= unreviewed
+            elif self.fallback == "robot":
+                preds = np.asarray(report.arrays["heldout_predictions"], dtype=np.float32)
+                ok = unreviewed & np.isfinite(preds).all(axis=1)
+                new_actions[ok] = preds[ok]
+            treatment[rows_in[in_dropped]] = TREATMENT_CODES["episode_dropped"]
+            if expert_drop:
+                remove[np.asarray(expert_drop)] = True
+                treatment[rows_in[np.asarray(expert_drop)]] = TREATMENT_CODES["expert_removed"]
+            if self.fallback != "remove" or asked_arr.size:
+                new_actions = self._clip(current, new_actions)
+                current = current.with_actions(
+                    new_actions,
+                    step={
+                        "step": "auto_clean_round",
+                        "round": r + 1,
+                        "expert_frames": int(asked_arr.size),
+                        "fallback": self.fallback,
+                    },
+                )
+            if remove.any():
+                if remove.all():
+                    raise ConfigError(
+                        "every frame was flagged for removal; use --fallback robot or keep, or "
+                        "check the scores (is the policy learning anything?)"
+                    )
+                current = current.keep_frames(
+                    ~remove, reason=f"auto-clean round {r + 1}: flagged segments / episodes"
+                )
+            round_info.update(
+                expert_queries=int(asked_arr.size),
+                expert_segments=int(reviewed_seg.sum()),
+                fallback_frames=int(unreviewed.sum()),
+                frames_removed=int(remove.sum()),
+                queries_total=int(queries),
+            )
+            rounds.append(round_info)
+        cleaned = current.with_meta(
+            annotations={k: v for k, v in current.annotations.items() if k != _ROW}
+        )
+        summary_report = self._summary_report(
+            demos, first_scores, first_preds, flagged_round, treatment, all_segments,
+            thresholds or {}, rounds, queries, budget_frames, stop_reason, ids_given,
+        )  # fmt: skip
+        return CleaningResult(cleaned, [*reports, summary_report])
+
+    # ------------------------------------------------------------------ helpers
+    def _budget_frames(self, n: int) -> int | None:
+        if self.budget is None or self.expert is None:
+            return 0
+        if self.budget == "auto":
+            return None
+        return int(np.floor(float(self.budget) * n))
+
+    def _ask(
+        self,
+        demos: Demonstrations,
+        rows: np.ndarray,
+        scale: np.ndarray,
+        low: float,
+        blocked: np.ndarray,
+        spare: int | None,
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """Ask the expert about ``rows`` (one segment), extending past edges it disagrees at.
+
+        Returns the controls for the segment's rows then the extension rows, the extension
+        rows, and how many asked frames the expert disagreed with.
+        """
+        got = np.asarray(self.expert.correct(demos, rows), dtype=np.float64)
+        demonstrated = np.asarray(demos.actions[rows], dtype=np.float64)
+        disagree = normalised_squared_error(got, demonstrated, scale) > low
+        extra_rows: list[int] = []
+        extra_got: list[np.ndarray] = []
+        if self.extend and len(rows):
+            ep = int(demos.episode_index[rows[0]])
+            lo_row, hi_row = int(demos.episode_starts[ep]), int(demos.episode_ends[ep])
+            limit = self.max_grow if self.max_grow is not None else hi_row - lo_row
+            for direction, edge_ok, start in (
+                (-1, bool(disagree[0]), int(rows[0]) - 1),
+                (+1, bool(disagree[-1]), int(rows[-1]) + 1),
+            ):
+                row, steps, go = start, 0, edge_ok
+                while go and lo_row <= row < hi_row and steps < limit and not blocked[row]:
+                    if spare is not None and len(extra_rows) >= spare:
+                        break
+                    answer = np.asarray(
+                        self.expert.correct(demos, np.array([row])), dtype=np.float64
+                    )[0]
+                    extra_rows.append(row)
+                    extra_got.append(answer)
+                    d = normalised_squared_error(
+                        answer[None], np.asarray(demos.actions[[row]], dtype=np.float64), scale
+                    )[0]
+                    go = bool(d > low)
+                    disagree = np.r_[disagree, go]
+                    row += direction
+                    steps += 1
+        extra = np.asarray(extra_rows, dtype=np.int64)
+        controls = np.vstack([got, *extra_got]) if extra_got else got
+        return controls.astype(np.float32), extra, int(disagree.sum())
+
+    @staticmethod
+    def _queue_dry(history: list[tuple[int, int]], n: int) -> bool:
+        window = max(AUTO_WINDOW_MIN, int(AUTO_WINDOW_SHARE * n))
+        asked = disagreed = 0
+        for a, d in reversed(history):
+            asked += a
+            disagreed += d
+            if asked >= window:
+                return disagreed < AUTO_MIN_HIT_RATE * asked
+        return False
+
+    @staticmethod
+    def _clip(demos: Demonstrations, actions: np.ndarray) -> np.ndarray:
+        if demos.action_low is None and demos.action_high is None:
+            return actions
+        low = -np.inf if demos.action_low is None else demos.action_low
+        high = np.inf if demos.action_high is None else demos.action_high
+        return np.clip(actions, low, high).astype(np.float32)
+
+    def _summary_report(
+        self,
+        demos: Demonstrations,
+        scores: np.ndarray,
+        preds: Any,
+        flagged_round: np.ndarray,
+        treatment: np.ndarray,
+        segments: list[tuple[int, int, int, float]],
+        thresholds: dict[str, float],
+        rounds: list[dict[str, Any]],
+        queries: int,
+        budget_frames: int | None,
+        stop_reason: str,
+        ids_given: bool,
+    ) -> IssueReport:
+        n = demos.n_frames
+        seg = np.array(segments, dtype=SEGMENT_DTYPE) if segments else np.zeros(0, SEGMENT_DTYPE)
+        order = np.lexsort((seg["start"], -seg["score"])) if len(seg) else np.zeros(0, int)
+        seg = seg[order]
+        segment = np.full(n, -1, dtype=np.int64)
+        for k in range(len(seg) - 1, -1, -1):  # the best-scored segment wins an overlap
+            segment[seg["start"][k] : seg["stop"][k]] = k
+        flagged = flagged_round > 0
+        counts = {name: int((treatment == code).sum()) for name, code in TREATMENT_CODES.items()}
+        n_scored = int(np.isfinite(scores).sum())
+        arrays: dict[str, np.ndarray] = {
+            "segment": segment,
+            "round": flagged_round,
+            "treatment": treatment,
+        }
+        if preds is not None:
+            arrays["heldout_predictions"] = np.asarray(preds, dtype=np.float32)
+        return IssueReport(
+            method=self.name,
+            level="frame",
+            scores=scores,
+            is_issue=flagged,
+            info={
+                "segment_thresholds": thresholds,
+                "budget": self.budget,
+                "budget_frames": budget_frames,
+                "fallback": self.fallback,
+                "max_rounds": int(self.max_rounds),
+                "max_grow": self.max_grow,
+                "extend": bool(self.extend),
+                "drop_episodes": bool(self.drop_episodes),
+                "rounds": rounds,
+                "stop_reason": stop_reason,
+                "treatment_codes": TREATMENT_CODES,
+                "frame_identity": "frame_ids" if ids_given else "input rows",
+                "holdout_test_fold": bool(self.holdout_test_fold),
+                "scores": "round-1 low-confidence scores (normalised cross-validation error)",
+            },
+            arrays=arrays,
+            summary={
+                "frames": n,
+                "frames_scored": n_scored,
+                "frames_flagged": int(flagged.sum()),
+                "flagged_share": float(flagged.sum() / n_scored) if n_scored else 0.0,
+                "segments": int(len(seg)),
+                "rounds": len(rounds),
+                "queries": int(queries),
+                "query_share": float(queries / n) if n else 0.0,
+                **{f"frames_{k}": v for k, v in counts.items() if k != "none"},
+            },
+            segments=seg,
+        )

@@ -1,0 +1,142 @@
+"""The recommended pipeline: segments, the expert queue under a budget, rounds."""
+
+import numpy as np
+import pytest
+
+from demosift.clean.auto import TREATMENT_CODES, AutoClean
+from demosift.clean.confidence import LowConfidenceCorrection
+from demosift.data.labels import MISTAKE_OBSTRUCTIVE
+from demosift.data.synthetic import make_demos
+from demosift.errors import ConfigError
+
+
+class TruthExpert:
+    """Knows the planted data's intended controls (planted mistakes negate the control)."""
+
+    def __init__(self):
+        self.asked = 0
+
+    def correct(self, demos, rows):
+        rows = np.asarray(rows)
+        self.asked += len(rows)
+        acts = np.array(demos.actions[rows], dtype=np.float64)
+        wrong = np.asarray(demos.annotations["mistake"])[rows] == MISTAKE_OBSTRUCTIVE
+        acts[wrong] *= -1
+        return acts
+
+
+@pytest.fixture(scope="module")
+def planted():
+    return make_demos(24, 40, outlier_fraction=0.08, seed=3)
+
+
+def _report(demos, only_centre=False, seed=0):
+    """Scores as a policy that learned the intended controls would give them."""
+    rng = np.random.default_rng(seed)
+    truth = TruthExpert().correct(demos, np.arange(demos.n_frames))
+    preds = truth + rng.normal(0, 0.05, truth.shape)
+    if only_centre:  # the policy sees only each run's middle frame as wrong
+        wrong = np.asarray(demos.annotations["mistake"]) == MISTAKE_OBSTRUCTIVE
+        starts = np.flatnonzero(wrong & ~np.r_[False, wrong[:-1]])
+        stops = np.flatnonzero(wrong & ~np.r_[wrong[1:], False]) + 1
+        keep = np.ones(len(preds), bool)
+        keep[((starts + stops) // 2)] = False
+        preds[wrong & keep] = np.asarray(demos.actions)[wrong & keep]
+    fold = np.zeros(demos.n_frames, np.int64)
+    return LowConfidenceCorrection(group_by=None).report_from_predictions(demos, preds, fold)
+
+
+def test_without_an_expert_flagged_segments_are_removed(planted):
+    before = planted.actions.copy()
+    result = AutoClean(max_rounds=1).clean(planted, first_report=_report(planted))
+    assert np.array_equal(planted.actions, before)
+    report = result.report
+    wrong = np.asarray(planted.annotations["mistake"]) == MISTAKE_OBSTRUCTIVE
+    removed = report.arrays["treatment"] == TREATMENT_CODES["removed"]
+    assert removed[wrong].mean() > 0.95  # the planted runs go
+    assert removed[~wrong].mean() < 0.05  # little else does
+    assert result.demos.n_frames == planted.n_frames - removed.sum()
+    assert report.summary["frames_scored"] == planted.n_frames
+    assert report.summary["queries"] == 0 and len(report.segments) > 0
+    assert "_auto_input_row" not in result.demos.annotations
+    assert report.info["rounds"][0]["frames_removed"] == removed.sum()
+
+
+def test_the_expert_queue_keeps_to_its_budget_and_corrects_whole_segments(planted):
+    expert = TruthExpert()
+    result = AutoClean(budget=0.03, expert=expert, max_rounds=1).clean(
+        planted, first_report=_report(planted)
+    )
+    s = result.report.summary
+    assert 0 < s["queries"] <= 0.03 * planted.n_frames and expert.asked == s["queries"]
+    treatment = result.report.arrays["treatment"]
+    asked = treatment == TREATMENT_CODES["expert"]
+    assert asked.sum() == s["queries"]
+    # the answers replaced the controls; the rest of the flagged segments fell back to removal
+    assert (treatment == TREATMENT_CODES["removed"]).any()
+    kept_rows = ~np.isin(treatment, [TREATMENT_CODES["removed"]])
+    out = result.demos
+    truth = TruthExpert().correct(planted, np.flatnonzero(asked))
+    np.testing.assert_allclose(out.actions[asked[kept_rows]], truth, atol=1e-6)
+    np.testing.assert_array_equal(
+        out.annotations["original_actions"][asked[kept_rows]], planted.actions[asked]
+    )
+
+
+def test_the_experts_disagreement_at_an_edge_extends_the_segment(planted):
+    report = _report(planted, only_centre=True)
+    wrong = np.asarray(planted.annotations["mistake"]) == MISTAKE_OBSTRUCTIVE
+    found = {}
+    for extend in (False, True):
+        result = AutoClean(budget=0.5, expert=TruthExpert(), extend=extend, max_rounds=1).clean(
+            planted, first_report=report
+        )
+        asked = result.report.arrays["treatment"] == TREATMENT_CODES["expert"]
+        found[extend] = asked[wrong].mean()
+    assert found[False] < 0.5 < 0.9 < found[True]
+
+
+def test_auto_budget_stops_when_the_expert_stops_disagreeing():
+    demos = make_demos(40, 40, outlier_fraction=0.05, seed=4)
+    rng = np.random.default_rng(1)
+    report = _report(demos)
+    wrong = np.asarray(demos.annotations["mistake"]) == MISTAKE_OBSTRUCTIVE
+    report.scores[:] = rng.gamma(0.6, 0.1, len(report.scores))
+    report.scores[wrong] = 10.0  # the real mistakes head the queue
+    # then false alarms: high scores on correct frames
+    fake = rng.choice(np.flatnonzero(~wrong), 200, replace=False)
+    report.scores[fake] = 3.0 - 1e-3 * np.arange(200)
+    class ShiftExpert(TruthExpert):  # disagrees clearly on every mistake frame
+        def correct(self, demos, rows):
+            acts = np.array(demos.actions[rows], dtype=np.float64)
+            return acts + 3.0 * wrong[np.asarray(rows)][:, None]
+
+    result = AutoClean(budget="auto", expert=ShiftExpert(), max_rounds=1, max_grow=0).clean(
+        demos, first_report=report
+    )
+    asked = result.report.arrays["treatment"] == TREATMENT_CODES["expert"]
+    assert asked[wrong].mean() > 0.95  # it asked about the real mistakes
+    assert asked[fake].mean() < 0.5  # and stopped in the false alarms
+
+
+def test_rounds_rescore_the_cleaned_data_and_stop(planted):
+    method = AutoClean(
+        max_rounds=3, group_by=None, n_folds=3, train_kwargs={"iterations": 40}, fallback="robot"
+    )
+    result = method.clean(planted)
+    rounds = result.report.info["rounds"]
+    assert 1 <= len(rounds) <= 3 and len(result.reports) == len(rounds) + 1
+    assert [r["round"] for r in rounds] == list(range(1, len(rounds) + 1))
+    assert result.report.summary["frames_scored"] == planted.n_frames  # every frame scored
+    assert result.demos.n_frames == planted.n_frames  # robot keeps every frame
+    if len(rounds) < 3:
+        assert result.report.info["stop_reason"] == "flags stopped changing"
+
+
+def test_bad_settings_fail_before_any_training(planted):
+    with pytest.raises(ConfigError, match="needs an expert"):
+        AutoClean(budget=0.1).clean(planted)
+    with pytest.raises(ConfigError, match="Did you mean 'robot'"):
+        AutoClean(fallback="robt").clean(planted)
+    with pytest.raises(ConfigError, match="budget must be"):
+        AutoClean(budget=1.5, expert=TruthExpert()).clean(planted)
