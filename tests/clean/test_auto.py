@@ -106,6 +106,7 @@ def test_auto_budget_stops_when_the_expert_stops_disagreeing():
     # then false alarms: high scores on correct frames
     fake = rng.choice(np.flatnonzero(~wrong), 200, replace=False)
     report.scores[fake] = 3.0 - 1e-3 * np.arange(200)
+
     class ShiftExpert(TruthExpert):  # disagrees clearly on every mistake frame
         def correct(self, demos, rows):
             acts = np.array(demos.actions[rows], dtype=np.float64)

@@ -25,9 +25,7 @@ def test_hysteresis_seeds_high_grows_low_and_stops_at_episode_ends():
     got = sorted((int(a), int(b), int(e)) for e, a, b, _ in segs.tolist())
     assert got == [(1, 5, 0), (8, 10, 1)]
     assert np.all(np.diff(segs["score"]) <= 0)  # sorted by score, descending
-    np.testing.assert_allclose(
-        segs["score"], sorted([s[1:5].mean(), s[8:10].mean()], reverse=True)
-    )
+    np.testing.assert_allclose(segs["score"], sorted([s[1:5].mean(), s[8:10].mean()], reverse=True))
     for k, (_, a, b, _) in enumerate(segs.tolist()):
         assert (idx[a:b] == k).all()
     assert (idx[~segment_mask(segs, len(s))] == -1).all()
