@@ -24,6 +24,8 @@ def assert_same_demos(
     """Every array bit for bit, and all metadata, equal (``ignore_*`` keys aside)."""
     assert same_array(a.actions, b.actions)
     assert same_array(a.episode_ends, b.episode_ends)
+    assert same_array(a.frame_ids, b.frame_ids)
+    assert same_array(a.episode_ids, b.episode_ids)
     assert sorted(a.observations) == sorted(b.observations)  # key order is not data
     for k in a.observations:
         assert same_array(a.observations[k], b.observations[k]), k

@@ -15,6 +15,16 @@ Array contract (N frames, E episodes, d action dimensions)
 ``episode_meta``       E dicts: ``operator`` (str or None), ``index`` (int), ``success``
                        (bool or None), ``source`` (str), plus any JSON-able extras
 
+Stable ids: ``frame_ids`` (N int64, unique) and ``episode_ids`` (E int64, unique) name every
+frame and episode; a dataset built from arrays gets ``arange``. Every derived dataset keeps the
+ids of the frames and episodes it keeps (:meth:`Demonstrations.select`,
+:meth:`~Demonstrations.keep_frames`, :meth:`~Demonstrations.with_actions`, ``groupby``,
+``concatenate``); an episode split in two at a gap (``keep_frames(..., split_gaps=True)``) gets
+fresh episode ids and records ``parent_episode_id`` and ``parent_frames`` (its original frame
+range ``[start, stop)``) in its meta. Every format writes and reads them. Reports of successive
+steps join on ids (:meth:`Demonstrations.rows_of`, :meth:`Demonstrations.episodes_of`), never on
+row positions.
+
 Dataset metadata: ``control_hz``, ``action_low`` / ``action_high`` (d,), ``action_names`` (d),
 ``provenance`` (list of processing steps), ``filter_keys`` (name -> episode positions, robomimic
 masks), ``attrs`` (other JSON-able metadata, e.g. ``env_id``, ``label_names``).
@@ -76,12 +86,16 @@ class Episode:
         name -> T-row array.
     meta
         ``operator``, ``index``, ``success``, ``source`` and any extras.
+    frame_ids, episode_id
+        The stable ids of the episode's frames and of the episode (None when built by hand).
     """
 
     actions: np.ndarray
     observations: dict[str, Any] = field(default_factory=dict)
     annotations: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    frame_ids: np.ndarray | None = None
+    episode_id: int | None = None
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -126,6 +140,8 @@ class Demonstrations:
         Other JSON-able dataset metadata.
     source
         Where the data was loaded from (used in error messages), or None.
+    frame_ids, episode_ids
+        Stable ids of the frames (N) and episodes (E), unique int64; default ``arange``.
     validate
         Run :func:`demosift.data.validation.validate` on construction (default True).
     """
@@ -146,6 +162,8 @@ class Demonstrations:
         filter_keys: Mapping[str, Any] | None = None,
         attrs: Mapping[str, Any] | None = None,
         source: str | Path | None = None,
+        frame_ids: Any = None,
+        episode_ids: Any = None,
         validate: bool = True,
     ) -> None:
         self.source = None if source is None else str(source)
@@ -198,11 +216,17 @@ class Demonstrations:
         )
         self.provenance = [dict(p) for p in (provenance or [])]
         self.filter_keys = {
-            str(k): np.asarray(v, dtype=np.int64).reshape(-1)
+            str(k): _readonly(np.asarray(v, dtype=np.int64).reshape(-1))
             for k, v in (filter_keys or {}).items()
         }
         self.attrs = copy.deepcopy(dict(attrs or {}))
+        # derived datasets (validate=False) keep subsets of ids already checked unique
+        self.frame_ids = _ids(frame_ids, len(self.actions), "frame_ids", self.source, validate)
+        self.episode_ids = _ids(episode_ids, n_ep, "episode_ids", self.source, validate)
         self._episode_index: np.ndarray | None = None
+        self._episode_starts: np.ndarray | None = None
+        self._episode_lengths: np.ndarray | None = None
+        self._id_lookup: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         if validate:
             from demosift.data.validation import validate as _validate
 
@@ -233,13 +257,19 @@ class Demonstrations:
 
     @property
     def episode_starts(self) -> np.ndarray:
-        """E int64 start rows of each episode."""
-        return np.concatenate([[0], self.episode_ends[:-1]]).astype(np.int64)
+        """E int64 start rows of each episode (read-only, computed once)."""
+        if self._episode_starts is None:
+            starts = np.concatenate([[0], self.episode_ends[:-1]]).astype(np.int64)
+            self._episode_starts = _readonly(starts)
+        return self._episode_starts
 
     @property
     def episode_lengths(self) -> np.ndarray:
-        """E int64 episode lengths in frames."""
-        return np.diff(np.concatenate([[0], self.episode_ends])).astype(np.int64)
+        """E int64 episode lengths in frames (read-only, computed once)."""
+        if self._episode_lengths is None:
+            lengths = np.diff(np.concatenate([[0], self.episode_ends])).astype(np.int64)
+            self._episode_lengths = _readonly(lengths)
+        return self._episode_lengths
 
     def episode_slices(self) -> list[slice]:
         """One ``slice`` of flat rows per episode, in order."""
@@ -305,12 +335,14 @@ class Demonstrations:
         if not -n <= i < n:
             raise IndexError(f"episode {i} out of range for {n} episodes")
         i %= n
-        sl = self.episode_slices()[i]
+        sl = slice(int(self.episode_ends[i - 1]) if i else 0, int(self.episode_ends[i]))
         return Episode(
             actions=self.actions[sl],
             observations={k: v[sl] for k, v in self.observations.items()},
             annotations={k: v[sl] for k, v in self.annotations.items()},
             meta=dict(self.episode_meta[i]),
+            frame_ids=self.frame_ids[sl],
+            episode_id=int(self.episode_ids[i]),
         )
 
     def __iter__(self) -> Iterator[Episode]:
@@ -324,6 +356,45 @@ class Demonstrations:
             return np.asarray(values)
         except ValueError:
             return np.asarray(values, dtype=object)
+
+    # ----------------------------------------------------------------- ids
+    def _lookup(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
+        if kind not in self._id_lookup:
+            ids = self.frame_ids if kind == "frame" else self.episode_ids
+            order = np.argsort(ids, kind="stable")
+            self._id_lookup[kind] = (ids[order], order)
+        return self._id_lookup[kind]
+
+    def _positions_of(self, ids: Any, kind: str) -> np.ndarray:
+        wanted = np.asarray(ids)
+        if wanted.size and not np.issubdtype(wanted.dtype, np.integer):
+            raise DatasetError(
+                f"{kind} ids must be integers, got dtype {wanted.dtype}", path=self.source
+            )
+        wanted = wanted.astype(np.int64, copy=False)
+        sorted_ids, order = self._lookup(kind)
+        pos = np.searchsorted(sorted_ids, wanted)
+        pos_clipped = np.minimum(pos, max(len(sorted_ids) - 1, 0))
+        found = (pos < len(sorted_ids)) & (sorted_ids[pos_clipped] == wanted)
+        if not np.all(found):
+            missing = wanted[~found].reshape(-1)
+            raise DatasetError(
+                f"{kind} id {int(missing[0])} is not in this dataset ({missing.size} of "
+                f"{wanted.size} ids missing); was it removed by an earlier step?",
+                path=self.source,
+            )
+        return order[pos_clipped]
+
+    def rows_of(self, frame_ids: Any) -> np.ndarray:
+        """Flat rows of the frames with these stable ids (same shape as ``frame_ids``).
+
+        Raises :class:`~demosift.errors.DatasetError` naming the first id not in the dataset.
+        """
+        return self._positions_of(frame_ids, "frame")
+
+    def episodes_of(self, episode_ids: Any) -> np.ndarray:
+        """Episode positions of the episodes with these stable ids (see :meth:`rows_of`)."""
+        return self._positions_of(episode_ids, "episode")
 
     # ----------------------------------------------------------------- derived datasets
     def _replace(self, **changes: Any) -> Demonstrations:
@@ -341,6 +412,8 @@ class Demonstrations:
             filter_keys=self.filter_keys,
             attrs=self.attrs,
             source=self.source,
+            frame_ids=self.frame_ids,
+            episode_ids=self.episode_ids,
             validate=False,
         )
         kwargs.update(changes)
@@ -359,11 +432,17 @@ class Demonstrations:
             annotations={k: np.take(v, rows, axis=0) for k, v in self.annotations.items()},
             episode_meta=[self.episode_meta[i] for i in episodes],
             filter_keys=filter_keys,
+            frame_ids=self.frame_ids[rows],
+            episode_ids=self.episode_ids[episodes],
             **changes,
         )
 
     def select(self, episodes: Any) -> Demonstrations:
-        """Return the given episodes (positions, or a boolean mask over episodes), in that order."""
+        """Return the given episodes (positions, or a boolean mask over episodes), in that order.
+
+        The episodes keep their ids; an episode given twice is copied with fresh frame and
+        episode ids (its meta records ``copy_of_episode_id``), so ids stay unique.
+        """
         idx = np.asarray(episodes)
         if idx.dtype == bool:
             if idx.shape != (self.n_episodes,):
@@ -381,17 +460,49 @@ class Demonstrations:
             )
         starts, lengths = self.episode_starts[idx], self.episode_lengths[idx]
         rows = np.concatenate([np.arange(s, s + n) for s, n in zip(starts, lengths)])
-        return self._take_frames(rows, np.cumsum(lengths), idx)
+        out = self._take_frames(rows, np.cumsum(lengths), idx)
+        if len(np.unique(idx)) < len(idx):  # an episode taken twice: its copies get fresh ids
+            out = out._fresh_ids_for_repeats(idx, self)
+        return out
 
-    def keep_frames(self, keep: Any, *, reason: str = "frames removed") -> Demonstrations:
+    def _fresh_ids_for_repeats(self, idx: np.ndarray, parent: Demonstrations) -> Demonstrations:
+        seen = np.zeros(parent.n_episodes, dtype=bool)
+        frame_ids, episode_ids = self.frame_ids.copy(), self.episode_ids.copy()
+        next_frame, next_episode = (
+            int(parent.frame_ids.max()) + 1,
+            int(parent.episode_ids.max()) + 1,
+        )
+        meta = [dict(m) for m in self.episode_meta]
+        for j, e in enumerate(idx):
+            if seen[e]:
+                sl = slice(int(self.episode_starts[j]), int(self.episode_ends[j]))
+                frame_ids[sl] = next_frame + np.arange(sl.stop - sl.start)
+                next_frame += sl.stop - sl.start
+                episode_ids[j] = next_episode
+                next_episode += 1
+                meta[j]["copy_of_episode_id"] = int(parent.episode_ids[e])
+            seen[e] = True
+        return self._replace(frame_ids=frame_ids, episode_ids=episode_ids, episode_meta=meta)
+
+    def keep_frames(
+        self, keep: Any, *, reason: str = "frames removed", split_gaps: bool = False
+    ) -> Demonstrations:
         """Return the dataset without the frames where ``keep`` is False.
 
         Episodes left with no frames are dropped. The step is recorded in ``provenance``
-        with the number of frames and episodes removed.
+        with the number of frames and episodes removed. Kept frames and episodes keep their ids.
+
+        With ``split_gaps`` an episode whose kept frames are not contiguous is split into one
+        episode per run of kept frames; the first run of an episode that is split keeps nothing
+        of its parent's id either: every part gets a fresh episode id (above every id in the
+        dataset) and records ``parent_episode_id`` and ``parent_frames`` (``[start, stop)``
+        frames within the parent) in its meta. Filter keys name every part of a listed episode.
         """
         keep = np.asarray(keep, dtype=bool).reshape(-1)
         if keep.shape != (self.n_frames,):
             raise ValueError(f"keep mask has {keep.size} rows, expected {self.n_frames}")
+        if split_gaps:
+            return self._keep_and_split(keep, reason)
         kept_per_ep = (
             np.add.reduceat(keep.astype(np.int64), self.episode_starts)
             if self.n_frames
@@ -412,6 +523,54 @@ class Demonstrations:
             np.flatnonzero(keep),
             np.cumsum(kept_per_ep[episodes]),
             episodes,
+            provenance=[*self.provenance, _stamp(step)],
+        )
+
+    def _keep_and_split(self, keep: np.ndarray, reason: str) -> Demonstrations:
+        rows = np.flatnonzero(keep)
+        if rows.size == 0:
+            raise DatasetError(
+                "removing these frames would leave no frames at all", path=self.source
+            )
+        ep = self.episode_index[rows]
+        # a new part starts where the episode changes or a kept row does not follow the last
+        starts = np.flatnonzero(np.r_[True, (np.diff(rows) != 1) | (np.diff(ep) != 0)])
+        part_ep = ep[starts]
+        ends = np.r_[starts[1:], rows.size]
+        parts_per_ep = np.bincount(part_ep, minlength=self.n_episodes)
+        split = parts_per_ep[part_ep] > 1
+        next_id = int(self.episode_ids.max()) + 1
+        episode_ids = self.episode_ids[part_ep].copy()
+        episode_ids[split] = next_id + np.arange(int(split.sum()))
+        meta = []
+        in_ep = rows - self.episode_starts[ep]
+        for j, e in enumerate(part_ep):
+            m = dict(self.episode_meta[e])
+            if split[j]:
+                m["parent_episode_id"] = int(self.episode_ids[e])
+                m["parent_frames"] = [int(in_ep[starts[j]]), int(in_ep[ends[j] - 1]) + 1]
+            meta.append(m)
+        filter_keys = {}
+        for name, idx in self.filter_keys.items():
+            listed = np.zeros(self.n_episodes, dtype=bool)
+            listed[idx] = True
+            filter_keys[name] = np.flatnonzero(listed[part_ep])
+        step = {
+            "step": "keep_frames",
+            "reason": reason,
+            "frames_removed": int((~keep).sum()),
+            "episodes_removed": int(self.n_episodes - np.count_nonzero(parts_per_ep)),
+            "episodes_split": int(np.count_nonzero(parts_per_ep > 1)),
+        }
+        return self._replace(
+            actions=self.actions[rows],
+            episode_ends=ends.astype(np.int64),
+            observations={k: take_rows(v, rows) for k, v in self.observations.items()},
+            annotations={k: np.take(v, rows, axis=0) for k, v in self.annotations.items()},
+            episode_meta=meta,
+            filter_keys=filter_keys,
+            frame_ids=self.frame_ids[rows],
+            episode_ids=episode_ids,
             provenance=[*self.provenance, _stamp(step)],
         )
 
@@ -565,6 +724,16 @@ class Demonstrations:
                 key="actions",
             )
         lengths = np.array([len(ep.actions) for ep in episodes], dtype=np.int64)
+        ids: dict[str, Any] = {}
+        if all(ep.frame_ids is not None and ep.episode_id is not None for ep in episodes):
+            frame_ids = np.concatenate([np.asarray(ep.frame_ids) for ep in episodes])
+            episode_ids = np.array([ep.episode_id for ep in episodes], dtype=np.int64)
+            if (
+                len(frame_ids) == lengths.sum()
+                and len(np.unique(frame_ids)) == len(frame_ids)
+                and len(np.unique(episode_ids)) == len(episode_ids)
+            ):
+                ids = {"frame_ids": frame_ids, "episode_ids": episode_ids}
         return cls(
             actions=np.concatenate([np.asarray(ep.actions, dtype=np.float32) for ep in episodes]),
             episode_ends=np.cumsum(lengths),
@@ -576,12 +745,17 @@ class Demonstrations:
                 for k in ann_keys
             },
             episode_meta=[ep.meta for ep in episodes],
+            **ids,
             **dataset_fields,
         )
 
     @classmethod
     def concatenate(cls, datasets: Sequence[Demonstrations]) -> Demonstrations:
-        """Join datasets end to end; dataset metadata comes from the first."""
+        """Join datasets end to end; dataset metadata comes from the first.
+
+        Frame and episode ids are kept when they stay unique across the datasets (e.g. parts
+        of one dataset); otherwise each dataset's ids are shifted above the previous ones'.
+        """
         if not datasets:
             raise DatasetError("nothing to concatenate")
         first = datasets[0]
@@ -618,6 +792,8 @@ class Demonstrations:
             },
             episode_meta=[m for d in datasets for m in d.episode_meta],
             filter_keys={k: np.concatenate(v) for k, v in filter_keys.items()},
+            frame_ids=_joined_ids([d.frame_ids for d in datasets]),
+            episode_ids=_joined_ids([d.episode_ids for d in datasets]),
         )
 
     # ----------------------------------------------------------------- files
@@ -681,6 +857,39 @@ def assign_folds(n_episodes: int, n_folds: int, rng: np.random.Generator | None)
     for f, chunk in enumerate(np.array_split(order, n_folds)):
         folds[chunk] = f
     return folds
+
+
+def _ids(values: Any, n: int, name: str, source: str | None, check_unique: bool) -> np.ndarray:
+    """Stable ids: ``arange(n)`` when absent, else n unique integers (read-only int64)."""
+    if values is None:
+        return _readonly(np.arange(n, dtype=np.int64))
+    ids = np.asarray(values)
+    if ids.shape != (n,):
+        raise DatasetError(f"{name} has shape {ids.shape}, expected ({n},)", path=source, key=name)
+    if n and not np.issubdtype(ids.dtype, np.integer):
+        raise DatasetError(f"{name} must be integers, got dtype {ids.dtype}", path=source, key=name)
+    ids = ids.astype(np.int64, copy=False)
+    if check_unique and n > 1:
+        ordered = np.sort(ids)
+        dup = np.flatnonzero(ordered[1:] == ordered[:-1])
+        if dup.size:
+            raise DatasetError(
+                f"{name} are not unique (id {int(ordered[dup[0]])} appears twice)",
+                path=source,
+                key=name,
+            )
+    return _readonly(ids)
+
+
+def _joined_ids(parts: Sequence[np.ndarray]) -> np.ndarray:
+    joined = np.concatenate(parts)
+    if len(np.unique(joined)) == len(joined):
+        return joined
+    shifted, offset = [], 0
+    for ids in parts:
+        shifted.append(ids - (int(ids.min()) if len(ids) else 0) + offset)
+        offset = int(shifted[-1].max()) + 1 if len(ids) else offset
+    return np.concatenate(shifted)
 
 
 def _stamp(step: Mapping[str, Any]) -> dict[str, Any]:

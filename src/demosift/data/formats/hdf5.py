@@ -3,8 +3,10 @@
 Layout (one group per episode, the layout robomimic and many robot-learning codebases read)::
 
     data/                       attrs: format_version (int), total (frames), demosift_meta (JSON)
-      demo_0/                   attrs: num_samples (int), meta (JSON: operator, index, ...)
+      demo_0/                   attrs: num_samples (int), meta (JSON: operator, index, ...),
+                                       episode_id (int64, the stable episode id)
         actions                 T x d float32
+        frame_ids               T int64, the stable frame ids
         obs/<key>               T x ... (``state``, ``image`` T x H x W x 3 uint8, ...)
         annotations/<key>       T x ... (``mistake``, ``original_actions``, ``cv_error``, ...)
       demo_1/ ...
@@ -22,6 +24,9 @@ per frame, e.g. images) stay on disk behind a :class:`~demosift.data.frames.Conc
 file stays open read-only for as long as any dataset derived from it is alive (close it early
 with :func:`close`). Actions, low-dimensional observations and annotations are read into memory.
 Loading adds ``name`` (the stored group name) to each episode's metadata.
+
+Stable ids (``episode_id`` attribute, ``frame_ids`` array) are read when every episode has
+them and assigned ``arange`` when none has (files of other tools, older demosift files).
 
 Files written by robomimic itself (no ``format_version``) are read too: ``env_args`` goes to
 ``attrs["env_args"]``, and other per-episode arrays (``rewards``, ``dones``, ``states``,
@@ -80,7 +85,7 @@ WRITE_BLOCK_BYTES = 64 * 1024 * 1024
 """At most this many bytes of one frame-like array are held in memory while writing."""
 
 _DEMO_NAME = re.compile(r"^demo_(\d+)$")
-_RESERVED_DEMO_ITEMS = {"actions", "obs", "annotations"}
+_RESERVED_DEMO_ITEMS = {"actions", "obs", "annotations", "frame_ids"}
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -405,6 +410,8 @@ def load(
             episode_meta=[ep["meta"] for ep in episodes],
             filter_keys=filter_keys,
             source=path,
+            frame_ids=_stored_ids(episodes, "frame_ids", path),
+            episode_ids=_stored_ids(episodes, "episode_id", path),
             **fields,
         )
         return demos
@@ -479,10 +486,11 @@ def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) ->
     attrs = dict(group.attrs.items())
     meta = _json_attr(attrs, "meta", path, f"data/{name}") or {}
     for attr, value in attrs.items():
-        if attr not in ("meta", "num_samples"):
+        if attr not in ("meta", "num_samples", "episode_id"):
             meta.setdefault(attr, _plain(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
+    frame_ids, episode_id = _read_ids(group, members, attrs, len(actions), path, name)
     if "num_samples" in attrs and int(attrs["num_samples"]) != len(actions):
         warnings.warn(
             f"file {path}: episode {name}: attribute num_samples = "
@@ -491,7 +499,69 @@ def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) ->
             DatasetWarning,
             stacklevel=4,
         )
-    return {"actions": actions, "obs": obs, "annotations": annotations, "meta": meta}
+    return {
+        "actions": actions,
+        "obs": obs,
+        "annotations": annotations,
+        "meta": meta,
+        "frame_ids": frame_ids,
+        "episode_id": episode_id,
+    }
+
+
+def _read_ids(
+    group: h5py.Group, members: list[str], attrs: dict[str, Any], length: int, path: Path, name: str
+) -> tuple[np.ndarray | None, int | None]:
+    """The episode's stored ``frame_ids`` and ``episode_id``, or None where absent."""
+    h5py = _require_h5py()
+    frame_ids = None
+    if "frame_ids" in members:
+        item = group["frame_ids"]
+        if not isinstance(item, h5py.Dataset) or item.dtype.kind not in "iu":
+            raise FormatError(
+                "frame_ids must be an integer array, one id per frame",
+                path=path,
+                episode=name,
+                key="frame_ids",
+            )
+        if item.shape != (length,):
+            raise DatasetError(
+                f"frame_ids has shape {item.shape} but the episode has {length} frames",
+                path=path,
+                episode=name,
+                key="frame_ids",
+            )
+        frame_ids = _read_array(item, path, name, "frame_ids").astype(np.int64)
+    episode_id = None
+    if "episode_id" in attrs:
+        value = np.asarray(attrs["episode_id"])
+        if value.shape != () or value.dtype.kind not in "iu":
+            raise FormatError(
+                f"attribute episode_id is {attrs['episode_id']!r}; expected one integer",
+                path=path,
+                episode=name,
+                key="episode_id",
+            )
+        episode_id = int(value)
+    return frame_ids, episode_id
+
+
+def _stored_ids(episodes: list[dict[str, Any]], kind: str, path: Path) -> np.ndarray | None:
+    """Every episode's stored ids joined, None when no episode has them; a mix is an error."""
+    have = [ep[kind] is not None for ep in episodes]
+    if not any(have):
+        return None
+    if not all(have):
+        bad = episodes[have.index(False)]["meta"]["name"]
+        raise FormatError(
+            f"some episodes store {kind} and this one does not; the file is inconsistent",
+            path=path,
+            episode=bad,
+            key=kind,
+        )
+    if kind == "episode_id":
+        return np.array([ep[kind] for ep in episodes], dtype=np.int64)
+    return np.concatenate([ep[kind] for ep in episodes])
 
 
 def _check_across_episodes(episodes: list[dict[str, Any]], path: Path) -> None:
@@ -646,7 +716,9 @@ def save(
             g.attrs["num_samples"] = int(length)
             em = {k: v for k, v in episode_meta[i].items() if k != "name"}
             g.attrs["meta"] = json.dumps(em)
+            g.attrs["episode_id"] = np.int64(demos.episode_ids[i])
             g.create_dataset("actions", data=np.asarray(demos.actions[sl]))
+            g.create_dataset("frame_ids", data=np.asarray(demos.frame_ids[sl]))
             obs = g.create_group("obs", track_order=True)
             for key, arr in demos.observations.items():
                 if key in frame_like:

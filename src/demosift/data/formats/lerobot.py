@@ -27,6 +27,10 @@ other features             -> ``annotations[<name>]`` (e.g. ``next.reward``)
 ``fps``                    <-> ``control_hz``
 ``tasks``                  -> ``episode_meta[i]["tasks"]``; ``episode_index`` and ``name``
                               (``episode_000007``) are added to each episode's metadata
+``demosift.frame_id``       <-> ``frame_ids`` (an int64 feature; absent -> ``arange``)
+``demosift/episode_id``    <-> ``episode_ids`` (a column of ``meta/episodes``; absent ->
+                              ``arange``). LeRobot's own ``index``, ``episode_index`` and
+                              ``frame_index`` stay contiguous ``0..`` as its loader needs.
 ``timestamp``, ``frame_index``, ``index``, ``task_index`` are rebuilt on writing; timestamps
 that do not equal ``frame_index / fps`` are kept as the annotation ``source_timestamp``.
 
@@ -74,6 +78,10 @@ EXTENSIONS: tuple[str, ...] = ()
 DEMOSIFT_META = "meta/demosift.json"
 DEMOSIFT_FORMAT_VERSION = 1
 STANDARD_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+FRAME_ID_FEATURE = "demosift.frame_id"
+"""Data column (declared in ``info.json``'s features) holding each frame's stable id."""
+EPISODE_ID_COLUMN = "demosift/episode_id"
+"""Column of ``meta/episodes`` holding each episode's stable id."""
 OBSERVATION_PREFIX = "observation."
 TIMESTAMP_TOLERANCE_S = 1e-4
 """LeRobot's default tolerance between a timestamp and ``frame_index / fps``."""
@@ -89,6 +97,8 @@ class RawEpisode:
     meta: dict[str, Any] | None = None
     videos: dict[str, tuple[Path, float]] = field(default_factory=dict)
     """video key -> (mp4 file, time of the episode's first frame in it)."""
+    episode_id: int | None = None
+    """The stable episode id demosift stored, or None."""
 
 
 @dataclass
@@ -285,8 +295,32 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
     annotations: dict[str, np.ndarray] = {}
     keys: dict[str, Any] = {"action": action_key, "observations": {}, "annotations": {}}
     video_keys = []
+    frame_ids = None
+    if FRAME_ID_FEATURE in features and FRAME_ID_FEATURE in table.column_names:
+        frame_ids = ordered(_column_array(table.column(FRAME_ID_FEATURE), FRAME_ID_FEATURE, raw))
+        if frame_ids.ndim == 2 and frame_ids.shape[1] == 1:
+            frame_ids = frame_ids[:, 0]
+        if frame_ids.ndim != 1 or frame_ids.dtype.kind not in "iu":
+            raise FormatError(
+                f"feature {FRAME_ID_FEATURE!r} must hold one integer per frame, got "
+                f"{frame_ids.dtype} of shape {frame_ids.shape[1:]}",
+                path=root,
+                key=FRAME_ID_FEATURE,
+            )
+    stored_episode_ids = [e.episode_id for e in episodes]
+    if all(i is None for i in stored_episode_ids):
+        episode_ids = None
+    elif any(i is None for i in stored_episode_ids):
+        raise FormatError(
+            f"meta/episodes column {EPISODE_ID_COLUMN!r} is missing for some episodes",
+            path=root,
+            episode=names[stored_episode_ids.index(None)],
+            key=EPISODE_ID_COLUMN,
+        )
+    else:
+        episode_ids = np.array(stored_episode_ids, dtype=np.int64)
     for name, spec in features.items():
-        if name == action_key or name in STANDARD_COLUMNS:
+        if name == action_key or name in STANDARD_COLUMNS or name == FRAME_ID_FEATURE:
             continue
         dtype = spec.get("dtype")
         is_obs = name.startswith(OBSERVATION_PREFIX)
@@ -371,7 +405,7 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         "codebase_version": info.get("codebase_version"),
         "robot_type": info.get("robot_type"),
         "keys": keys,
-        "names": {n: spec.get("names") for n, spec in features.items()},
+        "names": {n: spec.get("names") for n, spec in features.items() if n != FRAME_ID_FEATURE},
     }
     episode_meta = []
     for i, e in enumerate(episodes):
@@ -404,6 +438,8 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         annotations=annotations,
         episode_meta=episode_meta,
         source=root,
+        frame_ids=frame_ids,
+        episode_ids=episode_ids,
         **fields,
     )
 

@@ -16,6 +16,8 @@ from demosift.data.formats import lerobot_stats
 from demosift.data.formats.lerobot import (
     DEMOSIFT_FORMAT_VERSION,
     DEMOSIFT_META,
+    EPISODE_ID_COLUMN,
+    FRAME_ID_FEATURE,
     OBSERVATION_PREFIX,
     STANDARD_COLUMNS,
     RawDataset,
@@ -129,6 +131,7 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
                     episode=f"episode_{index:06d}",
                 ) from None
         meta = row.get("demosift/meta")
+        episode_id = row.get(EPISODE_ID_COLUMN)
         episodes.append(
             RawEpisode(
                 episode_index=index,
@@ -136,6 +139,7 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
                 tasks=[str(t) for t in (row.get("tasks") or [])],
                 meta=json.loads(meta) if meta else None,
                 videos=videos,
+                episode_id=None if episode_id is None else int(episode_id),
             )
         )
         if file_key not in files:
@@ -165,7 +169,7 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
 @dataclass
 class _Feature:
     name: str
-    source: str  # "action", "observation", "annotation" or "standard"
+    source: str  # "action", "observation", "annotation", "standard" or "frame_id"
     key: str | None
     dtype: str
     shape: tuple[int, ...]
@@ -228,7 +232,7 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
     obs_names = keys.get("observations") or {}
     ann_names = keys.get("annotations") or {}
     action_name = keys.get("action") or "action"
-    taken = {action_name, *STANDARD_COLUMNS}
+    taken = {action_name, FRAME_ID_FEATURE, *STANDARD_COLUMNS}
     features = [
         _Feature(
             action_name,
@@ -321,6 +325,8 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
     else:  # LeRobot's habit: state, action, images, then the rest
         rank = {"observation": 0, "action": 1, "annotation": 3}
         features.sort(key=lambda f: rank[f.source] + (2 if f.dtype == "image" else 0))
+    # the stable frame ids: a declared feature (LeRobot's loader casts to the declared ones)
+    features.append(_Feature(FRAME_ID_FEATURE, "frame_id", None, "int64", (1,), None, "vector"))
     for name, dtype in zip(STANDARD_COLUMNS, ("float32", "int64", "int64", "int64", "int64")):
         features.append(_Feature(name, "standard", None, dtype, (1,), None, "vector"))
     return features
@@ -484,6 +490,8 @@ def write(
             return demos.observations[f.key]
         if f.source == "annotation":
             return demos.annotations[f.key]
+        if f.source == "frame_id":
+            return demos.frame_ids
         return standard[f.name]
 
     # statistics of scalar and vector features: every episode at once (image ones per episode)
@@ -538,6 +546,7 @@ def write(
             row["meta/episodes/file_index"] = 0
             stored = {k: v for k, v in meta.items() if k not in ("name", "episode_index", "tasks")}
             row["demosift/meta"] = json.dumps(to_jsonable(stored))
+            row[EPISODE_ID_COLUMN] = int(demos.episode_ids[i])
             episode_rows.append(row)
             if progress is not None:
                 progress(i + 1, demos.n_episodes)
@@ -561,6 +570,7 @@ def write(
                 ("meta/episodes/chunk_index", pa.int64()),
                 ("meta/episodes/file_index", pa.int64()),
                 ("demosift/meta", pa.string()),
+                (EPISODE_ID_COLUMN, pa.int64()),
             ]
         )
         episodes_path = tmp / EPISODES_PATH.format(chunk_index=0, file_index=0)

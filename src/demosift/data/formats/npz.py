@@ -1,6 +1,7 @@
 """NPZ: one uncompressed-or-compressed numpy archive, for small datasets and tests.
 
-Layout: ``actions``, ``episode_ends``, ``obs/<key>``, ``ann/<key>``, and ``meta`` (a 0-d unicode
+Layout: ``actions``, ``episode_ends``, ``frame_ids``, ``episode_ids`` (stable ids; absent in
+older files, then ``arange``), ``obs/<key>``, ``ann/<key>``, and ``meta`` (a 0-d unicode
 array holding JSON: dataset metadata, episode metadata, filter keys, ``format_version``). Read
 with ``allow_pickle=False``: nothing in the file can run code.
 """
@@ -39,6 +40,8 @@ def save(demos: Demonstrations, path: Path, *, compress: bool = True) -> Path:
     arrays: dict[str, np.ndarray] = {
         "actions": np.asarray(demos.actions),
         "episode_ends": np.asarray(demos.episode_ends),
+        "frame_ids": np.asarray(demos.frame_ids),
+        "episode_ids": np.asarray(demos.episode_ids),
         "meta": np.array(json.dumps(dataset_meta_to_json(demos, FORMAT_VERSION))),
     }
     for k, v in demos.observations.items():
@@ -82,6 +85,8 @@ def load(path: Path, **_: Any) -> Demonstrations:
         episode_ends=arrays["episode_ends"],
         observations={n[4:]: a for n, a in arrays.items() if n.startswith("obs/")},
         annotations={n[4:]: a for n, a in arrays.items() if n.startswith("ann/")},
+        frame_ids=arrays.get("frame_ids"),
+        episode_ids=arrays.get("episode_ids"),
         source=path,
         **dataset_meta_from_json(meta),
     )
