@@ -58,7 +58,8 @@ def test_without_an_expert_flagged_segments_are_removed(planted):
     assert result.demos.n_frames == planted.n_frames - removed.sum()
     assert report.summary["frames_scored"] == planted.n_frames
     assert report.summary["queries"] == 0 and len(report.segments) > 0
-    assert "_auto_input_row" not in result.demos.annotations
+    kept = ~removed
+    np.testing.assert_array_equal(result.demos.frame_ids, planted.frame_ids[kept])
     assert report.info["rounds"][0]["frames_removed"] == removed.sum()
 
 
@@ -70,17 +71,20 @@ def test_the_expert_queue_keeps_to_its_budget_and_corrects_whole_segments(plante
     s = result.report.summary
     assert 0 < s["queries"] <= 0.03 * planted.n_frames and expert.asked == s["queries"]
     treatment = result.report.arrays["treatment"]
-    asked = treatment == TREATMENT_CODES["expert"]
-    assert asked.sum() == s["queries"]
-    # the answers replaced the controls; the rest of the flagged segments fell back to removal
+    corrected = treatment == TREATMENT_CODES["expert"]
+    agreed = treatment == TREATMENT_CODES["expert_kept"]
+    assert (corrected | agreed).sum() == s["queries"] and corrected.any()
+    # the rest of the flagged segments fell back to removal
     assert (treatment == TREATMENT_CODES["removed"]).any()
-    kept_rows = ~np.isin(treatment, [TREATMENT_CODES["removed"]])
+    kept = treatment != TREATMENT_CODES["removed"]
     out = result.demos
-    truth = TruthExpert().correct(planted, np.flatnonzero(asked))
-    np.testing.assert_allclose(out.actions[asked[kept_rows]], truth, atol=1e-6)
+    truth = TruthExpert().correct(planted, np.flatnonzero(corrected))
+    np.testing.assert_allclose(out.actions[corrected[kept]], truth, atol=1e-6)
     np.testing.assert_array_equal(
-        out.annotations["original_actions"][asked[kept_rows]], planted.actions[asked]
+        out.annotations["original_actions"][corrected[kept]], planted.actions[corrected]
     )
+    # where the expert agreed, the demonstrated control stays
+    np.testing.assert_array_equal(out.actions[agreed[kept]], planted.actions[agreed])
 
 
 def test_the_experts_disagreement_at_an_edge_extends_the_segment(planted):
@@ -91,7 +95,7 @@ def test_the_experts_disagreement_at_an_edge_extends_the_segment(planted):
         result = AutoClean(budget=0.5, expert=TruthExpert(), extend=extend, max_rounds=1).clean(
             planted, first_report=report
         )
-        asked = result.report.arrays["treatment"] == TREATMENT_CODES["expert"]
+        asked = np.isin(result.report.arrays["treatment"], [1, 7])  # corrected or kept
         found[extend] = asked[wrong].mean()
     assert found[False] < 0.5 < 0.9 < found[True]
 
@@ -115,7 +119,7 @@ def test_auto_budget_stops_when_the_expert_stops_disagreeing():
     result = AutoClean(budget="auto", expert=ShiftExpert(), max_rounds=1, max_grow=0).clean(
         demos, first_report=report
     )
-    asked = result.report.arrays["treatment"] == TREATMENT_CODES["expert"]
+    asked = np.isin(result.report.arrays["treatment"], [1, 7])
     assert asked[wrong].mean() > 0.95  # it asked about the real mistakes
     assert asked[fake].mean() < 0.5  # and stopped in the false alarms
 

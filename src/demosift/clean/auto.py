@@ -37,9 +37,9 @@ back. Without an expert there is no queue and every segment gets the fallback.
 
 Frame identity
 --------------
-Rounds are joined on the frames' identities: ``Demonstrations.frame_ids`` where the dataset
-has them, else the input's row numbers carried through the rounds in a temporary annotation
-(removed from the output).
+Rounds are joined on the frames' stable ids (``Demonstrations.frame_ids``): every round's
+segments and treatments are reported in the input's rows, and the summary report carries the
+input's ``frame_ids``.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, did_you_mean
 
 FALLBACKS = ("remove", "robot", "keep")
-_ROW = "_auto_input_row"
+EXPERT_ANSWERS = ("correct", "replace", "remove")
 #: Per-frame treatment codes in the report's ``arrays["treatment"]``.
 TREATMENT_CODES = {
     "none": 0,
@@ -73,6 +73,7 @@ TREATMENT_CODES = {
     "kept": 4,
     "episode_dropped": 5,
     "expert_removed": 6,
+    "expert_kept": 7,
 }
 AUTO_WINDOW_SHARE = 0.01
 AUTO_WINDOW_MIN = 20
@@ -102,6 +103,11 @@ class AutoClean(CleaningMethod):
         Apply the episode rule (default True).
     extend
         Let the expert's disagreement at a segment's edge grow the segment (default True).
+    expert_answers
+        How an answered frame is used: ``"correct"`` (default: the expert's control where it
+        disagrees with the demonstrated one, the demonstrated control where it agrees, so
+        correct frames keep the demonstrator's style), ``"replace"`` (the expert's control on
+        every asked frame) or ``"remove"`` (drop the frames the expert disagrees with).
     thresholds
         ``{"high": ..., "low": ...}`` to use instead of fitting them on round 1 (e.g. pooled
         over a larger dataset).
@@ -126,6 +132,7 @@ class AutoClean(CleaningMethod):
         max_grow: int | None = DEFAULT_MAX_GROW,
         drop_episodes: bool = True,
         extend: bool = True,
+        expert_answers: str = "correct",
         thresholds: dict[str, float] | None = None,
         n_folds: int = 11,
         group_by: str | None = "operator",
@@ -146,6 +153,7 @@ class AutoClean(CleaningMethod):
         self.max_grow = max_grow
         self.drop_episodes = drop_episodes
         self.extend = extend
+        self.expert_answers = expert_answers
         self.thresholds = thresholds
         self.n_folds = n_folds
         self.group_by = group_by
@@ -159,6 +167,11 @@ class AutoClean(CleaningMethod):
 
     # ------------------------------------------------------------------ checks
     def _check(self) -> None:
+        if self.expert_answers not in EXPERT_ANSWERS:
+            raise ConfigError(
+                f"expert_answers must be one of {EXPERT_ANSWERS}, got {self.expert_answers!r}."
+                + did_you_mean(str(self.expert_answers), EXPERT_ANSWERS)
+            )
         if self.fallback not in FALLBACKS:
             raise ConfigError(
                 f"fallback must be one of {FALLBACKS}, got {self.fallback!r}."
@@ -236,8 +249,7 @@ class AutoClean(CleaningMethod):
         """
         self._check()
         n = demos.n_frames
-        ids_given = getattr(demos, "frame_ids", None) is not None
-        current = demos.with_annotations(**{_ROW: np.arange(n, dtype=np.int64)})
+        current = demos
         scale = action_scale(
             demos.actions, method=self.normalisation, low=demos.action_low, high=demos.action_high
         )
@@ -260,7 +272,7 @@ class AutoClean(CleaningMethod):
                 report = first_report
             else:
                 report = self._scorer().score(current)
-            rows_in = np.asarray(current.annotations[_ROW], dtype=np.int64)
+            rows_in = demos.rows_of(current.frame_ids)  # stable ids -> the input's rows
             scores = np.asarray(report.scores, dtype=np.float64)
             if r == 0:
                 first_scores[rows_in] = scores
@@ -313,6 +325,7 @@ class AutoClean(CleaningMethod):
             reviewed_seg = np.zeros(len(segments), dtype=bool)
             asked_rows: list[int] = []
             expert_drop: list[int] = []
+            agreed_rows: list[int] = []
             if self.expert is not None and self.budget is not None and queue_open:
                 asked_now = np.zeros(current.n_frames, dtype=bool)
                 for k, s in enumerate(segments):
@@ -333,20 +346,32 @@ class AutoClean(CleaningMethod):
                     asked = np.r_[rows, extra].astype(np.int64)
                     asked_now[asked] = True
                     queries += len(asked)
-                    new_actions[asked] = got
+                    if self.expert_answers == "replace":
+                        new_actions[asked] = got
+                    elif self.expert_answers == "correct":
+                        new_actions[asked[disagreed]] = got[disagreed]
+                    else:  # "remove": what the expert disagrees with goes
+                        expert_drop.extend(asked[disagreed].tolist())
                     asked_rows.extend(asked.tolist())
+                    wrong_rows = rows_in[asked[disagreed]]  # the expert found these wrong
+                    flagged_round[wrong_rows[flagged_round[wrong_rows] < 0]] = r + 1
+                    if self.expert_answers != "replace":
+                        agreed_rows.extend(asked[~disagreed].tolist())
                     reviewed_seg[k] = True
                     removals = getattr(self.expert, "removals", None)
                     if callable(removals):
                         drop = np.asarray(removals(current, asked), dtype=bool)
                         expert_drop.extend(asked[drop].tolist())
-                    history.append((len(asked), int(disagreed)))
+                    history.append((len(asked), int(disagreed.sum())))
                     if self.budget == "auto" and self._queue_dry(history, n):
                         queue_open = False
                         break
             asked_arr = np.asarray(asked_rows, dtype=np.int64)
             answered[rows_in[asked_arr]] = True
             treatment[rows_in[asked_arr]] = TREATMENT_CODES["expert"]
+            treatment[rows_in[np.asarray(agreed_rows, dtype=np.int64)]] = TREATMENT_CODES[
+                "expert_kept"
+            ]
             # ---- the fallback for unreviewed segments
             unreviewed = np.zeros(current.n_frames, dtype=bool)
             for k in np.flatnonzero(~reviewed_seg):
@@ -392,12 +417,10 @@ class AutoClean(CleaningMethod):
                 queries_total=int(queries),
             )
             rounds.append(round_info)
-        cleaned = current.with_meta(
-            annotations={k: v for k, v in current.annotations.items() if k != _ROW}
-        )
+        cleaned = current
         summary_report = self._summary_report(
             demos, first_scores, first_preds, flagged_round, treatment, all_segments,
-            thresholds or {}, rounds, queries, budget_frames, stop_reason, ids_given,
+            thresholds or {}, rounds, queries, budget_frames, stop_reason,
         )  # fmt: skip
         return CleaningResult(cleaned, [*reports, summary_report])
 
@@ -417,15 +440,15 @@ class AutoClean(CleaningMethod):
         low: float,
         blocked: np.ndarray,
         spare: int | None,
-    ) -> tuple[np.ndarray, np.ndarray, int]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Ask the expert about ``rows`` (one segment), extending past edges it disagrees at.
 
         Returns the controls for the segment's rows then the extension rows, the extension
-        rows, and how many asked frames the expert disagreed with.
+        rows, and whether the expert disagreed with each asked frame (same order).
         """
         got = np.asarray(self.expert.correct(demos, rows), dtype=np.float64)
         demonstrated = np.asarray(demos.actions[rows], dtype=np.float64)
-        disagree = normalised_squared_error(got, demonstrated, scale) > low
+        disagree = list(normalised_squared_error(got, demonstrated, scale) > low)
         extra_rows: list[int] = []
         extra_got: list[np.ndarray] = []
         if self.extend and len(rows):
@@ -449,12 +472,12 @@ class AutoClean(CleaningMethod):
                         answer[None], np.asarray(demos.actions[[row]], dtype=np.float64), scale
                     )[0]
                     go = bool(d > low)
-                    disagree = np.r_[disagree, go]
+                    disagree.append(go)
                     row += direction
                     steps += 1
         extra = np.asarray(extra_rows, dtype=np.int64)
         controls = np.vstack([got, *extra_got]) if extra_got else got
-        return controls.astype(np.float32), extra, int(disagree.sum())
+        return controls.astype(np.float32), extra, np.asarray(disagree, dtype=bool)
 
     @staticmethod
     def _queue_dry(history: list[tuple[int, int]], n: int) -> bool:
@@ -488,7 +511,6 @@ class AutoClean(CleaningMethod):
         queries: int,
         budget_frames: int | None,
         stop_reason: str,
-        ids_given: bool,
     ) -> IssueReport:
         n = demos.n_frames
         seg = np.array(segments, dtype=SEGMENT_DTYPE) if segments else np.zeros(0, SEGMENT_DTYPE)
@@ -520,11 +542,11 @@ class AutoClean(CleaningMethod):
                 "max_rounds": int(self.max_rounds),
                 "max_grow": self.max_grow,
                 "extend": bool(self.extend),
+                "expert_answers": self.expert_answers,
                 "drop_episodes": bool(self.drop_episodes),
                 "rounds": rounds,
                 "stop_reason": stop_reason,
                 "treatment_codes": TREATMENT_CODES,
-                "frame_identity": "frame_ids" if ids_given else "input rows",
                 "holdout_test_fold": bool(self.holdout_test_fold),
                 "scores": "round-1 low-confidence scores (normalised cross-validation error)",
             },

@@ -49,6 +49,7 @@ from demosift.data.atomic import atomic_file
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.labels import MISTAKE_JITTER, MISTAKE_OBSTRUCTIVE
 from demosift.errors import ConfigError, did_you_mean
+from demosift.experiments.chuck2017_auto import AUTO_LABELS, AUTO_TREATMENTS
 from demosift.experiments.stats import auroc, precision_recall
 
 MAIN_TREATMENTS = (
@@ -72,6 +73,7 @@ TREATMENT_LABELS = {
     "lcc_robot": "Robot",
     "cbf": "CBF",
     "oracle": "Oracle relabel",
+    **AUTO_LABELS,
 }
 #: The paper's figure 1 and 6 numbers (absolute success, percent) for the report.
 PAPER_SUCCESS = {"baseline": 62.5, "jitter": 70.0, "lcc": 70.3, "combined": 73.7}
@@ -160,11 +162,11 @@ class Chuck2017Config:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)!r}")
         if self.policy not in ("conv", "mlp"):
             raise ConfigError(f"policy must be 'conv' or 'mlp', got {self.policy!r}")
+        known = (*MAIN_TREATMENTS, *AUTO_TREATMENTS)
         for t in self.treatments:
-            if t not in MAIN_TREATMENTS:
+            if t not in known:
                 raise ConfigError(
-                    f"unknown treatment {t!r}; choose from {MAIN_TREATMENTS}."
-                    + did_you_mean(t, MAIN_TREATMENTS)
+                    f"unknown treatment {t!r}; choose from {known}." + did_you_mean(t, known)
                 )
         if "baseline" not in self.treatments:
             object.__setattr__(self, "treatments", ("baseline", *self.treatments))
@@ -455,6 +457,14 @@ def _operator_datasets(config, pending, cache, progress, counts):
             if progress:
                 progress(counts[0], counts[1], f"low-confidence scoring, data seed {d}")
             report = score_dataset(config, demos, d, cache)
+        report_all = thresholds = None
+        if set(config.all_treatments) & set(AUTO_TREATMENTS):
+            if progress:
+                progress(counts[0], counts[1], f"scoring every frame, data seed {d}")
+            report_all = score_dataset(config, demos, d, cache, every_frame=True)
+            from demosift.experiments.chuck2017_auto import pooled_thresholds
+
+            thresholds = pooled_thresholds(report_all)
         groups = demos.group_indices("operator")
         names = list(groups)
         for seed, op in pending:
@@ -462,7 +472,9 @@ def _operator_datasets(config, pending, cache, progress, counts):
                 continue
             episodes = groups[names[op]]
             op_report = None if report is None else slice_report(demos, report, episodes)
-            yield d, op, names[op], demos.select(episodes), op_report
+            op_all = None if report_all is None else slice_report(demos, report_all, episodes)
+            auto = None if op_all is None else (op_all, thresholds)
+            yield d, op, names[op], demos.select(episodes), op_report, auto
 
 
 def slice_report(demos: Demonstrations, report: Any, episodes: np.ndarray) -> Any:
@@ -514,19 +526,34 @@ def _lcc(config: Chuck2017Config, data_seed: int, expert: Any, **changes: Any) -
 
 
 def score_dataset(
-    config: Chuck2017Config, demos: Demonstrations, data_seed: int, cache: Path | None = None
+    config: Chuck2017Config,
+    demos: Demonstrations,
+    data_seed: int,
+    cache: Path | None = None,
+    *,
+    every_frame: bool = False,
 ) -> Any:
-    """Low-confidence scores of every operator of one data seed (cached as a scores file)."""
+    """Low-confidence scores of every operator of one data seed (cached as a scores file).
+
+    ``every_frame``: no held-out test fold (the auto treatments' scores) instead of the paper's.
+    """
     from demosift.clean.base import IssueReport
     from demosift.sim.experts import PartExtractionExpert
 
-    path = None if cache is None else cache / f"scores_d{data_seed}.h5"
+    tag = "all" if every_frame else ""
+    path = None if cache is None else cache / f"scores{tag}_d{data_seed}.h5"
     if path is not None and path.exists():
         try:
             return IssueReport.load(path)
         except Exception:  # noqa: BLE001 - a damaged cache file is recomputed
             path.unlink(missing_ok=True)
-    report = _lcc(config, data_seed, PartExtractionExpert(), n_jobs=config.n_jobs).score(demos)
+    report = _lcc(
+        config,
+        data_seed,
+        PartExtractionExpert(),
+        n_jobs=config.n_jobs,
+        holdout_test_fold=not every_frame,
+    ).score(demos)
     if path is not None:
         report.save(path)
     return report
@@ -586,6 +613,7 @@ def _run_job(
     op_name: str,
     op: Demonstrations,
     report: Any,
+    auto: tuple[Any, dict[str, float]] | None = None,
 ) -> dict[str, Any]:
     """Treat, train and evaluate one operator of one data seed (in a worker process)."""
     import torch
@@ -593,6 +621,13 @@ def _run_job(
     torch.set_num_threads(1)
     op = op.with_annotations(source_row=np.arange(op.n_frames, dtype=np.int64))
     treated, info, curves = build_treatments(config, op, data_seed, report)
+    if auto is not None:
+        from demosift.experiments.chuck2017_auto import auto_treatments
+
+        auto_treated, info["auto"] = auto_treatments(
+            config, op, data_seed, auto[0], auto[1], set(config.all_treatments)
+        )
+        treated.update(auto_treated)
     runs = train_and_evaluate(config, op, treated, data_seed)
     for r in runs:
         r["operator"] = op_name

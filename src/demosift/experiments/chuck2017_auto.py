@@ -1,0 +1,142 @@
+"""The recommended pipeline and its parts as treatments of the Chuck et al. experiment.
+
+Beside the paper's treatments (:mod:`demosift.experiments.chuck2017`), each of these cleans one
+operator's data with :class:`~demosift.clean.auto.AutoClean`, from scores of **every** frame
+(no held-out test fold; one scoring of all operators per data seed, thresholds fitted on the
+pooled scores as the paper pooled its threshold). Rounds after the first rescore the operator's
+cleaned data with the same cross-validation. The simulator's oracle is the expert.
+
+=================  ==============================================================================
+``seg_remove``     segments, one round, removed (no expert): what segments alone do
+``auto``           the recommended pipeline without an expert: segments, episode rule, up to 3
+                   rounds, flagged segments removed
+``auto_b05``       ... with the expert answering at most 5% of the frames, the rest removed
+``auto_b10``       ... at most 10%
+``auto_b20``       ... at most 20% (budget sweep)
+``auto_b30``       ... at most 30% (budget sweep)
+``auto_bauto``     ... with the automatic budget (the queue stops once the expert's answers
+                   show it has run dry)
+=================  ==============================================================================
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from demosift.data.demonstrations import Demonstrations
+from demosift.data.labels import MISTAKE_OBSTRUCTIVE
+
+AUTO_TREATMENTS = (
+    "seg_remove",
+    "auto",
+    "auto_b05",
+    "auto_b10",
+    "auto_b20",
+    "auto_b30",
+    "auto_bauto",
+)
+AUTO_LABELS = {
+    "seg_remove": "Segments, remove (1 round)",
+    "auto": "Auto (no expert)",
+    "auto_b05": "Auto + expert 5%",
+    "auto_b10": "Auto + expert 10%",
+    "auto_b20": "Auto + expert 20%",
+    "auto_b30": "Auto + expert 30%",
+    "auto_bauto": "Auto + expert, auto budget",
+}
+BUDGETS: dict[str, float | str | None] = {
+    "seg_remove": None,
+    "auto": None,
+    "auto_b05": 0.05,
+    "auto_b10": 0.10,
+    "auto_b20": 0.20,
+    "auto_b30": 0.30,
+    "auto_bauto": "auto",
+}
+#: The budget sweep of the report, in order.
+BUDGET_SWEEP = ("auto", "auto_b05", "auto_b10", "auto_b20", "auto_b30")
+
+
+def pooled_thresholds(report: Any) -> dict[str, float]:
+    """Segment thresholds fitted once on every operator's scores of a data seed."""
+    from demosift.clean.segments import null_thresholds
+
+    return null_thresholds(report.scores)
+
+
+def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, float]) -> Any:
+    """The :class:`AutoClean` behind treatment ``name``."""
+    from demosift.clean.auto import AutoClean
+    from demosift.sim.experts import PartExtractionExpert
+
+    budget = BUDGETS[name]
+    train_kwargs = {
+        k: v
+        for k, v in dict(
+            iterations=config.scoring_iterations or config.iterations,
+            batch_size=config.batch_size,
+            lr=config.lr,
+        ).items()
+        if v is not None
+    }
+    return AutoClean(
+        budget=budget,
+        expert=None if budget is None else PartExtractionExpert(),
+        fallback="remove",
+        max_rounds=1 if name == "seg_remove" else 3,
+        drop_episodes=name != "seg_remove",
+        thresholds=thresholds,
+        n_folds=config.n_folds,
+        group_by="operator",
+        make_policy=config.policy,
+        train_kwargs=train_kwargs,
+        holdout_test_fold=False,
+        seed=data_seed,
+    )
+
+
+def auto_treatments(
+    config: Any,
+    op: Demonstrations,
+    data_seed: int,
+    report: Any,
+    thresholds: dict[str, float],
+    wanted: set[str],
+) -> tuple[dict[str, Demonstrations], dict[str, Any]]:
+    """Every wanted auto treatment of one operator, and what each flagged, asked and changed.
+
+    ``report`` is the operator's slice of the data seed's every-frame scores.
+    """
+    from demosift.clean.auto import TREATMENT_CODES
+    from demosift.experiments.stats import auroc, precision_recall
+
+    mistake = np.asarray(op.annotations["mistake"])
+    obstructive = mistake == MISTAKE_OBSTRUCTIVE
+    treated: dict[str, Demonstrations] = {}
+    info: dict[str, Any] = {
+        "thresholds": thresholds,
+        "auroc_all_frames": auroc(np.asarray(report.scores), obstructive),
+    }
+    for name in AUTO_TREATMENTS:
+        if name not in wanted:
+            continue
+        result = auto_method(config, name, data_seed, thresholds).clean(op, first_report=report)
+        treated[name] = result.demos
+        summary = result.report
+        code = summary.arrays["treatment"]
+        touched = code > 0
+        asked = np.isin(code, [TREATMENT_CODES["expert"], TREATMENT_CODES["expert_kept"]])
+        info[name] = {
+            "summary": summary.summary,
+            "rounds": summary.info["rounds"],
+            "stop_reason": summary.info["stop_reason"],
+            "flagged_vs_obstructive": precision_recall(summary.is_issue, obstructive),
+            "flagged_vs_any_mistake": precision_recall(summary.is_issue, mistake > 0),
+            "asked_vs_obstructive": precision_recall(asked, obstructive),
+            "query_share": float(asked.mean()),
+            "touched_share": float(touched.mean()),
+            "removed_share": float(1 - result.demos.n_frames / op.n_frames),
+        }
+    return treated, info
