@@ -30,8 +30,18 @@ def register(app: typer.Typer) -> None:
 
 # ------------------------------------------------------------------------------ shared helpers
 def threshold_rule(threshold: float | None, quantile: float | None, knee: bool) -> Any:
-    """The one threshold rule the options name (default: absolute 0.65)."""
-    from demosift.stats.thresholds import AbsoluteThreshold, KneeThreshold, QuantileThreshold
+    """The one threshold rule the options name.
+
+    Default: :class:`~demosift.stats.thresholds.NullThreshold` (p = 0.01), derived from the
+    scores' own distribution, so it flags a sane share on any dataset (the paper's absolute
+    0.65 flags 24% of the simulated part-extraction frames).
+    """
+    from demosift.stats.thresholds import (
+        AbsoluteThreshold,
+        KneeThreshold,
+        NullThreshold,
+        QuantileThreshold,
+    )
 
     given = [n for n, v in (("--threshold", threshold), ("--quantile", quantile)) if v is not None]
     if knee:
@@ -42,7 +52,9 @@ def threshold_rule(threshold: float | None, quantile: float | None, knee: bool) 
         return QuantileThreshold(quantile)
     if knee:
         return KneeThreshold()
-    return AbsoluteThreshold(0.65 if threshold is None else threshold)
+    if threshold is None:
+        return NullThreshold()
+    return AbsoluteThreshold(threshold)
 
 
 def policy_factory(name: str) -> str:
@@ -142,7 +154,10 @@ def score(
     folds: int = typer.Option(11, "--folds", help="K training folds (+1 held-out test fold)."),
     group_by: str = typer.Option("operator", "--group-by", help=GROUP_HELP),
     threshold: float | None = typer.Option(
-        None, "--threshold", help="Absolute normalised-error threshold (default 0.65)."
+        None,
+        "--threshold",
+        help="Absolute normalised-error threshold (paper 0.65). Default: the score a correct "
+        "frame exceeds 1% of the time, from the scores' own distribution.",
     ),
     quantile: float | None = typer.Option(
         None, "--quantile", help="Flag scores above this quantile (0.95 = top 5%)."
@@ -153,8 +168,14 @@ def score(
     iterations: int | None = typer.Option(None, "--iterations", help="Training steps per model."),
     batch_size: int | None = typer.Option(None, "--batch-size", help="Frames per step."),
     lr: float | None = typer.Option(None, "--lr", help="Adam learning rate."),
+    holdout_test_fold: bool = typer.Option(
+        False,
+        "--holdout-test-fold",
+        help="Keep a (K+1)-th fold of episodes unscored (the experiments' evaluation device). "
+        "Default: score every frame.",
+    ),
     no_test_fold: bool = typer.Option(
-        False, "--no-test-fold", help="Score every frame (no held-out test fold)."
+        False, "--no-test-fold", hidden=True, help="Deprecated: scoring every frame is the default."
     ),
     seed: int = typer.Option(0, "--seed", help="Seeds folds and training."),
     plots: Path | None = typer.Option(None, "--plots", help="Write fig4_cv_error.png here."),
@@ -177,7 +198,7 @@ def score(
             make_policy=policy_factory(policy),
             train_kwargs=train_options(iterations, batch_size, lr),
             normalisation=normalisation,
-            holdout_test_fold=not no_test_fold,
+            holdout_test_fold=holdout_test_fold and not no_test_fold,
             seed=seed,
             progress=progress,
         )
@@ -209,7 +230,9 @@ def clean(
     scores: Path | None = typer.Option(
         None, "--scores", help="Reuse a scores file from `demosift score` (no retraining)."
     ),
-    threshold: float | None = typer.Option(None, "--threshold", help="Absolute (default 0.65)."),
+    threshold: float | None = typer.Option(
+        None, "--threshold", help="Absolute (paper 0.65). Default: from the scores' distribution."
+    ),
     quantile: float | None = typer.Option(None, "--quantile", help="0.95 flags the top 5%."),
     knee: bool = typer.Option(False, "--knee", help="Knee of the sorted error curve."),
     folds: int = typer.Option(11, "--folds", help="K training folds (+1 held-out test fold)."),
@@ -249,15 +272,58 @@ def clean(
     cbf_mark: bool = typer.Option(
         False, "--cbf-mark", help="With --cbf: keep every episode, write filter keys instead."
     ),
+    # ---- the recommended pipeline (issue 10): segments, expert queue, rounds
+    auto: bool = typer.Option(
+        False,
+        "--auto",
+        help="The recommended pipeline: score every frame, find mistake segments, drop "
+        "episodes wrong throughout, ask the expert (with --budget) and remove the rest, in "
+        "rounds until the flags stop changing.",
+    ),
+    budget: str | None = typer.Option(
+        None,
+        "--budget",
+        help="With --auto: share of frames the expert may be asked about (0.1 = 10%), or "
+        "'auto'; needs --corrections or --oracle.",
+    ),
+    fallback: str = typer.Option(
+        "remove",
+        "--fallback",
+        help="With --auto: flagged segments nobody reviewed: remove, robot or keep.",
+    ),
+    rounds: int = typer.Option(3, "--rounds", help="With --auto: at most this many rounds."),
+    holdout_test_fold: bool = typer.Option(
+        False,
+        "--holdout-test-fold",
+        help="Keep a (K+1)-th fold of episodes unscored and untreated (the experiments' device).",
+    ),
 ) -> None:
-    """Clean a dataset: coherence filtering, low-confidence and/or jitter correction."""
+    """Clean a dataset: the recommended --auto pipeline, or coherence filtering, low-confidence
+    and/or jitter correction.
+    """
     from demosift.clean import IssueReport, JitterCorrection, LowConfidenceCorrection
     from demosift.clean.treatments import CorrectionsExpert
     from demosift.cli import console
     from demosift.data.io import load
 
+    if auto:
+        if lcc or cbf or scores is not None:
+            raise ConfigError("--auto runs its own scoring; drop --lcc, --cbf and --scores")
+        _check_output(data, output, overwrite)
+        _run_auto(
+            data, output, budget=budget, fallback=fallback, rounds=rounds,
+            expert=_expert(corrections, oracle), oracle=oracle, folds=folds, group_by=group_by,
+            policy=policy, train_kwargs=train_options(iterations, batch_size, lr),
+            normalisation=normalisation, holdout_test_fold=holdout_test_fold, seed=seed,
+            jitter=jitter, cutoff_hz=cutoff_hz, order=order, save_scores=save_scores,
+        )  # fmt: skip
+        return
+    if budget is not None:
+        raise ConfigError(
+            "--budget belongs to --auto: demosift clean DATA -o OUT --auto --budget 0.1"
+        )
     if not (jitter or lcc or cbf):
-        raise ConfigError("nothing to do: pass --jitter, --lcc, --cbf or a combination")
+        raise ConfigError("nothing to do: pass --auto (recommended), --jitter, --lcc, --cbf")
     if cbf_mark and not cbf:
         raise ConfigError("--cbf-mark needs --cbf")
     _check_output(data, output, overwrite)
@@ -296,6 +362,7 @@ def clean(
                     make_policy=policy_factory(policy),
                     train_kwargs=train_options(iterations, batch_size, lr),
                     normalisation=normalisation,
+                    holdout_test_fold=holdout_test_fold,
                     seed=seed,
                 ),
             )
@@ -392,3 +459,127 @@ def _check_scores(report: Any, demos: Any, path: Path) -> None:
             f"{expected}, this dataset {dataset_fingerprint(demos)}); score this dataset",
             path=path,
         )
+
+
+# ------------------------------------------------------------------------------ --auto
+def _parse_budget(budget: str | None) -> float | str | None:
+    if budget is None or budget == "auto":
+        return budget
+    try:
+        value = float(budget)
+    except ValueError:
+        raise ConfigError(
+            f"--budget must be a share such as 0.1, or 'auto'; got {budget!r}"
+        ) from None
+    if not 0 < value <= 1:
+        raise ConfigError(f"--budget is a share of frames in (0, 1], got {budget}")
+    return value
+
+
+def _run_auto(
+    data: Path,
+    output: Path,
+    *,
+    budget: str | None,
+    fallback: str,
+    rounds: int,
+    expert: Any,
+    oracle: bool,
+    folds: int,
+    group_by: str,
+    policy: str,
+    train_kwargs: dict,
+    normalisation: str,
+    holdout_test_fold: bool,
+    seed: int,
+    jitter: bool,
+    cutoff_hz: float,
+    order: int,
+    save_scores: Path | None,
+) -> None:
+    """``demosift clean --auto``: :class:`~demosift.clean.auto.AutoClean` (+ optional jitter)."""
+    from demosift.clean.auto import AutoClean
+    from demosift.cli import console
+    from demosift.data.io import load
+
+    share = _parse_budget(budget)
+    if share is not None and expert is None:
+        raise ConfigError(
+            "--budget needs an expert: --corrections FILE (from `demosift review`) or --oracle "
+            "(simulated data); without one, drop --budget"
+        )
+    if expert is not None and share is None:
+        raise ConfigError("an expert was given but no --budget; pass --budget 0.1 (or 'auto')")
+    demos = load(data)
+    if oracle and demos.attrs.get("env_id") != "demosift/PartExtraction-v0":
+        raise ConfigError(
+            "--oracle is the part-extraction simulator's expert; this dataset's env_id is "
+            f"{demos.attrs.get('env_id')!r}. Use --corrections"
+        )
+    with progress_bar("training fold policies") as progress:
+        method = AutoClean(
+            budget=share,
+            expert=expert,
+            fallback=fallback,
+            max_rounds=rounds,
+            n_folds=folds,
+            group_by=None if group_by.lower() == "none" else group_by,
+            make_policy=policy_factory(policy),
+            train_kwargs=train_kwargs,
+            normalisation=normalisation,
+            holdout_test_fold=holdout_test_fold,
+            seed=seed,
+            progress=progress,
+        )
+        result = method.clean(demos)
+    current = result.demos
+    if jitter:
+        from demosift.clean import JitterCorrection
+
+        current = JitterCorrection(order=order, cutoff_hz=cutoff_hz).clean(current).demos
+    current.save(output)
+    if save_scores is not None:
+        result.report.save(save_scores)
+    _print_auto_summary(result.report)
+    console.print(f"wrote {output} ({current.n_episodes} episodes, {current.n_frames} frames)")
+
+
+def _print_auto_summary(report: Any) -> None:
+    from rich.table import Table
+
+    from demosift.cli import console
+
+    s, info = report.summary, report.info
+    th = info.get("segment_thresholds", {})
+    table = Table(title="auto clean", show_header=False)
+    table.add_row("frames scored", f"{s['frames_scored']} of {s['frames']}")
+    table.add_row(
+        "thresholds",
+        f"seed {th.get('high', float('nan')):.4g}, grow {th.get('low', float('nan')):.4g} "
+        "(normalised error; null fitted on the lower half of the scores)",
+    )
+    table.add_row(
+        "frames flagged",
+        f"{s['frames_flagged']} ({100 * s['flagged_share']:.2f}%) in {s['segments']} segments",
+    )
+    table.add_row("expert queries", f"{s['queries']} ({100 * s['query_share']:.2f}% of frames)")
+    for key, name in (
+        ("frames_expert", "corrected by the expert"),
+        ("frames_expert_kept", "reviewed, kept as demonstrated"),
+        ("frames_removed", "removed (fallback)"),
+        ("frames_robot", "robot control (fallback)"),
+        ("frames_kept", "kept unreviewed (fallback)"),
+        ("frames_episode_dropped", "in episodes dropped whole"),
+        ("frames_expert_removed", "removed by the reviewer"),
+    ):
+        if s.get(key):
+            table.add_row(f"  {name}", str(s[key]))
+    table.add_row("rounds", f"{s['rounds']} ({info.get('stop_reason')})")
+    for r in info.get("rounds", []):
+        table.add_row(
+            f"  round {r['round']}",
+            f"{r['frames_scored']} scored, {r['frames_flagged']} flagged "
+            f"({r['frames_newly_flagged']} new), {r.get('expert_queries', 0)} asked, "
+            f"{r.get('frames_removed', 0)} removed",
+        )
+    console.print(table)

@@ -140,3 +140,130 @@ def auto_treatments(
             "removed_share": float(1 - result.demos.n_frames / op.n_frames),
         }
     return treated, info
+
+
+# ============================================================================ report
+def auto_summary(results: Any, summary: dict[str, Any]) -> dict[str, Any]:
+    """The auto treatments' section of the report: gains, share of the oracle's gain, queries,
+    detection quality, rounds, and the budget sweep (empty when no auto treatment ran).
+    """
+    diffs = summary.get("difference_to_baseline", {})
+    names = [n for n in AUTO_TREATMENTS if n in diffs]
+    if not names:
+        return {}
+    oracle = diffs.get("oracle", {}).get("mean")
+    per_op = [o["auto"] for o in results.operators if "auto" in o]
+
+    def mean_of(name: str, *path: str) -> float | None:
+        values = []
+        for o in per_op:
+            v: Any = o.get(name)
+            for p in path:
+                v = None if v is None else v.get(p)
+            if v is not None and np.isfinite(v):
+                values.append(float(v))
+        return float(np.mean(values)) if values else None
+
+    rows = {}
+    for name in names:
+        d = diffs[name]
+        rows[name] = {
+            "label": AUTO_LABELS[name],
+            "budget": BUDGETS[name],
+            "difference": d,
+            "share_of_oracle_gain": (d["mean"] / oracle) if oracle else None,
+            "query_share": mean_of(name, "query_share"),
+            "flagged_share": mean_of(name, "summary", "flagged_share"),
+            "removed_share": mean_of(name, "removed_share"),
+            "precision": mean_of(name, "flagged_vs_obstructive", "precision"),
+            "recall": mean_of(name, "flagged_vs_obstructive", "recall"),
+            "precision_any_mistake": mean_of(name, "flagged_vs_any_mistake", "precision"),
+            "asked_precision": mean_of(name, "asked_vs_obstructive", "precision"),
+            "rounds": mean_of(name, "summary", "rounds"),
+            "segments": mean_of(name, "summary", "segments"),
+            "episodes_dropped": float(
+                np.mean(
+                    [sum(r.get("episodes_dropped", 0) for r in o[name]["rounds"]) for o in per_op]
+                )
+            ),
+        }
+    aurocs = [o["auroc_all_frames"] for o in per_op if o.get("auroc_all_frames") is not None]
+    sweep = [
+        {**rows[n], "treatment": n, "budget": BUDGETS[n] or 0.0} for n in BUDGET_SWEEP if n in rows
+    ]
+    return {
+        "variants": rows,
+        "auroc_all_frames": float(np.mean(aurocs)) if aurocs else None,
+        "oracle_gain": oracle,
+        "budget_sweep": sweep,
+        "thresholds": per_op[0].get("thresholds") if per_op else None,
+    }
+
+
+def _f(v: Any, fmt: str) -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def auto_markdown(section: dict[str, Any]) -> list[str]:
+    """Markdown lines of the auto section (nothing when it is empty)."""
+    if not section:
+        return []
+    header = (
+        "| variant | diff. to baseline (pts ±SE) | 95% bootstrap CI | share of oracle gain | "
+        "queries (% frames) | flagged % | removed % | precision | recall | rounds |"
+    )
+    lines = [
+        "## The recommended pipeline and its parts (issue 10)",
+        "",
+        "Scored on every frame (no held-out fold), segment thresholds from a Gamma null fitted "
+        "to the lower half of the pooled scores (seed p = 0.01, growth p = 0.2), growth <= 8 "
+        "frames; the expert is the simulator's oracle; what it does not review is removed. "
+        "Precision and recall of the flagged frames against the obstructive labels; queries = "
+        "frames the expert was asked about.",
+        "",
+        header,
+        "|" + "---|" * 10,
+    ]
+    for row in section["variants"].values():
+        d = row["difference"]
+        lines.append(
+            f"| {row['label']} | {100 * d['mean']:+.1f} ± {100 * d['se']:.1f} | "
+            f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}] | "
+            f"{_f(row['share_of_oracle_gain'] and 100 * row['share_of_oracle_gain'], '.0f')}% | "
+            f"{_f(row['query_share'] and 100 * row['query_share'], '.1f')} | "
+            f"{_f(row['flagged_share'] and 100 * row['flagged_share'], '.1f')} | "
+            f"{_f(row['removed_share'] and 100 * row['removed_share'], '.1f')} | "
+            f"{_f(row['precision'], '.2f')} | {_f(row['recall'], '.2f')} | "
+            f"{_f(row['rounds'], '.1f')} |"
+        )
+    lines += [
+        "",
+        f"AUROC of the every-frame scores against the obstructive labels: "
+        f"{_f(section['auroc_all_frames'], '.3f')}. Oracle relabelling gains "
+        f"{_f(section['oracle_gain'] and 100 * section['oracle_gain'], '+.1f')} points. Episodes "
+        "dropped whole by the episode rule (mean per unit): "
+        + ", ".join(
+            f"{r['label']}: {r['episodes_dropped']:.2f}" for r in section["variants"].values()
+        )
+        + ".",
+        "",
+    ]
+    if section["budget_sweep"]:
+        lines += [
+            "### Budget sweep",
+            "",
+            "| expert budget | queries used (% frames) | diff. to baseline (pts ±SE) | 95% CI | "
+            "share of oracle gain |",
+            "|---|---|---|---|---|",
+        ]
+        for row in section["budget_sweep"]:
+            d = row["difference"]
+            lines.append(
+                f"| {100 * row['budget']:.0f}% | "
+                f"{_f(row['query_share'] and 100 * row['query_share'], '.1f')} | "
+                f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f} | "
+                f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}] | "
+                f"{_f(row['share_of_oracle_gain'] and 100 * row['share_of_oracle_gain'], '.0f')}% |"
+            )
+        lines.append("")
+    return lines

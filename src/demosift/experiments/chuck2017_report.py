@@ -109,7 +109,7 @@ def summarize(results: Chuck2017Results) -> dict[str, Any]:
         k: _mean_value(results, None, k)
         for k in ("demo_success", "share_jitter", "share_obstructive", "mean_length")
     }
-    return {
+    out = {
         "n_units": n_units,
         "units": "operator x data seed (success averaged over training seeds)",
         "small_sample": small,
@@ -133,6 +133,10 @@ def summarize(results: Chuck2017Results) -> dict[str, Any]:
         "wall_seconds": results.wall_seconds,
         "cutoff_hz": cfg["cutoff_hz"],
     }
+    from demosift.experiments.chuck2017_auto import auto_summary
+
+    out["auto"] = auto_summary(results, out)
+    return out
 
 
 def _mean_over_operators(results: Chuck2017Results, key: str) -> dict[str, float]:
@@ -540,6 +544,8 @@ def findings(summary: dict[str, Any]) -> list[str]:
 def write_markdown(
     results: Chuck2017Results, summary: dict[str, Any], figures: list[str], out: Path
 ) -> Path:
+    from demosift.experiments.chuck2017_auto import auto_markdown
+
     cfg = results.config
     parts = [
         "# Chuck et al. 2017 reproduced on the simulated part-extraction task",
@@ -587,6 +593,7 @@ def write_markdown(
         "",
         *[f"- {d}" for d in discussion(summary)],
         "",
+        *auto_markdown(summary.get("auto", {})),
         "## Training error at fixed iterations (table I)",
         "",
         _md_table(
