@@ -63,7 +63,7 @@ from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, did_you_mean
 
 FALLBACKS = ("remove", "robot", "keep")
-EXPERT_ANSWERS = ("correct", "replace", "remove")
+EXPERT_ANSWERS = ("correct", "replace", "remove", "extent")
 #: Per-frame treatment codes in the report's ``arrays["treatment"]``.
 TREATMENT_CODES = {
     "none": 0,
@@ -107,7 +107,9 @@ class AutoClean(CleaningMethod):
         How an answered frame is used: ``"correct"`` (default: the expert's control where it
         disagrees with the demonstrated one, the demonstrated control where it agrees, so
         correct frames keep the demonstrator's style), ``"replace"`` (the expert's control on
-        every asked frame) or ``"remove"`` (drop the frames the expert disagrees with).
+        every asked frame), ``"remove"`` (drop the frames the expert disagrees with) or
+        ``"extent"`` (the expert only finds the mistake's extent: the segment and the frames
+        beyond its edges the expert disagrees with are dropped).
     thresholds
         ``{"high": ..., "low": ...}`` to use instead of fitting them on round 1 (e.g. pooled
         over a larger dataset).
@@ -350,8 +352,10 @@ class AutoClean(CleaningMethod):
                         new_actions[asked] = got
                     elif self.expert_answers == "correct":
                         new_actions[asked[disagreed]] = got[disagreed]
-                    else:  # "remove": what the expert disagrees with goes
+                    elif self.expert_answers == "remove":  # what the expert disagrees with
                         expert_drop.extend(asked[disagreed].tolist())
+                    else:  # "extent": the segment and the run the expert found beyond it go
+                        expert_drop.extend(np.r_[rows, extra[disagreed[len(rows) :]]].tolist())
                     asked_rows.extend(asked.tolist())
                     wrong_rows = rows_in[asked[disagreed]]  # the expert found these wrong
                     flagged_round[wrong_rows[flagged_round[wrong_rows] < 0]] = r + 1
