@@ -120,10 +120,9 @@ def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_pat
     unflagged = np.flatnonzero(~report.is_issue & np.isfinite(report.scores))
     ep, fr = demos.locate(np.array([flagged[0], unflagged[0]]))
     store = tmp_path / "c.sqlite"
-    conn = C.connect(store, C.dataset_info(demos))
-    C.record(conn, C.Correction(int(ep[0]), int(fr[0]), "correct", (0.5, -0.5)))
-    C.record(conn, C.Correction(int(ep[1]), int(fr[1]), "correct", (0.25, 0.25)))
-    conn.close()
+    with C.CorrectionsStore(store, C.dataset_info(demos)) as db:
+        db.record(C.Correction(int(ep[0]), int(fr[0]), "correct", (0.5, -0.5)))
+        db.record(C.Correction(int(ep[1]), int(fr[1]), "correct", (0.25, 0.25)))
     out = tmp_path / "clean.npz"
     capsys.readouterr()
     code = run(

@@ -5,7 +5,9 @@ Read endpoints (no token needed; the server binds to 127.0.0.1 and checks the Ho
     GET  /                                  the page (static/index.html)
     GET  /static/<file>                     app.js, style.css
     GET  /api/session                       sizes, action names and bounds, progress, resume row
-    GET  /api/flagged?offset=0&limit=500    the review order, compact columns (paginated)
+    GET  /api/flagged?offset=0&limit=500    the review order (frames), compact columns (paginated)
+    GET  /api/queue?offset=0&limit=500      the review queue (segments and loose flagged frames)
+    GET  /api/items/<i>                     one queue item: kind, episode, rows, score
     GET  /api/corrections                   every stored decision, compact columns
     GET  /api/changes?since=<journal id>    journal entries after an id (other tabs' writes)
     GET  /api/frames/<row>                  one frame: controls, scores, neighbours, decision
@@ -17,29 +19,44 @@ Write endpoints (header ``X-Review-Token: <the token printed in the URL>``; opti
 ``X-Review-Client: <tab id>``, stored in the journal)::
 
     POST   /api/corrections                 {"episode": e, "frame": t, "decision":
-                                             "correct" | "remove" | "keep", "action": [..] | null}
-    DELETE /api/corrections/<e>/<t>         undo a frame back to "not reviewed"
+                                             "correct" | "remove" | "keep", "action": [..] | null,
+                                             "request": "<id>" (optional)}
+    POST   /api/corrections/batch           {"items": [the same, or "decision": null to undo]}:
+                                             one transaction, all or none (a segment's frames)
+    DELETE /api/corrections/<e>/<t>?request=<id>   undo a frame back to "not reviewed"
 
-Every refusal is a 4xx answer ``{"error": "<what is wrong and what to send>"}`` and changes
-nothing. Corrections reach the SQLite file (fsync'd) before the answer is sent.
+``request`` is the writer's id for one write: a write retried with the same id (its answer was
+lost, say, when the server was killed) is answered as before and not made twice. The token is
+kept in the corrections database, so a restarted server accepts the pages opened before.
+
+Every refusal is a 4xx answer ``{"error": "<what is wrong and what to send>"}`` (with ``"item":
+i`` naming a batch's bad item) and changes nothing. Corrections reach the SQLite file (fsync'd)
+before the answer is sent.
 """
 
 from __future__ import annotations
 
 import hmac
 import json
-import secrets
 import socket
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
-from pydantic import BaseModel, ConfigDict, StrictFloat, StrictInt, ValidationError
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    StrictFloat,
+    StrictInt,
+    StringConstraints,
+    ValidationError,
+)
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
@@ -47,6 +64,8 @@ from demosift.errors import ConfigError
 from demosift.review.session import ReviewRequestError, ReviewSession
 
 MAX_BODY_BYTES = 16 * 1024
+MAX_BATCH_BYTES = 256 * 1024
+BATCH_PATH = "/api/corrections/batch"
 TOKEN_HEADER = "X-Review-Token"
 CLIENT_HEADER = "X-Review-Client"
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1", "[::1]")
@@ -58,6 +77,9 @@ CSP = (
 )
 
 
+RequestId = Annotated[str, StringConstraints(min_length=1, max_length=64)]
+
+
 class CorrectionBody(BaseModel):
     """The body of ``POST /api/corrections``."""
 
@@ -67,10 +89,34 @@ class CorrectionBody(BaseModel):
     frame: StrictInt
     decision: Literal["correct", "remove", "keep"]
     action: list[StrictFloat | StrictInt] | None = None
+    request: RequestId | None = None
 
 
-def _error(status: int, message: str) -> JSONResponse:
-    return JSONResponse({"error": message}, status_code=status)
+class BatchItem(BaseModel):
+    """One decision of ``POST /api/corrections/batch`` (``decision`` null forgets the frame)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    episode: StrictInt
+    frame: StrictInt
+    decision: Literal["correct", "remove", "keep"] | None
+    action: list[StrictFloat | StrictInt] | None = None
+    request: RequestId | None = None
+
+
+class BatchBody(BaseModel):
+    """The body of ``POST /api/corrections/batch``."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    items: list[BatchItem]
+
+
+def _error(status: int, message: str, item: int | None = None) -> JSONResponse:
+    body: dict[str, Any] = {"error": message}
+    if item is not None:
+        body["item"] = item
+    return JSONResponse(body, status_code=status)
 
 
 def _describe_validation(errors: list[dict[str, Any]]) -> str:
@@ -90,18 +136,22 @@ def _reject_constant(name: str) -> Any:
 
 
 class _BodyLimit:
-    """Pure ASGI middleware: refuse request bodies over ``limit`` bytes with 413."""
+    """Pure ASGI middleware: refuse request bodies over ``limit`` bytes with 413.
 
-    def __init__(self, app: Any, limit: int) -> None:
-        self.app, self.limit = app, limit
+    ``limits`` gives other limits for some paths (a batch of decisions is larger).
+    """
+
+    def __init__(self, app: Any, limit: int, limits: dict[str, int] | None = None) -> None:
+        self.app, self.default, self.limits = app, limit, dict(limits or {})
 
     async def __call__(self, scope: dict, receive: Callable, send: Callable) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = self.limits.get(scope.get("path", ""), self.default)
         length = dict(scope.get("headers") or []).get(b"content-length")
-        if length is not None and (not length.isdigit() or int(length) > self.limit):
-            response = _error(413, f"request body over {self.limit} bytes")
+        if length is not None and (not length.isdigit() or int(length) > limit):
+            response = _error(413, f"request body over {limit} bytes")
             await response(scope, receive, send)
             return
         seen = 0
@@ -110,8 +160,8 @@ class _BodyLimit:
             nonlocal seen
             message = await receive()
             seen += len(message.get("body", b""))
-            if seen > self.limit:
-                raise ReviewRequestError(f"request body over {self.limit} bytes", 413)
+            if seen > limit:
+                raise ReviewRequestError(f"request body over {limit} bytes", 413)
             return message
 
         await self.app(scope, limited_receive, send)
@@ -130,7 +180,8 @@ def create_app(
     session
         What is reviewed (dataset, scores, corrections store).
     token
-        The per-session secret write requests must carry; a random one when None
+        The secret write requests must carry; when None, the one kept in the corrections
+        database (created on first use), so a restarted server accepts open pages
         (``app.state.token``).
     allowed_hosts
         Host header values accepted (guards against DNS rebinding); default the loopback names.
@@ -138,13 +189,13 @@ def create_app(
     """
     app = FastAPI(title="demosift review", docs_url=None, redoc_url=None, openapi_url=None)
     app.state.session = session
-    app.state.token = token or secrets.token_urlsafe(18)
+    app.state.token = token or session.store.secret()
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts or list(LOOPBACK_HOSTS))
-    app.add_middleware(_BodyLimit, limit=MAX_BODY_BYTES)
+    app.add_middleware(_BodyLimit, limit=MAX_BODY_BYTES, limits={BATCH_PATH: MAX_BATCH_BYTES})
 
     @app.exception_handler(ReviewRequestError)
     async def _review_error(request: Request, exc: ReviewRequestError) -> JSONResponse:
-        return _error(exc.status, str(exc))
+        return _error(exc.status, str(exc), exc.item)
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -199,6 +250,14 @@ def create_app(
     def get_flagged(offset: int = Query(0), limit: int = Query(500)) -> dict[str, Any]:
         return session.flagged_page(offset, limit)
 
+    @app.get("/api/queue")
+    def get_queue(offset: int = Query(0), limit: int = Query(500)) -> dict[str, Any]:
+        return session.queue_page(offset, limit)
+
+    @app.get("/api/items/{index}")
+    def get_item(index: int) -> dict[str, Any]:
+        return session.item(index)
+
     @app.get("/api/corrections")
     def get_corrections() -> dict[str, Any]:
         return session.corrections_snapshot()
@@ -232,40 +291,65 @@ def create_app(
     # ------------------------------------------------------------------ writes
     @app.post("/api/corrections")
     async def post_correction(request: Request, client: str = Depends(require_token)) -> Any:
-        if request.headers.get("content-type", "").split(";")[0].strip() != "application/json":
-            raise ReviewRequestError(
-                "send the correction as JSON (Content-Type: application/json)", 415
-            )
-        raw = await request.body()
-        try:
-            doc = json.loads(raw, parse_constant=_reject_constant)
-        except (ValueError, UnicodeDecodeError) as exc:
-            raise ReviewRequestError(f"request body is not valid JSON ({exc})", 400) from None
-        if not isinstance(doc, dict):
-            raise ReviewRequestError(
-                'request body must be a JSON object like {"episode": 0, "frame": 0, '
-                '"decision": "keep"}',
-                400,
-            )
+        doc = await _json_object(
+            request, 'a JSON object like {"episode": 0, "frame": 0, "decision": "keep"}'
+        )
         try:
             body = CorrectionBody.model_validate(doc)
         except ValidationError as exc:
             raise ReviewRequestError(
                 f"invalid correction: {_describe_validation(list(exc.errors()))}", 422
             ) from None
-        from starlette.concurrency import run_in_threadpool
-
         return await run_in_threadpool(
-            session.save, body.episode, body.frame, body.decision, body.action, client=client
+            session.save,
+            body.episode,
+            body.frame,
+            body.decision,
+            body.action,
+            client=client,
+            request=body.request,
         )
+
+    @app.post(BATCH_PATH)
+    async def post_batch(request: Request, client: str = Depends(require_token)) -> Any:
+        doc = await _json_object(
+            request, 'a JSON object like {"items": [{"episode": 0, "frame": 0, "decision": ...}]}'
+        )
+        try:
+            body = BatchBody.model_validate(doc)
+        except ValidationError as exc:
+            raise ReviewRequestError(
+                f"invalid batch: {_describe_validation(list(exc.errors()))}", 422
+            ) from None
+        items = [item.model_dump() for item in body.items]
+        return await run_in_threadpool(session.save_many, items, client=client)
 
     @app.delete("/api/corrections/{episode}/{frame}")
     def delete_correction(
-        episode: int, frame: int, client: str = Depends(require_token)
+        episode: int,
+        frame: int,
+        request: str | None = Query(None, min_length=1, max_length=64),
+        client: str = Depends(require_token),
     ) -> dict[str, Any]:
-        return session.forget(episode, frame, client=client)
+        return session.forget(episode, frame, client=client, request=request)
 
     return app
+
+
+async def _json_object(request: Request, expected: str) -> dict[str, Any]:
+    """The request's JSON body, refused (4xx) unless it is a JSON object without NaN/Infinity."""
+    if request.headers.get("content-type", "").split(";")[0].strip() != "application/json":
+        raise ReviewRequestError(
+            "send the correction as JSON (Content-Type: application/json)", 415
+        )
+    raw = await request.body()
+    try:
+        doc = json.loads(raw, parse_constant=_reject_constant)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ReviewRequestError(f"request body is not valid JSON ({exc})", 400) from None
+    if not isinstance(doc, dict):
+        raise ReviewRequestError(f"request body must be {expected}", 400)
+    return doc
 
 
 def session_url(host: str, port: int, token: str) -> str:

@@ -8,12 +8,18 @@ A :class:`ReviewSession` joins three things:
   (``heldout_predictions``) and which frames are flagged for the expert (``is_issue``); read
   from a scores file (``demosift score``: an :class:`~demosift.clean.base.IssueReport`) or from a
   dataset carrying ``cv_error`` / ``heldout_predictions`` annotations;
-- the corrections database (SQLite, :mod:`demosift.clean.corrections`), written one correction
-  at a time, durably, so a killed server or a closed browser loses at most the write in flight.
+- the corrections database (:class:`~demosift.clean.corrections.CorrectionsStore`), written one
+  correction at a time, durably, so a killed server or a closed browser loses at most the write
+  in flight.
 
-Flagged frames are reviewed highest score first. Frames are named by flat ``row`` on the wire
-and by ``(episode, frame)`` in the corrections file. Every method validates its input and raises
-:class:`ReviewRequestError` (with an HTTP status) rather than writing anything doubtful.
+The review queue is a list of **items**, highest score first: the report's segments (contiguous
+runs of suspect frames inside one episode, ``IssueReport.segments``: episode, start, stop,
+score) and the flagged frames outside any segment, one item each. A report without segments
+gives one item per flagged frame. The reviewer decides per frame (a segment's decision is one
+correction per frame of it), so the corrections file stays per frame. Frames are named by flat
+``row`` on the wire and by ``(episode, frame)`` in the corrections file. Every method validates
+its input and raises :class:`ReviewRequestError` (with an HTTP status) rather than writing
+anything doubtful.
 
 Glossary: ``u_H`` -> ``demonstrated`` (the dataset's ``actions``), ``u_R`` -> ``policy``
 (``heldout_predictions``), ``tau`` -> the scores file's ``info["threshold"]``.
@@ -21,9 +27,8 @@ Glossary: ``u_H`` -> ``demonstrated`` (the dataset's ``actions``), ``u_R`` -> ``
 
 from __future__ import annotations
 
-import json
 import math
-import threading
+import secrets
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,10 +36,12 @@ from typing import Any
 
 import numpy as np
 
-from demosift.clean import corrections as store
 from demosift.clean.base import IssueReport
 from demosift.clean.corrections import (
+    DECISIONS,
     Correction,
+    CorrectionsStore,
+    Recorded,
     dataset_fingerprint,
     dataset_info,
 )
@@ -45,15 +52,22 @@ DEFAULT_TOP_FRACTION = 0.05
 """Share of highest-error frames flagged when a dataset carries no decision (Chuck et al.)."""
 
 MAX_PAGE = 2000
+MAX_BATCH = 200
+"""Most frames one batch write may decide (a segment's frames, or the page's queued writes)."""
+SEGMENT_DTYPE = np.dtype([("episode", "i8"), ("start", "i8"), ("stop", "i8"), ("score", "f8")])
+"""``IssueReport.segments``: episode, flat start row, flat stop row (exclusive), score."""
+MAX_SHOWN_FRAMES = 64
+"""Most frames of a segment the page shows in its strip at once (a window round the frame)."""
 META_FIELDS = ("operator", "index", "success", "source", "name")
 
 
 class ReviewRequestError(DemosiftError, ValueError):
     """A request the review app refuses; ``status`` is the HTTP status to answer with."""
 
-    def __init__(self, message: str, status: int = 422) -> None:
+    def __init__(self, message: str, status: int = 422, *, item: int | None = None) -> None:
         super().__init__(message)
         self.status = status
+        self.item = item
 
 
 @dataclass(frozen=True)
@@ -74,6 +88,8 @@ class ReviewInputs:
         N fold ids, or None.
     info
         The scores' metadata (threshold, rule, ...), JSON-able.
+    segments
+        Contiguous suspect runs (:data:`SEGMENT_DTYPE`), or None / 0 rows for none.
     """
 
     scores: np.ndarray
@@ -82,6 +98,7 @@ class ReviewInputs:
     cv_error: np.ndarray | None = None
     fold: np.ndarray | None = None
     info: dict[str, Any] | None = None
+    segments: np.ndarray | None = None
 
 
 def is_scores_file(path: str | Path) -> bool:
@@ -149,6 +166,9 @@ def inputs_from_report(report: IssueReport, demos: Demonstrations, path: Path) -
         )
     cv_error = report.arrays.get("cv_error")
     fold = report.arrays.get("fold")
+    segments = getattr(report, "segments", None)
+    if segments is None:
+        segments = _stored_segments(path)
     return ReviewInputs(
         scores=_as_rows(report.scores, n, "scores", path).astype(np.float64),
         is_issue=_as_rows(report.is_issue, n, "is_issue", path).astype(bool),
@@ -156,7 +176,66 @@ def inputs_from_report(report: IssueReport, demos: Demonstrations, path: Path) -
         cv_error=None if cv_error is None else _as_rows(cv_error, n, "cv_error", path),
         fold=None if fold is None else _as_rows(fold, n, "fold", path),
         info=dict(report.info),
+        segments=None if segments is None else check_segments(segments, demos, path),
     )
+
+
+def _stored_segments(path: Path) -> np.ndarray | None:
+    """``report/segments`` of a scores file, for an IssueReport class that does not read it."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        found = f.get("report/segments")
+        return None if found is None else np.asarray(found[()])
+
+
+def check_segments(segments: Any, demos: Demonstrations, path: Path) -> np.ndarray:
+    """Validate segments against the dataset; returns them as :data:`SEGMENT_DTYPE`.
+
+    Each must lie inside one episode (``start < stop``, flat rows) and none may overlap.
+    """
+    arr = np.asarray(segments)
+    names = arr.dtype.names or ()
+    missing = [k for k in SEGMENT_DTYPE.names if k not in names]
+    if arr.ndim != 1 or missing:
+        raise FormatError(
+            f"segments must be a 1-D table with fields {list(SEGMENT_DTYPE.names)}; found "
+            f"shape {arr.shape} and fields {list(names)}",
+            path=path,
+            key="segments",
+        )
+    out = np.empty(len(arr), dtype=SEGMENT_DTYPE)
+    for k in SEGMENT_DTYPE.names:
+        out[k] = arr[k]
+    n, e = demos.n_frames, demos.n_episodes
+    for i, (episode, start, stop, _) in enumerate(out.tolist()):
+        if not 0 <= episode < e:
+            raise FormatError(
+                f"segment {i} names episode {episode}; the dataset has 0..{e - 1}",
+                path=path,
+                key="segments",
+            )
+        lo = int(demos.episode_starts[episode])
+        hi = lo + int(demos.episode_lengths[episode])
+        if not lo <= start < stop <= hi:
+            raise FormatError(
+                f"segment {i} spans rows {start}..{stop} (stop exclusive), not inside episode "
+                f"{episode} (rows {lo}..{hi}) of {n} rows",
+                path=path,
+                key="segments",
+                episode=int(episode),
+            )
+    by_start = np.argsort(out["start"], kind="stable")
+    overlap = np.flatnonzero(out["start"][by_start][1:] < out["stop"][by_start][:-1])
+    if overlap.size:
+        a, b = by_start[overlap[0]], by_start[overlap[0] + 1]
+        raise FormatError(
+            f"segments {a} and {b} overlap (rows {out['start'][a]}..{out['stop'][a]} and "
+            f"{out['start'][b]}..{out['stop'][b]})",
+            path=path,
+            key="segments",
+        )
+    return out
 
 
 def inputs_from_annotations(
@@ -248,20 +327,58 @@ class ReviewSession:
         self.title = title or Path(demos.source or "dataset").name
         self.corrections_path = Path(corrections_path)
         n = demos.n_frames
-        scores = np.where(np.isfinite(inputs.scores), inputs.scores, -np.inf)
-        flagged = np.flatnonzero(inputs.is_issue)
-        self.order = flagged[np.lexsort((flagged, -scores[flagged]))].astype(np.int64)
-        self.rank = np.full(n, -1, dtype=np.int64)
-        self.rank[self.order] = np.arange(len(self.order))
         self.episode_of = demos.episode_index
         self.starts = demos.episode_starts
+        self._build_queue()
+        self.rank = np.full(n, -1, dtype=np.int64)
+        self.rank[self.order] = np.arange(len(self.order))
         self.image_key = _image_key(demos)
         self.state_key = "state" if "state" in demos.observations else None
         self.path_xy = _path_xy(demos)
         self.pad_low, self.pad_high = _pad_range(demos, inputs.heldout_predictions)
         self._state_range: tuple[np.ndarray, np.ndarray] | None = None
-        self._lock = threading.RLock()  # one sqlite connection, many server threads
-        self._conn = store.connect(self.corrections_path, dataset_info(demos))
+        self.store = CorrectionsStore(self.corrections_path, dataset_info(demos))
+        self.instance = secrets.token_hex(6)  # tells the page a restarted server from this one
+
+    def _build_queue(self) -> None:
+        """The review items (segments, and flagged frames outside them), highest score first.
+
+        Sets ``segments``, ``item_kind`` (``"segment"`` / ``"frame"``), ``item_start``,
+        ``item_stop`` (flat rows, stop exclusive), ``item_score``, ``item_offset`` (where each
+        item's rows begin in ``order``), ``order`` (every row to review, item after item) and
+        ``item_of`` (row -> item, -1 outside the queue).
+        """
+        n = self.demos.n_frames
+        scores = np.where(np.isfinite(self.inputs.scores), self.inputs.scores, -np.inf)
+        segments = self.inputs.segments
+        self.segments = (
+            np.zeros(0, dtype=SEGMENT_DTYPE) if segments is None else np.asarray(segments)
+        )
+        in_segment = np.zeros(n, dtype=bool)
+        for start, stop in zip(self.segments["start"].tolist(), self.segments["stop"].tolist()):
+            in_segment[start:stop] = True
+        loose = np.flatnonzero(self.inputs.is_issue & ~in_segment)
+        seg_score = np.where(np.isfinite(self.segments["score"]), self.segments["score"], -np.inf)
+        starts = np.concatenate([self.segments["start"], loose]).astype(np.int64)
+        stops = np.concatenate([self.segments["stop"], loose + 1]).astype(np.int64)
+        item_scores = np.concatenate([seg_score, scores[loose]])
+        kind = np.array(["segment"] * len(self.segments) + ["frame"] * len(loose), dtype=object)
+        by = np.lexsort((starts, -item_scores))
+        self.item_kind = kind[by]
+        self.item_start, self.item_stop = starts[by], stops[by]
+        self.item_score = np.concatenate([self.segments["score"], self.inputs.scores[loose]])[by]
+        self.item_segment = np.concatenate(
+            [np.arange(len(self.segments)), np.full(len(loose), -1)]
+        )[by].astype(np.int64)
+        lengths = self.item_stop - self.item_start
+        self.item_offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        self.order = (
+            np.concatenate([np.arange(a, b) for a, b in zip(self.item_start, self.item_stop)])
+            if len(by)
+            else np.zeros(0, dtype=np.int64)
+        ).astype(np.int64)
+        self.item_of = np.full(n, -1, dtype=np.int64)
+        self.item_of[self.order] = np.repeat(np.arange(len(by)), lengths)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -321,14 +438,19 @@ class ReviewSession:
         """
         from demosift.data.io import close as close_dataset
 
-        with self._lock:
-            self._conn.close()
+        self.store.close()
         close_dataset(self.demos)
 
     # ------------------------------------------------------------------ identifying frames
     @property
     def n_flagged(self) -> int:
+        """Frames to review: the flagged frames and every frame of a segment."""
         return len(self.order)
+
+    @property
+    def n_items(self) -> int:
+        """Entries of the review queue (a segment counts once)."""
+        return len(self.item_start)
 
     def check_row(self, row: int) -> int:
         """Return ``row`` if the dataset has it, else raise a 404 :class:`ReviewRequestError`."""
@@ -373,7 +495,9 @@ class ReviewSession:
             "n_frames": demos.n_frames,
             "n_episodes": demos.n_episodes,
             "n_flagged": self.n_flagged,
-            "reviewed": self.reviewed_count(),
+            "n_items": self.n_items,
+            "n_segments": len(self.segments),
+            **self.progress(),
             "action_dim": demos.action_dim,
             "action_names": demos.action_names,
             "action_low": _json_action(self.pad_low),
@@ -387,6 +511,57 @@ class ReviewSession:
             "control_hz": demos.control_hz,
             "resume_row": self.resume_row(),
             "journal_id": self.journal_head(),
+            "store_id": self.store.store_id,
+            "instance": self.instance,
+        }
+
+    def queue_page(self, offset: int = 0, limit: int = 500) -> dict[str, Any]:
+        """One page of the review queue (items: segments and loose flagged frames).
+
+        Compact columns: ``kind``, ``episode``, ``start_row``, ``stop_row`` (exclusive),
+        ``start`` and ``stop`` (frames within the episode, stop exclusive), ``score``.
+        """
+        if offset < 0 or not 1 <= limit <= MAX_PAGE:
+            raise ReviewRequestError(
+                f"offset must be >= 0 and limit in 1..{MAX_PAGE}; got offset={offset}, "
+                f"limit={limit}",
+                400,
+            )
+        take = slice(offset, offset + limit)
+        start, stop = self.item_start[take], self.item_stop[take]
+        episodes = self.episode_of[start]
+        first = self.starts[episodes]
+        return {
+            "offset": offset,
+            "total": self.n_items,
+            "kind": self.item_kind[take].tolist(),
+            "episode": episodes.tolist(),
+            "start_row": start.tolist(),
+            "stop_row": stop.tolist(),
+            "start": (start - first).tolist(),
+            "stop": (stop - first).tolist(),
+            "score": [_round_or_none(v) for v in self.item_score[take]],
+        }
+
+    def item(self, index: int) -> dict[str, Any]:
+        """One queue item: its kind, episode, rows and score (``index`` in 0..n_items-1)."""
+        if not 0 <= index < self.n_items:
+            raise ReviewRequestError(
+                f"unknown queue item {index}: the queue has {self.n_items} items", 404
+            )
+        start, stop = int(self.item_start[index]), int(self.item_stop[index])
+        episode = int(self.episode_of[start])
+        first = int(self.starts[episode])
+        return {
+            "index": int(index),
+            "kind": str(self.item_kind[index]),
+            "segment": int(self.item_segment[index]),
+            "episode": episode,
+            "start_row": start,
+            "stop_row": stop,
+            "start": start - first,
+            "stop": stop - first,
+            "score": _round_or_none(self.item_score[index]),
         }
 
     def flagged_page(self, offset: int = 0, limit: int = 500) -> dict[str, Any]:
@@ -406,7 +581,7 @@ class ReviewSession:
             "row": rows.tolist(),
             "episode": episodes.tolist(),
             "frame": (rows - self.starts[episodes]).tolist(),
-            "score": [round(float(s), 4) if math.isfinite(s) else None for s in scores],
+            "score": [_round_or_none(v) for v in scores],
         }
 
     def frame(self, row: int) -> dict[str, Any]:
@@ -415,10 +590,21 @@ class ReviewSession:
         demos, inputs = self.demos, self.inputs
         episode, frame = self.key_of(row)
         length = int(demos.episode_lengths[episode])
-        lo, hi = max(0, frame - 4), min(length, frame + 5)
-        neighbour_rows = np.arange(lo, hi) + int(self.starts[episode])
-        with self._lock:
-            correction = self._correction_at(episode, frame)
+        first = int(self.starts[episode])
+        index = int(self.item_of[row])
+        item = self.item(index) if index >= 0 else None
+        if item is not None and item["kind"] == "segment":
+            # the segment's frames and two on each side (its extent may be wrong), or a
+            # window round this frame when the segment is longer than the strip
+            lo, hi = max(0, item["start"] - 2), min(length, item["stop"] + 2)
+            if hi - lo > MAX_SHOWN_FRAMES:
+                lo = max(lo, min(frame - MAX_SHOWN_FRAMES // 2, hi - MAX_SHOWN_FRAMES))
+                hi = lo + MAX_SHOWN_FRAMES
+        else:
+            lo, hi = max(0, frame - 4), min(length, frame + 5)
+        neighbour_rows = np.arange(lo, hi) + first
+        found = self.store.get(episode, frame)
+        correction = None if found is None else _correction_json(found)
         state = None
         if self.state_key is not None:
             vec = np.asarray(demos.observations[self.state_key][row], dtype=np.float64).ravel()
@@ -431,6 +617,7 @@ class ReviewSession:
             "episode_length": length,
             "rank": int(self.rank[row]) if self.rank[row] >= 0 else None,
             "flagged": bool(self.rank[row] >= 0),
+            "item": item,
             "score": _finite_or_none(inputs.scores[row]),
             "cv_error": None if inputs.cv_error is None else _finite_or_none(inputs.cv_error[row]),
             "fold": None if inputs.fold is None else int(inputs.fold[row]),
@@ -444,6 +631,7 @@ class ReviewSession:
                     "row": int(r),
                     "frame": int(r - self.starts[episode]),
                     "flagged": bool(self.rank[r] >= 0),
+                    "in_item": bool(index >= 0 and self.item_of[r] == index),
                 }
                 for r in neighbour_rows
             ],
@@ -465,60 +653,73 @@ class ReviewSession:
 
     def corrections_snapshot(self) -> dict[str, Any]:
         """Every stored decision as compact columns, plus the journal head to poll from."""
-        with self._lock:
-            rows = self._conn.execute(
-                "SELECT episode, frame, decision, action FROM corrections"
-            ).fetchall()
-            head = self.journal_head()
+        head = self.journal_head()
+        found = self.store.read()
         out: dict[str, list[Any]] = {"row": [], "decision": [], "action": []}
-        for episode, frame, decision, action in rows:
+        for (episode, frame), c in found.items():
             try:
-                row = self.row_of(int(episode), int(frame))
+                row = self.row_of(episode, frame)
             except ReviewRequestError:
                 continue  # cannot happen for a store whose fingerprint matched
             out["row"].append(row)
-            out["decision"].append(decision)
-            out["action"].append(None if action is None else json.loads(action))
+            out["decision"].append(c.decision)
+            out["action"].append(None if c.action is None else list(c.action))
         return {**out, "journal_id": head}
 
     def changes(self, since: int) -> dict[str, Any]:
         """Journal entries after id ``since`` (what other tabs wrote), oldest first."""
         if since < 0:
             raise ReviewRequestError(f"since must be >= 0, got {since}", 400)
-        with self._lock:
-            entries = self._conn.execute(
-                "SELECT id, episode, frame, decision, action, client FROM journal "
-                "WHERE id > ? ORDER BY id LIMIT 5000",
-                (since,),
-            ).fetchall()
-            head = self.journal_head()
+        entries = self.store.changes(since, limit=5000)
+        head = entries[-1].id if len(entries) == 5000 else self.journal_head()
         changes = []
-        for jid, episode, frame, decision, action, client in entries:
+        for entry in entries:
             try:
-                row = self.row_of(int(episode), int(frame))
+                row = self.row_of(entry.episode, entry.frame)
             except ReviewRequestError:
                 continue
             changes.append(
                 {
-                    "id": jid,
+                    "id": entry.id,
                     "row": row,
-                    "decision": decision,
-                    "action": None if action is None else json.loads(action),
-                    "client": client,
+                    "decision": entry.decision,
+                    "action": None if entry.action is None else list(entry.action),
+                    "client": entry.client,
                 }
             )
-        return {"changes": changes, "journal_id": head, "reviewed": self.reviewed_count()}
+        return {
+            "changes": changes,
+            "journal_id": head,
+            **self.progress(),
+            "store_id": self.store.store_id,
+            "instance": self.instance,
+        }
 
     def reviewed_count(self) -> int:
-        """How many flagged frames have a decision."""
+        """How many frames of the queue have a decision."""
         reviewed = self._reviewed_rows()
         return int(np.count_nonzero(self.rank[reviewed] >= 0)) if reviewed.size else 0
+
+    def progress(self) -> dict[str, int]:
+        """Frames of the queue decided (``reviewed``), and segments with every frame decided."""
+        reviewed = self._reviewed_rows()
+        done = np.zeros(self.demos.n_frames, dtype=bool)
+        done[reviewed] = True
+        segment_items = np.flatnonzero(self.item_kind == "segment")
+        complete = 0
+        for index in segment_items.tolist():
+            if done[self.item_start[index] : self.item_stop[index]].all():
+                complete += 1
+        return {
+            "reviewed": int(np.count_nonzero(done[self.order])),
+            "reviewed_segments": complete,
+        }
 
     def resume_row(self) -> int | None:
         """Where the expert left off.
 
-        The first unreviewed flagged frame after the last one decided (wrapping round), else
-        the last decided; None when nothing is flagged.
+        The first unreviewed queued frame after the last one decided (wrapping round), else
+        the last decided; None when the queue is empty.
         """
         if not self.n_flagged:
             return None
@@ -568,10 +769,8 @@ class ReviewSession:
     # ------------------------------------------------------------------ writing
     def validate_action(self, action: Sequence[float] | None, decision: str) -> list[float] | None:
         """Check a corrected control: present exactly for ``correct``, finite, within bounds."""
-        if decision not in store.DECISIONS:
-            raise ReviewRequestError(
-                f"decision must be one of {list(store.DECISIONS)}, got {decision!r}"
-            )
+        if decision not in DECISIONS:
+            raise ReviewRequestError(f"decision must be one of {list(DECISIONS)}, got {decision!r}")
         if decision != "correct":
             if action is not None:
                 raise ReviewRequestError(f"a {decision!r} decision takes no action; send null")
@@ -606,65 +805,84 @@ class ReviewSession:
         action: Sequence[float] | None = None,
         *,
         client: str = "",
+        request: str | None = None,
     ) -> dict[str, Any]:
         """Store one decision durably (latest per frame wins; every write journalled).
 
         Returns the stored correction, the one it replaced (for undo), the journal id and the
-        progress count. Nothing is written when the request is invalid.
+        progress count. Nothing is written when the request is invalid. A ``request`` id seen
+        before is answered as it was, without writing again (a retried write).
         """
-        row = self.row_of(episode, frame)
-        values = self.validate_action(action, decision)
-        correction = Correction(episode, frame, decision, values, self.reviewer)  # type: ignore[arg-type]
-        with self._lock:
-            previous = self._correction_at(episode, frame)
-            stamped = store.record(self._conn, correction, client=client)
-            head = self.journal_head()
-        return {
-            "row": row,
-            "correction": _correction_json(stamped),
-            "previous": previous,
-            "journal_id": head,
-            "reviewed": self.reviewed_count(),
-        }
+        batch = self.save_many(
+            [
+                {
+                    "episode": episode,
+                    "frame": frame,
+                    "decision": decision,
+                    "action": action,
+                    "request": request,
+                }
+            ],
+            client=client,
+        )
+        progress = {k: batch[k] for k in ("reviewed", "reviewed_segments")}
+        return {**batch["saved"][0], **progress}
 
-    def forget(self, episode: int, frame: int, *, client: str = "") -> dict[str, Any]:
+    def forget(
+        self, episode: int, frame: int, *, client: str = "", request: str | None = None
+    ) -> dict[str, Any]:
         """Undo a frame back to 'not reviewed' (journalled as ``undo``)."""
-        row = self.row_of(episode, frame)
-        with self._lock:
-            previous = self._correction_at(episode, frame)
-            store.delete(self._conn, episode, frame, client=client)
-            head = self.journal_head()
+        return self.save(episode, frame, None, None, client=client, request=request)  # type: ignore[arg-type]
+
+    def save_many(self, items: Sequence[dict[str, Any]], *, client: str = "") -> dict[str, Any]:
+        """Store several frames' decisions in one transaction: all of them, or none.
+
+        Each item is ``{"episode", "frame", "decision" (None forgets), "action", "request"}``.
+        Every item is checked before anything is written; the first bad one is named
+        (``item`` in the error) and nothing is stored.
+        """
+        if not 1 <= len(items) <= MAX_BATCH:
+            raise ReviewRequestError(f"send 1..{MAX_BATCH} decisions at once, got {len(items)}")
+        writes = []
+        seen: set[tuple[int, int]] = set()
+        for i, it in enumerate(items):
+            try:
+                row = self.row_of(it["episode"], it["frame"])
+                key = (int(it["episode"]), int(it["frame"]))
+                if key in seen:
+                    raise ReviewRequestError("the same frame twice in one batch; send it once")
+                seen.add(key)
+                decision = it["decision"]
+                if decision is None:
+                    if it.get("action") is not None:
+                        raise ReviewRequestError("an undo (decision null) takes no action")
+                    correction = None
+                else:
+                    values = self.validate_action(it.get("action"), decision)
+                    correction = Correction(*key, decision, values, self.reviewer)
+            except ReviewRequestError as exc:
+                where = (
+                    ""
+                    if len(items) == 1
+                    else f"item {i} (episode {it['episode']}, frame {it['frame']}): "
+                )
+                raise ReviewRequestError(f"{where}{exc}", exc.status, item=i) from None
+            writes.append((row, key, correction, it.get("request")))
+        try:
+            done = self.store.write([(k, c, r) for _, k, c, r in writes], client=client)
+        except ValueError as exc:  # a request id reused for another frame
+            raise ReviewRequestError(str(exc), 409) from None
         return {
-            "row": row,
-            "correction": None,
-            "previous": previous,
-            "journal_id": head,
-            "reviewed": self.reviewed_count(),
+            "saved": [_recorded_json(row, rec) for (row, *_), rec in zip(writes, done)],
+            "journal_id": self.journal_head(),
+            **self.progress(),
         }
 
     # ------------------------------------------------------------------ internals
-    def _correction_at(self, episode: int, frame: int) -> dict[str, Any] | None:
-        found = self._conn.execute(
-            "SELECT decision, action, reviewer, updated_at FROM corrections "
-            "WHERE episode=? AND frame=?",
-            (episode, frame),
-        ).fetchone()
-        if found is None:
-            return None
-        decision, action, reviewer, updated_at = found
-        return {
-            "decision": decision,
-            "action": None if action is None else json.loads(action),
-            "reviewer": reviewer,
-            "updated_at": updated_at,
-        }
-
     def _reviewed_rows(self) -> np.ndarray:
-        with self._lock:
-            keys = self._conn.execute("SELECT episode, frame FROM corrections").fetchall()
-        if not keys:
+        arr = self.store.keys()
+        if not len(arr):
             return np.zeros(0, dtype=np.int64)
-        arr = np.asarray(keys, dtype=np.int64)
         ok = (arr[:, 0] >= 0) & (arr[:, 0] < self.demos.n_episodes)
         arr = arr[ok]
         ok = (arr[:, 1] >= 0) & (arr[:, 1] < self.demos.episode_lengths[arr[:, 0]])
@@ -672,14 +890,9 @@ class ReviewSession:
         return self.starts[arr[:, 0]] + arr[:, 1]
 
     def _last_decided_rank(self) -> int | None:
-        with self._lock:
-            entries = self._conn.execute(
-                "SELECT episode, frame FROM journal WHERE decision != 'undo' ORDER BY id DESC "
-                "LIMIT 200"
-            ).fetchall()
-        for episode, frame in entries:
+        for episode, frame in self.store.recently_decided(200):
             try:
-                rank = self.rank[self.row_of(int(episode), int(frame))]
+                rank = self.rank[self.row_of(episode, frame)]
             except ReviewRequestError:
                 continue
             if rank >= 0:
@@ -688,8 +901,7 @@ class ReviewSession:
 
     def journal_head(self) -> int:
         """The id of the latest journal entry (0 for an empty journal)."""
-        with self._lock:
-            return int(self._conn.execute("SELECT COALESCE(MAX(id), 0) FROM journal").fetchone()[0])
+        return self.store.journal_head()
 
     def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         if self._state_range is None:
@@ -702,6 +914,21 @@ class ReviewSession:
                 highs.append(flat.max(axis=0))
             self._state_range = (np.min(lows, axis=0), np.max(highs, axis=0))
         return self._state_range
+
+
+def _round_or_none(value: Any) -> float | None:
+    value = float(value)
+    return round(value, 4) if math.isfinite(value) else None
+
+
+def _recorded_json(row: int, rec: Recorded) -> dict[str, Any]:
+    return {
+        "row": row,
+        "correction": None if rec.correction is None else _correction_json(rec.correction),
+        "previous": None if rec.previous is None else _correction_json(rec.previous),
+        "journal_id": rec.journal_id,
+        "replayed": rec.replayed,
+    }
 
 
 def _correction_json(c: Correction) -> dict[str, Any]:
