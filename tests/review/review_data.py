@@ -29,6 +29,7 @@ class Scored:
     data: Path
     scores: Path
     report: IssueReport
+    segments: np.ndarray | None = None
 
 
 def make_scored(
@@ -42,8 +43,16 @@ def make_scored(
     n_folds: int = 6,
     seed: int = 0,
     data_name: str = "demos.npz",
+    segment_reach: int | None = None,
 ) -> Scored:
-    """Save a make_demos dataset (``data_name``: .npz or .h5) and its scores file (.h5)."""
+    """Save a make_demos dataset (``data_name``: .npz or .h5) and its scores file (.h5).
+
+    With ``segment_reach`` the report also carries segments (contract 3 of the shared
+    contracts: ``IssueReport.segments``, saved as ``report/segments``): each flagged frame
+    grown by ``segment_reach`` frames on each side within its episode, overlapping runs merged,
+    scored by their highest frame score, sorted by score. (A stand-in for the detector's own
+    segments, so the app is tested against the contract before that detector lands.)
+    """
     demos = make_demos(
         n_episodes=n_episodes,
         length=length,
@@ -82,17 +91,47 @@ def make_scored(
             "fold": fold,
         },
     )
+    segments = None
+    if segment_reach is not None:
+        segments = grow_segments(demos, report.scores, report.is_issue, segment_reach)
+        if hasattr(report, "segments"):  # IssueReport knows segments (contract 3 landed)
+            report.segments = segments
     scores_path = report.save(directory / "scores.h5")
-    return Scored(data=data, scores=scores_path, report=report)
+    if segments is not None and not hasattr(report, "segments"):
+        import h5py
+
+        with h5py.File(scores_path, "a") as f:
+            f["report"].create_dataset("segments", data=segments)
+    return Scored(data=data, scores=scores_path, report=report, segments=segments)
+
+
+SEGMENT_DTYPE = np.dtype([("episode", "i8"), ("start", "i8"), ("stop", "i8"), ("score", "f8")])
+
+
+def grow_segments(demos, scores: np.ndarray, is_issue: np.ndarray, reach: int) -> np.ndarray:
+    """Flagged frames grown by ``reach`` frames each side inside their episode, runs merged."""
+    runs: list[list[float]] = []
+    for row in np.flatnonzero(is_issue).tolist():
+        episode = int(demos.episode_index[row])
+        lo = int(demos.episode_starts[episode])
+        hi = lo + int(demos.episode_lengths[episode])
+        start, stop = max(lo, row - reach), min(hi, row + reach + 1)
+        if runs and runs[-1][0] == episode and start <= runs[-1][2]:
+            runs[-1][2] = max(runs[-1][2], stop)
+        else:
+            runs.append([episode, start, stop])
+    out = np.array([(e, a, b, float(np.max(scores[a:b]))) for e, a, b in runs], dtype=SEGMENT_DTYPE)
+    return out[np.argsort(-out["score"], kind="stable")]
 
 
 class ReviewServer:
     """`python -m demosift review ... --port 0` as a subprocess; knows its URL and token."""
 
-    def __init__(self, *args: str) -> None:
+    def __init__(self, *args: str, port: int = 0) -> None:
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "250"}
+        self.args = args
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "demosift", "review", *args, "--port", "0"],
+            [sys.executable, "-m", "demosift", "review", *args, "--port", str(port)],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
@@ -116,6 +155,7 @@ class ReviewServer:
         self.url = url
         self.base, query = url.split("/?", 1)
         self.token = query.removeprefix("token=")
+        self.port = int(self.base.rsplit(":", 1)[1])
 
     def client(self, tab: str) -> httpx.Client:
         headers = {"X-Review-Token": self.token, "X-Review-Client": tab}

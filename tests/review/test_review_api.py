@@ -504,3 +504,179 @@ def test_hdf5_dataset_images_are_read_one_frame_at_a_time(tmp_path):
         np.testing.assert_array_equal(pixels, expected.observations["image"][321])
     finally:
         session.close()
+
+
+# ---------------------------------------------------------------------- retried writes, restarts
+def test_a_retried_write_is_answered_without_writing_again(client, session):
+    body = {"episode": 4, "frame": 2, "decision": "remove", "request": "tab-a.1"}
+    first = client.post("/api/corrections", json=body, headers=AUTH).json()
+    again = client.post("/api/corrections", json=body, headers=AUTH)
+    assert again.status_code == 200 and again.json()["replayed"] is True
+    assert again.json()["journal_id"] == first["journal_id"]
+    assert db_state(session.corrections_path)[1] == 1
+    reused = client.post(
+        "/api/corrections", json={**body, "frame": 3}, headers=AUTH
+    )  # one id for another frame: a client bug, refused
+    assert reused.status_code == 409 and "tab-a.1" in reused.json()["error"]
+    undo = client.delete("/api/corrections/4/2?request=tab-a.2", headers=AUTH)
+    assert client.delete("/api/corrections/4/2?request=tab-a.2", headers=AUTH).json()["replayed"]
+    assert undo.json()["correction"] is None and db_state(session.corrections_path)[1] == 2
+
+
+def test_batch_writes_all_or_nothing_and_name_the_bad_item(client, session):
+    items = [
+        {
+            "episode": 1,
+            "frame": f,
+            "decision": "correct",
+            "action": [0.1 * f, 0.0],
+            "request": f"b{f}",
+        }
+        for f in range(5)
+    ]
+    res = client.post("/api/corrections/batch", json={"items": items}, headers=AUTH)
+    assert res.status_code == 200, res.text
+    saved = res.json()["saved"]
+    assert [s["row"] for s in saved] == [40, 41, 42, 43, 44]
+    assert len({s["journal_id"] for s in saved}) == 5
+    before = db_state(session.corrections_path)
+    bad = [
+        {"episode": 2, "frame": 0, "decision": "keep"},
+        {"episode": 2, "frame": 1, "decision": "correct", "action": [5.0, 0.0]},
+    ]
+    refused = client.post("/api/corrections/batch", json={"items": bad}, headers=AUTH)
+    assert refused.status_code == 422 and refused.json()["item"] == 1
+    assert "item 1 (episode 2, frame 1)" in refused.json()["error"]
+    assert db_state(session.corrections_path) == before  # the good item was not stored either
+    undo = [
+        {"episode": 1, "frame": 0, "decision": None},
+        {"episode": 1, "frame": 1, "decision": None},
+    ]
+    res = client.post("/api/corrections/batch", json={"items": undo}, headers=AUTH)
+    assert [s["correction"] for s in res.json()["saved"]] == [None, None]
+    assert sorted(load_corrections(session.corrections_path)) == [(1, 2), (1, 3), (1, 4)]
+    for body, status in (
+        ({"items": []}, 422),
+        ({"items": [{"episode": 1, "frame": 0, "decision": "keep"}] * 2}, 422),
+        ({"items": [{"episode": 1, "frame": 0, "decision": "keep"}]}, None),
+    ):
+        res = client.post("/api/corrections/batch", json=body, headers=AUTH)
+        assert res.status_code == (status or 200), res.text
+    assert client.post("/api/corrections/batch", json={"items": []}).status_code == 403
+
+
+def test_the_token_is_kept_with_the_corrections(scored):
+    first = ReviewSession.open(scored.scores)
+    token = create_app(first).state.token
+    store_id = first.store.store_id
+    first.close()
+    again = ReviewSession.open(scored.scores)  # a restarted server on the same database
+    try:
+        assert create_app(again).state.token == token and again.store.store_id == store_id
+        assert again.summary()["store_id"] == store_id
+        with TestClient(create_app(again), base_url="http://127.0.0.1") as c:
+            headers = {"X-Review-Token": token}
+            body = {"episode": 0, "frame": 0, "decision": "keep"}
+            assert c.post("/api/corrections", json=body, headers=headers).status_code == 200
+    finally:
+        again.close()
+
+
+# ---------------------------------------------------------------------- segments
+@pytest.fixture
+def segmented(tmp_path):
+    s = make_scored(tmp_path, segment_reach=2)
+    session = ReviewSession.open(s.scores, reviewer="ana")
+    with TestClient(create_app(session, token=TOKEN), base_url="http://127.0.0.1") as c:
+        yield s, session, c
+    session.close()
+
+
+def test_segments_make_the_queue(segmented):
+    s, session, client = segmented
+    segments = s.segments
+    in_segment = np.zeros(960, dtype=bool)
+    for seg in segments:
+        in_segment[seg["start"] : seg["stop"]] = True
+    assert s.report.is_issue[~in_segment].sum() == 0  # make_scored grows every flagged frame
+    summary = client.get("/api/session").json()
+    assert summary["n_segments"] == len(segments) == summary["n_items"]
+    assert summary["n_flagged"] == int(in_segment.sum())  # frames to review
+    assert summary["reviewed_segments"] == 0
+    queue = client.get("/api/queue?limit=500").json()
+    assert queue["kind"] == ["segment"] * len(segments)
+    assert queue["start_row"] == segments["start"].tolist()
+    assert queue["stop_row"] == segments["stop"].tolist()
+    assert queue["score"] == [round(float(v), 4) for v in segments["score"]]
+    ep = segments["episode"]
+    assert queue["start"] == (segments["start"] - 40 * ep).tolist()
+    flagged = client.get("/api/flagged?limit=2000").json()["row"]
+    assert flagged == [
+        r for a, b in zip(queue["start_row"], queue["stop_row"]) for r in range(a, b)
+    ]
+    first = segments[0]
+    frame = client.get(f"/api/frames/{first['start'] + 1}").json()
+    assert frame["item"]["kind"] == "segment" and frame["item"]["index"] == 0
+    shown = [n for n in frame["neighbours"] if n["in_item"]]
+    assert [n["row"] for n in shown] == list(range(first["start"], first["stop"]))
+    assert all(n["policy"] is not None for n in shown)
+    assert client.get("/api/items/0").json()["stop_row"] == int(first["stop"])
+    assert client.get(f"/api/items/{len(segments)}").status_code == 404
+
+
+def test_a_segment_is_corrected_frame_by_frame(segmented):
+    s, session, client = segmented
+    seg = s.segments[0]
+    episode = int(seg["episode"])
+    frames = range(int(seg["start"]) - 40 * episode, int(seg["stop"]) - 40 * episode)
+    items = [{"episode": episode, "frame": f, "decision": "remove"} for f in frames]
+    res = client.post("/api/corrections/batch", json={"items": items}, headers=AUTH).json()
+    assert res["reviewed"] == len(items) and res["reviewed_segments"] == 1
+    stored = load_corrections(session.corrections_path)
+    assert sorted(stored) == [(episode, f) for f in frames]  # one correction per frame
+    progress = client.get("/api/session").json()
+    assert (progress["reviewed"], progress["reviewed_segments"]) == (len(items), 1)
+
+
+def test_flagged_frames_outside_segments_stay_in_the_queue(tmp_path):
+    s = make_scored(tmp_path)
+    flagged = np.flatnonzero(s.report.is_issue)
+    row = int(flagged[0])
+    episode = row // 40
+    from review_data import SEGMENT_DTYPE
+
+    segments = np.array([(episode, max(episode * 40, row - 1), row + 1, 2.0)], dtype=SEGMENT_DTYPE)
+    session_inputs = ReviewSession.open(s.scores)
+    try:
+        from demosift.review.session import ReviewInputs
+
+        inputs = ReviewInputs(**{**session_inputs.inputs.__dict__, "segments": segments})
+        mixed = ReviewSession(session_inputs.demos, inputs, tmp_path / "mixed.sqlite")
+        try:
+            page = mixed.queue_page(0, 500)
+            assert page["kind"][0] == "segment" and page["start_row"][0] == segments["start"][0]
+            assert page["kind"][1:] == ["frame"] * (len(flagged) - 1)
+            assert mixed.n_flagged == len(flagged) - 1 + (segments["stop"] - segments["start"])[0]
+        finally:
+            mixed.store.close()
+    finally:
+        session_inputs.close()
+
+
+@pytest.mark.parametrize(
+    ("segments", "match"),
+    [
+        ([(0, 5, 5, 1.0)], "not inside episode 0"),
+        ([(0, 35, 45, 1.0)], "not inside episode 0"),
+        ([(30, 0, 3, 1.0)], "episode 30"),
+        ([(0, 2, 8, 1.0), (0, 6, 9, 0.5)], "overlap"),
+    ],
+)
+def test_bad_segments_are_named(tmp_path, scored, segments, match):
+    import h5py
+    from review_data import SEGMENT_DTYPE
+
+    with h5py.File(scored.scores, "a") as f:
+        f["report"].create_dataset("segments", data=np.array(segments, dtype=SEGMENT_DTYPE))
+    with pytest.raises(FormatError, match=match):
+        ReviewSession.open(scored.scores)

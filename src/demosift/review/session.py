@@ -632,6 +632,8 @@ class ReviewSession:
                     "frame": int(r - self.starts[episode]),
                     "flagged": bool(self.rank[r] >= 0),
                     "in_item": bool(index >= 0 and self.item_of[r] == index),
+                    "demonstrated": _json_action(demos.actions[r]),
+                    "policy": _json_action(inputs.heldout_predictions[r]),
                 }
                 for r in neighbour_rows
             ],
