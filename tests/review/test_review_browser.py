@@ -3,11 +3,18 @@
 An expert corrects a frame with the keyboard, drags the arrow on another, removes a third, marks a
 fourth and undoes it, uses a (scripted) gamepad on a fifth; a reload shows every decision kept;
 `demosift clean --lcc --treatment expert --corrections ...` then applies them to the dataset.
+Three tabs keep working while the server is killed (SIGKILL) and restarted on the same database;
+a report with segments is reviewed segment by segment.
+
+The browser is ``$DEMOSIFT_CHROMIUM`` when set (it must exist), else ``chromium`` on the PATH
+(Debian's package installs /usr/bin/chromium); without one these tests are skipped and say so.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import signal
 import sqlite3
 import subprocess
@@ -22,14 +29,26 @@ from review_data import ReviewServer, make_scored
 from demosift.clean.corrections import load_corrections
 from demosift.review.session import default_corrections_path
 
-CHROMIUM = Path("/usr/bin/chromium")
+
+def find_chromium() -> str | None:
+    """``$DEMOSIFT_CHROMIUM``, else ``chromium`` / ``chromium-browser`` on the PATH."""
+    named = os.environ.get("DEMOSIFT_CHROMIUM")
+    if named:
+        if not Path(named).is_file():
+            raise RuntimeError(f"DEMOSIFT_CHROMIUM={named} does not exist")
+        return named
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+CHROMIUM = find_chromium()
 pytestmark = [
     pytest.mark.browser,
     pytest.mark.skipif(
-        not CHROMIUM.exists(),
-        reason="needs Debian's chromium at /usr/bin/chromium (apt-get install chromium)",
+        CHROMIUM is None,
+        reason="no chromium on the PATH and DEMOSIFT_CHROMIUM unset (apt-get install chromium)",
     ),
 ]
+LAUNCH_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking"]
 
 # The gamepad stands in for a joystick through the page's own Gamepad API code path: headless
 # Chromium has no device, so navigator.getGamepads is replaced by a scripted pad.
@@ -51,10 +70,7 @@ def browser():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
-        b = p.chromium.launch(
-            executable_path=str(CHROMIUM),
-            args=["--no-sandbox", "--disable-gpu", "--disable-background-networking"],
-        )
+        b = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
         yield b
         b.close()
 
@@ -72,8 +88,10 @@ def wait_js(page, expression: str, timeout: float = 10.0) -> None:
         time.sleep(0.02)
 
 
-def open_page(browser, url: str):
-    page = browser.new_page(viewport={"width": 1400, "height": 900})
+def open_page(browser, url: str, context=None):
+    """A tab on ``url``, ready; ``context`` puts it beside others (one localStorage)."""
+    opener = browser if context is None else context
+    page = opener.new_page(**({} if context else {"viewport": {"width": 1400, "height": 900}}))
     errors: list[str] = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))
     page.on("console", lambda m: errors.append(m.text) if "Content Security" in m.text else None)
@@ -222,14 +240,6 @@ def apply_with_demosift_clean(scored, db: Path, corrections: dict, out: Path) ->
     """
     from demosift.data.io import load
 
-    probe = subprocess.run(
-        [sys.executable, "-m", "demosift", "clean", "--help"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    if probe.returncode != 0 or "--corrections" not in probe.stdout:
-        pytest.skip("`demosift clean --lcc --treatment expert --corrections` is not written yet")
     done = subprocess.run(
         [
             sys.executable,
@@ -333,6 +343,177 @@ def test_page_with_1500_flagged_frames(browser, tmp_path):
         wait_js(page, "document.querySelector('#frame-img').naturalWidth > 0")
         size = page.evaluate("document.querySelector('#frame-img').naturalWidth")
         assert size == 256  # a state plot stands in for the image
+        assert errors == []
+        page.close()
+    finally:
+        server.stop()
+
+
+def wait_until(condition, timeout: float = 20.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def journal_of(db: Path) -> list[tuple]:
+    conn = sqlite3.connect(db)
+    try:
+        return conn.execute(
+            "SELECT episode, frame, decision, request FROM journal ORDER BY id"
+        ).fetchall()
+    finally:
+        conn.close()
+
+
+def test_tabs_keep_their_decisions_while_the_server_is_killed_and_restarted(browser, tmp_path):
+    scored = make_scored(tmp_path)
+    db = default_corrections_path(scored.scores)
+    server = ReviewServer(str(scored.scores))
+    restarted = None
+    context = browser.new_context(viewport={"width": 1400, "height": 900})
+    try:
+        with server.client("test") as api:
+            r = api.get("/api/flagged?limit=2000").json()["row"][:4]
+            frames = {row: api.get(f"/api/frames/{row}").json() for row in r}
+        key = {row: (f["episode"], f["frame"]) for row, f in frames.items()}
+        a, errors_a = open_page(browser, server.url, context)
+        b, errors_b = open_page(browser, f"{server.url}#row={r[2]}", context)
+        c, errors_c = open_page(browser, f"{server.url}#row={r[3]}", context)
+        assert [p.evaluate("window.__review.currentRow()") for p in (a, b, c)] == [r[0], r[2], r[3]]
+        a.keyboard.press("ArrowRight")  # saved while the server is up
+        wait_saved(a)
+        wait_js(a, f"window.__review.cached({r[1]})")  # the next frame is at hand offline
+        before = stored(db)
+        assert list(before) == [key[r[0]]]
+
+        os.kill(server.proc.pid, signal.SIGKILL)
+        server.proc.wait(10)
+        a.keyboard.press("r")  # remove r0 (replacing the saved correction), move on to r1
+        wait_js(a, f"window.__review.currentRow() === {r[1]}")
+        a.keyboard.press("k")  # keep r1
+        b.keyboard.press("ArrowUp")  # correct r2
+        c.keyboard.press("r")  # remove r3
+        for page, rows in ((a, [r[0], r[1]]), (b, [r[2]]), (c, [r[3]])):
+            want = json.dumps(sorted(rows), separators=(",", ":"))
+            wait_js(page, f"JSON.stringify(window.__review.unsavedRows()) === '{want}'")
+            wait_js(page, "!window.__review.serverUp()")
+        # shown as decided but not saved, each lost frame named, the server's absence said
+        assert b.locator("#frame-decision").inner_text() == "corrected · not saved yet"
+        assert a.locator("#frame-decision").inner_text() == "kept as is · not saved yet"
+        listed = a.locator("#unsaved-list li").all_inner_texts()
+        assert len(listed) == 2
+        for text, row in zip(listed, sorted([r[0], r[1]])):
+            e, f = key[row]
+            assert f"ep {e} · t {f}" in text and "server unreachable" in text, text
+        assert "removed" in " ".join(listed) and "kept as is" in " ".join(listed)
+        assert "unsaved" in a.locator(f'.item[data-row="{r[1]}"]').get_attribute("class")
+        banner = a.locator("#banner")
+        assert banner.is_visible() and "not answering" in banner.inner_text()
+        assert "2 decisions not saved yet" in banner.inner_text()
+        a.screenshot(path=str(tmp_path / "offline.png"))
+        assert stored(db) == before  # nothing reached the database, nothing shown as saved
+        c.on("dialog", lambda d: d.accept())
+        c.close(run_before_unload=True)  # its decision stays in this browser for the others
+
+        t_restart = time.monotonic()
+        restarted = ReviewServer(str(scored.scores), port=server.port)
+        t_up = time.monotonic()
+        assert restarted.token == server.token  # the token is kept with the corrections
+        for page in (a, b):
+            wait_js(page, "window.__review.unsavedRows().length === 0", timeout=30)
+        t_saved = time.monotonic()
+        wait_until(lambda: len(stored(db)) == 4, what="the closed tab's decision")
+        print(
+            f"\nrestart {t_up - t_restart:.1f} s, open tabs' decisions saved {t_saved - t_up:.1f} s"
+            f" later, the closed tab's {time.monotonic() - t_up:.1f} s later"
+        )
+        demo2 = np.asarray(frames[r[2]]["demonstrated"])
+        after = stored(db)
+        assert after[key[r[0]]] == ("remove", None)
+        assert after[key[r[1]]] == ("keep", None)
+        assert after[key[r[3]]] == ("remove", None)
+        assert after[key[r[2]]][0] == "correct"
+        np.testing.assert_allclose(after[key[r[2]]][1], np.clip(demo2 + [0, 0.1], -1, 1), atol=2e-4)
+        journal = journal_of(db)
+        assert len(journal) == 5  # one write each, none lost, none twice
+        requests = [req for *_, req in journal]
+        assert None not in requests and len(set(requests)) == 5
+        assert any("The server is back" in n for n in a.evaluate("window.__review.notes"))
+        assert a.locator("#frame-decision").inner_text() == "kept as is"
+        assert a.locator("#unsaved-panel").is_hidden()
+        a.screenshot(path=str(tmp_path / "back.png"))
+        wait_js(a, "document.querySelector('#progress-text').textContent.startsWith('4 of')")
+        assert errors_a == errors_b == errors_c == []
+    finally:
+        context.close()
+        server.stop()
+        if restarted is not None:
+            restarted.stop()
+
+
+def test_segments_are_reviewed_in_the_browser(browser, tmp_path):
+    scored = make_scored(tmp_path, segment_reach=2)
+    segments = scored.segments
+    db = default_corrections_path(scored.scores)
+    server = ReviewServer(str(scored.scores))
+    preds = scored.report.arrays["heldout_predictions"]
+    try:
+        page, errors = open_page(browser, server.url)
+        n_frames = int((segments["stop"] - segments["start"]).sum())
+        progress = page.locator("#progress-text")
+        assert (
+            progress.inner_text()
+            == f"0 of {n_frames} frames · 0 of {len(segments)} segments reviewed"
+        )
+        spans = [(int(e), int(a - 40 * e), int(b - 40 * e)) for e, a, b, _ in segments]
+        first = page.locator(".item").first
+        e0, a0, b0 = spans[0]
+        assert first.locator(".where").inner_text() == f"ep {e0} · t {a0}–{b0 - 1}"
+        assert first.locator(".st").inner_text() == f"0/{b0 - a0}"
+        assert page.evaluate("window.__review.currentRow()") == segments["start"][0]
+        assert page.locator("#strip .thumb.in-item").count() == b0 - a0
+        assert page.locator("#segment-buttons").is_visible()
+        page.screenshot(path=str(tmp_path / "segment.png"))
+
+        # P: every frame of the segment gets its own held-out policy control
+        page.keyboard.press("p")
+        wait_saved(page)
+        got = stored(db)
+        for t in range(a0, b0):
+            decision, action = got[(e0, t)]
+            assert decision == "correct"
+            np.testing.assert_allclose(action, np.clip(preds[40 * e0 + t], -1, 1), atol=2e-4)
+        wait_js(
+            page, f"document.querySelector('#progress-text').textContent.startsWith('{b0 - a0} of')"
+        )
+        assert progress.inner_text() == (
+            f"{b0 - a0} of {n_frames} frames · 1 of {len(segments)} segments reviewed"
+        )
+
+        # the next segment: one frame removed alone, undone, then the whole segment removed
+        e1, a1, b1 = spans[1]
+        page.keyboard.press("Enter")
+        wait_js(page, f"window.__review.currentRow() === {segments['start'][1]}")
+        page.keyboard.press(".")
+        wait_js(page, f"window.__review.currentRow() === {segments['start'][1] + 1}")
+        page.keyboard.press("Shift+R")  # this frame only; the page goes to the segment's first
+        wait_js(page, f"window.__review.currentRow() === {segments['start'][1]}")
+        wait_saved(page)
+        assert [k for k in stored(db) if k[0] == e1 and a1 <= k[1] < b1] == [(e1, a1 + 1)]
+        assert page.locator(".item").nth(1).locator(".st").inner_text() == f"1/{b1 - a1}"
+        page.keyboard.press("u")
+        wait_saved(page)
+        assert (e1, a1 + 1) not in stored(db)
+        page.keyboard.press("r")  # the whole segment
+        wait_js(page, f"window.__review.currentRow() === {segments['start'][2]}")
+        wait_saved(page)
+        got = stored(db)
+        assert all(got[(e1, t)] == ("remove", None) for t in range(a1, b1))
+        assert len(got) == (b0 - a0) + (b1 - a1)  # per frame, nothing else
+        wait_js(page, "document.querySelector('#progress-text').textContent.includes('2 of')")
+        assert page.locator(".item").nth(1).locator(".st").inner_text() == f"{b1 - a1}/{b1 - a1}"
         assert errors == []
         page.close()
     finally:

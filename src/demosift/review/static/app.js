@@ -31,12 +31,13 @@
   // what tests and measurements read: readiness, timings, save counts
   const stats = (window.__review = {
     ready: false, readyMs: null, firstFrameMs: null, latencies: [], saves: 0, errors: [],
-    transient: [], replayed: 0,
+    transient: [], replayed: 0, notes: [],
     idle: () => inflight === null && [...unsaved.values()].every((u) => u.refused),
     currentRow: () => (current ? current.row : null),
     decisionOf: (row) => decisions.get(row) || null,
     unsavedRows: () => [...unsaved.keys()].sort((a, b) => a - b),
     serverUp: () => serverUp,
+    cached: (row) => frameCache.has(row),
   });
 
   // ------------------------------------------------------------------ state
@@ -363,6 +364,7 @@
   }
 
   function note(text, ms = 8000) {
+    stats.notes.push(text);
     const el = $("banner");
     el.dataset.note = text;
     el.dataset.until = String(Date.now() + ms);
