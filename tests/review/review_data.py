@@ -127,8 +127,10 @@ def grow_segments(demos, scores: np.ndarray, is_issue: np.ndarray, reach: int) -
 class ReviewServer:
     """`python -m demosift review ... --port 0` as a subprocess; knows its URL and token."""
 
-    def __init__(self, *args: str, port: int = 0) -> None:
+    def __init__(self, *args: str, port: int = 0, src: str | None = None) -> None:
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "250"}
+        if src is not None:  # another copy of demosift (a benchmark's baseline)
+            env["PYTHONPATH"] = src
         self.args = args
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "demosift", "review", *args, "--port", str(port)],

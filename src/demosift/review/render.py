@@ -18,6 +18,7 @@ FLAGGED_COLOUR = (31, 119, 180)  # the paper's figure 3 circles inconsistent sta
 MARK_COLOUR = (214, 39, 40)
 START_COLOUR = (44, 160, 44)
 GRID_COLOUR = (225, 225, 225)
+SEGMENT_COLOUR = (253, 190, 110)  # a segment's stretch of the path, drawn wide beneath it
 
 
 def _png(image: Image.Image) -> bytes:
@@ -96,6 +97,7 @@ def path_png(
     *,
     flagged: np.ndarray | None = None,
     mark: int | None = None,
+    segments: np.ndarray | None = None,
     size: int = 320,
     supersample: int = 2,
 ) -> bytes:
@@ -109,6 +111,8 @@ def path_png(
         T booleans: frames circled in blue (the low-confidence states).
     mark
         The frame under review, drawn as a red dot; None draws none.
+    segments
+        T booleans: frames inside a segment, their stretch of the path drawn wide in orange.
     size
         Width and height in pixels.
     supersample
@@ -127,6 +131,19 @@ def path_png(
         px = (xy[:, 0] - centre[0]) * scale + s / 2
         py = s / 2 - (xy[:, 1] - centre[1]) * scale
         points = [(float(a), float(b)) for a, b, ok in zip(px, py, finite) if ok]
+        if segments is not None:
+            inside = np.asarray(segments, dtype=bool) & finite
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
+            for start, stop in zip(edges[::2], edges[1::2]):
+                stretch = [(float(px[t]), float(py[t])) for t in range(start, stop)]
+                if len(stretch) == 1:
+                    stretch = stretch * 2
+                w = 9 * supersample
+                draw.line(stretch, fill=SEGMENT_COLOUR, width=w, joint="curve")
+                for cx, cy in (stretch[0], stretch[-1]):
+                    draw.ellipse(
+                        [cx - w / 2, cy - w / 2, cx + w / 2, cy + w / 2], fill=SEGMENT_COLOUR
+                    )
         if len(points) > 1:
             draw.line(points, fill=PATH_COLOUR, width=2 * supersample, joint="curve")
         r = 3 * supersample

@@ -752,7 +752,7 @@ class ReviewSession:
         return render.state_png(state, low, high, names)
 
     def path_png(self, episode: int, mark: int | None = None, size: int = 320) -> bytes:
-        """The episode's gripper path with flagged frames circled and frame ``mark`` marked."""
+        """The episode's gripper path: flagged frames circled, segments wide, ``mark`` marked."""
         from demosift.review import render
 
         episode = self.check_episode(episode)
@@ -764,8 +764,17 @@ class ReviewSession:
         if not 64 <= size <= 1024:
             raise ReviewRequestError(f"size must lie in 64..1024 pixels, got {size}", 400)
         rows = slice(start, start + length)
+        in_segment = None
+        if len(self.segments):
+            in_segment = (self.item_of[rows] >= 0) & (
+                self.item_kind[self.item_of[rows]] == "segment"
+            )
         return render.path_png(
-            self.path_xy[rows], flagged=self.rank[rows] >= 0, mark=mark, size=size
+            self.path_xy[rows],
+            flagged=self.rank[rows] >= 0,
+            mark=mark,
+            segments=in_segment,
+            size=size,
         )
 
     # ------------------------------------------------------------------ writing

@@ -15,6 +15,7 @@
   sessionStorage.setItem("review-client", CLIENT);
   const PAGE = 500;
   const POLL_MS = 2000;
+  const POLL_DOWN_MS = 500;
   const ROW_H = 24;
   const DEAD_ZONE = 0.15;
   const STEP = 0.05;        // an arrow key moves the control by 5% of its range
@@ -287,9 +288,10 @@
       strip.append(div);
     }
     $("segment-buttons").hidden = !seg;
-    $("btn-policy").textContent = seg ? "policy, this frame (⇧P)" : "use policy (P)";
-    $("btn-keep").textContent = seg ? "keep this frame (⇧K)" : "keep as is (K)";
-    $("btn-remove").textContent = seg ? "remove this frame (⇧R)" : "remove (R)";
+    $("frame-only").hidden = !seg;
+    $("btn-policy").textContent = seg ? "policy (⇧P)" : "use policy (P)";
+    $("btn-keep").textContent = seg ? "keep (⇧K)" : "keep as is (K)";
+    $("btn-remove").textContent = seg ? "remove (⇧R)" : "remove (R)";
     if (seg) {
       const it = current.item;
       $("segment-title").textContent =
@@ -470,7 +472,8 @@
     img.src = `/api/frames/${row}/image.png`;
     $("path-img").src = `/api/episodes/${frame.episode}/path.png?mark=${frame.frame}`;
     $("path-caption").textContent =
-      `episode ${frame.episode}: path (${S.path_source}), flagged frames circled, this frame red`;
+      `episode ${frame.episode}: path (${S.path_source}), flagged frames circled, ` +
+      (hasSegments() ? "segments in orange, " : "") + "this frame red";
     const item = frame.item;
     let title = `episode ${frame.episode} · frame ${frame.frame}`;
     if (!item) title += " · not flagged";
@@ -951,7 +954,7 @@
     drawProgress();
     drawUnsaved();
     drawBanner();
-    setTimeout(poll, POLL_MS);
+    setTimeout(poll, serverUp ? POLL_MS : POLL_DOWN_MS);   // notice a restarted server soon
   }
 
   // ------------------------------------------------------------------ start
@@ -1039,7 +1042,7 @@
     $("list-title").replaceChildren(
       document.createTextNode(hasSegments() ? "review queue " : "flagged frames "),
       Object.assign(document.createElement("small"), {
-        textContent: hasSegments() ? "segments and frames, highest score first" : "highest error first",
+        textContent: hasSegments() ? "highest score first" : "highest error first",
       }),
     );
     journalId = S.journal_id;
