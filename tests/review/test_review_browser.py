@@ -313,6 +313,19 @@ def test_two_tabs_correcting_at_once(browser, tmp_path):
         conn.close()
         assert len(clients) == 2 and clients[0] != clients[1]  # both writes journalled
         assert errors_a == errors_b == []
+
+        # a tab with a wrong token: its decision is never shown as saved, and it says why
+        wrong, _ = open_page(browser, server.url.replace(server.token, "not-the-token"))
+        shown = wrong.evaluate("window.__review.currentRow()")
+        wrong.keyboard.press("ArrowDown")
+        wait_js(wrong, f"window.__review.unsavedRows().includes({shown})")
+        wait_js(
+            wrong, "document.querySelector('#unsaved-list li .why').textContent.includes('token')"
+        )
+        assert wrong.locator("#frame-decision").inner_text() == "corrected · not saved yet"
+        assert "ep " in wrong.locator("#unsaved-list li").first.inner_text()
+        assert len(stored(db)) == 1  # nothing from the refused tab
+        wrong.close()
     finally:
         server.stop()
 
