@@ -429,6 +429,9 @@ def test_tabs_keep_their_decisions_while_the_server_is_killed_and_restarted(brow
         assert stored(db) == before  # nothing reached the database, nothing shown as saved
         c.on("dialog", lambda d: d.accept())
         c.close(run_before_unload=True)  # its decision stays in this browser for the others
+        kept = """Object.keys(localStorage).filter((k) => k.startsWith('demosift-review:'))
+            .map((k) => JSON.parse(localStorage.getItem(k))).filter((d) => d.closed).length"""
+        wait_js(a, f"({kept}) === 1")  # the closed tab left its record, marked closed
 
         t_restart = time.monotonic()
         restarted = ReviewServer(str(scored.scores), port=server.port)
