@@ -66,13 +66,16 @@ def test_clean_refuses_bad_requests(data, tmp_path, capsys):
             "--lcc",
             "--treatment",
             "robot",
-            "--quantile",
-            "0.9",
-            "--knee",
+            "--threshold",
+            "q1.5",
         ]
     )
     assert code == 2
-    assert "choose one threshold rule" in capsys.readouterr().err
+    assert "quantile must lie strictly between 0 and 1" in capsys.readouterr().err
+    code = run(["clean", path, "-o", tmp_path / "e.npz", "--lcc", "--treatment", "robot",
+                "--threshold", "kne"])  # fmt: skip
+    assert code == 2
+    assert "--threshold" in capsys.readouterr().err
 
 
 def test_clean_applies_a_reviewers_corrections_from_a_scores_file(tmp_path):
@@ -113,7 +116,7 @@ def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_pat
     demos = make_demos(12, 30, outlier_fraction=0.1, seed=1)
     path = demos.save(tmp_path / "demos.npz")
     scores = tmp_path / "scores.h5"
-    args = ["score", path, "-o", scores, "--folds", "3", "--iterations", "40", "--quantile", "0.9"]
+    args = ["score", path, "-o", scores, "--folds", "3", "--iterations", "40", "--threshold=q0.9"]
     assert run(args) == 0
     report = IssueReport.load(scores)
     flagged = np.flatnonzero(report.is_issue)

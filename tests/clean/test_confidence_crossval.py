@@ -114,8 +114,8 @@ def test_cli_score_then_clean_from_the_scores_file(planted, tmp_path):
         "100",
         "--group-by",
         "none",
-        "--quantile",
-        "0.9",
+        "--threshold",
+        "q0.9",
         "--plots",
         tmp_path / "plots",
     ]
@@ -140,7 +140,8 @@ def test_cli_score_then_clean_from_the_scores_file(planted, tmp_path):
         scores,
         "--treatment",
         "remove",
-        "--knee",
+        "--threshold",
+        "knee",
         "--jitter",
     ]
     with pytest.raises(SystemExit) as exc:

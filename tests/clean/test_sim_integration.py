@@ -44,7 +44,7 @@ def test_cli_oracle_on_simulated_data(sim_demos, tmp_path):
     data = sim_demos.save(tmp_path / "sim.npz")
     out = tmp_path / "clean.npz"
     args = ["clean", data, "-o", out, "--lcc", "--oracle", "--folds", "3", "--group-by",
-            "none", "--iterations", "50", "--quantile", "0.9"]  # fmt: skip
+            "none", "--iterations", "50", "--threshold", "q0.9"]  # fmt: skip
     with pytest.raises(SystemExit) as exc:
         main([str(a) for a in args])
     assert exc.value.code == 0

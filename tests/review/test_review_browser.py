@@ -244,8 +244,8 @@ def apply_with_demosift_clean(scored, db: Path, corrections: dict, out: Path) ->
             str(db),
             "--scores",  # the reviewed scores: the frames decided are the frames treated
             str(scored.scores),
-            "--quantile",  # the scores' own rule (make_scored flags the top 5%)
-            "0.95",
+            "--threshold",  # the scores' own rule (make_scored flags the top 5%)
+            "q0.95",
             "-o",
             str(out),
         ],

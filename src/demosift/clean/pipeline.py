@@ -9,9 +9,10 @@ after a removal treatment sees the shortened episodes (a filter then runs across
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
-from demosift.clean.base import CleaningResult
+from demosift.clean.base import CleaningResult, IssueReport
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError
 
@@ -51,6 +52,7 @@ class Pipeline:
         demos: Demonstrations,
         *,
         on_step: Callable[[int, Any], None] | None = None,
+        after_step: Callable[[int, Any, Demonstrations, CleaningResult], None] | None = None,
     ) -> CleaningResult:
         """Apply every step in order; reports of all steps, in order, in one list.
 
@@ -60,6 +62,9 @@ class Pipeline:
             The input dataset (never modified).
         on_step
             Optional callback ``on_step(i, step)`` called before step ``i`` runs.
+        after_step
+            Optional callback ``after_step(i, step, step_input, result)`` called after step
+            ``i`` (to save or check what one step saw and produced).
         """
         self._check()
         reports = []
@@ -68,6 +73,8 @@ class Pipeline:
             if on_step is not None:
                 on_step(i, step)
             result = step.clean(current)
+            if after_step is not None:
+                after_step(i, step, current, result)
             current = result.demos
             reports.extend(result.reports)
         return CleaningResult(current, reports)
@@ -77,3 +84,52 @@ class Pipeline:
 
     def __repr__(self) -> str:
         return f"Pipeline([{', '.join(repr(s) for s in self.steps)}])"
+
+
+class TreatScores:
+    """A pipeline step that treats saved scores instead of scoring again.
+
+    ``clean(demos)`` checks that ``report`` was computed on ``demos`` (the dataset fingerprint
+    the scores file records) and returns ``method.treat(demos, report)``: the method's threshold
+    and treatment applied to the saved scores, nothing retrained.
+
+    Parameters
+    ----------
+    method
+        A method with ``treat(demos, report)`` (:class:`~demosift.clean.LowConfidenceCorrection`).
+    report
+        The saved scores (:meth:`IssueReport.load`).
+    source
+        The scores file, named in errors.
+    """
+
+    def __init__(self, method: Any, report: IssueReport, source: str | Path | None = None) -> None:
+        self.method = method
+        self.report = report
+        self.source = source
+
+    def clean(self, demos: Demonstrations) -> CleaningResult:
+        check_scores(self.report, demos, self.source)
+        return self.method.treat(demos, self.report)
+
+    def __repr__(self) -> str:
+        return f"TreatScores({self.method!r}, source={self.source!r})"
+
+
+def check_scores(report: IssueReport, demos: Demonstrations, path: str | Path | None) -> None:
+    """Refuse a scores file that is not low-confidence, frame-level and about ``demos``."""
+    from demosift.clean.corrections import dataset_fingerprint
+    from demosift.errors import DatasetError
+
+    if report.method != "low_confidence" or report.level != "frame":
+        raise DatasetError(
+            f"--scores needs a low-confidence scores file; this is a {report.method!r} report",
+            path=path,
+        )
+    expected = report.info.get("dataset_fingerprint")
+    if expected and expected != dataset_fingerprint(demos):
+        raise DatasetError(
+            "the scores were computed on a different dataset (fingerprint "
+            f"{expected}, this dataset {dataset_fingerprint(demos)}); score this dataset",
+            path=path,
+        )

@@ -16,63 +16,29 @@ from typing import Any
 
 import typer
 
+from demosift.clean.config import CoherenceConfig, JitterConfig, ScoringConfig, TreatmentConfig
+from demosift.cli.options import (
+    check_output,
+    data_argument,
+    overwrite_option,
+    plots_option,
+    with_configs,
+)
 from demosift.cli.progress import progress_bar
 from demosift.errors import ConfigError
 
-GROUP_HELP = "Episode metadata key to score per group ('operator'); 'none' scores all at once."
+#: The file name of each method's figure under ``--plots``.
+FIGURE_NAMES = {
+    "low_confidence": "fig4_cv_error.png",
+    "jitter": "fig5_jitter.png",
+    "coherence": "cbf_coherence.png",
+}
 
 
 def register(app: typer.Typer) -> None:
     """Add ``score`` and ``clean`` to the main app."""
     app.command("score")(score)
     app.command("clean")(clean)
-
-
-# ------------------------------------------------------------------------------ shared helpers
-def threshold_rule(threshold: float | None, quantile: float | None, knee: bool) -> Any:
-    """The one threshold rule the options name (default: absolute 0.65)."""
-    from demosift.stats.thresholds import AbsoluteThreshold, KneeThreshold, QuantileThreshold
-
-    given = [n for n, v in (("--threshold", threshold), ("--quantile", quantile)) if v is not None]
-    if knee:
-        given.append("--knee")
-    if len(given) > 1:
-        raise ConfigError(f"choose one threshold rule, got {' and '.join(given)}")
-    if quantile is not None:
-        return QuantileThreshold(quantile)
-    if knee:
-        return KneeThreshold()
-    return AbsoluteThreshold(0.65 if threshold is None else threshold)
-
-
-def policy_factory(name: str) -> str:
-    """``auto`` (conv when the dataset has images, else mlp), ``mlp`` or ``conv``."""
-    from demosift.errors import did_you_mean
-
-    kinds = ("auto", "mlp", "conv")
-    if name not in kinds:
-        raise ConfigError(
-            f"--policy must be auto, mlp or conv, got {name!r}." + did_you_mean(name, kinds)
-        )
-    return name
-
-
-def train_options(iterations: int | None, batch_size: int | None, lr: float | None) -> dict:
-    return {
-        k: v
-        for k, v in (("iterations", iterations), ("batch_size", batch_size), ("lr", lr))
-        if v is not None
-    }
-
-
-def _check_output(data: Path, output: Path, overwrite: bool) -> None:
-    if output.resolve() == data.resolve():
-        raise ConfigError(
-            f"the output {output} is the input dataset; demosift never modifies its input, "
-            "choose another -o path"
-        )
-    if output.exists() and not overwrite:
-        raise FileExistsError(f"{output} exists; pass --overwrite or choose another -o path")
 
 
 def _print_lcc_summary(report: Any) -> None:
@@ -119,244 +85,135 @@ def _print_jitter_summary(report: Any) -> None:
     console.print(table)
 
 
-def _expert(corrections: Path | None, oracle: bool) -> Any:
-    if corrections is not None and oracle:
-        raise ConfigError("choose --corrections FILE or --oracle, not both")
-    if corrections is not None:
-        from demosift.clean.treatments import CorrectionsExpert
+def _print_cbf_summary(report: Any, marked: bool = False) -> None:
+    from demosift.cli import console
 
-        return CorrectionsExpert(corrections)
-    if oracle:
-        try:
-            from demosift.sim.experts import PartExtractionExpert
-        except ImportError as exc:
-            raise ConfigError(f"the simulator's expert is not available ({exc})") from None
-        return PartExtractionExpert()
-    return None
+    console.print(
+        f"coherence filtering: {report.n_issues} of {len(report.scores)} episodes "
+        f"{'marked' if marked else 'dropped'} as incoherent "
+        f"(kept {'; '.join(g['why'] for g in report.info.get('groups', []))})",
+        highlight=False,
+    )
+
+
+SUMMARIES = {
+    "low_confidence": _print_lcc_summary,
+    "jitter": _print_jitter_summary,
+    "coherence": _print_cbf_summary,
+}
+
+
+def _print_and_plot(reports: list[Any], plots: Path | None, *, marked: bool = False) -> None:
+    for report in reports:
+        if report.method == "coherence":
+            _print_cbf_summary(report, marked)
+        else:
+            SUMMARIES[report.method](report)
+        if plots is not None:
+            from demosift.plots import plot_report
+
+            plot_report(report, plots / FIGURE_NAMES[report.method])
 
 
 # ------------------------------------------------------------------------------ score
+@with_configs(scoring=ScoringConfig)
 def score(
-    data: Path = typer.Argument(..., help="Dataset: .h5/.hdf5, .npz, or a LeRobot directory."),
+    data: Path = data_argument(),
     output: Path = typer.Option(..., "-o", "--output", help="Scores file to write (.h5)."),
-    folds: int = typer.Option(11, "--folds", help="K training folds (+1 held-out test fold)."),
-    group_by: str = typer.Option("operator", "--group-by", help=GROUP_HELP),
-    threshold: float | None = typer.Option(
-        None, "--threshold", help="Absolute normalised-error threshold (default 0.65)."
-    ),
-    quantile: float | None = typer.Option(
-        None, "--quantile", help="Flag scores above this quantile (0.95 = top 5%)."
-    ),
-    knee: bool = typer.Option(False, "--knee", help="Threshold at the knee of the sorted curve."),
-    normalisation: str = typer.Option("std", "--normalisation", help="std or box."),
-    policy: str = typer.Option("auto", "--policy", help="auto, mlp (state) or conv (image)."),
-    iterations: int | None = typer.Option(None, "--iterations", help="Training steps per model."),
-    batch_size: int | None = typer.Option(None, "--batch-size", help="Frames per step."),
-    lr: float | None = typer.Option(None, "--lr", help="Adam learning rate."),
-    no_test_fold: bool = typer.Option(
-        False, "--no-test-fold", help="Score every frame (no held-out test fold)."
-    ),
-    seed: int = typer.Option(0, "--seed", help="Seeds folds and training."),
-    plots: Path | None = typer.Option(None, "--plots", help="Write fig4_cv_error.png here."),
-    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
+    plots: Path | None = plots_option("fig4_cv_error.png"),
+    overwrite: bool = overwrite_option(),
+    *,
+    scoring: ScoringConfig,
 ) -> None:
     """Cross-validate a policy and write every frame's low-confidence score (no repair)."""
-    from demosift.clean import LowConfidenceCorrection
     from demosift.cli import console
     from demosift.data.io import load
 
-    _check_output(data, output, overwrite)
-    rule = threshold_rule(threshold, quantile, knee)
+    check_output(data, output, overwrite)
     demos = load(data)
     with progress_bar("training fold policies") as progress:
-        lcc = LowConfidenceCorrection(
-            n_folds=folds,
-            threshold=rule,
-            treatment="none",
-            group_by=None if group_by.lower() == "none" else group_by,
-            make_policy=policy_factory(policy),
-            train_kwargs=train_options(iterations, batch_size, lr),
-            normalisation=normalisation,
-            holdout_test_fold=not no_test_fold,
-            seed=seed,
-            progress=progress,
-        )
-        report = lcc.score(demos)
+        report = scoring.method(progress=progress).score(demos)
     report.save(output)
-    _print_lcc_summary(report)
-    if plots is not None:
-        from demosift.plots import plot_report
-
-        plot_report(report, plots / "fig4_cv_error.png")
+    _print_and_plot([report], plots)
     console.print(f"wrote {output}")
 
 
 # ------------------------------------------------------------------------------ clean
+@with_configs(
+    scoring=ScoringConfig, treatment=TreatmentConfig, jitter=JitterConfig, coherence=CoherenceConfig
+)
 def clean(
-    data: Path = typer.Argument(..., help="Dataset: .h5/.hdf5, .npz, or a LeRobot directory."),
+    data: Path = data_argument(),
     output: Path = typer.Option(..., "-o", "--output", help="Cleaned dataset to write."),
-    jitter: bool = typer.Option(False, "--jitter", help="Apply jitter correction (low-pass)."),
-    lcc: bool = typer.Option(False, "--lcc", help="Apply low-confidence correction."),
-    treatment: str = typer.Option(
-        "expert", "--treatment", help="LCC treatment: expert, robot, remove or select."
-    ),
-    corrections: Path | None = typer.Option(
-        None, "--corrections", help="Corrections file (.json/.sqlite) for expert or select."
-    ),
-    oracle: bool = typer.Option(
-        False, "--oracle", help="Use the simulator's expert (simulated datasets only)."
-    ),
-    scores: Path | None = typer.Option(
-        None, "--scores", help="Reuse a scores file from `demosift score` (no retraining)."
-    ),
-    threshold: float | None = typer.Option(None, "--threshold", help="Absolute (default 0.65)."),
-    quantile: float | None = typer.Option(None, "--quantile", help="0.95 flags the top 5%."),
-    knee: bool = typer.Option(False, "--knee", help="Knee of the sorted error curve."),
-    folds: int = typer.Option(11, "--folds", help="K training folds (+1 held-out test fold)."),
-    group_by: str = typer.Option("operator", "--group-by", help=GROUP_HELP),
-    normalisation: str = typer.Option("std", "--normalisation", help="std or box."),
-    policy: str = typer.Option("auto", "--policy", help="auto, mlp (state) or conv (image)."),
-    iterations: int | None = typer.Option(None, "--iterations", help="Training steps per model."),
-    batch_size: int | None = typer.Option(None, "--batch-size", help="Frames per step."),
-    lr: float | None = typer.Option(None, "--lr", help="Adam learning rate."),
-    seed: int = typer.Option(0, "--seed", help="Seeds folds and training."),
-    cutoff_hz: float = typer.Option(0.2, "--cutoff-hz", help="Low-pass cutoff in Hz."),
-    order: int = typer.Option(5, "--order", help="Butterworth filter order."),
-    cutoff_meaning: str = typer.Option(
-        "single_pass",
-        "--cutoff-meaning",
-        help="single_pass: one pass is -3 dB at the cutoff (paper); zero_phase: the "
-        "forward-backward result is.",
-    ),
-    causal: bool = typer.Option(False, "--causal", help="Causal filtering (delays controls)."),
-    exclude: list[str] = typer.Option(
-        [], "--exclude", help="Action dimension not to filter (repeatable)."
-    ),
-    jitter_first: bool = typer.Option(
-        False, "--jitter-first", help="Run jitter correction before LCC (paper: LCC first)."
-    ),
-    save_scores: Path | None = typer.Option(
-        None, "--save-scores", help="Also write the LCC scores file here."
-    ),
-    plots: Path | None = typer.Option(None, "--plots", help="Write figure 4/5 PNGs here."),
-    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
     cbf: bool = typer.Option(
         False,
         "--cbf",
         help="Coherence-based filtering (Remy et al.) first: keep the largest "
         "set of mutually coherent episodes.",
     ),
-    cbf_mark: bool = typer.Option(
-        False, "--cbf-mark", help="With --cbf: keep every episode, write filter keys instead."
+    lcc: bool = typer.Option(False, "--lcc", help="Apply low-confidence correction."),
+    jitter_correct: bool = typer.Option(
+        False, "--jitter", help="Apply jitter correction (low-pass)."
     ),
+    jitter_first: bool = typer.Option(
+        False, "--jitter-first", help="Run jitter correction before LCC (paper: LCC first)."
+    ),
+    scores: Path | None = typer.Option(
+        None, "--scores", help="Reuse a scores file from `demosift score` (no retraining)."
+    ),
+    save_scores: Path | None = typer.Option(
+        None, "--save-scores", help="Also write the LCC scores file here."
+    ),
+    plots: Path | None = plots_option("each method's figure (fig4/fig5/cbf PNGs)"),
+    overwrite: bool = overwrite_option(),
+    *,
+    scoring: ScoringConfig,
+    treatment: TreatmentConfig,
+    jitter: JitterConfig,
+    coherence: CoherenceConfig,
 ) -> None:
     """Clean a dataset: coherence filtering, low-confidence and/or jitter correction."""
-    from demosift.clean import IssueReport, JitterCorrection, LowConfidenceCorrection
-    from demosift.clean.treatments import CorrectionsExpert
+    from demosift.clean import IssueReport, Pipeline
+    from demosift.clean.pipeline import TreatScores
     from demosift.cli import console
     from demosift.data.io import load
 
-    if not (jitter or lcc or cbf):
+    if not (jitter_correct or lcc or cbf):
         raise ConfigError("nothing to do: pass --jitter, --lcc, --cbf or a combination")
-    if cbf_mark and not cbf:
+    if coherence.mark and not cbf:
         raise ConfigError("--cbf-mark needs --cbf")
-    _check_output(data, output, overwrite)
-    rule = threshold_rule(threshold, quantile, knee)
-    expert = reviewer = None
+    check_output(data, output, overwrite)
     if lcc:
-        if treatment == "select":
-            if corrections is None:
-                raise ConfigError("--treatment select needs --corrections FILE (the reviewer's)")
-            reviewer = CorrectionsExpert(corrections)
-        elif treatment == "expert":
-            expert = _expert(corrections, oracle)
-            if expert is None:
-                raise ConfigError(
-                    "--treatment expert needs --corrections FILE (from `demosift review`) or "
-                    "--oracle (simulated data); or choose --treatment robot, remove or select"
-                )
+        treatment.check()
     demos = load(data)
-    if oracle and demos.attrs.get("env_id") != "demosift/PartExtraction-v0":
-        raise ConfigError(
-            "--oracle is the part-extraction simulator's expert; this dataset's env_id is "
-            f"{demos.attrs.get('env_id')!r}, not 'demosift/PartExtraction-v0'. Use --corrections"
-        )
-    methods: list[tuple[str, Any]] = []
-    if lcc:
-        methods.append(
-            (
-                "lcc",
-                LowConfidenceCorrection(
-                    n_folds=folds,
-                    threshold=rule,
-                    treatment=treatment,
-                    expert=expert,
-                    reviewer=reviewer,
-                    group_by=None if group_by.lower() == "none" else group_by,
-                    make_policy=policy_factory(policy),
-                    train_kwargs=train_options(iterations, batch_size, lr),
-                    normalisation=normalisation,
-                    seed=seed,
-                ),
-            )
-        )
-    if jitter:
-        jc = JitterCorrection(
-            order=order,
-            cutoff_hz=cutoff_hz,
-            zero_phase=not causal,
-            exclude=tuple(exclude),
-            cutoff_meaning=cutoff_meaning,  # type: ignore[arg-type]
-            normalisation=normalisation,
-        )
-        methods.insert(0 if jitter_first else len(methods), ("jitter", jc))
-    if cbf:
-        from demosift.clean.coherence import CoherenceFilter
+    saved = None if scores is None or not lcc else IssueReport.load(scores)
+    with progress_bar("training fold policies", enabled=lcc and saved is None) as progress:
+        steps: list[Any] = []
+        if lcc:
+            changes: dict[str, Any] = dict(treatment.method_arguments(demos), progress=progress)
+            if saved is not None and scoring.threshold is None:
+                # No rule given: keep the scores file's own flags (the frames reviewed).
+                changes["threshold"] = float(saved.info["threshold"])
+            method = scoring.method(**changes)
+            steps.append(method if saved is None else TreatScores(method, saved, scores))
+        if jitter_correct:
+            steps.insert(0 if jitter_first else len(steps), jitter.method())
+        if cbf:
+            steps.insert(0, coherence.method())
 
-        methods.insert(0, ("cbf", CoherenceFilter(mode="mark" if cbf_mark else "drop", seed=seed)))
-    reports = []
-    current = demos
-    for kind, method in methods:
-        if kind == "lcc":
-            if scores is not None:
-                report = IssueReport.load(scores)
-                _check_scores(report, current, scores)
-                if threshold is None and quantile is None and not knee:
-                    # No rule given: keep the scores file's own flags (the frames reviewed).
-                    from demosift.stats.thresholds import AbsoluteThreshold
-
-                    method.threshold = AbsoluteThreshold(float(report.info["threshold"]))
-                result = method.treat(current, report)
-            else:
-                with progress_bar("training fold policies") as progress:
-                    method.progress = progress
-                    result = method.clean(current)
+        def after_step(i: int, step: Any, seen: Any, result: Any) -> None:
+            if result.report.method != "low_confidence":
+                return
             if save_scores is not None:
                 result.report.save(save_scores)
-            _warn_unapplied(expert or reviewer, current, result.report)
-        else:
-            result = method.clean(current)
-        current = result.demos
-        reports.extend(result.reports)
-    current.save(output)
-    for report in reports:
-        if report.method == "low_confidence":
-            _print_lcc_summary(report)
-        elif report.level == "episode":
-            console.print(
-                f"coherence filtering: {report.n_issues} of {len(report.scores)} episodes "
-                f"{'marked' if cbf_mark else 'dropped'} as incoherent "
-                f"(kept {'; '.join(g['why'] for g in report.info.get('groups', []))})",
-                highlight=False,
-            )
-        else:
-            _print_jitter_summary(report)
-        if plots is not None:
-            from demosift.plots import plot_report
+            _warn_unapplied(changes["expert"] or changes["reviewer"], seen, result.report)
 
-            name = "fig4_cv_error.png" if report.method == "low_confidence" else "fig5_jitter.png"
-            plot_report(report, plots / name)
-    console.print(f"wrote {output} ({current.n_episodes} episodes, {current.n_frames} frames)")
+        result = Pipeline(steps).clean(demos, after_step=after_step)
+    result.demos.save(output)
+    _print_and_plot(result.reports, plots, marked=coherence.mark)
+    console.print(
+        f"wrote {output} ({result.demos.n_episodes} episodes, {result.demos.n_frames} frames)"
+    )
 
 
 def _warn_unapplied(expert: Any, demos: Any, report: Any) -> None:
@@ -371,24 +228,6 @@ def _warn_unapplied(expert: Any, demos: Any, report: Any) -> None:
         err_console.print(
             f"[yellow]warning:[/] {missed} correction(s) name frames this run did not flag, so "
             "they were not applied. Pass the reviewed scores file with --scores (and no "
-            "threshold option) to treat exactly the frames that were reviewed.",
+            "--threshold) to treat exactly the frames that were reviewed.",
             highlight=False,
-        )
-
-
-def _check_scores(report: Any, demos: Any, path: Path) -> None:
-    from demosift.clean.corrections import dataset_fingerprint
-    from demosift.errors import DatasetError
-
-    if report.method != "low_confidence" or report.level != "frame":
-        raise DatasetError(
-            f"--scores needs a low-confidence scores file; this is a {report.method!r} report",
-            path=path,
-        )
-    expected = report.info.get("dataset_fingerprint")
-    if expected and expected != dataset_fingerprint(demos):
-        raise DatasetError(
-            "the scores were computed on a different dataset (fingerprint "
-            f"{expected}, this dataset {dataset_fingerprint(demos)}); score this dataset",
-            path=path,
         )

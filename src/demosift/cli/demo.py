@@ -11,8 +11,9 @@ import time
 from pathlib import Path
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
+
+from demosift.cli.progress import progress_bar
 
 
 def register(app: typer.Typer) -> None:
@@ -31,21 +32,7 @@ def run_and_report(config, out: Path, cache: Path) -> dict:
     )
 
     start = time.perf_counter()
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} jobs"),
-        TimeElapsedColumn(),
-        TextColumn("eta"),
-        TimeRemainingColumn(),
-        console=console,
-        transient=False,
-    ) as bar:
-        task = bar.add_task("simulate, clean, train, evaluate", total=None)
-
-        def progress(done: int, total: int, desc: str) -> None:
-            bar.update(task, completed=done, total=total, description=desc)
-
+    with progress_bar("simulate, clean, train, evaluate") as progress:
         results = run_chuck2017(config, cache_dir=cache, progress=progress)
     summary = write_report(results, out)
     table = Table(

@@ -1,31 +1,49 @@
-"""One rich progress bar for every long CLI command, fed by a ``progress(done, total)`` callback."""
+"""One rich progress bar for every long CLI command, fed by the library's progress protocol.
+
+The library calls ``progress(done, total, stage)`` (:mod:`demosift.progress`); this module draws
+those calls on stderr, so stdout stays clean for tables and JSON.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
+
+from demosift.progress import Progress
 
 
 @contextmanager
-def progress_bar(description: str, enabled: bool = True) -> Iterator[Callable[[int, int], None]]:
-    """Yield ``update(done, total)`` drawing a bar with count, elapsed and remaining time on
-    stderr (stdout stays clean for tables and JSON); a no-op callback when not ``enabled``.
+def progress_bar(
+    description: str, enabled: bool = True, *, per_stage: bool = False
+) -> Iterator[Progress]:
+    """Yield a ``progress(done, total, stage="")`` callback drawing a bar with count, elapsed and
+    remaining time; a no-op callback when not ``enabled``.
+
+    Parameters
+    ----------
+    description
+        The bar's label until a call names a stage.
+    enabled
+        False yields a callback that draws nothing.
+    per_stage
+        One bar per stage name (``"training"``, ``"rollouts"``...) instead of one bar whose
+        label follows the latest stage.
     """
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
-        Progress,
         TextColumn,
         TimeElapsedColumn,
         TimeRemainingColumn,
     )
+    from rich.progress import Progress as RichProgress
 
     from demosift.cli import err_console
 
     if not enabled:
-        yield lambda done, total: None
+        yield lambda done, total, stage="": None
         return
-    with Progress(
+    with RichProgress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
@@ -34,9 +52,16 @@ def progress_bar(description: str, enabled: bool = True) -> Iterator[Callable[[i
         console=err_console,
         transient=False,
     ) as bar:
-        task = bar.add_task(description, total=None)
+        tasks: dict[str, int] = {}
+        main = None if per_stage else bar.add_task(description, total=None)
 
-        def update(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
+        def update(done: int, total: int | None, stage: str = "") -> None:
+            if main is not None:
+                bar.update(main, completed=done, total=total, description=stage or description)
+                return
+            name = stage or description
+            if name not in tasks:
+                tasks[name] = bar.add_task(name, total=total)
+            bar.update(tasks[name], completed=done, total=total)
 
         yield update

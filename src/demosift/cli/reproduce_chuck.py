@@ -38,16 +38,8 @@ def chuck2017(
 ) -> None:
     """Run the paper's treatments per operator, evaluate on the test states, write a report."""
     from demosift.cli.demo import run_and_report
-    from demosift.errors import ConfigError
     from demosift.experiments.chuck2017 import Chuck2017Config
 
-    presets = {
-        "paper": Chuck2017Config.paper,
-        "demo": Chuck2017Config.demo,
-        "tiny": Chuck2017Config.tiny,
-    }
-    if scale not in presets:
-        raise ConfigError(f"--scale must be one of {sorted(presets)}, got {scale!r}")
     changes = {
         "policy": policy,
         "image_size": image_size,
@@ -60,5 +52,5 @@ def chuck2017(
         "cutoff_sweep": None if cutoff_sweep is None else _parse_floats(cutoff_sweep),
         "n_jobs": jobs,
     }
-    config = presets[scale](**{k: v for k, v in changes.items() if v is not None})
+    config = Chuck2017Config.preset(scale, **{k: v for k, v in changes.items() if v is not None})
     run_and_report(config, out, cache if cache is not None else out / "cache")

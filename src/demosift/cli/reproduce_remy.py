@@ -27,9 +27,8 @@ def remy2009(
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing report."),
 ) -> None:
     """Reproduce Remy et al.: CBF on simulated reach-to-grasp demos, Tables I-III, figures."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
     from demosift.cli import console
+    from demosift.cli.progress import progress_bar
     from demosift.errors import ConfigError
     from demosift.experiments.remy2009 import Remy2009Config, run_remy2009
     from demosift.experiments.remy2009_report import table1, table3, write_remy2009_report
@@ -44,20 +43,7 @@ def remy2009(
         except ValueError:
             raise ConfigError(f"--seeds must be comma-separated integers, got {seeds!r}") from None
         config = Remy2009Config(seeds=seed_list, rollouts=rollouts, epochs=epochs)
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(),
-        console=console,
-    ) as bar:
-        tasks: dict[str, int] = {}
-
-        def progress(stage: str, done: int, total: int) -> None:
-            if stage not in tasks:
-                tasks[stage] = bar.add_task(stage, total=total)
-            bar.update(tasks[stage], completed=done, total=total)
-
+    with progress_bar("remy2009", per_stage=True) as progress:
         results = run_remy2009(config, progress=progress)
     path = write_remy2009_report(results, out, overwrite=overwrite)
     from rich.table import Table

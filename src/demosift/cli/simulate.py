@@ -36,10 +36,10 @@ def part_extraction(
     jobs: int = typer.Option(-1, "--jobs", "-j", help="Worker processes (-1 = all cores)."),
 ) -> None:
     """Simulate the paper's protocol: every operator demonstrates the same training states."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
     from rich.table import Table
 
     from demosift.cli import console
+    from demosift.cli.progress import progress_bar
     from demosift.data.io import format_for_output
     from demosift.data.labels import MISTAKE_LABELS
     from demosift.sim.operators import OPERATOR_PROFILES, simulate_demonstrations
@@ -53,15 +53,7 @@ def part_extraction(
             f"got {episodes}"
         )
     format_for_output(output)  # an unknown extension fails before minutes of simulation
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
-    ) as bar:
-        task = bar.add_task("simulating episodes", total=operators * episodes)
+    with progress_bar("simulating episodes") as progress:
         demos = simulate_demonstrations(
             n_operators=operators,
             n_episodes=episodes,
@@ -69,9 +61,9 @@ def part_extraction(
             seed=seed,
             obs_mode=obs_mode,
             n_jobs=jobs,
-            progress=lambda done, total: bar.update(task, completed=done),
+            progress=progress,
         )
-        bar.update(task, description="writing")
+        progress(operators * episodes, operators * episodes, "writing")
         path = demos.save(output)
     table = Table(title=f"{path}: {demos.n_episodes} episodes, {demos.n_frames} frames")
     for col in ("operator", "episodes", "success", "frames", *MISTAKE_LABELS):

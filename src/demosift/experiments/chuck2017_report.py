@@ -17,12 +17,13 @@ from typing import Any
 import numpy as np
 
 from demosift.data.atomic import atomic_file
+from demosift.errors import ConfigError
 from demosift.experiments.chuck2017 import (
     PAPER_DIFFERENCE,
     PAPER_SUCCESS,
     PAPER_TRAINING_ERROR,
-    TREATMENT_LABELS,
     Chuck2017Results,
+    get_treatment,
     runs_table,
 )
 from demosift.experiments.stats import estimate, paired_difference
@@ -43,9 +44,11 @@ FIGURES = {
 
 
 def label(treatment: str) -> str:
-    if treatment.startswith("jitter@"):
-        return f"JC {treatment.split('@')[1]} Hz"
-    return TREATMENT_LABELS.get(treatment, treatment)
+    """The report's name of a treatment (its registered label)."""
+    try:
+        return get_treatment(treatment).label
+    except ConfigError:  # a results file from a run with a treatment no longer registered
+        return treatment
 
 
 # ============================================================================ numbers

@@ -19,15 +19,15 @@ statistical power; the same targets for every set of a behaviour, so differences
 
 from __future__ import annotations
 
-import contextlib
 import time
-from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
 from demosift.errors import ConfigError
+from demosift.progress import Progress
+from demosift.progress import report as report_progress
 
 PAPER_TABLE1 = {1: {"type_i": (0, 9), "type_ii": (0, 3)}, 2: {"type_i": (0, 9), "type_ii": (1, 3)}}
 """Table I of the paper: (count, of) per behaviour."""
@@ -376,21 +376,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return (float(centre - half), float(centre + half))
 
 
-@contextlib.contextmanager
-def _torch_threads(n: int) -> Iterator[None]:
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
-Progress = Callable[[str, int, int], None]
-
-
 def run_remy2009(
     config: Remy2009Config | None = None, *, progress: Progress | None = None
 ) -> Remy2009Results:
@@ -401,11 +386,12 @@ def run_remy2009(
     config
         :class:`Remy2009Config`; default: the full run (5 seeds, 200 rollouts per set).
     progress
-        Called as ``progress(stage, done, total)`` (stages: ``"seeds"``, ``"training"``,
-        ``"rollouts"``).
+        Called as ``progress(done, total, stage)`` (:mod:`demosift.progress`; stages:
+        ``"seeds"``, ``"training"``, ``"rollouts"``).
     """
     from demosift.clean.coherence import CoherenceFilter
     from demosift.policies.axis_nets import AxisNets, AxisNetsConfig, rollout
+    from demosift.policies.runtime import torch_threads
     from demosift.sim.reach_grasp import sample_start, sample_target
     from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
 
@@ -416,7 +402,7 @@ def run_remy2009(
     total_train = len(cfg.seeds) * n_sets
     total_roll = total_train * cfg.rollouts
     done_train = done_roll = 0
-    with _torch_threads(1):
+    with torch_threads(1):
         for si, seed in enumerate(cfg.seeds):
             t0 = time.perf_counter()
             demos = simulate_reach_grasp_demos(cfg.n_good, cfg.n_bad, seed=seed)
@@ -510,8 +496,8 @@ def run_remy2009(
                                 )
                             )
                             done_roll += 1
-                            if progress is not None and k % 10 == 9:
-                                progress("rollouts", done_roll, total_roll)
+                            if k % 10 == 9:
+                                report_progress(progress, done_roll, total_roll, "rollouts")
                         timings["rollouts"] += time.perf_counter() - t0
                         fit_dict = fit.to_dict()
                         fit_dict.pop("loss_curve")
@@ -540,9 +526,8 @@ def run_remy2009(
                         **res,
                     }
                     done_train += 1
-                    if progress is not None:
-                        progress("training", done_train, total_train)
-                        progress("rollouts", done_roll, total_roll)
+                    report_progress(progress, done_train, total_train, "training")
+                    report_progress(progress, done_roll, total_roll, "rollouts")
                 run["examples"]["targets"] = run["examples"].get("targets", {})
                 run["examples"]["targets"][b] = [t.tolist() for t in targets[:3]]
             if si == 0:
@@ -556,6 +541,5 @@ def run_remy2009(
                     for i in range(demos.n_episodes)
                 }
             runs.append(run)
-            if progress is not None:
-                progress("seeds", si + 1, len(cfg.seeds))
+            report_progress(progress, si + 1, len(cfg.seeds), "seeds")
     return Remy2009Results(cfg, runs, timings)

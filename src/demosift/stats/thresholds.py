@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from demosift.errors import ConfigError
+from demosift.errors import ConfigError, did_you_mean
 
 
 def _finite(scores: Any) -> np.ndarray:
@@ -205,7 +205,8 @@ def _parse_float(s: str, text: str) -> float:
         return float(s)
     except ValueError:
         raise ConfigError(
-            f"cannot read threshold {text!r}; use a number (0.65), a quantile (q0.95) or 'knee'"
+            f"cannot read threshold {text!r}; use a number (0.65), a quantile (q0.95) or 'knee'."
+            + did_you_mean(s, ["knee"])
         ) from None
 
 

@@ -1,0 +1,287 @@
+"""The settings of the cleaning methods as configuration dataclasses.
+
+The library (``ScoringConfig(...).method()``), the experiments and the CLI build the methods
+from these, so every default and every option's help is declared once. A field with
+:func:`~demosift.config.option` metadata is an option of each CLI command that takes the
+configuration; add a setting by adding a field here and passing it on in ``method()``.
+
+============================ =======================================================
+:class:`ScoringConfig`        low-confidence scoring (``score``, ``clean --lcc``)
+:class:`TreatmentConfig`      what LCC does with flagged frames (``clean --lcc``)
+:class:`JitterConfig`         jitter correction (``clean --jitter``)
+:class:`CoherenceConfig`      coherence-based filtering (``clean --cbf``)
+============================ =======================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from demosift.config import Config, option
+from demosift.errors import ConfigError, did_you_mean
+
+POLICY_KINDS = ("auto", "mlp", "conv")
+NORMALISATIONS = ("std", "box")
+CUTOFF_MEANINGS = ("single_pass", "zero_phase")
+LCC_TREATMENTS = ("expert", "robot", "remove", "select")
+DEFAULT_THRESHOLD = "0.65"
+
+
+def _seed_field() -> Any:
+    return field(
+        default=0,
+        metadata=option("--seed", help="Seeds every random step (folds, training, filtering)."),
+    )
+
+
+def _normalisation_field() -> Any:
+    return field(
+        default="std",
+        metadata=option("--normalisation", help="Action scale: std (default) or box (bounds)."),
+    )
+
+
+def _choose(name: str, value: Any, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(
+            f"{name} must be one of {', '.join(choices)}, got {value!r}."
+            + did_you_mean(str(value), choices)
+        )
+
+
+@dataclass(frozen=True)
+class ScoringConfig(Config):
+    """Low-confidence scoring (Chuck et al. 2017, section VI-A): folds, training, threshold.
+
+    ``threshold=None`` means the paper's absolute 0.65, or, where saved scores are treated
+    again (``clean --scores``), the threshold those scores were flagged with.
+    """
+
+    n_folds: int = field(
+        default=11, metadata=option("--folds", help="K training folds (+1 held-out test fold).")
+    )
+    threshold: str | float | None = field(
+        default=None,
+        metadata=option(
+            "--threshold",
+            help="What to flag: 0.65 (absolute normalised error, the default), q0.95 (the "
+            "top 5%) or knee (the knee of the sorted error curve).",
+            type=str | None,
+        ),
+    )
+    group_by: str | None = field(
+        default="operator",
+        metadata=option(
+            "--group-by",
+            help="Episode metadata key to score per group ('operator'); 'none' scores all at once.",
+            type=str,
+        ),
+    )
+    normalisation: str = _normalisation_field()
+    policy: str = field(
+        default="auto", metadata=option("--policy", help="auto, mlp (state) or conv (image).")
+    )
+    iterations: int | None = field(
+        default=None, metadata=option("--iterations", help="Training steps per model.")
+    )
+    batch_size: int | None = field(
+        default=None, metadata=option("--batch-size", help="Frames per step.")
+    )
+    lr: float | None = field(default=None, metadata=option("--lr", help="Adam learning rate."))
+    holdout_test_fold: bool = field(
+        default=True,
+        metadata=option(
+            "--holdout-test-fold/--no-test-fold",
+            help="Keep a held-out test fold unscored (the paper) or score every frame.",
+        ),
+    )
+    seed: int = _seed_field()
+
+    def __post_init__(self) -> None:
+        from demosift.stats.thresholds import as_threshold_rule
+
+        if isinstance(self.group_by, str) and self.group_by.lower() == "none":
+            object.__setattr__(self, "group_by", None)
+        if int(self.n_folds) != self.n_folds or self.n_folds < 2:
+            raise ConfigError(f"--folds must be an integer >= 2, got {self.n_folds!r}")
+        _choose("--policy", self.policy, POLICY_KINDS)
+        _choose("--normalisation", self.normalisation, NORMALISATIONS)
+        if self.threshold is not None:
+            try:  # fails now, not after minutes of training
+                as_threshold_rule(self.threshold)
+            except ConfigError as exc:
+                raise ConfigError(f"--threshold {self.threshold}: {exc}") from None
+
+    @property
+    def threshold_rule(self) -> Any:
+        """The threshold rule (:mod:`demosift.stats.thresholds`); 0.65 when none is set."""
+        from demosift.stats.thresholds import as_threshold_rule
+
+        return as_threshold_rule(DEFAULT_THRESHOLD if self.threshold is None else self.threshold)
+
+    @property
+    def train_kwargs(self) -> dict[str, Any]:
+        """The training settings that were set (the others keep TrainConfig's defaults)."""
+        values = (("iterations", self.iterations), ("batch_size", self.batch_size), ("lr", self.lr))
+        return {k: v for k, v in values if v is not None}
+
+    def method(self, **changes: Any) -> Any:
+        """A :class:`~demosift.clean.LowConfidenceCorrection` with these settings.
+
+        ``changes`` sets its other arguments (``treatment``, ``expert``, ``progress``...).
+        """
+        from demosift.clean.confidence import LowConfidenceCorrection
+
+        params: dict[str, Any] = dict(
+            n_folds=self.n_folds,
+            threshold=self.threshold_rule,
+            treatment="none",
+            group_by=self.group_by,
+            make_policy=self.policy,
+            train_kwargs=self.train_kwargs,
+            normalisation=self.normalisation,
+            holdout_test_fold=self.holdout_test_fold,
+            seed=self.seed,
+        )
+        params.update(changes)
+        return LowConfidenceCorrection(**params)
+
+
+@dataclass(frozen=True)
+class TreatmentConfig(Config):
+    """What low-confidence correction does with the flagged frames, and who corrects them."""
+
+    treatment: str = field(
+        default="expert",
+        metadata=option("--treatment", help="LCC treatment: expert, robot, remove or select."),
+    )
+    corrections: Path | None = field(
+        default=None,
+        metadata=option(
+            "--corrections", help="Corrections file (.json/.sqlite) for expert or select."
+        ),
+    )
+    oracle: bool = field(
+        default=False,
+        metadata=option("--oracle", help="Use the simulator's expert (simulated datasets only)."),
+    )
+
+    def __post_init__(self) -> None:
+        _choose("--treatment", self.treatment, LCC_TREATMENTS)
+        if self.corrections is not None and self.oracle:
+            raise ConfigError("choose --corrections FILE or --oracle, not both")
+
+    def check(self) -> None:
+        """Fail when the treatment lacks who corrects the frames (only needed with --lcc)."""
+        if self.treatment == "select" and self.corrections is None:
+            raise ConfigError("--treatment select needs --corrections FILE (the reviewer's)")
+        if self.treatment == "expert" and self.corrections is None and not self.oracle:
+            raise ConfigError(
+                "--treatment expert needs --corrections FILE (from `demosift review`) or "
+                "--oracle (simulated data); or choose --treatment robot, remove or select"
+            )
+
+    def method_arguments(self, demos: Any = None) -> dict[str, Any]:
+        """``treatment``, ``expert`` and ``reviewer`` for LowConfidenceCorrection.
+
+        ``demos`` (when given) is checked against ``--oracle``: the simulator's expert only
+        knows its own environment.
+        """
+        self.check()
+        expert = reviewer = None
+        if self.treatment == "select":
+            from demosift.clean.treatments import CorrectionsExpert
+
+            reviewer = CorrectionsExpert(self.corrections)
+        elif self.treatment == "expert":
+            expert = self._expert(demos)
+        return {"treatment": self.treatment, "expert": expert, "reviewer": reviewer}
+
+    def _expert(self, demos: Any) -> Any:
+        if self.corrections is not None:
+            from demosift.clean.treatments import CorrectionsExpert
+
+            return CorrectionsExpert(self.corrections)
+        env_id = None if demos is None else demos.attrs.get("env_id")
+        if demos is not None and env_id != "demosift/PartExtraction-v0":
+            raise ConfigError(
+                "--oracle is the part-extraction simulator's expert; this dataset's env_id is "
+                f"{env_id!r}, not 'demosift/PartExtraction-v0'. Use --corrections"
+            )
+        try:
+            from demosift.sim.experts import PartExtractionExpert
+        except ImportError as exc:
+            raise ConfigError(f"the simulator's expert is not available ({exc})") from None
+        return PartExtractionExpert()
+
+
+@dataclass(frozen=True)
+class JitterConfig(Config):
+    """Jitter correction (Chuck et al. 2017, Algorithm 2): a Butterworth low-pass per trajectory."""
+
+    cutoff_hz: float = field(
+        default=0.2, metadata=option("--cutoff-hz", help="Low-pass cutoff in Hz.")
+    )
+    order: int = field(default=5, metadata=option("--order", help="Butterworth filter order."))
+    cutoff_meaning: str = field(
+        default="single_pass",
+        metadata=option(
+            "--cutoff-meaning",
+            help="single_pass: one pass is -3 dB at the cutoff (paper); zero_phase: the "
+            "forward-backward result is.",
+        ),
+    )
+    causal: bool = field(
+        default=False,
+        metadata=option("--causal", help="Causal filtering (delays controls)."),
+    )
+    exclude: tuple[str, ...] = field(
+        default=(),
+        metadata=option(
+            "--exclude", help="Action dimension not to filter (repeatable).", type=list[str]
+        ),
+    )
+    normalisation: str = _normalisation_field()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "exclude", tuple(self.exclude))
+        _choose("--cutoff-meaning", self.cutoff_meaning, CUTOFF_MEANINGS)
+        _choose("--normalisation", self.normalisation, NORMALISATIONS)
+
+    def method(self, **changes: Any) -> Any:
+        """A :class:`~demosift.clean.JitterCorrection` with these settings."""
+        from demosift.clean.jitter import JitterCorrection
+
+        params: dict[str, Any] = dict(
+            order=self.order,
+            cutoff_hz=self.cutoff_hz,
+            zero_phase=not self.causal,
+            exclude=self.exclude,
+            cutoff_meaning=self.cutoff_meaning,
+            normalisation=self.normalisation,
+        )
+        params.update(changes)
+        return JitterCorrection(**params)
+
+
+@dataclass(frozen=True)
+class CoherenceConfig(Config):
+    """Coherence-based filtering (Remy et al.): keep the largest set of coherent episodes."""
+
+    mark: bool = field(
+        default=False,
+        metadata=option(
+            "--cbf-mark", help="With --cbf: keep every episode, write filter keys instead."
+        ),
+    )
+    seed: int = _seed_field()
+
+    def method(self, **changes: Any) -> Any:
+        """A :class:`~demosift.clean.CoherenceFilter` with these settings."""
+        from demosift.clean.coherence import CoherenceFilter
+
+        params: dict[str, Any] = dict(mode="mark" if self.mark else "drop", seed=self.seed)
+        params.update(changes)
+        return CoherenceFilter(**params)
