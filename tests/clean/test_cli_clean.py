@@ -152,8 +152,8 @@ def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_pat
     np.testing.assert_array_equal(cleaned.annotations["low_confidence"], report.is_issue)
 
 
-def test_clean_cbf_drops_or_marks_incoherent_episodes(tmp_path, capsys):
-    """Episodes that react the opposite way to the same sensing are dropped (or marked)."""
+def mixed_demos():
+    """12 episodes; the last 3 react the opposite way to the same sensing (CBF drops them)."""
     from demosift import Demonstrations
 
     rng = np.random.default_rng(0)
@@ -165,11 +165,16 @@ def test_clean_cbf_drops_or_marks_incoherent_episodes(tmp_path, capsys):
         a = np.c_[np.tanh(1.5 * u), 0.5 * np.tanh(1.5 * u)] * (-1 if i >= 9 else 1)
         states.append(np.c_[u, 0.8 * u + 0.2 * v, v])
         actions.append(a + rng.normal(0, 0.02, a.shape))
-    demos = Demonstrations(
+    return Demonstrations(
         np.concatenate(actions),
         np.cumsum([len(a) for a in actions]),
         observations={"state": np.concatenate(states).astype(np.float32)},
     )
+
+
+def test_clean_cbf_drops_or_marks_incoherent_episodes(tmp_path, capsys):
+    """Episodes that react the opposite way to the same sensing are dropped (or marked)."""
+    demos = mixed_demos()
     path = demos.save(tmp_path / "mixed.npz")
     out = tmp_path / "coherent.npz"
     assert run(["clean", path, "-o", out, "--cbf"]) == 0
@@ -184,3 +189,62 @@ def test_clean_cbf_drops_or_marks_incoherent_episodes(tmp_path, capsys):
     assert m.n_episodes == 12
     np.testing.assert_array_equal(m.filter_keys["coherent"], np.arange(9))
     assert run(["clean", path, "-o", tmp_path / "x.npz", "--cbf-mark"]) == 2
+
+
+FAST_LCC = ["--folds", "3", "--iterations", "30", "--group-by", "none", "--policy", "mlp"]
+
+
+def test_scores_of_the_input_are_treated_after_cbf_dropped_episodes(tmp_path):
+    """`clean --cbf --lcc --scores S`: the scores of the input file are joined on frame ids."""
+    from demosift.clean.base import IssueReport
+
+    demos = mixed_demos()
+    path = demos.save(tmp_path / "mixed.npz")
+    scores = tmp_path / "scores.h5"
+    assert run(["score", path, "-o", scores, *FAST_LCC, "--threshold", "q0.6"]) == 0
+    report = IssueReport.load(scores)
+    np.testing.assert_array_equal(report.ids, load(path).frame_ids)
+    out = tmp_path / "out.npz"
+    args = ["clean", path, "-o", out, "--cbf", "--lcc", "--scores", scores, "--treatment", "remove"]
+    assert run(args) == 0
+    cleaned = load(out)
+    kept_frames = demos.episode_ends[8]  # CBF keeps the first 9 episodes
+    flagged_kept = report.is_issue[:kept_frames]
+    assert 0 < flagged_kept.sum() < report.n_issues  # flags in kept and in dropped episodes
+    assert cleaned.n_frames == kept_frames - flagged_kept.sum()
+    np.testing.assert_array_equal(cleaned.frame_ids, demos.frame_ids[:kept_frames][~flagged_kept])
+    np.testing.assert_array_equal(cleaned.actions, demos.actions[:kept_frames][~flagged_kept])
+    # scores of another dataset are still refused
+    other = make_demos(12, 30, seed=3).save(tmp_path / "other.npz")
+    assert run(["clean", other, "-o", tmp_path / "o.npz", "--lcc", "--scores", scores,
+                "--treatment", "remove"]) == 2  # fmt: skip
+
+
+def test_saved_scores_after_cbf_name_the_input_and_open_in_review(tmp_path):
+    """`clean --cbf --lcc --save-scores S`: S covers the input file's frames and fingerprint."""
+    from demosift.clean.base import IssueReport
+    from demosift.clean.corrections import dataset_fingerprint
+    from demosift.review.session import ReviewSession
+
+    demos = mixed_demos()
+    path = demos.save(tmp_path / "mixed.npz")
+    saved = tmp_path / "saved.h5"
+    args = ["clean", path, "-o", tmp_path / "out.npz", "--cbf", "--lcc", "--treatment", "robot",
+            *FAST_LCC, "--save-scores", saved]  # fmt: skip
+    assert run(args) == 0
+    report = IssueReport.load(saved)
+    source = load(path)
+    assert len(report.scores) == source.n_frames
+    np.testing.assert_array_equal(report.ids, source.frame_ids)
+    assert report.info["dataset_fingerprint"] == dataset_fingerprint(source)
+    assert report.info["dataset_path"] == str(path.resolve())
+    dropped = slice(int(demos.episode_ends[8]), None)
+    assert np.isnan(report.scores[dropped]).all() and not report.is_issue[dropped].any()
+    assert np.isfinite(report.scores[: demos.episode_ends[8]]).any()
+    session = ReviewSession.open(saved, corrections=tmp_path / "c.sqlite")
+    assert session is not None
+    # the saved scores treat the input again, CBF or not
+    out = tmp_path / "again.npz"
+    assert run(["clean", path, "-o", out, "--cbf", "--lcc", "--scores", saved,
+                "--treatment", "remove"]) == 0  # fmt: skip
+    assert load(out).n_frames == demos.episode_ends[8] - report.is_issue.sum()

@@ -1,24 +1,37 @@
 """The contract every detector and cleaning method shares.
 
 Every detector produces an :class:`IssueReport`: per frame (or per episode) a ``score`` with a
-documented direction, a boolean ``is_issue``, and the method's ``info`` (thresholds, fold
-assignment, ...), plus a dataset-level ``summary``. Reports, plots, treatments and the review app
-read only this table. Every cleaning method returns a :class:`CleaningResult` holding a **new**
-:class:`~demosift.data.Demonstrations` and its report; the input is never mutated.
+documented direction, a boolean ``is_issue``, the stable ``ids`` of the rows it scored, and the
+method's ``info`` (thresholds, fold assignment, ...), plus a dataset-level ``summary``;
+:meth:`IssueReport.to_table` gives it as a pyarrow table keyed on the ids. Reports, plots,
+treatments and the review app read only this table. Every cleaning method returns a
+:class:`CleaningResult` holding a **new** :class:`~demosift.data.Demonstrations` and its
+report; the input is never mutated.
+
+:class:`CleaningMethod` follows scikit-learn's estimator discipline (it is a
+:class:`sklearn.base.BaseEstimator`): ``__init__`` only stores its arguments, which are
+validated against the class's ``_parameter_constraints`` when ``score``/``clean``/``treat``
+run (an invalid one raises :class:`~demosift.errors.ConfigError`); ``get_params``,
+``set_params`` and :func:`sklearn.base.clone` work on every method; ``score`` never changes
+the method. The base class fills every report's ``ids`` from the dataset scored, so a method
+need not.
 """
 
 from __future__ import annotations
 
-import inspect
+import functools
 import json
-from abc import ABC, abstractmethod
+from abc import ABCMeta, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
+from sklearn.base import BaseEstimator
 
 from demosift.data.demonstrations import Demonstrations
+from demosift.errors import ConfigError, DatasetError
 
 REPORT_FORMAT_VERSION = 1
 
@@ -43,6 +56,11 @@ class IssueReport:
         Other per-row arrays worth keeping (``heldout_predictions``, ``control_change``...).
     summary
         Dataset-level figures (counts, shares, threshold value).
+    ids
+        int64, one per row: the stable frame ids (level ``"frame"``) or episode ids (level
+        ``"episode"``) of the dataset scored (:attr:`Demonstrations.frame_ids`); filled by the
+        method's base class. ``None`` only for a report built by hand or read from a file
+        written before ids existed.
     """
 
     method: str
@@ -52,6 +70,7 @@ class IssueReport:
     info: dict[str, Any] = field(default_factory=dict)
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
+    ids: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.scores = np.asarray(self.scores, dtype=np.float64)
@@ -62,15 +81,152 @@ class IssueReport:
             )
         if self.level not in ("frame", "episode"):
             raise ValueError(f"level must be 'frame' or 'episode', got {self.level!r}")
+        if self.ids is not None:
+            self.ids = np.asarray(self.ids, dtype=np.int64).reshape(-1)
+            if self.ids.shape != self.scores.shape:
+                raise ValueError(f"ids {self.ids.shape} and scores {self.scores.shape} differ")
 
     @property
     def n_issues(self) -> int:
         return int(self.is_issue.sum())
 
+    @property
+    def id_name(self) -> str:
+        """``"frame_id"`` or ``"episode_id"``: what the ids are."""
+        return f"{self.level}_id"
+
+    def dataset_ids(self, demos: Demonstrations) -> np.ndarray:
+        """The ids of ``demos`` at this report's level (frame or episode ids)."""
+        return demos.frame_ids if self.level == "frame" else demos.episode_ids
+
+    def with_ids_of(self, demos: Demonstrations) -> IssueReport:
+        """Set ``ids`` from ``demos``, the dataset this report scored row for row; returns self."""
+        ids = self.dataset_ids(demos)
+        if len(ids) != len(self.scores):
+            raise DatasetError(
+                f"the {self.method} report has {len(self.scores)} rows but the dataset has "
+                f"{len(ids)} {self.level}s",
+                path=demos.source,
+            )
+        self.ids = np.array(ids, dtype=np.int64)
+        return self
+
+    def take(self, rows: Any) -> IssueReport:
+        """The report's rows ``rows`` (positions), in that order; per-row arrays follow."""
+        rows = np.asarray(rows, dtype=np.int64)
+        n = len(self.scores)
+        return IssueReport(
+            method=self.method,
+            level=self.level,
+            scores=self.scores[rows],
+            is_issue=self.is_issue[rows],
+            info=dict(self.info),
+            arrays={k: np.asarray(v)[rows] for k, v in self.arrays.items() if len(v) == n},
+            summary=dict(self.summary),
+            ids=None if self.ids is None else self.ids[rows],
+        )
+
+    def for_ids(self, ids: Any, *, source: Any = None) -> IssueReport:
+        """The rows of these ids, in their order (e.g. the frames a filter kept).
+
+        Raises :class:`~demosift.errors.DatasetError` naming the first id the report lacks.
+        """
+        if self.ids is None:
+            raise DatasetError(
+                f"this {self.method} report records no ids (written before ids existed); "
+                "score the dataset again",
+                path=source,
+            )
+        wanted = np.asarray(ids, dtype=np.int64)
+        order = np.argsort(self.ids, kind="stable")
+        pos = np.searchsorted(self.ids[order], wanted)
+        pos = np.minimum(pos, len(order) - 1)
+        found = self.ids[order][pos] == wanted
+        if not found.all():
+            missing = wanted[~found]
+            raise DatasetError(
+                f"the {self.method} report has no row for {self.id_name} {int(missing[0])} "
+                f"({missing.size} of {wanted.size} missing): it scored another dataset",
+                path=source,
+            )
+        return self.take(order[pos])
+
+    def reindex(self, ids: Any) -> IssueReport:
+        """The report over exactly these ids; an id it never scored gets no score.
+
+        The rows of ``ids`` the report lacks get a NaN score, ``is_issue`` False and per-row
+        arrays filled with NaN (floats), -1 (integers) or False (booleans); the report's ids
+        must all be among ``ids``. Used to write a step's scores against its input file when
+        an earlier step removed frames (``clean --cbf --lcc --save-scores``).
+        """
+        if self.ids is None:
+            raise DatasetError(f"this {self.method} report records no ids to reindex by")
+        ids = np.asarray(ids, dtype=np.int64)
+        order = np.argsort(ids, kind="stable")
+        pos = np.minimum(np.searchsorted(ids[order], self.ids), len(ids) - 1)
+        if not np.array_equal(ids[order][pos], self.ids):
+            raise DatasetError(
+                f"the {self.method} report scored {self.id_name}s that are not in the dataset"
+            )
+        target = order[pos]
+        n, m = len(ids), len(self.scores)
+        scores = np.full(n, np.nan)
+        scores[target] = self.scores
+        is_issue = np.zeros(n, dtype=bool)
+        is_issue[target] = self.is_issue
+        arrays = {}
+        for name, values in self.arrays.items():
+            arr = np.asarray(values)
+            if arr.ndim == 0 or len(arr) != m:
+                arrays[name] = arr
+                continue
+            fill: Any = False if arr.dtype == bool else -1
+            if np.issubdtype(arr.dtype, np.floating):
+                fill = np.nan
+            out = np.full((n, *arr.shape[1:]), fill, dtype=arr.dtype)
+            out[target] = arr
+            arrays[name] = out
+        return IssueReport(
+            method=self.method,
+            level=self.level,
+            scores=scores,
+            is_issue=is_issue,
+            info=dict(self.info),
+            arrays=arrays,
+            summary=dict(self.summary),
+            ids=ids.copy(),
+        )
+
+    def to_table(self) -> Any:
+        """The report as a :class:`pyarrow.Table`, one row per scored frame or episode.
+
+        Columns: ``frame_id`` / ``episode_id`` (the key; row positions when the report has no
+        ids), ``score``, ``is_issue``, then every per-row array of :attr:`arrays` (a
+        multi-column array becomes a fixed-size list column). The schema's metadata holds
+        ``method`` and ``level``.
+        """
+        import pyarrow as pa
+
+        n = len(self.scores)
+        ids = np.arange(n, dtype=np.int64) if self.ids is None else self.ids
+        columns: dict[str, Any] = {
+            self.id_name: pa.array(ids, type=pa.int64()),
+            "score": pa.array(self.scores),
+            "is_issue": pa.array(self.is_issue),
+        }
+        for name, values in self.arrays.items():
+            arr = np.asarray(values)
+            if arr.ndim == 0 or len(arr) != n or name in columns:
+                continue
+            columns[name] = _arrow_column(arr)
+        table = pa.table(columns)
+        return table.replace_schema_metadata({"method": self.method, "level": self.level})
+
     def save(self, path: str | Path) -> Path:
         """Write the report to an HDF5 file (group ``report``), atomically.
 
-        Layout: ``report/scores``, ``report/is_issue``, ``report/arrays/<name>``; attributes
+        Layout: ``report/scores``, ``report/is_issue``, ``report/ids`` (the stable ids),
+        ``report/arrays/<name>``; attributes
         ``method``, ``level``, ``info`` and ``summary`` (JSON strings), ``format_version``.
         """
         import h5py
@@ -88,6 +244,8 @@ class IssueReport:
             g.attrs["summary"] = json.dumps(to_jsonable(self.summary))
             g.create_dataset("scores", data=self.scores)
             g.create_dataset("is_issue", data=self.is_issue)
+            if self.ids is not None:
+                g.create_dataset("ids", data=self.ids)
             arrays = g.create_group("arrays")
             for name, arr in self.arrays.items():
                 arrays.create_dataset(name, data=np.asarray(arr))
@@ -121,9 +279,21 @@ class IssueReport:
                     info=json.loads(g.attrs["info"]),
                     arrays={k: v[:] for k, v in g["arrays"].items()},
                     summary=json.loads(g.attrs["summary"]),
+                    ids=g["ids"][:] if "ids" in g else None,
                 )
         except OSError as exc:
             raise FormatError(f"cannot read scores file ({exc})", path=path) from None
+
+
+def _arrow_column(arr: np.ndarray) -> Any:
+    """A pyarrow column of a per-row array (rows of a 2-D or higher array as fixed-size lists)."""
+    import pyarrow as pa
+
+    if arr.ndim == 1:
+        return pa.array(arr)
+    width = int(np.prod(arr.shape[1:]))
+    flat = pa.array(np.ascontiguousarray(arr).reshape(-1))
+    return pa.FixedSizeListArray.from_arrays(flat, width)
 
 
 @dataclass
@@ -139,14 +309,46 @@ class CleaningResult:
         return self.reports[-1]
 
 
-class CleaningMethod(ABC):
+class _MethodMeta(ABCMeta):
+    """Wraps every ``score`` / ``clean`` / ``treat`` a method class defines (see below)."""
+
+    def __new__(mcls, name: str, bases: tuple, namespace: dict, **kwargs: Any) -> type:
+        for entry in ("score", "clean", "treat"):
+            if entry in namespace and callable(namespace[entry]):
+                namespace[entry] = _checked(namespace[entry])
+        return super().__new__(mcls, name, bases, namespace, **kwargs)
+
+
+def _checked(run: Callable[..., Any]) -> Callable[..., Any]:
+    """Validate the parameters first; give the reports the ids of the dataset scored."""
+    if getattr(run, "__isabstractmethod__", False):
+        return run
+
+    @functools.wraps(run)
+    def entry(self: CleaningMethod, demos: Demonstrations, *args: Any, **kwargs: Any) -> Any:
+        self._validate_params()
+        out = run(self, demos, *args, **kwargs)
+        for report in out.reports if isinstance(out, CleaningResult) else [out]:
+            if isinstance(report, IssueReport) and report.ids is None:
+                if len(report.scores) == len(report.dataset_ids(demos)):
+                    report.with_ids_of(demos)
+        return out
+
+    return entry
+
+
+class CleaningMethod(BaseEstimator, metaclass=_MethodMeta):
     """Base of every cleaning method: parameters in ``__init__``, work in ``score``/``clean``.
 
     Subclasses store their constructor arguments unchanged as attributes of the same name
-    (scikit-learn's convention), so :meth:`get_params` can list them.
+    (scikit-learn's convention) and declare what each may be in ``_parameter_constraints``
+    (scikit-learn's constraint language: types, ``Interval``, ``StrOptions``, ``callable``,
+    ``None``...). The base class checks them each time ``score``, ``clean`` or ``treat`` runs,
+    and fills the ``ids`` of the reports they return from the dataset they scored.
     """
 
     name: str = "method"
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {}
 
     @abstractmethod
     def score(self, demos: Demonstrations) -> IssueReport:
@@ -156,11 +358,22 @@ class CleaningMethod(ABC):
     def clean(self, demos: Demonstrations) -> CleaningResult:
         """Find issues and return a repaired copy of ``demos``."""
 
-    def get_params(self) -> dict[str, Any]:
-        """The constructor arguments and their current values."""
-        sig = inspect.signature(type(self).__init__)
-        return {p: getattr(self, p) for p in sig.parameters if p != "self" and hasattr(self, p)}
+    def _validate_params(self) -> None:
+        """Check every parameter against ``_parameter_constraints`` (a ConfigError if not)."""
+        from sklearn.utils._param_validation import (
+            InvalidParameterError,
+            validate_parameter_constraints,
+        )
 
-    def __repr__(self) -> str:
-        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        try:
+            validate_parameter_constraints(
+                self._parameter_constraints,
+                self.get_params(deep=False),
+                caller_name=type(self).__name__,
+            )
+        except InvalidParameterError as exc:
+            raise ConfigError(str(exc)) from None
+
+    def __repr__(self, N_CHAR_MAX: int = 700) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params(deep=False).items())
         return f"{type(self).__name__}({args})"

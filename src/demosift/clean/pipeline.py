@@ -89,9 +89,12 @@ class Pipeline:
 class TreatScores:
     """A pipeline step that treats saved scores instead of scoring again.
 
-    ``clean(demos)`` checks that ``report`` was computed on ``demos`` (the dataset fingerprint
-    the scores file records) and returns ``method.treat(demos, report)``: the method's threshold
-    and treatment applied to the saved scores, nothing retrained.
+    ``clean(demos)`` checks that ``report`` belongs to ``demos`` and returns
+    ``method.treat(demos, report)``: the method's threshold and treatment applied to the saved
+    scores, nothing retrained. The scores may be of ``scored``, the dataset the pipeline
+    started from, when earlier steps only removed frames or episodes: the rows are then joined
+    on the stable frame ids (so ``clean --cbf --lcc --scores S`` works after coherence
+    filtering dropped episodes).
 
     Parameters
     ----------
@@ -101,24 +104,41 @@ class TreatScores:
         The saved scores (:meth:`IssueReport.load`).
     source
         The scores file, named in errors.
+    scored
+        The dataset the scores were computed on, when it is not the step's input (the
+        pipeline's input); checked against the fingerprint the scores file records.
     """
 
-    def __init__(self, method: Any, report: IssueReport, source: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        method: Any,
+        report: IssueReport,
+        source: str | Path | None = None,
+        scored: Demonstrations | None = None,
+    ) -> None:
         self.method = method
         self.report = report
         self.source = source
+        self.scored = scored
 
     def clean(self, demos: Demonstrations) -> CleaningResult:
-        check_scores(self.report, demos, self.source)
-        return self.method.treat(demos, self.report)
+        return self.method.treat(demos, self.scores_for(demos))
+
+    def scores_for(self, demos: Demonstrations) -> IssueReport:
+        """The saved scores' rows for ``demos`` (a DatasetError when they belong elsewhere)."""
+        check_scores_kind(self.report, self.source)
+        if self.scored is not None and self.scored is not demos and self.report.ids is not None:
+            check_scores_dataset(self.report, self.scored, self.source)
+            return self.report.for_ids(demos.frame_ids, source=self.source)
+        check_scores_dataset(self.report, demos, self.source)
+        return self.report
 
     def __repr__(self) -> str:
         return f"TreatScores({self.method!r}, source={self.source!r})"
 
 
-def check_scores(report: IssueReport, demos: Demonstrations, path: str | Path | None) -> None:
-    """Refuse a scores file that is not low-confidence, frame-level and about ``demos``."""
-    from demosift.clean.corrections import dataset_fingerprint
+def check_scores_kind(report: IssueReport, path: str | Path | None) -> None:
+    """Refuse a scores file that is not a frame-level low-confidence report."""
     from demosift.errors import DatasetError
 
     if report.method != "low_confidence" or report.level != "frame":
@@ -126,6 +146,15 @@ def check_scores(report: IssueReport, demos: Demonstrations, path: str | Path | 
             f"--scores needs a low-confidence scores file; this is a {report.method!r} report",
             path=path,
         )
+
+
+def check_scores_dataset(
+    report: IssueReport, demos: Demonstrations, path: str | Path | None
+) -> None:
+    """Refuse scores whose recorded dataset fingerprint is not that of ``demos``."""
+    from demosift.clean.corrections import dataset_fingerprint
+    from demosift.errors import DatasetError
+
     expected = report.info.get("dataset_fingerprint")
     if expected and expected != dataset_fingerprint(demos):
         raise DatasetError(

@@ -195,7 +195,9 @@ def clean(
                 # No rule given: keep the scores file's own flags (the frames reviewed).
                 changes["threshold"] = float(saved.info["threshold"])
             method = scoring.method(**changes)
-            steps.append(method if saved is None else TreatScores(method, saved, scores))
+            steps.append(
+                method if saved is None else TreatScores(method, saved, scores, scored=demos)
+            )
         if jitter_correct:
             steps.insert(0 if jitter_first else len(steps), jitter.method())
         if cbf:
@@ -205,7 +207,7 @@ def clean(
             if result.report.method != "low_confidence":
                 return
             if save_scores is not None:
-                result.report.save(save_scores)
+                _scores_of_input(result.report, seen, demos).save(save_scores)
             _warn_unapplied(changes["expert"] or changes["reviewer"], seen, result.report)
 
         result = Pipeline(steps).clean(demos, after_step=after_step)
@@ -231,3 +233,20 @@ def _warn_unapplied(expert: Any, demos: Any, report: Any) -> None:
             "--threshold) to treat exactly the frames that were reviewed.",
             highlight=False,
         )
+
+
+def _scores_of_input(report: Any, seen: Any, demos: Any) -> Any:
+    """The LCC scores as the input file's: rows for every input frame, its path and fingerprint.
+
+    When an earlier step (``--cbf``) removed episodes, the frames it removed get no score, so
+    ``review`` and ``clean --scores`` can open the scores with the input dataset.
+    """
+    if seen is demos or report.ids is None:
+        return report
+    from demosift.clean.corrections import dataset_fingerprint
+
+    full = report.reindex(demos.frame_ids)
+    full.info["dataset_fingerprint"] = dataset_fingerprint(demos)
+    full.info["dataset_path"] = None if demos.source is None else str(Path(demos.source).resolve())
+    full.info["unscored_by_earlier_steps"] = int(demos.n_frames - seen.n_frames)
+    return full

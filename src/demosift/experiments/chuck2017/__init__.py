@@ -34,10 +34,10 @@ from demosift.experiments.chuck2017.results import Chuck2017Results
 from demosift.experiments.chuck2017.run import (
     build_treatments,
     evaluate_policy,
+    operator_report,
     run_chuck2017,
     score_dataset,
     simulate_dataset,
-    slice_report,
     train_and_evaluate,
 )
 from demosift.experiments.chuck2017.treatments import (
@@ -79,7 +79,7 @@ __all__ = [
     "score_dataset",
     "seeds_of",
     "simulate_dataset",
-    "slice_report",
+    "operator_report",
     "sweep_name",
     "train_and_evaluate",
 ]

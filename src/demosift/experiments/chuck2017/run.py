@@ -122,28 +122,16 @@ def _operator_datasets(
     groups = demos.group_indices("operator")
     names = list(groups)
     for seed, op in pending:
-        episodes = groups[names[op]]
-        op_report = None if scores is None else slice_report(demos, scores, episodes)
-        yield seed, op, names[op], demos.select(episodes), op_report
+        operator = demos.select(groups[names[op]])
+        op_report = None if scores is None else operator_report(scores, operator)
+        yield seed, op, names[op], operator, op_report
 
 
-def slice_report(demos: Demonstrations, report: Any, episodes: np.ndarray) -> Any:
-    """The frame-level report's rows for some episodes (in that order)."""
-    from demosift.clean.base import IssueReport
-
-    rows = np.concatenate(
-        [np.arange(s.start, s.stop) for s in (demos.episode_slices()[i] for i in episodes)]
-    )
-    n = len(report.scores)
-    return IssueReport(
-        method=report.method,
-        level=report.level,
-        scores=report.scores[rows],
-        is_issue=report.is_issue[rows],
-        info=dict(report.info),
-        arrays={k: np.asarray(v)[rows] for k, v in report.arrays.items() if len(v) == n},
-        summary={},
-    )
+def operator_report(report: Any, operator: Demonstrations) -> Any:
+    """The rows of the data seed's report for one operator's frames (joined on frame ids)."""
+    sliced = report.for_ids(operator.frame_ids, source=operator.source)
+    sliced.summary = {}
+    return sliced
 
 
 def low_confidence_method(
