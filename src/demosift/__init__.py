@@ -2,12 +2,21 @@
 
 Start with :func:`load` and :class:`Demonstrations`; cleaning methods live in
 :mod:`demosift.clean`, simulators in :mod:`demosift.sim`, the papers' experiments in
-:mod:`demosift.experiments`.
+:mod:`demosift.experiments`; :func:`find_issues` runs every detector on a dataset.
 """
 
 from demosift._version import __version__
 from demosift.data import Demonstrations, Episode, load, save
 from demosift.errors import ConfigError, DatasetError, DemosiftError, FormatError
+
+
+def __getattr__(name: str):
+    if name == "find_issues":  # imported on first use: it pulls in the cleaning methods
+        from demosift.clean.issues import find_issues
+
+        return find_issues
+    raise AttributeError(f"module 'demosift' has no attribute {name!r}")
+
 
 __all__ = [
     "ConfigError",
@@ -16,6 +25,7 @@ __all__ = [
     "Demonstrations",
     "Episode",
     "FormatError",
+    "find_issues",
     "__version__",
     "load",
     "save",

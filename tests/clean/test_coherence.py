@@ -163,8 +163,9 @@ def test_sensing_columns_time_and_levels():
     f = CoherenceFilter(sensing_columns=["p", 2], include_time=True, levels=(100, 25))
     report = f.score(demos)
     assert report.info["groups"][0]["sensing_features"] == ["p", "r", "time_step"]
-    assert all(np.array_equal(p, np.round(p)) for p in f.points_)
-    assert f.points_[0][:, 1].max() <= 24
+    points, _ = f.point_sets(demos)
+    assert all(np.array_equal(p, np.round(p)) for p in points)
+    assert points[0][:, 1].max() <= 24
     with pytest.raises(ConfigError, match="no column 'x'"):
         CoherenceFilter(sensing_columns=["x"]).score(demos)
 

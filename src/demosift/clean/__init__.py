@@ -6,6 +6,9 @@
 - Treatments (:mod:`demosift.clean.treatments`): remove / select / robot / expert, the
   :class:`Expert` protocol and :class:`CorrectionsExpert`.
 - :class:`Pipeline` (:mod:`demosift.clean.pipeline`): methods in order, one report list.
+- :func:`find_issues` (:mod:`demosift.clean.issues`): every registered detector on a dataset,
+  joined on stable ids (cleanlab's ``Datalab.find_issues``).
+- Configuration dataclasses (:mod:`demosift.clean.config`): the settings the CLI exposes.
 """
 
 from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
@@ -30,6 +33,14 @@ _LAZY = {
     "replace_with_expert": "treatments",
     "replace_with_robot": "treatments",
     "CoherenceFilter": "coherence",
+    "find_issues": "issues",
+    "Issues": "issues",
+    "register_method": "issues",
+    "ScoringConfig": "config",
+    "TreatmentConfig": "config",
+    "JitterConfig": "config",
+    "CoherenceConfig": "config",
+    "TreatScores": "pipeline",
 }
 
 
@@ -44,19 +55,27 @@ def __getattr__(name: str):
 __all__ = [
     "CleaningMethod",
     "CleaningResult",
+    "CoherenceConfig",
     "CoherenceFilter",
     "CorrectionsExpert",
     "Expert",
     "IssueReport",
+    "Issues",
+    "JitterConfig",
     "JitterCorrection",
     "LowConfidenceCorrection",
     "Pipeline",
+    "ScoringConfig",
+    "TreatScores",
+    "TreatmentConfig",
     "action_scale",
     "apply_treatment",
     "butterworth_sos",
     "cv_scores",
     "filter_episodes",
+    "find_issues",
     "low_confidence_frames",
+    "register_method",
     "remove_flagged",
     "remove_selected",
     "replace_with_expert",

@@ -8,18 +8,22 @@ treatments and the review app read only this table. Every cleaning method return
 :class:`CleaningResult` holding a **new** :class:`~demosift.data.Demonstrations` and its
 report; the input is never mutated.
 
-:class:`CleaningMethod` follows scikit-learn's estimator discipline (it is a
-:class:`sklearn.base.BaseEstimator`): ``__init__`` only stores its arguments, which are
-validated against the class's ``_parameter_constraints`` when ``score``/``clean``/``treat``
-run (an invalid one raises :class:`~demosift.errors.ConfigError`); ``get_params``,
-``set_params`` and :func:`sklearn.base.clone` work on every method; ``score`` never changes
-the method. The base class fills every report's ``ids`` from the dataset scored, so a method
-need not.
+:class:`CleaningMethod` follows scikit-learn's estimator discipline: ``__init__`` only stores
+its arguments, which are validated against the class's ``_parameter_constraints`` (scikit-learn's
+constraint language, checked by scikit-learn's validator) when ``score``/``clean``/``treat`` run
+(an invalid one raises :class:`~demosift.errors.ConfigError`); ``get_params``, ``set_params``
+and :func:`sklearn.base.clone` work on every method; ``score`` never changes the method. The
+class implements ``get_params``/``set_params`` itself instead of inheriting
+:class:`sklearn.base.BaseEstimator` because importing ``sklearn.base`` takes seconds (2-3 s
+measured on the 2-core dev machine) and ``demosift.clean`` is imported by every CLI command and
+by the review server; scikit-learn is imported only when parameters are validated. The base
+class fills every report's ``ids`` from the dataset scored, so a method need not.
 """
 
 from __future__ import annotations
 
 import functools
+import inspect
 import json
 from abc import ABCMeta, abstractmethod
 from collections.abc import Callable
@@ -28,7 +32,6 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from sklearn.base import BaseEstimator
 
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError
@@ -309,6 +312,45 @@ class CleaningResult:
         return self.reports[-1]
 
 
+@dataclass(frozen=True)
+class Interval:
+    """A numeric range in ``_parameter_constraints`` (scikit-learn's ``Interval``, declared
+    without importing scikit-learn): ``Interval(int, 1, None)`` is an integer >= 1.
+
+    ``closed`` is ``"both"``, ``"left"``, ``"right"`` or ``"neither"``; ``None`` ends are open.
+    """
+
+    type: type
+    left: float | None
+    right: float | None
+    closed: str = "both"
+
+
+def Options(*values: str) -> frozenset[str]:  # noqa: N802 - reads as a constraint, like StrOptions
+    """The allowed strings of a parameter in ``_parameter_constraints`` (``StrOptions``)."""
+    return frozenset(values)
+
+
+def _sklearn_constraint(constraint: Any) -> Any:
+    """A constraint of the light declaration in scikit-learn's own terms."""
+    import numbers
+
+    from sklearn.utils._param_validation import Interval as SkInterval
+    from sklearn.utils._param_validation import StrOptions
+
+    if isinstance(constraint, Interval):
+        kind = numbers.Integral if constraint.type is int else numbers.Real
+        closed = constraint.closed  # an open end (None) cannot be closed
+        if constraint.left is None:
+            closed = {"both": "right", "left": "neither"}.get(closed, closed)
+        if constraint.right is None:
+            closed = {"both": "left", "right": "neither"}.get(closed, closed)
+        return SkInterval(kind, constraint.left, constraint.right, closed=closed)
+    if isinstance(constraint, frozenset):
+        return StrOptions(set(constraint))
+    return constraint
+
+
 class _MethodMeta(ABCMeta):
     """Wraps every ``score`` / ``clean`` / ``treat`` a method class defines (see below)."""
 
@@ -337,14 +379,21 @@ def _checked(run: Callable[..., Any]) -> Callable[..., Any]:
     return entry
 
 
-class CleaningMethod(BaseEstimator, metaclass=_MethodMeta):
+class CleaningMethod(metaclass=_MethodMeta):
     """Base of every cleaning method: parameters in ``__init__``, work in ``score``/``clean``.
 
     Subclasses store their constructor arguments unchanged as attributes of the same name
     (scikit-learn's convention) and declare what each may be in ``_parameter_constraints``
-    (scikit-learn's constraint language: types, ``Interval``, ``StrOptions``, ``callable``,
-    ``None``...). The base class checks them each time ``score``, ``clean`` or ``treat`` runs,
-    and fills the ``ids`` of the reports they return from the dataset they scored.
+    (scikit-learn's constraint language: types, ``"boolean"``, ``callable``, ``None``,
+    ``"no_validation"``, plus this module's :class:`Interval` and :func:`Options` for
+    scikit-learn's ``Interval`` and ``StrOptions``). The base class checks them each time
+    ``score``, ``clean`` or ``treat`` runs, and fills the ``ids`` of the reports they return
+    from the dataset they scored.
+
+    Examples
+    --------
+    >>> class Smooth(CleaningMethod):
+    ...     _parameter_constraints = {"width": [Interval(int, 1, None)], "mode": [Options("a")]}
     """
 
     name: str = "method"
@@ -358,8 +407,54 @@ class CleaningMethod(BaseEstimator, metaclass=_MethodMeta):
     def clean(self, demos: Demonstrations) -> CleaningResult:
         """Find issues and return a repaired copy of ``demos``."""
 
+    @classmethod
+    def _get_param_names(cls) -> list[str]:
+        """The constructor's parameter names, in signature order."""
+        sig = inspect.signature(cls.__init__)
+        return [
+            p.name
+            for p in sig.parameters.values()
+            if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        ]
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """The constructor arguments and their current values (scikit-learn's ``get_params``).
+
+        With ``deep``, parameters that are themselves estimators add their own as
+        ``<name>__<param>``.
+        """
+        out: dict[str, Any] = {}
+        for name in self._get_param_names():
+            value = getattr(self, name)
+            if deep and hasattr(value, "get_params") and not isinstance(value, type):
+                out.update({f"{name}__{k}": v for k, v in value.get_params().items()})
+            out[name] = value
+        return out
+
+    def set_params(self, **params: Any) -> CleaningMethod:
+        """Set constructor arguments (scikit-learn's ``set_params``); returns self.
+
+        Unknown names raise :class:`~demosift.errors.ConfigError` with a "did you mean".
+        """
+        from demosift.errors import did_you_mean
+
+        valid = self._get_param_names()
+        for key, value in params.items():
+            name, _, sub = key.partition("__")
+            if name not in valid:
+                raise ConfigError(
+                    f"{type(self).__name__} has no parameter {name!r}." + did_you_mean(name, valid)
+                )
+            if sub:
+                getattr(self, name).set_params(**{sub: value})
+            else:
+                setattr(self, name, value)
+        return self
+
     def _validate_params(self) -> None:
         """Check every parameter against ``_parameter_constraints`` (a ConfigError if not)."""
+        if not self._parameter_constraints:
+            return
         from sklearn.utils._param_validation import (
             InvalidParameterError,
             validate_parameter_constraints,
@@ -367,13 +462,28 @@ class CleaningMethod(BaseEstimator, metaclass=_MethodMeta):
 
         try:
             validate_parameter_constraints(
-                self._parameter_constraints,
+                {
+                    name: [_sklearn_constraint(c) for c in constraints]
+                    for name, constraints in self._parameter_constraints.items()
+                },
                 self.get_params(deep=False),
                 caller_name=type(self).__name__,
             )
         except InvalidParameterError as exc:
-            raise ConfigError(str(exc)) from None
+            raise ConfigError(str(exc) + self._suggestion()) from None
 
-    def __repr__(self, N_CHAR_MAX: int = 700) -> str:
+    def _suggestion(self) -> str:
+        """A "did you mean" for a string parameter that is none of its allowed options."""
+        from demosift.errors import did_you_mean
+
+        params = self.get_params(deep=False)
+        for name, constraints in self._parameter_constraints.items():
+            value = params.get(name)
+            options = [o for c in constraints if isinstance(c, frozenset) for o in c]
+            if isinstance(value, str) and options and value not in options:
+                return did_you_mean(value, options)
+        return ""
+
+    def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params(deep=False).items())
         return f"{type(self).__name__}({args})"

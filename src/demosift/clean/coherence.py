@@ -34,7 +34,7 @@ Steps, and where each is configured
    episode position).
 
 Glossary (paper -> code): ``B_i`` -> episode ``i``; ``s_j``, ``a_j`` -> the 1-D sensing and action
-values of frame ``j`` (``points_[i]`` columns 0 and 1); ``D_{n,m}`` -> ``ks_statistic[i, j]``;
+values of frame ``j`` (``point_sets(demos)[0][i]``); ``D_{n,m}`` -> ``ks_statistic[i, j]``;
 "behaviour candidate set" -> ``candidate_sets``.
 
 Report (an episode-level :class:`~demosift.clean.base.IssueReport`, method ``"coherence"``)
@@ -54,7 +54,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.frames import iter_batches
 from demosift.errors import ConfigError, DatasetError, did_you_mean
@@ -338,19 +338,26 @@ class CoherenceFilter(CleaningMethod):
     seed
         Seeds randomised reducers.
 
-    Attributes
-    ----------
-    report_
-        The last :class:`IssueReport`.
-    points_
-        The per-episode (T_i, 2) point sets ``(s_j, a_j)`` of the last run.
-
     References
     ----------
     Remy, Park & Howard, sec. III-A to III-C and V-A.
     """
 
     name = "coherence"
+    _parameter_constraints = {
+        "include_time": ["boolean"],
+        "image_size": [Interval(int, 1, None)],
+        "image_components": [Interval(int, 1, None)],
+        "levels": [tuple, list, None],
+        "threshold": [Options("median", "alpha"), Interval(float, 0, None)],
+        "alpha": [Interval(float, 0, 1, closed="neither")],
+        "set_rule": [Options("components", "majority")],
+        "group_by": [str, None],
+        "mode": [Options("drop", "mark")],
+        "filter_key": [str],
+        "n_jobs": [Interval(int, None, None), None],
+        "seed": [Interval(int, None, None)],
+    }
 
     def __init__(
         self,
@@ -387,18 +394,9 @@ class CoherenceFilter(CleaningMethod):
         self.seed = seed
 
     # ---------------------------------------------------------------- features
-    def _check_params(self) -> None:
-        if self.mode not in ("drop", "mark"):
-            raise ConfigError(f"mode must be 'drop' or 'mark', got {self.mode!r}")
-        if not 0 < float(self.alpha) < 1:
-            raise ConfigError(f"alpha must lie in (0, 1), got {self.alpha}")
+    def _check_params(self) -> None:  # the rest is declared in _parameter_constraints
         if self.levels is not None and (len(self.levels) != 2 or min(self.levels) < 1):
             raise ConfigError(f"levels must be (sensing_levels, action_levels), got {self.levels}")
-        if isinstance(self.threshold, str) and self.threshold not in ("median", "alpha"):
-            raise ConfigError(
-                f"unknown threshold {self.threshold!r}; use 'median', 'alpha' or a D value."
-                + did_you_mean(self.threshold, ["median", "alpha"])
-            )
 
     def _sensing_features(self, demos: Demonstrations) -> tuple[np.ndarray, list[str], np.ndarray]:
         keys = [self.sensing] if isinstance(self.sensing, str) else list(self.sensing)
@@ -502,7 +500,6 @@ class CoherenceFilter(CleaningMethod):
         set_id = np.full(n, -1, np.int64)
         kept = np.zeros(n, bool)
         scores = np.zeros(n)
-        all_points: list[np.ndarray | None] = [None] * n
         all_sets: list[list[int]] = []
         group_info = []
         for value, members in groups.items():
@@ -521,8 +518,6 @@ class CoherenceFilter(CleaningMethod):
             kept[members[sets[best]]] = True
             m = len(members)
             scores[members] = pair.statistic.sum(axis=1) / max(m - 1, 1)
-            for i, p in zip(members, points):
-                all_points[int(i)] = p
             group_info.append(
                 {
                     "group": value,
@@ -537,7 +532,6 @@ class CoherenceFilter(CleaningMethod):
                     **feat_info,
                 }
             )
-        self.points_ = all_points
         info = {
             "threshold_rule": self.threshold if isinstance(self.threshold, str) else "value",
             "alpha": self.alpha if self.threshold == "alpha" else None,
@@ -571,7 +565,6 @@ class CoherenceFilter(CleaningMethod):
                 "groups": len(groups),
             },
         )
-        self.report_ = report
         return report
 
     def clean(self, demos: Demonstrations) -> CleaningResult:

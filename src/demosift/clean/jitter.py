@@ -60,7 +60,7 @@ from typing import Any, Literal
 import numpy as np
 import scipy.signal
 
-from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.clean.confidence import action_scale, normalised_squared_error
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError, did_you_mean
@@ -308,6 +308,15 @@ class JitterCorrection(CleaningMethod):
     """
 
     name = "jitter"
+    _parameter_constraints = {
+        "order": [Interval(int, 1, None)],
+        "cutoff_hz": [Interval(float, 0, None, closed="neither")],
+        "zero_phase": ["boolean"],
+        "exclude": [tuple, list, str],
+        "cutoff_meaning": [Options("single_pass", "zero_phase")],
+        "control_hz": [Interval(float, 0, None, closed="neither"), None],
+        "normalisation": [Options("std", "box")],
+    }
 
     def __init__(
         self,

@@ -64,10 +64,28 @@ for _name in COMMAND_MODULES:
     importlib.import_module(f"demosift.cli.{_name}").register(app)
 
 
+def warn(message: object) -> None:
+    """Print one ``warning: ...`` line on stderr (the one style of every CLI warning)."""
+    from demosift.cli.options import in_cli_words
+
+    err_console.print(
+        f"[yellow]warning:[/] {in_cli_words(str(message))}", highlight=False, soft_wrap=True
+    )
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+    """``warnings.showwarning`` for the CLI: a ``warning:`` line, no source line."""
+    warn(message)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``demosift`` script."""
+    import warnings
+
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
+    previous = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
         result = app(args=args, prog_name="demosift", standalone_mode=False)
     except click.exceptions.Exit as exc:
@@ -87,7 +105,12 @@ def main(argv: list[str] | None = None) -> None:
     ) as exc:
         if debug:
             raise
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        from demosift.cli.options import in_cli_words
+
+        message = in_cli_words(str(exc)) if isinstance(exc, DemosiftError) else str(exc)
+        err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
         err_console.print("(run with --debug for the traceback)", style="dim")
         sys.exit(2)
+    finally:
+        warnings.showwarning = previous
     sys.exit(result if isinstance(result, int) else 0)

@@ -221,17 +221,16 @@ def clean(
 def _warn_unapplied(expert: Any, demos: Any, report: Any) -> None:
     """Say so when reviewed corrections fall on frames this run did not flag."""
     from demosift.clean.treatments import CorrectionsExpert
-    from demosift.cli import err_console
+    from demosift.cli import warn
 
     if not isinstance(expert, CorrectionsExpert):
         return
     missed = expert.unflagged(demos, report.is_issue)
     if missed:
-        err_console.print(
-            f"[yellow]warning:[/] {missed} correction(s) name frames this run did not flag, so "
-            "they were not applied. Pass the reviewed scores file with --scores (and no "
-            "--threshold) to treat exactly the frames that were reviewed.",
-            highlight=False,
+        warn(
+            f"{missed} correction(s) name frames this run did not flag, so they were not "
+            "applied. Pass the reviewed scores file with --scores (and no --threshold) to treat "
+            "exactly the frames that were reviewed."
         )
 
 

@@ -112,3 +112,49 @@ def check_output(data: Path, output: Path, overwrite: bool) -> None:
         )
     if output.exists() and not overwrite:
         raise FileExistsError(f"{output} exists; pass --overwrite or choose another -o path")
+
+
+# ------------------------------------------------------------------ messages in the CLI's words
+#: Method parameters whose CLI option has another name than a configuration field.
+PARAMETER_ALIASES = {"make_policy": "--policy", "zero_phase": "--causal"}
+
+
+def _config_classes() -> list[type]:
+    from demosift.config import Config
+
+    found, todo = [], list(Config.__subclasses__())
+    while todo:
+        cls = todo.pop()
+        found.append(cls)
+        todo.extend(cls.__subclasses__())
+    return found
+
+
+def cli_names() -> dict[str, str]:
+    """Python parameter name -> CLI flag, for every configuration field the CLI exposes."""
+    names = dict(PARAMETER_ALIASES)
+    for cls in _config_classes():
+        for f in dataclasses.fields(cls):
+            opt = cli_option(f)
+            if opt is not None:
+                names.setdefault(f.name, opt.flags[0].split("/")[0])
+    return names
+
+
+def in_cli_words(message: str) -> str:
+    """Rewrite a library message's Python parameter names as the CLI's options.
+
+    ``n_folds=11`` becomes ``--folds 11``, ``group_by=None`` ``--group-by none``, a bare
+    ``n_folds`` ``--folds`` and ``'n_folds' parameter`` ``'--folds' option``. Names without an
+    underscore are rewritten only in the ``name=`` and quoted forms (a bare ``threshold`` is
+    also an English word).
+    """
+    import re
+
+    for name, flag in sorted(cli_names().items(), key=lambda kv: -len(kv[0])):
+        message = re.sub(rf"(?<![\w-]){name}=None\b", f"{flag} none", message)
+        message = re.sub(rf"(?<![\w-]){name}=", f"{flag} ", message)
+        message = re.sub(rf"'{name}' parameter", f"'{flag}' option", message)
+        if "_" in name:
+            message = re.sub(rf"(?<![\w/.-]){name}(?![\w/.])", flag, message)
+    return message
