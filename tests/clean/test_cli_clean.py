@@ -248,3 +248,30 @@ def test_saved_scores_after_cbf_name_the_input_and_open_in_review(tmp_path):
     assert run(["clean", path, "-o", out, "--cbf", "--lcc", "--scores", saved,
                 "--treatment", "remove"]) == 0  # fmt: skip
     assert load(out).n_frames == demos.episode_ends[8] - report.is_issue.sum()
+
+
+def test_cli_messages_name_cli_options(tmp_path, capsys):
+    """A library error reaches the CLI user in the CLI's words (issue 14: --folds, not n_folds)."""
+    demos = make_demos(10, 20, seed=0)  # one operator group with 10 episodes < 11 + 1 folds
+    demos = demos.with_meta(episode_meta=[{**m, "operator": "ann"} for m in demos.episode_meta])
+    path = demos.save(tmp_path / "few.npz")
+    assert run(["score", path, "-o", tmp_path / "s.h5"]) == 2
+    err = capsys.readouterr().err
+    assert "--folds" in err and "--group-by none" in err
+    assert "n_folds" not in err and "group_by" not in err
+
+
+def test_dataset_warnings_print_as_one_warning_line(tmp_path, capsys):
+    from demosift import Demonstrations
+    from demosift.data import DatasetWarning
+
+    actions = np.zeros((40, 1), np.float32)
+    actions[4] = 5
+    with pytest.warns(DatasetWarning):
+        demos = Demonstrations(actions, [20, 40], action_low=[-1], action_high=[1], control_hz=10)
+    path = demos.save(tmp_path / "oob.npz")
+    assert run(["clean", path, "-o", tmp_path / "out.npz", "--jitter"]) == 0
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "outside the declared bounds" in line]
+    assert lines and all(line.startswith("warning: ") for line in lines)
+    assert "warnings.warn" not in err and "DatasetWarning" not in err
