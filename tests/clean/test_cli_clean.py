@@ -145,7 +145,9 @@ def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_pat
         ]
     )
     assert code == 0
-    assert "1 correction(s) name frames this run did not flag" in capsys.readouterr().err
+    printed = capsys.readouterr()
+    assert "1 correction(s) name frames this run did not flag" in printed.err
+    assert "decisions" in printed.out and "np.str_" not in printed.out  # words, not reprs
     cleaned = load(out)
     np.testing.assert_allclose(cleaned.actions[flagged[0]], [0.5, -0.5])
     np.testing.assert_array_equal(cleaned.actions[unflagged[0]], demos.actions[unflagged[0]])

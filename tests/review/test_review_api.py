@@ -202,9 +202,11 @@ def test_episode_and_its_path_picture(client, scored):
     assert red.sum() > 20  # the marked frame's red dot
     unmarked = np.asarray(Image.open(io.BytesIO(plain.content)).convert("RGB")).astype(int)
     assert ((unmarked[:, :, 0] > 180) & (unmarked[:, :, 1] < 90)).sum() == 0
-    if len(flagged):
-        blue = (img[:, :, 2] > 140) & (img[:, :, 0] < 90)
-        assert blue.sum() > 20  # flagged frames circled in blue
+    assert len(flagged) > 0  # the fixture flags frames in episode 2: the blue check always runs
+    blue = (img[:, :, 2] > 140) & (img[:, :, 0] < 90)
+    assert blue.sum() > 20  # flagged frames circled in blue
+    unmarked_blue = (unmarked[:, :, 2] > 140) & (unmarked[:, :, 0] < 90)
+    assert unmarked_blue.sum() > 20  # circled whether or not a frame is marked
 
 
 @pytest.mark.parametrize(

@@ -58,9 +58,28 @@ def _print_lcc_summary(report: Any) -> None:
         if group != "None":
             table.add_row(f"  flagged, {report.info.get('group_by')} {group}", str(count))
     if "treatment" in s:
-        t = s["treatment"]
-        table.add_row("treatment", ", ".join(f"{k}={v}" for k, v in t.items()))
+        table.add_row("treatment", plain_text(s["treatment"]))
     console.print(table)
+
+
+def plain_text(value: Any) -> str:
+    """A summary value as words for the terminal: ``a=1, decisions: correct 767`` (no reprs)."""
+    from demosift.data.metadata import to_jsonable
+
+    value = to_jsonable(value)
+    if isinstance(value, dict):
+        parts = []
+        for k, v in value.items():
+            if isinstance(v, dict):
+                parts.append(f"{k}: " + ", ".join(f"{kk} {plain_text(vv)}" for kk, vv in v.items()))
+            else:
+                parts.append(f"{k}={plain_text(v)}")
+        return ", ".join(parts)
+    if isinstance(value, list):
+        return ", ".join(plain_text(v) for v in value)
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
 
 
 def _print_jitter_summary(report: Any) -> None:
