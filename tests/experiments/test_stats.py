@@ -50,3 +50,20 @@ def test_precision_recall_and_auroc():
     assert pr["precision"] == 0.5 and pr["recall"] == 0.5
     assert auroc(np.array([0.9, 0.8, 0.1, 0.2, 0.3]), truth) == 1.0
     assert np.isnan(auroc(np.ones(3), np.ones(3, dtype=bool)))
+
+
+def test_proportion_ci_is_the_wilson_interval():
+    from demosift.experiments.stats import proportion_ci
+
+    z = 1.959963984540054
+    for k, n in [(7, 9), (0, 10), (10, 10), (45, 200)]:
+        p = k / n
+        centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+        half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+        assert proportion_ci(k, n) == pytest.approx((centre - half, centre + half), abs=1e-9)
+    assert np.isnan(proportion_ci(0, 0)).all()
+
+
+def test_bootstrap_of_constant_values_is_that_value():
+    assert bootstrap_ci(np.full(5, 0.25)) == (0.25, 0.25)
+    assert np.isnan(precision_recall(np.zeros(4, bool), np.zeros(4, bool))["precision"])

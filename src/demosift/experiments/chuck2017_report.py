@@ -7,8 +7,6 @@ numbers, which are labelled as the paper's.
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
 from pathlib import Path
@@ -26,6 +24,7 @@ from demosift.experiments.chuck2017 import (
     get_treatment,
     runs_table,
 )
+from demosift.experiments.document import Bullets, Document, Figure, Section, Table
 from demosift.experiments.stats import estimate, paired_difference
 
 #: Below this many units (operator x data seed) a difference gets no helped/hurt verdict.
@@ -436,12 +435,6 @@ HEADLINE_COLUMNS = [
 ]
 
 
-def _md_table(columns: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
 def _at_cutoff(sweep: list[dict[str, Any]], cutoff: float) -> dict[str, Any] | None:
     return next((s["success"] for s in sweep if s["cutoff_hz"] == cutoff), None)
 
@@ -540,197 +533,147 @@ def findings(summary: dict[str, Any]) -> list[str]:
     return out
 
 
-def write_markdown(
-    results: Chuck2017Results, summary: dict[str, Any], figures: list[str], out: Path
-) -> Path:
+def report_document(
+    results: Chuck2017Results, summary: dict[str, Any], figures: list[str]
+) -> Document:
+    """The report's text, tables and figures (written as README.md and index.html)."""
     cfg = results.config
-    parts = [
-        "# Chuck et al. 2017 reproduced on the simulated part-extraction task",
-        "",
-        (
-            "**Small-sample run** — numbers are indicative only.\n"
-            if summary["small_sample"]
-            else ""
-        ),
+    policy = f"`{cfg['policy']}`" + (
+        f" on {cfg['image_size']}x{cfg['image_size']} images"
+        if cfg["policy"] == "conv"
+        else " on the state vector"
+    )
+    intro: list[Any] = []
+    if summary["small_sample"]:
+        intro.append("**Small-sample run** — numbers are indicative only.")
+    intro.append(
         f"Configuration: {cfg['n_operators']} operators x {cfg['n_episodes']} demonstrations, "
-        f"{cfg['n_test_states']} test states x {cfg['max_steps']} steps, policy "
-        f"`{cfg['policy']}`"
-        + (
-            f" on {cfg['image_size']}x{cfg['image_size']} images"
-            if cfg["policy"] == "conv"
-            else " on the state vector"
-        )
-        + f", data seeds {cfg['data_seeds']}, training seeds {cfg['train_seeds']}, "
+        f"{cfg['n_test_states']} test states x {cfg['max_steps']} steps, policy {policy}, "
+        f"data seeds {cfg['data_seeds']}, training seeds {cfg['train_seeds']}, "
         f"K = {cfg['n_folds']}, threshold {cfg['threshold']}, cutoff {cfg['cutoff_hz']} Hz. "
-        f"Wall time {results.wall_seconds / 60:.1f} min ({results.cached_jobs} jobs from cache).",
-        "",
-        "## Headline (figure 1)",
-        "",
-        "Success averaged over units (operator x data seed; each unit averaged over training "
-        f"seeds), n = {summary['n_units']}. Differences are paired (same operator, same test "
-        "states).",
-        "",
-        _md_table(HEADLINE_COLUMNS, headline_rows(summary)),
-        "",
-        "† The paper states the baseline (62.5%), the combined result (73.7%) and the "
-        "differences; JC's and LCC's absolute rates are the baseline plus the difference.",
-        "",
-        f"The scripted expert itself succeeds on "
-        f"{100 * (summary['expert_success'] or 0):.1f}% of the test states. The operators' own "
-        f"demonstrations succeed {100 * (summary['demonstrations']['demo_success'] or 0):.1f}% "
-        f"of the time; {100 * (summary['demonstrations']['share_obstructive'] or 0):.1f}% of "
-        "frames are labelled obstructive and "
-        f"{100 * (summary['demonstrations']['share_jitter'] or 0):.1f}% jitter.",
-        "",
-        "## What the numbers say",
-        "",
-        *[f"- {f}" for f in findings(summary)],
-        "",
-        "## Where our numbers differ from the paper's, and why",
-        "",
-        *[f"- {d}" for d in discussion(summary)],
-        "",
-        "## Training error at fixed iterations (table I)",
-        "",
-        _md_table(
-            ["treatment", "training MSE (±SE)", "paper (%)"],
+        f"Wall time {results.wall_seconds / 60:.1f} min ({results.cached_jobs} jobs from cache)."
+    )
+    demos = summary["demonstrations"]
+    sections = [
+        Section(
+            "Headline (figure 1)",
             [
-                [
-                    label(t),
-                    f"{e['mean']:.4f} ± {e['se']:.4f}",
-                    "-"
-                    if t not in PAPER_TRAINING_ERROR
-                    else f"{PAPER_TRAINING_ERROR[t][0]:.2f} ± {PAPER_TRAINING_ERROR[t][1]:.2f}",
-                ]
-                for t, e in summary["training_error"].items()
+                "Success averaged over units (operator x data seed; each unit averaged over "
+                f"training seeds), n = {summary['n_units']}. Differences are paired (same "
+                "operator, same test states).",
+                Table(HEADLINE_COLUMNS, headline_rows(summary)),
+                "† The paper states the baseline (62.5%), the combined result (73.7%) and the "
+                "differences; JC's and LCC's absolute rates are the baseline plus the "
+                "difference.",
+                f"The scripted expert itself succeeds on "
+                f"{100 * (summary['expert_success'] or 0):.1f}% of the test states. The "
+                f"operators' own demonstrations succeed "
+                f"{100 * (demos['demo_success'] or 0):.1f}% of the time; "
+                f"{100 * (demos['share_obstructive'] or 0):.1f}% of frames are labelled "
+                f"obstructive and {100 * (demos['share_jitter'] or 0):.1f}% jitter.",
             ],
         ),
-        "",
-        "The paper reports training error in percent of an unstated scale; ours is the mean "
-        "squared L2 error in normalised action units, so compare the ordering, not the values.",
-        "",
-        "## Detection against the simulator's labels",
-        "",
-        _md_table(
-            ["metric", "LCC vs obstructive (mean over units)"],
+        Section("What the numbers say", [Bullets(findings(summary))]),
+        Section(
+            "Where our numbers differ from the paper's, and why", [Bullets(discussion(summary))]
+        ),
+        Section(
+            "Training error at fixed iterations (table I)",
             [
-                [k, _num(v, ".1f" if k in COUNT_KEYS else ".3f")]
-                for k, v in summary["lcc_detection"].items()
+                Table(
+                    ["treatment", "training MSE (±SE)", "paper (%)"],
+                    [
+                        [
+                            label(t),
+                            f"{e['mean']:.4f} ± {e['se']:.4f}",
+                            "-"
+                            if t not in PAPER_TRAINING_ERROR
+                            else f"{PAPER_TRAINING_ERROR[t][0]:.2f} ± "
+                            f"{PAPER_TRAINING_ERROR[t][1]:.2f}",
+                        ]
+                        for t, e in summary["training_error"].items()
+                    ],
+                ),
+                "The paper reports training error in percent of an unstated scale; ours is the "
+                "mean squared L2 error in normalised action units, so compare the ordering, not "
+                "the values.",
             ],
         ),
-        "",
-        f"Jitter correction's per-frame change vs the jitter label: AUROC "
-        f"{_num(summary['jitter_detection'].get('auroc_vs_jitter'))}.",
-        "",
-        "## Experience (figure 7)",
-        "",
-        f"Correlation of a demonstration's index with its mean CV error: "
-        f"{_num(summary['experience']['corr_cv'], '.3f')}; with its jitter change: "
-        f"{_num(summary['experience']['corr_jitter'], '.3f')} (paper: near zero for both).",
-        "",
-        "## Cutoff sweep",
-        "",
-        _md_table(
-            ["cutoff (Hz)", "success %", "diff. to baseline", "training MSE"],
+        Section(
+            "Detection against the simulator's labels",
             [
-                [
-                    f"{s['cutoff_hz']:g}",
-                    _pct(s["success"]),
-                    f"{100 * s['difference']['mean']:+.1f} ± {100 * s['difference']['se']:.1f}",
-                    f"{s['training_error']['mean']:.4f}",
-                ]
-                for s in summary["cutoff_sweep"]
+                Table(
+                    ["metric", "LCC vs obstructive (mean over units)"],
+                    [
+                        [k, _num(v, ".1f" if k in COUNT_KEYS else ".3f")]
+                        for k, v in summary["lcc_detection"].items()
+                    ],
+                ),
+                f"Jitter correction's per-frame change vs the jitter label: AUROC "
+                f"{_num(summary['jitter_detection'].get('auroc_vs_jitter'))}.",
             ],
         ),
-        "",
-        "## Seeds",
-        "",
-        "Baseline success per training seed: "
-        + ", ".join(
-            f"seed {k}: {100 * v:.1f}%"
-            for k, v in summary["baseline_success_per_training_seed"].items()
+        Section(
+            "Experience (figure 7)",
+            [
+                f"Correlation of a demonstration's index with its mean CV error: "
+                f"{_num(summary['experience']['corr_cv'], '.3f')}; with its jitter change: "
+                f"{_num(summary['experience']['corr_jitter'], '.3f')} (paper: near zero for "
+                "both)."
+            ],
         ),
-        "",
-        "Baseline success per data seed: "
-        + ", ".join(
-            f"seed {k}: {100 * v:.1f}%"
-            for k, v in summary["baseline_success_per_data_seed"].items()
+        Section(
+            "Cutoff sweep",
+            [
+                Table(
+                    ["cutoff (Hz)", "success %", "diff. to baseline", "training MSE"],
+                    [
+                        [
+                            f"{s['cutoff_hz']:g}",
+                            _pct(s["success"]),
+                            f"{100 * s['difference']['mean']:+.1f} ± "
+                            f"{100 * s['difference']['se']:.1f}",
+                            f"{s['training_error']['mean']:.4f}",
+                        ]
+                        for s in summary["cutoff_sweep"]
+                    ],
+                )
+            ],
         ),
-        "",
-        "## Figures",
-        "",
-        *[f"![{FIGURES.get(f, f)}]({f})\n\n*{FIGURES.get(f, f)}*\n" for f in figures],
-        "## Files",
-        "",
-        "- `results.json`: every run (per operator, treatment and seed, with per-test-state "
-        "outcomes), per-operator detection numbers, the configuration and this summary.",
-        "- `curves.npz`: the sorted error curves and example paths behind figures 3-5.",
+        Section(
+            "Seeds",
+            [
+                "Baseline success per training seed: "
+                + ", ".join(
+                    f"seed {k}: {100 * v:.1f}%"
+                    for k, v in summary["baseline_success_per_training_seed"].items()
+                ),
+                "Baseline success per data seed: "
+                + ", ".join(
+                    f"seed {k}: {100 * v:.1f}%"
+                    for k, v in summary["baseline_success_per_data_seed"].items()
+                ),
+            ],
+        ),
+        Section("Figures", [Figure(f, FIGURES.get(f, f)) for f in figures]),
+        Section(
+            "Files",
+            [
+                Bullets(
+                    [
+                        "`results.json`: every run (per operator, treatment and seed, with "
+                        "per-test-state outcomes), per-operator detection numbers, the "
+                        "configuration and this summary.",
+                        "`curves.npz`: the sorted error curves and example paths behind "
+                        "figures 3-5.",
+                    ]
+                )
+            ],
+        ),
     ]
-    path = out / "README.md"
-    with atomic_file(path) as tmp:
-        tmp.write_text("\n".join(parts) + "\n")
-    return path
-
-
-def write_html(markdown_path: Path, out: Path) -> Path:
-    """A self-contained HTML page (images inlined) rendered from the Markdown report."""
-    lines = markdown_path.read_text().splitlines()
-    body: list[str] = []
-    in_table = False
-    for line in lines:
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip("|").split("|")]
-            if set("".join(cells)) <= set("-"):
-                continue
-            tag = "th" if not in_table else "td"
-            if not in_table:
-                body.append("<table>")
-                in_table = True
-            body.append("<tr>" + "".join(f"<{tag}>{_inline(c)}</{tag}>" for c in cells) + "</tr>")
-            continue
-        if in_table:
-            body.append("</table>")
-            in_table = False
-        if line.startswith("!["):
-            name = line[line.index("(") + 1 : line.rindex(")")]
-            data = base64.b64encode((out / name).read_bytes()).decode()
-            body.append(f'<img alt="{html.escape(name)}" src="data:image/png;base64,{data}">')
-        elif line.startswith("## "):
-            body.append(f"<h2>{_inline(line[3:])}</h2>")
-        elif line.startswith("# "):
-            body.append(f"<h1>{_inline(line[2:])}</h1>")
-        elif line.startswith("- "):
-            body.append(f"<li>{_inline(line[2:])}</li>")
-        elif line.strip():
-            body.append(f"<p>{_inline(line)}</p>")
-    if in_table:
-        body.append("</table>")
-    style = (
-        "body{font-family:system-ui,sans-serif;max-width:60rem;margin:2rem auto;"
-        "padding:0 1rem;line-height:1.45}table{border-collapse:collapse;margin:1rem 0}"
-        "td,th{border:1px solid #ccc;padding:.25rem .6rem;text-align:right}"
-        "th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}"
-        "img{max-width:100%;border:1px solid #eee;margin:.5rem 0}"
+    return Document(
+        "Chuck et al. 2017 reproduced on the simulated part-extraction task", sections, intro
     )
-    doc = (
-        f"<!doctype html><html><head><meta charset='utf-8'><title>demosift: Chuck et al. "
-        f"2017 reproduction</title><style>{style}</style></head><body>"
-        + "\n".join(body)
-        + "</body></html>"
-    )
-    path = out / "index.html"
-    with atomic_file(path) as tmp:
-        tmp.write_text(doc)
-    return path
-
-
-def _inline(text: str) -> str:
-    import re
-
-    text = html.escape(text)
-    text = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", text)
-    text = re.sub(r"\*(.+?)\*", r"<i>\1</i>", text)
-    return re.sub(r"`(.+?)`", r"<code>\1</code>", text)
 
 
 def write_report(results: Chuck2017Results, out: str | Path) -> dict[str, Any]:
@@ -744,6 +687,5 @@ def write_report(results: Chuck2017Results, out: str | Path) -> dict[str, Any]:
     with atomic_file(out / "results.json") as tmp:
         tmp.write_text(json.dumps(doc, indent=1, default=float))
     figures = make_figures(results, summary, out)
-    md = write_markdown(results, summary, figures, out)
-    write_html(md, out)
+    report_document(results, summary, figures).write(out)
     return summary

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from demosift.errors import ConfigError
+from demosift.experiments.stats import proportion_ci as wilson_interval
 from demosift.progress import Progress
 from demosift.progress import report as report_progress
 
@@ -363,17 +364,6 @@ class Remy2009Results:
                 "runs": self.runs,
             }
         )
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score 95% interval of a binomial proportion."""
-    if n == 0:
-        return (float("nan"), float("nan"))
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (float(centre - half), float(centre + half))
 
 
 def run_remy2009(

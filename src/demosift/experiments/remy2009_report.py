@@ -15,14 +15,15 @@ and ``figures/*.png``:
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from demosift.experiments.document import Document, Section
+from demosift.experiments.document import Figure as DocFigure
+from demosift.experiments.document import Table as DocTable
 from demosift.experiments.remy2009 import (
     PAPER_EQUIVALENT,
     PAPER_TABLE1,
@@ -364,22 +365,6 @@ def figure_success(results: Remy2009Results, path: Path) -> Path:
 
 
 # ------------------------------------------------------------------------------ documents
-def _md_table(table: Table) -> str:
-    header, rows = table
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def _html_table(table: Table) -> str:
-    header, rows = table
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows
-    )
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
-
-
 def _sections(results: Remy2009Results, figures: dict[str, Path]) -> list[tuple[str, list[Any]]]:
     cfg = results.config
     n = len(results.runs)
@@ -441,53 +426,23 @@ FIGURE_CAPTIONS = {
 }
 
 
-def render_markdown(results: Remy2009Results, figures: dict[str, Path]) -> str:
-    out = ["# Reproduction: Remy et al., coherence-based filtering (simulated)", ""]
+def report_document(results: Remy2009Results, figures: dict[str, Path], root: Path) -> Document:
+    """The report's sections as a :class:`~demosift.experiments.document.Document`."""
+    sections = []
     for title, items in _sections(results, figures):
-        out += [f"## {title}", ""]
+        blocks: list[Any] = []
         for item in items:
             if isinstance(item, str):
-                out += [item, ""]
+                blocks.append(item)
             elif isinstance(item, tuple) and item and item[0] == "figure":
                 _, key, p = item
-                out += [
-                    f"![{FIGURE_CAPTIONS.get(key, key)}](figures/{p.name})",
-                    "",
-                    f"*{FIGURE_CAPTIONS.get(key, key)}*",
-                    "",
-                ]
+                caption = FIGURE_CAPTIONS.get(key, key)
+                blocks.append(DocFigure(Path(p).relative_to(root).as_posix(), caption))
             else:
-                out += [_md_table(item), ""]
-    return "\n".join(out)
-
-
-def render_html(results: Remy2009Results, figures: dict[str, Path]) -> str:
-    parts = [
-        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        "<title>Remy et al. reproduction</title><style>",
-        "body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}",
-        "table{border-collapse:collapse;margin:1em 0;font-size:13px}",
-        "td,th{border:1px solid #bbb;padding:3px 6px;text-align:left}th{background:#eee}",
-        "img{max-width:100%}figure{margin:1em 0}</style></head><body>",
-        "<h1>Reproduction: Remy et al., coherence-based filtering (simulated)</h1>",
-    ]
-    for title, items in _sections(results, figures):
-        parts.append(f"<h2>{html.escape(title)}</h2>")
-        for item in items:
-            if isinstance(item, str):
-                parts.append(f"<p>{html.escape(item)}</p>")
-            elif isinstance(item, tuple) and item and item[0] == "figure":
-                _, key, p = item
-                data = base64.b64encode(Path(p).read_bytes()).decode("ascii")
-                cap = html.escape(FIGURE_CAPTIONS.get(key, key))
-                parts.append(
-                    f"<figure><img alt='{cap}' src='data:image/png;base64,{data}'>"
-                    f"<figcaption>{cap}</figcaption></figure>"
-                )
-            else:
-                parts.append(_html_table(item))
-    parts.append("</body></html>")
-    return "\n".join(parts)
+                header, rows = item
+                blocks.append(DocTable(list(header), [list(r) for r in rows]))
+        sections.append(Section(title, blocks))
+    return Document("Reproduction: Remy et al., coherence-based filtering (simulated)", sections)
 
 
 def load_remy2009_results(path: str | Path) -> Remy2009Results:
@@ -529,6 +484,5 @@ def write_remy2009_report(
         figures["success"] = figure_success(results, fig_dir / "success_rates.png")
         (tmp / "results.json").write_text(json.dumps(results.to_dict()))
         (tmp / "config.json").write_text(json.dumps(results.config.to_dict(), indent=2))
-        (tmp / "README.md").write_text(render_markdown(results, figures))
-        (tmp / "index.html").write_text(render_html(results, figures))
+        report_document(results, figures, tmp).write(tmp)
     return out_dir
