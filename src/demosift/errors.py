@@ -34,6 +34,7 @@ class DatasetError(DemosiftError, ValueError):
         frame: int | None = None,
         key: str | None = None,
     ) -> None:
+        message = " ".join(str(message).split())  # one line, always (library texts included)
         self.path = None if path is None else str(path)
         self.episode = episode
         self.frame = frame

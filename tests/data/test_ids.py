@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import h5py
@@ -161,8 +162,12 @@ def test_files_without_ids_get_arange(tmp_path, small_demos):
     assert np.array_equal(back.frame_ids, np.arange(back.n_frames))
     assert np.array_equal(back.episode_ids, np.arange(back.n_episodes))
     npz = tmp_path / "old.npz"
-    with np.load(_derived(small_demos).save(tmp_path / "d.npz")) as z:
-        np.savez(npz, **{k: z[k] for k in z.files if k not in ("frame_ids", "episode_ids")})
+    with np.load(_derived(small_demos).save(tmp_path / "d.npz")) as z:  # as an older demosift
+        arrays = {k: z[k] for k in z.files if k not in ("frame_ids", "episode_ids")}
+    meta = json.loads(str(arrays["meta"]))
+    del meta["arrays"]
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(npz, **arrays)
     old = demosift.load(npz)
     assert np.array_equal(old.frame_ids, np.arange(old.n_frames))
 

@@ -77,7 +77,7 @@ def test_check_episode_arrays_direct():
     check_episode_arrays(np.zeros((3, 2)), {"state": np.zeros((3, 1))})
     with pytest.raises(DatasetError, match="episode ep9, key 'state'"):
         check_episode_arrays(np.zeros((3, 2)), {"state": np.zeros((4, 1))}, episode="ep9")
-    with pytest.raises(DatasetError, match="must be numeric"):
+    with pytest.raises(DatasetError, match="must be real numbers"):
         check_episode_arrays(np.array([["a"]]), {})
 
 

@@ -167,58 +167,74 @@ class Demonstrations:
         validate: bool = True,
     ) -> None:
         self.source = None if source is None else str(source)
+        src = self.source
         acts = np.asarray(actions)
         if acts.ndim != 2:
             raise DatasetError(
                 f"actions must be a 2-D array (frames x action dims), got shape {acts.shape}",
-                path=self.source,
+                path=src,
                 key="actions",
             )
-        if not np.issubdtype(acts.dtype, np.number):
+        if acts.dtype.kind not in "iuf":  # complex would lose its imaginary part
             raise DatasetError(
-                f"actions must be numeric, got dtype {acts.dtype}", path=self.source, key="actions"
+                f"actions must be real numbers, got dtype {acts.dtype}", path=src, key="actions"
             )
         self.actions = _readonly(acts.astype(np.float32, copy=False))
-        self.episode_ends = _readonly(np.asarray(episode_ends, dtype=np.int64).reshape(-1))
+        self.episode_ends = _readonly(_episode_ends(episode_ends, src))
         self.observations: dict[str, FrameArray] = {
-            k: _frame_array(v) for k, v in (observations or {}).items()
+            k: _frame_array(_per_frame(v, "observation", k, src))
+            for k, v in _mapping(observations, "observations", src).items()
         }
         self.annotations: dict[str, np.ndarray] = {
-            k: _readonly(np.asarray(v)) for k, v in (annotations or {}).items()
+            k: _readonly(_per_frame(np.asarray(v), "annotation", k, src))
+            for k, v in _mapping(annotations, "annotations", src).items()
         }
         n_ep = len(self.episode_ends)
         if episode_meta is None:
             episode_meta = [{} for _ in range(n_ep)]
-        if len(episode_meta) != n_ep:
-            raise DatasetError(
-                f"episode_meta has {len(episode_meta)} entries for {n_ep} episodes",
-                path=self.source,
-            )
+        if isinstance(episode_meta, (str, bytes, Mapping)) or len(episode_meta) != n_ep:
+            count = len(episode_meta) if not isinstance(episode_meta, Mapping) else "a mapping"
+            raise DatasetError(f"episode_meta has {count} entries for {n_ep} episodes", path=src)
         self.episode_meta: list[dict[str, Any]] = []
         for i, m in enumerate(episode_meta):
-            meta = {"operator": None, "index": i, "success": None, "source": self.source or ""}
+            if not isinstance(m, Mapping):
+                raise DatasetError(
+                    f"episode metadata is {type(m).__name__}, expected a mapping",
+                    path=src,
+                    episode=i,
+                )
+            meta = {"operator": None, "index": i, "success": None, "source": src or ""}
             meta.update(dict(m))
             self.episode_meta.append(meta)
-        self.control_hz = None if control_hz is None else float(control_hz)
+        self.control_hz = _rate(control_hz, src)
         d = self.actions.shape[1]
-        self.action_low = (
-            None
-            if action_low is None
-            else _readonly(np.asarray(action_low, dtype=np.float32).reshape(-1))
-        )
-        self.action_high = (
-            None
-            if action_high is None
-            else _readonly(np.asarray(action_high, dtype=np.float32).reshape(-1))
-        )
+        self.action_low = _bound(action_low, "action_low", src)
+        self.action_high = _bound(action_high, "action_high", src)
+        if isinstance(action_names, (str, bytes)) or (
+            action_names is not None and not all(isinstance(n, str) for n in action_names)
+        ):
+            raise DatasetError(
+                f"action_names must be a list of strings, got {action_names!r:.60}",
+                path=src,
+                key="action_names",
+            )
         self.action_names = (
             [f"a{i}" for i in range(d)] if action_names is None else [str(n) for n in action_names]
         )
-        self.provenance = [dict(p) for p in (provenance or [])]
+        provenance = list(provenance or [])
+        if not all(isinstance(p, Mapping) for p in provenance):
+            raise DatasetError(
+                "provenance must be a list of mappings (one per step)", path=src, key="provenance"
+            )
+        self.provenance = [dict(p) for p in provenance]
         self.filter_keys = {
-            str(k): _readonly(np.asarray(v, dtype=np.int64).reshape(-1))
-            for k, v in (filter_keys or {}).items()
+            str(k): _readonly(_positions(v, str(k), src))
+            for k, v in _mapping(filter_keys, "filter_keys", src).items()
         }
+        if attrs is not None and not isinstance(attrs, Mapping):
+            raise DatasetError(
+                f"attrs must be a mapping, got {type(attrs).__name__}", path=src, key="attrs"
+            )
         self.attrs = copy.deepcopy(dict(attrs or {}))
         # derived datasets (validate=False) keep subsets of ids already checked unique
         self.frame_ids = _ids(frame_ids, len(self.actions), "frame_ids", self.source, validate)
@@ -857,6 +873,95 @@ def assign_folds(n_episodes: int, n_folds: int, rng: np.random.Generator | None)
     for f, chunk in enumerate(np.array_split(order, n_folds)):
         folds[chunk] = f
     return folds
+
+
+def _mapping(value: Any, name: str, source: str | None) -> Mapping[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise DatasetError(
+            f"{name} must be a mapping of names to arrays, got {type(value).__name__}",
+            path=source,
+            key=name,
+        )
+    return value
+
+
+def _per_frame(value: Any, kind: str, key: str, source: str | None) -> Any:
+    """An observation or annotation: numbers, bools or strings, at least one dimension."""
+    if getattr(value, "dtype", None) is None:  # never materialise a lazy array for this
+        value = np.asarray(value)
+    dtype = np.dtype(value.dtype)
+    if dtype.kind not in "biufUS" or dtype.names is not None:
+        raise DatasetError(
+            f"{kind} {key!r} has dtype {dtype}; demosift stores real numbers, bools and strings",
+            path=source,
+            key=key,
+        )
+    if len(value.shape) == 0:
+        raise DatasetError(
+            f"{kind} {key!r} is a scalar; it needs one row per frame", path=source, key=key
+        )
+    return value
+
+
+def _episode_ends(value: Any, source: str | None) -> np.ndarray:
+    ends = np.asarray(value)
+    if ends.ndim > 1 and ends.size != max(ends.shape, default=0):
+        raise DatasetError(
+            f"episode_ends must be 1-D, got shape {ends.shape}", path=source, key="episode_ends"
+        )
+    ends = ends.reshape(-1)
+    if ends.dtype.kind == "f" and np.all(np.isfinite(ends)) and np.all(ends == np.round(ends)):
+        ends = ends.astype(np.int64)  # integral floats are exact
+    if ends.size and ends.dtype.kind not in "iu":
+        raise DatasetError(
+            f"episode_ends must be integers (frame rows), got dtype {ends.dtype}"
+            + (" with fractional values" if ends.dtype.kind == "f" else ""),
+            path=source,
+            key="episode_ends",
+        )
+    return ends.astype(np.int64)
+
+
+def _rate(value: Any, source: str | None) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        raise DatasetError(
+            f"control_hz must be a number of frames per second, got {value!r:.40}",
+            path=source,
+            key="control_hz",
+        )
+    hz = float(value)
+    if not np.isfinite(hz) or hz <= 0:
+        raise DatasetError(
+            f"control_hz is {hz}; it must be finite and > 0", path=source, key="control_hz"
+        )
+    return hz
+
+
+def _bound(value: Any, name: str, source: str | None) -> np.ndarray | None:
+    if value is None:
+        return None
+    bound = np.asarray(value)
+    if bound.dtype.kind not in "iuf":
+        raise DatasetError(f"{name} must be numbers, got {value!r:.60}", path=source, key=name)
+    bound = bound.astype(np.float32).reshape(-1)
+    if np.isnan(bound).any():
+        raise DatasetError(f"{name} contains NaN", path=source, key=name)
+    return _readonly(bound)
+
+
+def _positions(value: Any, name: str, source: str | None) -> np.ndarray:
+    idx = np.asarray(value)
+    if idx.size and idx.dtype.kind not in "iu":
+        raise DatasetError(
+            f"filter key {name!r} must list episode positions (integers), got dtype {idx.dtype}",
+            path=source,
+            key=name,
+        )
+    return idx.astype(np.int64).reshape(-1)
 
 
 def _ids(values: Any, n: int, name: str, source: str | None, check_unique: bool) -> np.ndarray:

@@ -66,9 +66,9 @@ def check_episode_arrays(
             episode=episode,
             key="actions",
         )
-    if not np.issubdtype(acts.dtype, np.number):
+    if acts.dtype.kind not in "iuf":
         raise DatasetError(
-            f"actions must be numeric, got dtype {acts.dtype}",
+            f"actions must be real numbers, got dtype {acts.dtype}",
             path=path,
             episode=episode,
             key="actions",
@@ -165,6 +165,20 @@ def validate(demos: Demonstrations) -> None:
             path=src,
             key="action_names",
         )
+    if (
+        demos.action_low is not None
+        and demos.action_high is not None
+        and demos.action_low.shape == demos.action_high.shape
+        and np.any(demos.action_low > demos.action_high)
+    ):
+        j = int(np.argmax(demos.action_low > demos.action_high))
+        raise DatasetError(
+            f"action_low > action_high for {demos.action_names[j]!r} "
+            f"({demos.action_low[j]} > {demos.action_high[j]}); swap or fix the bounds",
+            path=src,
+            key="action_low",
+        )
+    _check_episode_meta(demos)
     for name, idx in demos.filter_keys.items():
         if idx.size and (idx.min() < 0 or idx.max() >= demos.n_episodes):
             raise DatasetError(
@@ -173,6 +187,36 @@ def validate(demos: Demonstrations) -> None:
                 key=name,
             )
     _warn_out_of_bounds(demos)
+
+
+_META_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
+    "operator": ((str, type(None)), "a string or null"),
+    "index": ((int,), "an integer"),
+    "success": ((bool, type(None)), "true, false or null"),
+    "source": ((str,), "a string"),
+    "name": ((str,), "a string"),
+}
+
+
+def _check_episode_meta(demos: Demonstrations) -> None:
+    """The documented per-episode fields have their documented types."""
+    for i, meta in enumerate(demos.episode_meta):
+        for key, (types, what) in _META_TYPES.items():
+            if key not in meta:
+                continue
+            value = meta[key]
+            ok = isinstance(value, types) and not (key == "index" and isinstance(value, bool))
+            if key == "index" and isinstance(value, np.integer):
+                ok = True
+            if key == "success" and isinstance(value, np.bool_):
+                ok = True
+            if not ok:
+                raise DatasetError(
+                    f"episode metadata {key!r} is {value!r:.40}; it must be {what}",
+                    path=demos.source,
+                    episode=demos.episode_label(i) if key != "name" else i,
+                    key=key,
+                )
 
 
 def _raise_nonfinite(demos: Demonstrations, row: int, key: str) -> None:

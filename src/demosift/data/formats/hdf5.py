@@ -254,7 +254,78 @@ def _plain(value: Any) -> Any:
     return value
 
 
+MAX_COMPRESSION_RATIO = {None: 1.0, "lzf": 100.0, "gzip": 1100.0}
+"""Most bytes one stored byte can decode to (measured on all-zero chunks: lzf 88, gzip 1002);
+a dataset declaring more than this is refused before anything is allocated."""
+UNKNOWN_FILTER_RATIO = 1100.0
+
+
+def check_storage(ds: h5py.Dataset, path: Path, episode: str | None, key: str) -> None:
+    """Refuse a dataset whose declared size its stored bytes cannot hold, before reading it.
+
+    A 10 KB file can declare an 8 GB array (chunks never written read as fill values); reading
+    it would allocate the declared size. Every chunk must be written, and the declared bytes
+    must not exceed the stored bytes times the filter's largest possible expansion.
+    """
+    shape = tuple(int(s) for s in ds.shape or ())
+    declared = int(np.prod(shape, dtype=object)) * ds.dtype.itemsize if shape else 0
+    if declared == 0 or ds.dtype.kind == "O" or h5py_string(ds):
+        return
+    where = {"path": path, "episode": episode, "key": key}
+    dsid = ds.id
+    stored = int(dsid.get_storage_size())
+    if ds.chunks is not None:
+        expected = 1
+        for size, chunk in zip(shape, ds.chunks):
+            expected *= -(-size // chunk)
+        written = int(dsid.get_num_chunks())
+        if written < expected:
+            raise FormatError(
+                f"{key!r} declares shape {shape} but only {written} of its {expected} chunks were "
+                "ever written; the file is truncated or was not finished",
+                **where,
+            )
+    elif stored < declared:
+        raise FormatError(
+            f"{key!r} declares shape {shape} ({declared} bytes) but stores {stored} bytes; the "
+            "file is truncated or corrupt",
+            **where,
+        )
+    ratio = MAX_COMPRESSION_RATIO.get(ds.compression, UNKNOWN_FILTER_RATIO)
+    file_size = path.stat().st_size
+    if stored > file_size or declared > max(stored, 1) * ratio + 4096:
+        raise FormatError(
+            f"{key!r} declares shape {shape} ({declared} bytes), more than its {stored} stored "
+            f"bytes can hold (file of {file_size} bytes); the file is corrupt",
+            **where,
+        )
+
+
+def _member(group: h5py.Group, name: str, path: Path, episode: str | None, key: str) -> Any:
+    """``group[name]`` without following external or dangling links (one error line each)."""
+    h5py = _require_h5py()
+    link = group.get(name, getlink=True)
+    if isinstance(link, h5py.ExternalLink):
+        raise FormatError(
+            f"{key!r} is a link to another file ({link.filename}); demosift reads only data "
+            "stored in the file itself (copy it in with h5py or h5copy)",
+            path=path,
+            episode=episode,
+            key=key,
+        )
+    item = group.get(name)
+    if item is None:
+        raise FormatError(
+            f"{key!r} is a link to {getattr(link, 'path', '?')!r}, which does not exist",
+            path=path,
+            episode=episode,
+            key=key,
+        )
+    return item
+
+
 def _read_array(dataset: h5py.Dataset, path: Path, episode: str, key: str) -> np.ndarray:
+    check_storage(dataset, path, episode, key)
     try:
         if dataset.dtype.kind in "OS" and h5py_string(dataset):
             stored = dataset.attrs.get("numpy_dtype")
@@ -275,15 +346,17 @@ def h5py_string(dataset: h5py.Dataset) -> bool:
     return h5py.check_string_dtype(dataset.dtype) is not None
 
 
-def _walk_arrays(group: h5py.Group, prefix: str = "") -> dict[str, h5py.Dataset]:
+def _walk_arrays(
+    group: h5py.Group, prefix: str = "", *, path: Path, episode: str
+) -> dict[str, h5py.Dataset]:
     h5py = _require_h5py()
     out: dict[str, h5py.Dataset] = {}
     for name in group:  # creation order where tracked (demosift writes it), else alphabetical
-        item = group[name]
+        item = _member(group, name, path, episode, prefix + name)
         if isinstance(item, h5py.Dataset):
             out[prefix + name] = item
         elif isinstance(item, h5py.Group):
-            out.update(_walk_arrays(item, prefix + name + "/"))
+            out.update(_walk_arrays(item, prefix + name + "/", path=path, episode=episode))
     return out
 
 
@@ -312,13 +385,29 @@ def load(
         An episode is inconsistent (missing ``actions``, ragged keys, empty, ...); the message
         names the episode as stored.
     """
-    from demosift.data.demonstrations import Demonstrations
-
     path = Path(path)
     f = _open(path)
+    try:
+        return _load_open(f, path, lazy=lazy, filter_key=filter_key)
+    except (OSError, RuntimeError, KeyError, TypeError) as exc:  # h5py on a corrupt structure
+        f.close()
+        raise FormatError(
+            f"cannot read the HDF5 structure ({type(exc).__name__}: {exc}); the file may be "
+            "corrupt or truncated",
+            path=path,
+        ) from None
+    except BaseException:
+        f.close()
+        raise
+
+
+def _load_open(f: h5py.File, path: Path, *, lazy: bool, filter_key: str | None) -> Demonstrations:
+    from demosift.data.demonstrations import Demonstrations
+
+    h5py = _require_h5py()
     keep_open = False
     try:
-        if "data" not in f:
+        if "data" not in f or not isinstance(f["data"], h5py.Group):
             hint = ""
             if "report" in f:
                 hint = (
@@ -332,20 +421,22 @@ def load(
         data = f["data"]
         version = data.attrs.get("format_version")
         if version is not None:
-            try:
-                version = int(version)
-            except (TypeError, ValueError):
+            stored = np.asarray(version)
+            if stored.shape != () or stored.dtype.kind not in "iu":
                 raise FormatError(
-                    f"format_version {version!r} is not an integer", path=path
-                ) from None
+                    f"format_version {version!r} is not an integer", path=path, key="format_version"
+                )
+            version = int(stored)
             if version > FORMAT_VERSION or version < 1:
                 raise FormatError(
                     f"format_version {version} is not supported (this demosift reads versions "
                     f"1..{FORMAT_VERSION}); upgrade demosift or re-export the file",
                     path=path,
                 )
-        meta_json = _json_attr(data.attrs, "demosift_meta", path, "group 'data'") or {}
-        fields = dataset_meta_from_json(meta_json)
+        meta_json = _json_attr(data.attrs, "demosift_meta", path, "group 'data'")
+        if meta_json is None and "demosift_meta" not in data.attrs:
+            meta_json = {}
+        fields = dataset_meta_from_json(meta_json, path=path)
         fields.pop("episode_meta", None)
         fields.pop("filter_keys", None)
         if version is None:  # written by robomimic or another tool
@@ -354,6 +445,7 @@ def load(
                 fields["attrs"] = {**fields["attrs"], "env_args": env_args}
 
         names = sorted(data.keys(), key=natural_key)
+        _check_total(data, names, path)
         masks = _read_masks(f, path, names)
         if filter_key is not None:
             if filter_key not in masks:
@@ -403,7 +495,9 @@ def load(
             for key in episodes[0]["annotations"]
         }
         demos = Demonstrations(
-            actions=np.concatenate([ep["actions"] for ep in episodes]),
+            actions=np.concatenate([ep["actions"] for ep in episodes]).astype(
+                np.float32, copy=False
+            ),
             episode_ends=np.cumsum(lengths),
             observations=observations,
             annotations=annotations,
@@ -420,16 +514,50 @@ def load(
             f.close()
 
 
+def _check_total(data: h5py.Group, names: list[str], path: Path) -> None:
+    """``data.attrs["total"]`` (robomimic and demosift write it) equals the episodes' frames."""
+    h5py = _require_h5py()
+    if "total" not in data.attrs:
+        return
+    stored = np.asarray(data.attrs["total"])
+    if stored.shape != () or stored.dtype.kind not in "iu":
+        raise FormatError(
+            f"attribute total is {data.attrs['total']!r}; expected an integer frame count",
+            path=path,
+            key="total",
+        )
+    frames = 0
+    for name in names:
+        item = data.get(name)
+        actions = item.get("actions") if isinstance(item, h5py.Group) else None
+        if isinstance(actions, h5py.Dataset) and actions.shape:
+            frames += int(actions.shape[0])
+    if frames != int(stored):
+        raise DatasetError(
+            f"attribute total says {int(stored)} frames but the {len(names)} episodes hold "
+            f"{frames}; an episode is missing, extra or cut short",
+            path=path,
+            key="total",
+        )
+
+
 def _read_masks(f: h5py.File, path: Path, names: list[str]) -> dict[str, list[str]]:
     h5py = _require_h5py()
     if "mask" not in f:
         return {}
+    if not isinstance(f["mask"], h5py.Group):
+        raise FormatError("'mask' must be a group of filter keys", path=path, key="mask")
     known = set(names)
     masks: dict[str, list[str]] = {}
     for key in sorted(f["mask"], key=natural_key):
-        item = f["mask"][key]
-        if not isinstance(item, h5py.Dataset):
-            continue
+        item = _member(f["mask"], key, path, None, f"mask/{key}")
+        if not isinstance(item, h5py.Dataset) or item.dtype.kind not in "SUO" or item.ndim != 1:
+            raise FormatError(
+                "a filter key must be a 1-D array of episode names (bytes), e.g. [b'demo_0']",
+                path=path,
+                key=f"mask/{key}",
+            )
+        check_storage(item, path, None, f"mask/{key}")
         values = [_attr_str(v) for v in np.asarray(item[()]).reshape(-1)]
         unknown = [v for v in values if v not in known]
         if unknown:
@@ -460,37 +588,66 @@ def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) ->
             episode=name,
             key="actions",
         )
-    actions = _read_array(group["actions"], path, name, "actions")
+    actions_item = _member(group, "actions", path, name, "actions")
+    if not isinstance(actions_item, h5py.Dataset):
+        raise FormatError(
+            "'actions' is a group; it must be a T x d array", path=path, episode=name, key="actions"
+        )
+    actions = _read_array(actions_item, path, name, "actions")
     obs: dict[str, Any] = {}
+    for kind in ("obs", "annotations"):
+        if kind in members and not isinstance(_member(group, kind, path, name, kind), h5py.Group):
+            raise FormatError(
+                f"{kind!r} must be a group of arrays", path=path, episode=name, key=kind
+            )
     if "obs" in members:
-        for key, ds in _walk_arrays(group["obs"]).items():
+        for key, ds in _walk_arrays(group["obs"], path=path, episode=name).items():
             if is_frame_like(ds.shape):
+                check_storage(ds, path, name, f"obs/{key}")
                 obs[key] = H5Frames(pool, ds.name, ds, path, name, key)
             else:
                 obs[key] = _read_array(ds, path, name, f"obs/{key}")
     annotations: dict[str, np.ndarray] = {}
     if "annotations" in members:
-        for key, ds in _walk_arrays(group["annotations"]).items():
+        for key, ds in _walk_arrays(group["annotations"], path=path, episode=name).items():
             annotations[key] = _read_array(ds, path, name, f"annotations/{key}")
     for item_name in sorted(members, key=natural_key):  # robomimic: rewards, dones, next_obs
         if item_name in _RESERVED_DEMO_ITEMS:
             continue
-        item = group[item_name]
+        item = _member(group, item_name, path, name, item_name)
         found = (
             {item_name: item}
             if isinstance(item, h5py.Dataset)
-            else _walk_arrays(item, item_name + "/")
+            else _walk_arrays(item, item_name + "/", path=path, episode=name)
         )
         for key, ds in found.items():
             annotations.setdefault(key, _read_array(ds, path, name, key))
     attrs = dict(group.attrs.items())
-    meta = _json_attr(attrs, "meta", path, f"data/{name}") or {}
+    meta = _json_attr(attrs, "meta", path, f"data/{name}")
+    if meta is None:
+        meta = {}
+    if not isinstance(meta, dict):
+        raise FormatError(
+            f"attribute meta is {_attr_str(attrs['meta'])[:40]!r}; expected a JSON object",
+            path=path,
+            episode=name,
+            key="meta",
+        )
     for attr, value in attrs.items():
         if attr not in ("meta", "num_samples", "episode_id"):
             meta.setdefault(attr, _plain(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
     frame_ids, episode_id = _read_ids(group, members, attrs, len(actions), path, name)
+    if "num_samples" in attrs:
+        stored = np.asarray(attrs["num_samples"])
+        if stored.shape != () or stored.dtype.kind not in "iu":
+            raise FormatError(
+                f"attribute num_samples is {attrs['num_samples']!r}; expected an integer",
+                path=path,
+                episode=name,
+                key="num_samples",
+            )
     if "num_samples" in attrs and int(attrs["num_samples"]) != len(actions):
         warnings.warn(
             f"file {path}: episode {name}: attribute num_samples = "
@@ -516,7 +673,7 @@ def _read_ids(
     h5py = _require_h5py()
     frame_ids = None
     if "frame_ids" in members:
-        item = group["frame_ids"]
+        item = _member(group, "frame_ids", path, name, "frame_ids")
         if not isinstance(item, h5py.Dataset) or item.dtype.kind not in "iu":
             raise FormatError(
                 "frame_ids must be an integer array, one id per frame",
@@ -569,6 +726,14 @@ def _check_across_episodes(episodes: list[dict[str, Any]], path: Path) -> None:
     first_name = first["meta"]["name"]
     for ep in episodes[1:]:
         name = ep["meta"]["name"]
+        if ep["actions"].dtype != first["actions"].dtype:
+            raise DatasetError(
+                f"actions have dtype {ep['actions'].dtype} but {first_name}'s have "
+                f"{first['actions'].dtype}; every episode needs the same dtype",
+                path=path,
+                episode=name,
+                key="actions",
+            )
         if ep["actions"].shape[1] != first["actions"].shape[1]:
             raise DatasetError(
                 f"actions have {ep['actions'].shape[1]} dimensions but {first_name}'s have "

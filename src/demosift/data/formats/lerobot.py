@@ -131,10 +131,9 @@ def read_json(path: Path, root: Path) -> Any:
 def read_info(path: str | Path) -> dict[str, Any]:
     """The dataset's ``meta/info.json``."""
     root = Path(path)
-    info = read_json(root / "meta" / "info.json", root)
-    if not isinstance(info, dict) or "features" not in info or "fps" not in info:
-        raise FormatError("meta/info.json lacks 'features' or 'fps'", path=root)
-    return info
+    from demosift.data.formats.lerobot_checks import check_info
+
+    return check_info(read_json(root / "meta" / "info.json", root), root)
 
 
 # ---------------------------------------------------------------------------- reading
@@ -254,9 +253,16 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
             + " Pass action_key= to choose another.",
             path=root,
         )
+    from demosift.data.formats import lerobot_checks as checks
+
     fps = float(info["fps"])
     episodes = sorted(raw.episodes, key=lambda e: e.episode_index)
     names = [f"episode_{e.episode_index:06d}" for e in episodes]
+    checks.check_unique_episodes((e.episode_index for e in episodes), root, "the episode list")
+    checks.check_totals(info, len(episodes), table.num_rows, root)
+    for name, spec in features.items():
+        if spec["dtype"] != "video" and name in table.column_names:
+            checks.check_column_type(name, spec, table.schema.field(name).type, root)
 
     # rows in episode order, then frame order
     ep_col = _column_array(table.column("episode_index"), "episode_index", raw).astype(np.int64)
@@ -288,6 +294,21 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         return values if order is None else values[order]
 
     labels = [(names[i], f) for i, sl in enumerate(slices) for f in range(sl.stop - sl.start)]
+    frames_in_ep = np.concatenate([np.arange(sl.stop - sl.start) for sl in slices])
+    checks.check_frame_columns(
+        frame_index=ordered(frame_col),
+        frames_in_episode=frames_in_ep,
+        timestamps=ordered(_column_array(table.column("timestamp"), "timestamp", raw)),
+        index=(
+            ordered(_column_array(table.column("index"), "index", raw))
+            if "index" in table.column_names
+            else None
+        ),
+        fps=fps,
+        labels=names,
+        episode_of_row=np.repeat(np.arange(len(episodes)), counts),
+        root=root,
+    )
     actions = ordered(_column_array(table.column(action_key), action_key, raw))
     if actions.ndim == 1:
         actions = actions[:, None]
@@ -379,7 +400,6 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
             observations[key] = np.concatenate(parts)
 
     timestamps = ordered(_column_array(table.column("timestamp"), "timestamp", raw))
-    frames_in_ep = np.concatenate([np.arange(sl.stop - sl.start) for sl in slices])
     expected = (frames_in_ep / fps).astype(np.float32)
     if not np.array_equal(timestamps.astype(np.float32), expected):
         annotations["source_timestamp"] = timestamps
@@ -409,16 +429,39 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
     }
     episode_meta = []
     for i, e in enumerate(episodes):
+        if e.meta is not None and not isinstance(e.meta, dict):
+            raise FormatError(
+                f"the demosift/meta column holds {type(e.meta).__name__}; expected a JSON object",
+                path=root,
+                episode=names[i],
+                key="demosift/meta",
+            )
         meta = dict(e.meta or {})
         meta.update({"name": names[i], "episode_index": e.episode_index, "tasks": e.tasks})
         episode_meta.append(meta)
     if stored is not None:
-        fields = dataset_meta_from_json(stored)
+        fields = dataset_meta_from_json(stored, path=root / DEMOSIFT_META)
         fields.pop("episode_meta", None)
+        for k, v in fields["filter_keys"].items():
+            unknown = [j for j in v if j not in position]
+            if unknown:
+                raise DatasetError(
+                    f"filter key {k!r} names episode_index {unknown[0]}, which the dataset "
+                    "does not hold",
+                    path=root / DEMOSIFT_META,
+                    key=k,
+                )
         fields["filter_keys"] = {
-            k: [position[int(j)] for j in v if int(j) in position]
-            for k, v in (stored.get("filter_keys") or {}).items()
+            k: [position[j] for j in v] for k, v in fields["filter_keys"].items()
         }
+        hz = fields.get("control_hz")
+        if hz is not None and abs(hz - fps) > 1e-6 * fps:
+            raise DatasetError(
+                f"meta/info.json fps {info['fps']} disagrees with control_hz {hz} in "
+                f"{DEMOSIFT_META}",
+                path=root,
+                key="fps",
+            )
     else:
         state_names = _names(features.get("observation.state", {}))
         fields = {
@@ -449,8 +492,10 @@ def _read_demosift_meta(root: Path) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     meta = read_json(path, root)
+    if not isinstance(meta, dict):
+        raise FormatError(f"{DEMOSIFT_META} must hold a JSON object", path=root)
     version = meta.get("format_version")
-    if version != DEMOSIFT_FORMAT_VERSION:
+    if version != DEMOSIFT_FORMAT_VERSION or isinstance(version, bool):
         raise FormatError(
             f"{DEMOSIFT_META} has format_version {version!r}; this demosift reads "
             f"{DEMOSIFT_FORMAT_VERSION}; upgrade demosift",

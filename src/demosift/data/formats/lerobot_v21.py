@@ -16,21 +16,27 @@ import json
 from pathlib import Path
 from typing import Any
 
+from demosift.data.formats import lerobot_checks as checks
 from demosift.data.formats.lerobot import RawDataset, RawEpisode
 from demosift.data.formats.lerobot_v3 import _read_parquet, concat_data
+from demosift.data.metadata import is_integer
 from demosift.errors import DatasetError, FormatError
 
 DATA_PATH = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
 VIDEO_PATH = "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
 
 
-def _read_jsonl(path: Path, root: Path) -> list[dict[str, Any]]:
+def _read_jsonl(path: Path, root: Path) -> list[Any]:
     if not path.is_file():
         raise FormatError(
             f"{path.relative_to(root)} is missing; not a complete LeRobot v2 dataset", path=root
         )
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"not UTF-8 text ({exc})", path=path) from None
     rows = []
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    for number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
         try:
@@ -40,11 +46,31 @@ def _read_jsonl(path: Path, root: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def read_tasks(root: Path) -> dict[int, str]:
+    """``meta/tasks.jsonl``: task_index -> task."""
+    tasks: dict[int, str] = {}
+    for row in _read_jsonl(root / "meta" / "tasks.jsonl", root):
+        index = row.get("task_index") if isinstance(row, dict) else None
+        text = row.get("task") if isinstance(row, dict) else None
+        if not is_integer(index) or not isinstance(text, str) or index in tasks:
+            raise FormatError(
+                f"meta/tasks.jsonl entry {str(row)[:60]!r} needs a unique integer task_index "
+                "and a task string",
+                path=root,
+            )
+        tasks[index] = text
+    return tasks
+
+
 def read(root: Path, info: dict[str, Any]) -> RawDataset:
     """Read a v2.0/v2.1 directory into a :class:`~.lerobot.RawDataset`."""
     rows = _read_jsonl(root / "meta" / "episodes.jsonl", root)
     if not rows:
         raise DatasetError("meta/episodes.jsonl lists no episodes", path=root)
+    rows = [checks.check_episode_row(r, root, "meta/episodes.jsonl") for r in rows]
+    checks.check_unique_episodes((r["episode_index"] for r in rows), root, "meta/episodes.jsonl")
+    tasks = read_tasks(root)
+    checks.check_tasks(tasks, info, (r.get("tasks") or [] for r in rows), root)
     chunks_size = int(info.get("chunks_size") or 1000)
     data_path = info.get("data_path") or DATA_PATH
     video_path = info.get("video_path") or VIDEO_PATH
@@ -53,10 +79,7 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
     columns = [k for k in features if k not in video_keys]
     episodes, tables = [], []
     for row in rows:
-        try:
-            index, length = int(row["episode_index"]), int(row["length"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise FormatError(f"meta/episodes.jsonl entry lacks {exc}", path=root) from None
+        index, length = int(row["episode_index"]), int(row["length"])
         chunk = index // chunks_size
         path = root / data_path.format(episode_chunk=chunk, episode_index=index)
         table = _read_parquet(path, root)
@@ -71,12 +94,11 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
             )
             for key in video_keys
         }
-        tasks = row.get("tasks") or []
         episodes.append(
             RawEpisode(
                 episode_index=index,
                 length=length,
-                tasks=[str(t) for t in tasks],
+                tasks=list(row.get("tasks") or []),
                 videos=videos,
             )
         )

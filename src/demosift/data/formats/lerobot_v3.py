@@ -40,16 +40,20 @@ VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.m
 
 
 def _read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> pa.Table:
+    """A parquet file, footer checked first (declared sizes against the file's bytes)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+
+    from demosift.data.formats.lerobot_checks import check_parquet_footer
 
     if not path.is_file():
         raise FormatError(
             f"{path.relative_to(root)} is missing; the dataset is incomplete", path=root
         )
+    check_parquet_footer(path, root)
     try:
         table = pq.read_table(path, columns=columns)
-    except (pa.ArrowInvalid, OSError) as exc:
+    except (pa.ArrowException, OSError) as exc:
         raise FormatError(
             f"cannot read parquet ({exc}); the file may be truncated or corrupt", path=path
         ) from None
@@ -71,6 +75,8 @@ def concat_data(tables: list[pa.Table], root: Path) -> pa.Table:
 
 def read_tasks(root: Path) -> dict[int, str]:
     """``meta/tasks.parquet``: task_index -> task (the task is the pandas index)."""
+    import pyarrow as pa
+
     table = _read_parquet(root / "meta" / "tasks.parquet", root)
     names = table.column_names
     text_col = next((c for c in ("task", "__index_level_0__") if c in names), None)
@@ -78,17 +84,42 @@ def read_tasks(root: Path) -> dict[int, str]:
         raise FormatError(
             f"meta/tasks.parquet has columns {names}; expected task_index and task", path=root
         )
-    return dict(
-        zip(
-            (int(i) for i in table.column("task_index").to_pylist()),
-            (str(t) for t in table.column(text_col).to_pylist()),
+    index_type, text_type = table.schema.field("task_index").type, table.schema.field(text_col).type
+    if not pa.types.is_integer(index_type) or not (
+        pa.types.is_string(text_type) or pa.types.is_large_string(text_type)
+    ):
+        raise FormatError(
+            f"meta/tasks.parquet holds task_index as {index_type} and task as {text_type}; "
+            "expected integers and strings",
+            path=root,
         )
-    )
+    indices = table.column("task_index").to_pylist()
+    texts = table.column(text_col).to_pylist()
+    if None in indices or None in texts or len(set(indices)) != len(indices):
+        raise FormatError("meta/tasks.parquet has missing or repeated tasks", path=root)
+    return dict(zip(indices, texts))
+
+
+def _episode_file_key(row: dict[str, Any], root: Path) -> tuple[int, int]:
+    label = f"episode_{row['episode_index']:06d}"
+    for key in ("data/chunk_index", "data/file_index"):
+        if row.get(key) is None:
+            raise FormatError(
+                f"meta/episodes lacks column {key!r}", path=root, episode=label, key=key
+            )
+    return int(row["data/chunk_index"]), int(row["data/file_index"])
 
 
 def read(root: Path, info: dict[str, Any]) -> RawDataset:
-    """Read a v3.0 directory into a :class:`~.lerobot.RawDataset`."""
+    """Read a v3.0 directory into a :class:`~.lerobot.RawDataset`.
+
+    Every episode row, task and data file is checked (see
+    :mod:`~demosift.data.formats.lerobot_checks`); frames of episodes that ``meta/episodes``
+    does not list are an error, never dropped.
+    """
     import pyarrow as pa
+
+    from demosift.data.formats import lerobot_checks as checks
 
     episode_files = sorted((root / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
     if not episode_files:
@@ -100,21 +131,27 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
     for f in episode_files:
         t = _read_parquet(f, root)
         tables.append(t.select([c for c in t.column_names if not c.startswith("stats/")]))
-    rows = pa.concat_tables(tables, promote_options="default").to_pylist()
+    try:
+        rows = pa.concat_tables(tables, promote_options="default").to_pylist()
+    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+        raise FormatError(
+            f"the meta/episodes files disagree on their columns ({exc})", path=root
+        ) from None
     if not rows:
         raise DatasetError("the dataset has no episodes", path=root)
+    rows = [checks.check_episode_row(row, root, "meta/episodes") for row in rows]
+    checks.check_unique_episodes((r["episode_index"] for r in rows), root, "meta/episodes")
+    tasks = read_tasks(root)
+    checks.check_tasks(tasks, info, (r.get("tasks") or [] for r in rows), root)
     features = info["features"]
     video_keys = [k for k, spec in features.items() if spec.get("dtype") == "video"]
     video_path = info.get("video_path") or VIDEO_PATH
     data_path = info.get("data_path") or DATA_PATH
     episodes, files = [], []
     for row in rows:
-        try:
-            index = int(row["episode_index"])
-            length = int(row["length"])
-            file_key = (int(row["data/chunk_index"]), int(row["data/file_index"]))
-        except (KeyError, TypeError) as exc:
-            raise FormatError(f"meta/episodes lacks column {exc}", path=root) from None
+        index = int(row["episode_index"])
+        label = f"episode_{index:06d}"
+        file_key = _episode_file_key(row, root)
         videos = {}
         for key in video_keys:
             try:
@@ -123,23 +160,52 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
                     chunk_index=int(row[f"videos/{key}/chunk_index"]),
                     file_index=int(row[f"videos/{key}/file_index"]),
                 )
-                videos[key] = (root / file, float(row[f"videos/{key}/from_timestamp"]))
-            except (KeyError, TypeError):
+                start = float(row[f"videos/{key}/from_timestamp"])
+            except (KeyError, TypeError, ValueError):
                 raise FormatError(
-                    f"meta/episodes lacks the video columns of {key!r}",
-                    path=root,
-                    episode=f"episode_{index:06d}",
+                    f"meta/episodes lacks the video columns of {key!r}", path=root, episode=label
                 ) from None
+            if not np.isfinite(start) or start < 0:
+                raise FormatError(
+                    f"videos/{key}/from_timestamp is {start}; expected a time >= 0",
+                    path=root,
+                    episode=label,
+                    key=key,
+                )
+            videos[key] = (root / file, start)
         meta = row.get("demosift/meta")
+        if meta is not None and not isinstance(meta, str):
+            raise FormatError(
+                "the demosift/meta column must hold JSON strings",
+                path=root,
+                episode=label,
+                key="demosift/meta",
+            )
+        try:
+            parsed = json.loads(meta) if meta else None
+        except json.JSONDecodeError as exc:
+            raise FormatError(
+                f"the demosift/meta column is not valid JSON ({exc})",
+                path=root,
+                episode=label,
+                key="demosift/meta",
+            ) from None
         episode_id = row.get(EPISODE_ID_COLUMN)
+        if episode_id is not None and not isinstance(episode_id, int):
+            raise FormatError(
+                f"{EPISODE_ID_COLUMN} must be an integer",
+                path=root,
+                episode=label,
+                key=EPISODE_ID_COLUMN,
+            )
         episodes.append(
             RawEpisode(
                 episode_index=index,
-                length=length,
-                tasks=[str(t) for t in (row.get("tasks") or [])],
-                meta=json.loads(meta) if meta else None,
+                length=int(row["length"]),
+                tasks=list(row.get("tasks") or []),
+                meta=parsed,
                 videos=videos,
-                episode_id=None if episode_id is None else int(episode_id),
+                episode_id=episode_id,
             )
         )
         if file_key not in files:
@@ -154,15 +220,25 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
             raise FormatError(f"data file lacks the columns {missing}", path=path)
         data.append(table.select(columns))
     table = concat_data(data, root)
-    wanted = {e.episode_index for e in episodes}
-    if (
-        len(files)
-        and not set(np.unique(table.column("episode_index").to_numpy()).tolist()) <= wanted
-    ):
-        import pyarrow.compute as pc
-
-        table = table.filter(pc.is_in(table.column("episode_index"), pa.array(sorted(wanted))))
+    if "task_index" in table.column_names:
+        _check_task_index(table, tasks, root)
     return RawDataset(root=root, info=info, episodes=episodes, table=table)
+
+
+def _check_task_index(table: pa.Table, tasks: dict[int, str], root: Path) -> None:
+    import pyarrow as pa
+
+    column = table.column("task_index")
+    if not pa.types.is_integer(column.type):
+        return  # the declared-vs-stored type check names it
+    values = set(np.unique(column.to_numpy(zero_copy_only=False)).tolist())
+    unknown = sorted(values - set(tasks))
+    if unknown:
+        raise DatasetError(
+            f"frames name task_index {unknown[0]}, which meta/tasks.parquet does not list",
+            path=root,
+            key="task_index",
+        )
 
 
 # ---------------------------------------------------------------------------- writing
