@@ -13,7 +13,13 @@ import numpy as np
 import pytest
 
 import demosift
-from demosift.data.atomic import atomic_directory, atomic_file, stale_temporaries
+from demosift.data.atomic import (
+    StaleTemporaryWarning,
+    atomic_directory,
+    atomic_file,
+    stale_temporaries,
+    temporaries,
+)
 
 CHILD = textwrap.dedent(
     """
@@ -49,8 +55,10 @@ def test_sigkill_mid_write_leaves_previous_file_intact(
             assert child.poll() is None, "writer exited before reaching the middle of the write"
             assert time.monotonic() < deadline, "writer never reached the middle of the write"
             time.sleep(0.05)
-        leftovers = stale_temporaries(target)
+        leftovers = temporaries(target)
         assert leftovers, "the writer should be writing a temporary beside the target"
+        assert all(p.name.startswith(f".demosift-tmp-{name}-{child.pid}-") for p in leftovers)
+        assert stale_temporaries(target) == []  # its writer is alive: not stale
         os.kill(child.pid, signal.SIGKILL)
         assert child.wait(timeout=30) == -signal.SIGKILL
     finally:
@@ -60,7 +68,14 @@ def test_sigkill_mid_write_leaves_previous_file_intact(
     after = demosift.load(target)
     assert_same(before, after, ignore_meta=())
     assert after.n_episodes == small_demos.n_episodes  # not the 40 episodes being written
-    assert stale_temporaries(target)  # the kill leaves the partial temporary, never the target
+    stale = stale_temporaries(target)
+    assert stale == leftovers  # the kill leaves the partial temporary, never the target
+    # the next write to the same place removes it, and says so
+    with pytest.warns(StaleTemporaryWarning, match="left by an interrupted write") as record:
+        small_demos.select([0, 1]).save(target, format=fmt, overwrite=True)
+    assert any(stale[0].name in str(w.message) for w in record)
+    assert temporaries(target) == []
+    assert demosift.load(target).n_episodes == 2
 
 
 @pytest.mark.parametrize(
@@ -117,3 +132,29 @@ def test_atomic_directory_refuses_existing_unless_overwrite(tmp_path):
         (tmp / "b").write_text("2")
     assert sorted(p.name for p in target.iterdir()) == ["b"]
     assert stale_temporaries(target) == []
+
+
+def test_kill_between_the_two_renames_keeps_the_previous_directory_and_reports_it(tmp_path):
+    target = tmp_path / "out"
+    aside = tmp_path / ".demosift-old-out-999999999-abc"  # no such process
+    (aside / "old").mkdir(parents=True)
+    (aside / "old" / "a").write_text("previous output")
+    with pytest.warns(StaleTemporaryWarning, match="holds the previous out"):
+        with atomic_directory(target) as tmp:
+            (tmp / "b").write_text("new")
+    assert (aside / "old" / "a").read_text() == "previous output"  # never deleted while alone
+    with pytest.warns(StaleTemporaryWarning, match="removed"):
+        with atomic_directory(target, overwrite=True) as tmp:
+            (tmp / "c").write_text("newer")
+    assert not aside.exists() and temporaries(target) == []
+
+
+def test_temporaries_of_older_versions_are_found(tmp_path):
+    target = tmp_path / "d.h5"
+    old = tmp_path / ".d.h5.tmp-x1y2"
+    old.write_bytes(b"partial")
+    assert stale_temporaries(target) == [old]
+    with pytest.warns(StaleTemporaryWarning):
+        with atomic_file(target) as tmp:
+            tmp.write_bytes(b"ok")
+    assert not old.exists() and target.read_bytes() == b"ok"

@@ -96,6 +96,7 @@ def write_v21(v3_root: Path, out: Path) -> Path:
     info.pop("data_files_size_in_mb", None)
     info.pop("video_files_size_in_mb", None)
     (out / "meta/info.json").write_text(json.dumps(info, indent=4))
+    shutil.copyfile(v3_root / "meta/demosift.json", out / "meta/demosift.json")
     lines = []
     ep_col = data.column("episode_index").to_numpy()
     for row in episodes.to_pylist():
@@ -153,39 +154,47 @@ def _same_array(a: Any, b: Any) -> bool:
     return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
-def same_data(a: demosift.Demonstrations, b: demosift.Demonstrations) -> bool:
-    """Arrays bit for bit, metadata and ids equal (``source`` aside: it names the copy)."""
-    arrays = ["actions", "episode_ends", "frame_ids", "episode_ids"]
-    for name in arrays:
+def difference(a: demosift.Demonstrations, b: demosift.Demonstrations) -> str | None:
+    """The first field where two datasets differ (arrays bit for bit), or None when equal.
+
+    ``source`` is not compared: it names the copy that was read.
+    """
+    for name in ("actions", "episode_ends", "frame_ids", "episode_ids"):
         x, y = getattr(a, name, None), getattr(b, name, None)
         if (x is None) != (y is None) or (x is not None and not _same_array(x, y)):
-            return False
+            return name
     for kind in ("observations", "annotations"):
         if list(getattr(a, kind)) != list(getattr(b, kind)):
-            return False
+            return f"{kind} keys {list(getattr(a, kind))} vs {list(getattr(b, kind))}"
         for k in getattr(a, kind):
             if not _same_array(getattr(a, kind)[k], getattr(b, kind)[k]):
-                return False
+                return f"{kind}[{k}]"
     for bound in ("action_low", "action_high"):
         x, y = getattr(a, bound), getattr(b, bound)
         if (x is None) != (y is None) or (x is not None and not _same_array(x, y)):
-            return False
+            return bound
 
-    def plain(m: dict[str, Any]) -> str:
-        return json.dumps(
-            {k: v for k, v in m.items() if k != "source"}, sort_keys=True, default=str
-        )
+    def plain(value: Any) -> str:
+        return json.dumps(value, sort_keys=True, default=str)
 
-    return (
-        [plain(m) for m in a.episode_meta] == [plain(m) for m in b.episode_meta]
-        and json.dumps(a.control_hz) == json.dumps(b.control_hz)
-        and a.action_names == b.action_names
-        and json.dumps(a.provenance, default=str) == json.dumps(b.provenance, default=str)
-        and json.dumps(a.attrs, sort_keys=True, default=str)
-        == json.dumps(b.attrs, sort_keys=True, default=str)
-        and sorted(a.filter_keys) == sorted(b.filter_keys)
-        and all(np.array_equal(a.filter_keys[k], b.filter_keys[k]) for k in a.filter_keys)
-    )
+    metas = [{k: v for k, v in m.items() if k != "source"} for m in a.episode_meta]
+    others = [{k: v for k, v in m.items() if k != "source"} for m in b.episode_meta]
+    for i, (m, n) in enumerate(zip(metas, others)):
+        if plain(m) != plain(n):
+            return f"episode_meta[{i}]: {plain(m)[:80]} vs {plain(n)[:80]}"
+    for field in ("control_hz", "action_names", "provenance", "attrs"):
+        if plain(getattr(a, field)) != plain(getattr(b, field)):
+            return f"{field}: {plain(getattr(a, field))[:80]} vs {plain(getattr(b, field))[:80]}"
+    if sorted(a.filter_keys) != sorted(b.filter_keys) or not all(
+        np.array_equal(a.filter_keys[k], b.filter_keys[k]) for k in a.filter_keys
+    ):
+        return "filter_keys"
+    return None
+
+
+def same_data(a: demosift.Demonstrations, b: demosift.Demonstrations) -> bool:
+    """Arrays bit for bit, metadata and ids equal (see :func:`difference`)."""
+    return difference(a, b) is None
 
 
 @dataclass
@@ -205,9 +214,10 @@ def classify(path: Path, reference: demosift.Demonstrations, undetectable: bool)
         return Outcome("error", text[:300])
     except Exception as exc:  # noqa: BLE001 - the suite counts exactly these
         return Outcome("crash", f"{type(exc).__name__}: {str(exc)[:300]}")
-    if same_data(demos, reference):
+    diff = difference(demos, reference)
+    if diff is None:
         return Outcome("equal")
-    return Outcome("undetectable" if undetectable else "wrong")
+    return Outcome("undetectable" if undetectable else "wrong", diff)
 
 
 # ---------------------------------------------------------------------------- mutation helpers
@@ -231,17 +241,22 @@ def _pick(rng: np.random.Generator, values: list[Any]) -> Any:
     return values[int(rng.integers(len(values)))]
 
 
-def _flip_bytes(path: Path, rng: np.random.Generator, protected: list[tuple[int, int]]) -> bool:
-    """Flip 1..4 random bits of ``path``; True when every flip lies in a ``protected`` range
-    (raw data the format cannot check)."""
+def _flip_bytes(path: Path, rng: np.random.Generator, data: list[tuple[int, int]]) -> bool:
+    """Flip 1..4 random bits of ``path``, all inside the ``data`` ranges (raw array bytes the
+    format cannot check) or all outside them (its structure); True for the first kind."""
     raw = bytearray(path.read_bytes())
     if not raw:
         return False
-    inside = True
+    inside = bool(data) and bool(rng.integers(2))
+    in_data = np.zeros(len(raw), dtype=bool)
+    for lo, hi in data:
+        in_data[lo:hi] = True
+    candidates = np.flatnonzero(in_data if inside else ~in_data)
+    if candidates.size == 0:
+        return False
     for _ in range(int(rng.integers(1, 5))):
-        at = int(rng.integers(len(raw)))
+        at = int(candidates[int(rng.integers(candidates.size))])
         raw[at] ^= 1 << int(rng.integers(8))
-        inside &= any(lo <= at < hi for lo, hi in protected)
     path.write_bytes(bytes(raw))
     return inside
 

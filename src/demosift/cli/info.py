@@ -1,10 +1,15 @@
-"""``demosift info PATH``: what is in a dataset, as tables (or ``--json``)."""
+"""``demosift info PATH``: what is in a dataset, as tables (or ``--json``).
+
+``--check`` reads everything (images included) and lists every problem found, one line each,
+exiting with code 2 when there is any (see :mod:`demosift.data.check`).
+"""
 
 from __future__ import annotations
 
 import json
 import warnings
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.table import Table
@@ -28,10 +33,17 @@ def _bounds(low: float | None, high: float | None) -> str:
 def info(
     path: Path = typer.Argument(..., help="Dataset: .h5/.hdf5, .npz, or a LeRobot directory."),
     json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON instead."),
-) -> None:
+    check: bool = typer.Option(
+        False,
+        "--check",
+        help="Read every array (images included) and list every problem found; exit 2 if any.",
+    ),
+) -> int:
     """Print episodes, frames, observation keys, action statistics and per-operator counts."""
-    from demosift.cli import console, err_console
+    from demosift.cli import err_console
 
+    if check:
+        return _check(path, json_out)
     fmt = detect_format(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -39,6 +51,51 @@ def info(
         summary = demos.summary()
     for w in caught:  # dataset warnings (e.g. actions outside the bounds) as plain lines
         err_console.print(f"[yellow]warning:[/] {w.message}", highlight=False, soft_wrap=True)
+    _print_summary(path, fmt, demos, summary, json_out)
+    return 0
+
+
+def _check(path: Path, json_out: bool) -> int:
+    from demosift.cli import console, err_console
+    from demosift.data.check import check_dataset
+
+    report = check_dataset(path)
+    if json_out:
+        console.print_json(
+            json.dumps(
+                {
+                    "path": str(path),
+                    "ok": report.ok,
+                    "problems": report.problems,
+                    "warnings": report.warnings,
+                    "frames_read": report.frames_read,
+                }
+            )
+        )
+        return 0 if report.ok else 2
+    for line in report.warnings:
+        err_console.print(f"[yellow]warning:[/] {line}", highlight=False, soft_wrap=True)
+    for line in report.problems:
+        err_console.print(f"[bold red]problem:[/] {line}", highlight=False, soft_wrap=True)
+    if report.ok:
+        demos = report.demos
+        console.print(
+            f"check: read every array of {path} ({demos.n_episodes} episodes, {demos.n_frames} "
+            f"frames, {report.frames_read} lazily stored frames decoded): no problems",
+            highlight=False,
+            soft_wrap=True,
+        )
+        return 0
+    n = len(report.problems)
+    err_console.print(
+        f"check: {n} problem{'s' * (n != 1)} in {path}", highlight=False, soft_wrap=True
+    )
+    return 2
+
+
+def _print_summary(path: Path, fmt: str, demos: Any, summary: dict, json_out: bool) -> None:
+    from demosift.cli import console
+
     lerobot = demos.attrs.get("lerobot") or {}
     if json_out:
         extra = {"format": fmt, "path": str(path)}

@@ -514,6 +514,54 @@ def _load_open(f: h5py.File, path: Path, *, lazy: bool, filter_key: str | None) 
             f.close()
 
 
+def episode_problems(path: str | Path) -> list[str]:
+    """Every episode's problems, each episode checked on its own (for ``info --check``).
+
+    :func:`load` stops at the first problem; this reads each episode group independently and
+    returns one message per failing episode (plus the file-level ones), so a user sees them all.
+    """
+    h5py = _require_h5py()
+    path = Path(path)
+    problems: list[str] = []
+    try:
+        f = _open(path)
+    except DatasetError as exc:
+        return [str(exc)]
+    with f:
+        try:
+            data = f.get("data")
+            if not isinstance(data, h5py.Group):
+                return [
+                    str(FormatError("no 'data' group: not a robomimic-style dataset", path=path))
+                ]
+            names = sorted(data.keys(), key=natural_key)
+        except (OSError, RuntimeError, KeyError, TypeError) as exc:
+            return [str(FormatError(f"cannot read the HDF5 structure ({exc})", path=path))]
+        pool = DatasetPool(f)
+        episodes = []
+        checks: list[Callable[[], Any]] = [
+            lambda: _check_total(data, names, path),
+            lambda: _read_masks(f, path, names),
+        ]
+        for name in names:
+            checks.append(lambda name=name: episodes.append(_read_episode(data, name, path, pool)))
+        for check in checks:
+            try:
+                check()
+            except DatasetError as exc:
+                problems.append(str(exc))
+            except (OSError, RuntimeError, KeyError, TypeError) as exc:
+                problems.append(
+                    str(FormatError(f"cannot read the HDF5 structure ({exc})", path=path))
+                )
+        if episodes:
+            try:
+                _check_across_episodes(episodes, path)
+            except DatasetError as exc:
+                problems.append(str(exc))
+    return problems
+
+
 def _check_total(data: h5py.Group, names: list[str], path: Path) -> None:
     """``data.attrs["total"]`` (robomimic and demosift write it) equals the episodes' frames."""
     h5py = _require_h5py()

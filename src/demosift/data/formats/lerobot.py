@@ -55,6 +55,7 @@ read from video). The target is written beside itself and renamed into place
 from __future__ import annotations
 
 import json
+import re
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -175,7 +176,7 @@ def load(
         raise FormatError("a LeRobot dataset is a directory; this is a file", path=root)
     info = read_info(root)
     version = str(info.get("codebase_version", ""))
-    if version.startswith("v3"):
+    if re.fullmatch(r"v3\.\d+", version):
         raw = lerobot_v3.read(root, info)
     elif version in ("v2.0", "v2.1"):
         raw = lerobot_v21.read(root, info)
@@ -358,6 +359,7 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
             paths = column.field("path").to_pylist()
             if order is not None:
                 images, paths = [images[r] for r in order], [paths[r] for r in order]
+            checks.check_first_image(images, spec["shape"], labels, root, name)
             frames = EncodedFrames(
                 images, spec["shape"], paths=paths, root=root, labels=labels, path=root, key=name
             )
@@ -421,6 +423,13 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         )
 
     stored = _read_demosift_meta(root)
+    if stored is None and (frame_ids is not None or episode_ids is not None):
+        raise FormatError(
+            f"{DEMOSIFT_META} is missing, but the frames carry demosift's ids: the dataset was "
+            "written by demosift and has lost its metadata (bounds, provenance, filter keys)",
+            path=root,
+            key=DEMOSIFT_META,
+        )
     lerobot_attrs = {
         "codebase_version": info.get("codebase_version"),
         "robot_type": info.get("robot_type"),

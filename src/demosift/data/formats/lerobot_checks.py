@@ -407,3 +407,45 @@ def check_frame_columns(
             f"{frames_in_episode[r] / fps:.6g} s; the data is not at the declared fps",
             "timestamp",
         )
+
+
+def check_first_image(
+    images: list[bytes | None],
+    shape: list[int],
+    labels: list[tuple[str, int]],
+    root: Path,
+    key: str,
+) -> None:
+    """The first stored image's size (read from its header, not decoded) is the declared one.
+
+    Frames are decoded into arrays of the declared shape, so a declared 20000 x 20000 image over
+    8 x 8 PNGs would allocate gigabytes before the first decode could disagree.
+    """
+    import io
+
+    from PIL import Image
+
+    row = next((i for i, data in enumerate(images) if data is not None), None)
+    if row is None:
+        return  # images stored as files: each is checked when decoded
+    episode, frame = labels[row]
+    try:
+        with Image.open(io.BytesIO(images[row])) as img:
+            width, height = img.size
+            channels = 1 if img.mode == "L" else 3
+    except Exception as exc:  # noqa: BLE001 - Pillow raises many kinds for corrupt data
+        raise FormatError(
+            f"cannot read the image header ({exc}); the data may be corrupt",
+            path=root,
+            episode=episode,
+            frame=frame,
+            key=key,
+        ) from None
+    if [height, width, channels] != list(shape):
+        raise DatasetError(
+            f"image is {height} x {width} x {channels} but meta/info.json declares {list(shape)}",
+            path=root,
+            episode=episode,
+            frame=frame,
+            key=key,
+        )

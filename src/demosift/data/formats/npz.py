@@ -43,8 +43,11 @@ _IDS = ("frame_ids", "episode_ids")
 def detect(path: Path) -> bool:
     if not path.is_file() or not zipfile.is_zipfile(path):
         return False
-    with zipfile.ZipFile(path) as zf:
-        names = set(zf.namelist())
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return False  # the reader (chosen by extension) says what is wrong
     return {"actions.npy", "episode_ends.npy", "meta.npy"} <= names
 
 
