@@ -154,10 +154,11 @@ def test_every_format_writes_and_reads_the_ids(tmp_path, small_demos, assert_sam
 
 def test_files_without_ids_get_arange(tmp_path, small_demos):
     path = _derived(small_demos).save(tmp_path / "d.h5")
-    with h5py.File(path, "r+") as f:
+    with h5py.File(path, "r+") as f:  # as an older demosift wrote it: no ids, no checksums
         for name in f["data"]:
             del f["data"][name]["frame_ids"]
             del f["data"][name].attrs["episode_id"]
+            del f["data"][name].attrs["demosift_crc32"]
     back = demosift.load(path)
     assert np.array_equal(back.frame_ids, np.arange(back.n_frames))
     assert np.array_equal(back.episode_ids, np.arange(back.n_episodes))

@@ -175,6 +175,10 @@ def test_hdf5_out_of_bounds_warns_once_loaded(tmp_path):
     path = demos.save(tmp_path / "d.h5")
     with h5py.File(path, "r+") as f:
         f["data/demo_1/actions"][2, 0] = 3.0
+    with pytest.raises(FormatError, match="edited by another tool"):
+        demosift.load(path)  # demosift's checksum notices the edit
+    with h5py.File(path, "r+") as f:
+        del f["data/demo_1/actions"].attrs["demosift_crc32"]  # the edit was meant
     with pytest.warns(DatasetWarning, match=r"1 frames .* first at episode 1 \(demo_1\), frame 2"):
         demosift.load(path)
 

@@ -549,7 +549,7 @@ def _npz_meta_field(path: Path, rng: np.random.Generator) -> None:
         elif field == "action_low":
             meta[field] = _pick(rng, ["low", [0.0] * 9, "1.0", [None], [9.0] * len(meta[field])])
         else:
-            meta[field] = _pick(rng, BAD_VALUES)
+            meta[field] = _pick(rng, [v for v in BAD_VALUES if not isinstance(v, dict)])
             if field == "action_names" and meta[field] is None:
                 meta[field] = "abc"
             if field in ("provenance", "attrs") and meta[field] in (None, [], {}):
@@ -597,7 +597,7 @@ def _npz_arrays(path: Path, rng: np.random.Generator) -> None:
             a[:-1],
             a.astype(np.complex64) + 1j if a.dtype.kind in "fiu" else a[:-1],
         ]
-        if a.ndim >= 1 and a.dtype.kind == "f":
+        if a.ndim >= 1 and a.dtype.kind == "f" and not key.startswith("ann/"):  # NaN is invalid
             b = a.copy()
             b.reshape(-1)[0] = np.nan
             options.append(b)

@@ -103,7 +103,11 @@ def load(path: str | Path, format: str | None = None, **options: Any) -> Demonst
 def save(
     demos: Demonstrations, path: str | Path, format: str | None = None, **options: Any
 ) -> Path:
-    """Write ``demos`` atomically; returns the path written."""
+    """Write ``demos`` atomically; returns the path written.
+
+    ``overwrite=True`` is accepted by every format: a LeRobot directory is replaced only with it
+    (default: refuse an existing one); HDF5 and NPZ files are always replaced atomically.
+    """
     name = format_for_output(path, format)
     return format_module(name).save(demos, Path(path), **options)
 

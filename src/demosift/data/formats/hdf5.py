@@ -25,6 +25,15 @@ file stays open read-only for as long as any dataset derived from it is alive (c
 with :func:`close`). Actions, low-dimensional observations and annotations are read into memory.
 Loading adds ``name`` (the stored group name) to each episode's metadata.
 
+Checksums: demosift stores a CRC-32 of every array it writes (attribute ``demosift_crc32`` of
+the dataset, over the array's bytes as read back) and of the metadata of the file and of each
+episode (``demosift_crc32`` of ``data`` and of each episode group, over the JSON text, the group
+name and the ids). HDF5 as h5py writes it checksums nothing, so a flipped bit would otherwise
+read back as different data; with them a corrupt file is refused. Array checksums are verified
+whenever a whole array is read (every eager read, a lazy episode read in full, ``info
+--check``); rows read one batch at a time are not verified. Files without them (robomimic's,
+older demosift's) are read as before.
+
 Stable ids (``episode_id`` attribute, ``frame_ids`` array) are read when every episode has
 them and assigned ``arange`` when none has (files of other tools, older demosift files).
 
@@ -53,6 +62,7 @@ import json
 import re
 import shutil
 import warnings
+import zlib
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -85,6 +95,8 @@ WRITE_BLOCK_BYTES = 64 * 1024 * 1024
 """At most this many bytes of one frame-like array are held in memory while writing."""
 
 _DEMO_NAME = re.compile(r"^demo_(\d+)$")
+CRC_ATTR = "demosift_crc32"
+_EPISODE_ATTRS = ("num_samples", "meta", "episode_id", CRC_ATTR)
 _RESERVED_DEMO_ITEMS = {"actions", "obs", "annotations", "frame_ids"}
 
 
@@ -155,6 +167,8 @@ class H5Frames:
         self.key = key
         self.shape = tuple(dataset.shape)
         self.dtype = dataset.dtype
+        crc = dataset.attrs.get(CRC_ATTR)
+        self.crc = None if crc is None else int(crc)
 
     def __len__(self) -> int:
         return self.shape[0]
@@ -185,7 +199,7 @@ class H5Frames:
                 rows = np.asarray(index, dtype=np.int64)
                 if rows.ndim == 1 and (rows.size < 2 or np.all(np.diff(rows) > 0)):
                     return self._read_rows(dataset, rows)
-            return dataset[index]
+            values = dataset[index]
         except (OSError, RuntimeError, KeyError) as exc:
             raise FormatError(
                 f"cannot read frames ({exc}); the file may be corrupt or truncated",
@@ -193,6 +207,50 @@ class H5Frames:
                 episode=self.episode,
                 key=self.key,
             ) from None
+        if (
+            self.crc is not None
+            and isinstance(index, slice)
+            and range(*index.indices(len(self))) == range(len(self))
+            and array_crc(values) != self.crc
+        ):
+            raise FormatError(
+                "frames do not match the checksum demosift stored with them: the file is "
+                f"corrupt, or was edited by another tool (if the edit was meant, delete that "
+                f"array's {CRC_ATTR} attribute)",
+                path=self.path,
+                episode=self.episode,
+                key=self.key,
+            )
+        return values
+
+
+def array_crc(values: np.ndarray, crc: int = 0) -> int:
+    """CRC-32 of an array's bytes in C order (continuing ``crc``); byte and object strings by
+    their text (h5py reads fixed-length bytes back as ``str`` objects).
+    """
+    values = np.ascontiguousarray(values)
+    if values.dtype.kind in "OS":
+        text = "\0".join(_attr_str(v) for v in values.reshape(-1).tolist())
+        return zlib.crc32(text.encode(), crc)
+    return zlib.crc32(values.view(np.uint8).reshape(-1) if values.size else b"", crc)
+
+
+def meta_crc(*parts: Any) -> int:
+    """CRC-32 of metadata: the parts' text joined by NUL."""
+    return zlib.crc32("\0".join(str(p) for p in parts).encode())
+
+
+def _verify(dataset: h5py.Dataset, values: np.ndarray, path: Path, episode: Any, key: str) -> None:
+    stored = dataset.attrs.get(CRC_ATTR)
+    if stored is not None and int(stored) != array_crc(values):
+        raise FormatError(
+            f"{key!r} does not match the checksum demosift stored with it: the file is corrupt, "
+            f"or was edited by another tool (if the edit was meant, delete that array's "
+            f"{CRC_ATTR} attribute)",
+            path=path,
+            episode=episode,
+            key=key,
+        )
 
 
 def _require_h5py() -> Any:
@@ -330,15 +388,18 @@ def _read_array(dataset: h5py.Dataset, path: Path, episode: str, key: str) -> np
         if dataset.dtype.kind in "OS" and h5py_string(dataset):
             stored = dataset.attrs.get("numpy_dtype")
             values = dataset.asstr()[()]
-            return np.asarray(values, dtype=_attr_str(stored) if stored is not None else None)
-        return dataset[()]
-    except (OSError, RuntimeError) as exc:
+            values = np.asarray(values, dtype=_attr_str(stored) if stored is not None else None)
+        else:
+            values = dataset[()]
+    except (OSError, RuntimeError, ValueError, TypeError, UnicodeDecodeError) as exc:
         raise FormatError(
             f"cannot read {key!r} ({exc}); the file may be corrupt or truncated",
             path=path,
             episode=episode,
             key=key,
         ) from None
+    _verify(dataset, values, path, episode, key)
+    return values
 
 
 def h5py_string(dataset: h5py.Dataset) -> bool:
@@ -433,6 +494,18 @@ def _load_open(f: h5py.File, path: Path, *, lazy: bool, filter_key: str | None) 
                     f"1..{FORMAT_VERSION}); upgrade demosift or re-export the file",
                     path=path,
                 )
+        _verify_meta(
+            data.attrs,
+            path,
+            None,
+            "data",
+            lambda a: (
+                a.get("format_version"),
+                a.get("total"),
+                a.get("demosift_meta"),
+                a.get("env_args", ""),
+            ),
+        )
         meta_json = _json_attr(data.attrs, "demosift_meta", path, "group 'data'")
         if meta_json is None and "demosift_meta" not in data.attrs:
             meta_json = {}
@@ -466,7 +539,8 @@ def _load_open(f: h5py.File, path: Path, *, lazy: bool, filter_key: str | None) 
                 path=path,
             )
         pool = DatasetPool(f)  # frame-like arrays are read through it, now or later
-        episodes = [_read_episode(data, name, path, pool) for name in selected]
+        ours = version is not None
+        episodes = [_read_episode(data, name, path, pool, ours=ours) for name in selected]
         _check_across_episodes(episodes, path)
 
         positions = {name: i for i, name in enumerate(selected)}
@@ -544,7 +618,12 @@ def episode_problems(path: str | Path) -> list[str]:
             lambda: _read_masks(f, path, names),
         ]
         for name in names:
-            checks.append(lambda name=name: episodes.append(_read_episode(data, name, path, pool)))
+            ours = "format_version" in data.attrs
+            checks.append(
+                lambda name=name, ours=ours: episodes.append(
+                    _read_episode(data, name, path, pool, ours=ours)
+                )
+            )
         for check in checks:
             try:
                 check()
@@ -605,8 +684,7 @@ def _read_masks(f: h5py.File, path: Path, names: list[str]) -> dict[str, list[st
                 path=path,
                 key=f"mask/{key}",
             )
-        check_storage(item, path, None, f"mask/{key}")
-        values = [_attr_str(v) for v in np.asarray(item[()]).reshape(-1)]
+        values = [_attr_str(v) for v in _read_array(item, path, None, f"mask/{key}").reshape(-1)]
         unknown = [v for v in values if v not in known]
         if unknown:
             raise FormatError(
@@ -618,7 +696,30 @@ def _read_masks(f: h5py.File, path: Path, names: list[str]) -> dict[str, list[st
     return masks
 
 
-def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) -> dict[str, Any]:
+def _verify_meta(
+    attrs: Any, path: Path, episode: str | None, where: str, parts: Callable[[Any], tuple]
+) -> None:
+    """Check a group's metadata against the checksum demosift stored with it (if any)."""
+    if CRC_ATTR not in attrs:
+        return
+    stored = np.asarray(attrs[CRC_ATTR])
+    values = tuple(_attr_str(v) if isinstance(v, bytes) else v for v in parts(attrs))
+    plain = tuple(v.item() if isinstance(v, np.generic) else v for v in values)
+    if stored.shape != () or stored.dtype.kind not in "iu" or int(stored) != meta_crc(*plain):
+        raise FormatError(
+            f"the metadata of {where} does not match the checksum demosift stored with it: the "
+            f"file is corrupt, or was edited by another tool (if the edit was meant, delete the "
+            f"{CRC_ATTR} attribute of {where})",
+            path=path,
+            episode=episode,
+            key=CRC_ATTR,
+        )
+
+
+def _read_episode(
+    data: h5py.Group, name: str, path: Path, pool: DatasetPool, *, ours: bool = False
+) -> dict[str, Any]:
+    """One episode group; ``ours``: written by demosift (its attributes are all known)."""
     h5py = _require_h5py()
     group = data[name]
     if not isinstance(group, h5py.Group):
@@ -671,6 +772,13 @@ def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) ->
         for key, ds in found.items():
             annotations.setdefault(key, _read_array(ds, path, name, key))
     attrs = dict(group.attrs.items())
+    _verify_meta(
+        attrs,
+        path,
+        name,
+        f"data/{name}",
+        lambda a: (name, a.get("num_samples"), a.get("episode_id"), a.get("meta")),
+    )
     meta = _json_attr(attrs, "meta", path, f"data/{name}")
     if meta is None:
         meta = {}
@@ -681,8 +789,8 @@ def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) ->
             episode=name,
             key="meta",
         )
-    for attr, value in attrs.items():
-        if attr not in ("meta", "num_samples", "episode_id"):
+    for attr, value in attrs.items():  # another tool's attributes become episode metadata
+        if attr not in _EPISODE_ATTRS and not ours:
             meta.setdefault(attr, _plain(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
@@ -866,7 +974,8 @@ def _write_small(group: h5py.Group, key: str, values: np.ndarray, path: Path) ->
             key=key,
         )
     else:
-        group.create_dataset(key, data=values)
+        ds = group.create_dataset(key, data=values)
+    ds.attrs[CRC_ATTR] = np.uint32(array_crc(values))
 
 
 def save(
@@ -915,8 +1024,13 @@ def save(
         data.attrs["format_version"] = FORMAT_VERSION
         data.attrs["total"] = int(demos.n_frames)
         data.attrs["demosift_meta"] = json.dumps(meta)
+        env_args = ""
         if isinstance(demos.attrs.get("env_args"), Mapping):
-            data.attrs["env_args"] = json.dumps(to_jsonable(demos.attrs["env_args"]))
+            env_args = json.dumps(to_jsonable(demos.attrs["env_args"]))
+            data.attrs["env_args"] = env_args
+        data.attrs[CRC_ATTR] = np.uint32(
+            meta_crc(FORMAT_VERSION, int(demos.n_frames), data.attrs["demosift_meta"], env_args)
+        )
         frame_like = {k for k, v in demos.observations.items() if is_frame_like(v.shape)}
         lazy_small = {
             k: np.asarray(v[:]) if isinstance(v, ConcatFrames) else np.asarray(v)
@@ -930,8 +1044,11 @@ def save(
             em = {k: v for k, v in episode_meta[i].items() if k != "name"}
             g.attrs["meta"] = json.dumps(em)
             g.attrs["episode_id"] = np.int64(demos.episode_ids[i])
-            g.create_dataset("actions", data=np.asarray(demos.actions[sl]))
-            g.create_dataset("frame_ids", data=np.asarray(demos.frame_ids[sl]))
+            g.attrs[CRC_ATTR] = np.uint32(
+                meta_crc(names[i], int(length), int(demos.episode_ids[i]), g.attrs["meta"])
+            )
+            _write_small(g, "actions", np.asarray(demos.actions[sl]), path)
+            _write_small(g, "frame_ids", np.asarray(demos.frame_ids[sl]), path)
             obs = g.create_group("obs", track_order=True)
             for key, arr in demos.observations.items():
                 if key in frame_like:
@@ -948,8 +1065,8 @@ def save(
             mask = f.create_group("mask")
             for key, idx in demos.filter_keys.items():
                 _check_key("filter key", key, path)
-                mask.create_dataset(
-                    key, data=np.array([names[int(j)].encode() for j in idx], dtype="S")
+                _write_small(
+                    mask, key, np.array([names[int(j)].encode() for j in idx], dtype="S"), path
                 )
     return path
 
@@ -977,9 +1094,13 @@ def _write_frames(
     )
     frame_bytes = max(1, int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize)
     block = max(1, WRITE_BLOCK_BYTES // frame_bytes)
+    crc = 0
     for start in range(0, length, block):
         stop = min(length, start + block)
-        ds[start:stop] = np.asarray(array[rows.start + start : rows.start + stop])
+        values = np.asarray(array[rows.start + start : rows.start + stop], dtype=dtype)
+        ds[start:stop] = values
+        crc = array_crc(values, crc)
+    ds.attrs[CRC_ATTR] = np.uint32(crc)
 
 
 # ---------------------------------------------------------------------------- filter keys
@@ -1045,7 +1166,7 @@ def write_filter_key(
             mask = f.require_group("mask")
             if name in mask:
                 del mask[name]
-            mask.create_dataset(name, data=np.array([n.encode() for n in selected], dtype="S"))
+            _write_small(mask, name, np.array([n.encode() for n in selected], dtype="S"), target)
     return target
 
 

@@ -233,7 +233,8 @@ def check_parquet_footer(path: Path, root: Path) -> int:
 
     try:
         meta = pq.ParquetFile(path).metadata
-    except (pa.ArrowException, OSError) as exc:
+        meta.schema.names  # noqa: B018 - decodes the column names (a flip can break them)
+    except (pa.ArrowException, OSError, ValueError, UnicodeDecodeError) as exc:
         raise FormatError(
             f"cannot read parquet ({exc}); the file may be truncated or corrupt", path=path
         ) from None

@@ -51,7 +51,10 @@ def detect(path: Path) -> bool:
     return {"actions.npy", "episode_ends.npy", "meta.npy"} <= names
 
 
-def save(demos: Demonstrations, path: Path, *, compress: bool = True) -> Path:
+def save(demos: Demonstrations, path: Path, *, compress: bool = True, **_: Any) -> Path:
+    """Write ``demos`` atomically (an existing file is replaced only once the new one is whole;
+    ``overwrite`` and other options of the directory format are accepted and not needed).
+    """
     arrays: dict[str, np.ndarray] = {
         "actions": np.asarray(demos.actions),
         "episode_ends": np.asarray(demos.episode_ends),
