@@ -25,7 +25,13 @@ CHILD = textwrap.dedent(
     import demosift
     from demosift.data.frames import as_numpy
     from demosift.errors import DemosiftError
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    def peak_kb():
+        # VmHWM belongs to this process's own address space (reset by exec); ru_maxrss is not:
+        # Linux carries the parent's peak across fork + exec, so a big pytest parent shows.
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    base = peak_kb()
     try:
         demos = demosift.load(sys.argv[1])
         for v in demos.observations.values():
@@ -35,7 +41,7 @@ CHILD = textwrap.dedent(
         outcome = "error: " + str(exc)
     except MemoryError as exc:
         outcome = "MemoryError: " + str(exc)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = peak_kb()
     print(json.dumps({"outcome": outcome, "peak_mb": peak / 1024, "after_imports_mb": base / 1024}))
     """
 )
