@@ -57,6 +57,7 @@ import numpy as np
 from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.frames import iter_batches
+from demosift.data.metadata import to_jsonable
 from demosift.errors import ConfigError, DatasetError, did_you_mean
 from demosift.stats.graph import components_from_adjacency
 from demosift.stats.ks2d import ks2d_pairwise
@@ -279,21 +280,6 @@ def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -
             f"({coherence(sets[best]):.4f})"
         )
     return best, why
-
-
-def _plain(value: Any) -> Any:
-    """A JSON-able form of a parameter (objects and callables by their repr)."""
-    if value is None or isinstance(value, (str, int, float, bool)):
-        return value
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return repr(value)
-
-
-def _stamp(step: dict[str, Any]) -> dict[str, Any]:
-    import datetime as dt
-
-    return {**step, "time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")}
 
 
 # ------------------------------------------------------------------------------ the method
@@ -573,7 +559,7 @@ class CoherenceFilter(CleaningMethod):
         kept = np.flatnonzero(~report.is_issue)
         step = {
             "step": "coherence_filter",
-            "params": {k: _plain(v) for k, v in self.get_params().items()},
+            "params": to_jsonable(self.get_params(deep=False), default=repr),
             "kept_episodes": kept.tolist(),
             "removed_episodes": np.flatnonzero(report.is_issue).tolist(),
             "why": [g["why"] for g in report.info["groups"]],
@@ -584,7 +570,7 @@ class CoherenceFilter(CleaningMethod):
                 out = out.with_filter_key(f"{self.filter_key}_set{k}", members)
         else:
             out = demos.select(kept)
-        out = out.with_meta(provenance=[*demos.provenance, _stamp(step)])
+        out = out.with_step(step)
         return CleaningResult(out, [report])
 
     def split(

@@ -437,6 +437,10 @@ class Demonstrations:
             **changes,
         )
 
+    def with_step(self, step: Mapping[str, Any]) -> Demonstrations:
+        """A copy with one processing ``step`` (JSON-able) appended, time-stamped, to provenance."""
+        return self._replace(provenance=[*self.provenance, _stamp(step)])
+
     def select(self, episodes: Any) -> Demonstrations:
         """Return the given episodes (positions, or a boolean mask over episodes), in that order.
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -10,16 +11,26 @@ if TYPE_CHECKING:
     from demosift.data.demonstrations import Demonstrations
 
 
-def to_jsonable(value: Any) -> Any:
-    """Convert numpy scalars and arrays inside ``value`` to plain JSON types."""
+def to_jsonable(value: Any, default: Callable[[Any], Any] | None = None) -> Any:
+    """Convert numpy scalars and arrays (and bytes) inside ``value`` to plain JSON types.
+
+    Dicts get string keys, tuples become lists, bytes are decoded (UTF-8, errors replaced).
+    Any other object is returned as is, or as ``default(value)`` when ``default`` is given
+    (``default=repr`` records objects and callables by their repr). The one JSON conversion of
+    the package: metadata, provenance, reports, caches and results all go through it.
+    """
     if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
+        return {str(k): to_jsonable(v, default) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
+        return [to_jsonable(v, default) for v in value]
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        return to_jsonable(value.tolist(), default) if value.dtype.kind in "OSV" else value.tolist()
     if isinstance(value, np.generic):
         return value.item()
+    if isinstance(value, bytes):
+        return value.decode(errors="replace")
+    if default is not None and not (value is None or isinstance(value, (str, int, float, bool))):
+        return default(value)
     return value
 
 

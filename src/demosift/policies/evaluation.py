@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from demosift.data.metadata import to_jsonable
 from demosift.errors import ConfigError
 from demosift.policies.config import DEFAULT_NUM_THREADS
 from demosift.policies.runtime import torch_threads
@@ -82,13 +83,9 @@ class EvaluationResult:
 
 
 def _jsonable_info(info: dict[str, Any]) -> dict[str, Any]:
-    out = {}
-    for key, value in info.items():
-        if isinstance(value, (bool, int, float, str)) or value is None:
-            out[key] = value
-        elif isinstance(value, np.generic):
-            out[key] = value.item()
-    return out
+    """The scalar entries of an environment's step info, as JSON types."""
+    plain = to_jsonable(info)
+    return {k: v for k, v in plain.items() if v is None or isinstance(v, (bool, int, float, str))}
 
 
 def evaluate(

@@ -244,16 +244,6 @@ def _json_attr(attrs: Any, name: str, path: Path, where: str) -> Any:
         ) from None
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, bytes):
-        return value.decode(errors="replace")
-    if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 def _read_array(dataset: h5py.Dataset, path: Path, episode: str, key: str) -> np.ndarray:
     try:
         if dataset.dtype.kind in "OS" and h5py_string(dataset):
@@ -487,7 +477,7 @@ def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) ->
     meta = _json_attr(attrs, "meta", path, f"data/{name}") or {}
     for attr, value in attrs.items():
         if attr not in ("meta", "num_samples", "episode_id"):
-            meta.setdefault(attr, _plain(value))
+            meta.setdefault(attr, to_jsonable(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
     frame_ids, episode_id = _read_ids(group, members, attrs, len(actions), path, name)

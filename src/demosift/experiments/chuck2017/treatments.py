@@ -232,11 +232,10 @@ def simulated_reviewer(expert: Any, tolerance: float) -> Callable[[Demonstration
     """R-S's reviewer: looks at each flagged frame and removes it when the demonstrated control
     is clearly not what an expert would do there (squared distance > ``tolerance``).
     """
+    from demosift.clean.confidence import squared_error
 
     def review(demos: Demonstrations, rows: Any) -> np.ndarray:
         rows = np.asarray(rows, dtype=np.int64)
-        expert_actions = expert.correct(demos, rows)
-        demonstrated = np.asarray(demos.actions[rows])
-        return ((demonstrated - expert_actions) ** 2).sum(axis=1) > tolerance
+        return squared_error(demos.actions[rows], expert.correct(demos, rows)) > tolerance
 
     return review
