@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import h5py
@@ -153,16 +154,21 @@ def test_every_format_writes_and_reads_the_ids(tmp_path, small_demos, assert_sam
 
 def test_files_without_ids_get_arange(tmp_path, small_demos):
     path = _derived(small_demos).save(tmp_path / "d.h5")
-    with h5py.File(path, "r+") as f:
+    with h5py.File(path, "r+") as f:  # as an older demosift wrote it: no ids, no checksums
         for name in f["data"]:
             del f["data"][name]["frame_ids"]
             del f["data"][name].attrs["episode_id"]
+            del f["data"][name].attrs["demosift_crc32"]
     back = demosift.load(path)
     assert np.array_equal(back.frame_ids, np.arange(back.n_frames))
     assert np.array_equal(back.episode_ids, np.arange(back.n_episodes))
     npz = tmp_path / "old.npz"
-    with np.load(_derived(small_demos).save(tmp_path / "d.npz")) as z:
-        np.savez(npz, **{k: z[k] for k in z.files if k not in ("frame_ids", "episode_ids")})
+    with np.load(_derived(small_demos).save(tmp_path / "d.npz")) as z:  # as an older demosift
+        arrays = {k: z[k] for k in z.files if k not in ("frame_ids", "episode_ids")}
+    meta = json.loads(str(arrays["meta"]))
+    del meta["arrays"]
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(npz, **arrays)
     old = demosift.load(npz)
     assert np.array_equal(old.frame_ids, np.arange(old.n_frames))
 

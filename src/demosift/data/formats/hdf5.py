@@ -25,6 +25,15 @@ file stays open read-only for as long as any dataset derived from it is alive (c
 with :func:`close`). Actions, low-dimensional observations and annotations are read into memory.
 Loading adds ``name`` (the stored group name) to each episode's metadata.
 
+Checksums: demosift stores a CRC-32 of every array it writes (attribute ``demosift_crc32`` of
+the dataset, over the array's bytes as read back) and of the metadata of the file and of each
+episode (``demosift_crc32`` of ``data`` and of each episode group, over the JSON text, the group
+name and the ids). HDF5 as h5py writes it checksums nothing, so a flipped bit would otherwise
+read back as different data; with them a corrupt file is refused. Array checksums are verified
+whenever a whole array is read (every eager read, a lazy episode read in full, ``info
+--check``); rows read one batch at a time are not verified. Files without them (robomimic's,
+older demosift's) are read as before.
+
 Stable ids (``episode_id`` attribute, ``frame_ids`` array) are read when every episode has
 them and assigned ``arange`` when none has (files of other tools, older demosift files).
 
@@ -53,6 +62,7 @@ import json
 import re
 import shutil
 import warnings
+import zlib
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -85,6 +95,8 @@ WRITE_BLOCK_BYTES = 64 * 1024 * 1024
 """At most this many bytes of one frame-like array are held in memory while writing."""
 
 _DEMO_NAME = re.compile(r"^demo_(\d+)$")
+CRC_ATTR = "demosift_crc32"
+_EPISODE_ATTRS = ("num_samples", "meta", "episode_id", CRC_ATTR)
 _RESERVED_DEMO_ITEMS = {"actions", "obs", "annotations", "frame_ids"}
 
 
@@ -155,6 +167,8 @@ class H5Frames:
         self.key = key
         self.shape = tuple(dataset.shape)
         self.dtype = dataset.dtype
+        crc = dataset.attrs.get(CRC_ATTR)
+        self.crc = None if crc is None else int(crc)
 
     def __len__(self) -> int:
         return self.shape[0]
@@ -185,7 +199,7 @@ class H5Frames:
                 rows = np.asarray(index, dtype=np.int64)
                 if rows.ndim == 1 and (rows.size < 2 or np.all(np.diff(rows) > 0)):
                     return self._read_rows(dataset, rows)
-            return dataset[index]
+            values = dataset[index]
         except (OSError, RuntimeError, KeyError) as exc:
             raise FormatError(
                 f"cannot read frames ({exc}); the file may be corrupt or truncated",
@@ -193,6 +207,50 @@ class H5Frames:
                 episode=self.episode,
                 key=self.key,
             ) from None
+        if (
+            self.crc is not None
+            and isinstance(index, slice)
+            and range(*index.indices(len(self))) == range(len(self))
+            and array_crc(values) != self.crc
+        ):
+            raise FormatError(
+                "frames do not match the checksum demosift stored with them: the file is "
+                f"corrupt, or was edited by another tool (if the edit was meant, delete that "
+                f"array's {CRC_ATTR} attribute)",
+                path=self.path,
+                episode=self.episode,
+                key=self.key,
+            )
+        return values
+
+
+def array_crc(values: np.ndarray, crc: int = 0) -> int:
+    """CRC-32 of an array's bytes in C order (continuing ``crc``); byte and object strings by
+    their text (h5py reads fixed-length bytes back as ``str`` objects).
+    """
+    values = np.ascontiguousarray(values)
+    if values.dtype.kind in "OS":
+        text = "\0".join(_attr_str(v) for v in values.reshape(-1).tolist())
+        return zlib.crc32(text.encode(), crc)
+    return zlib.crc32(values.view(np.uint8).reshape(-1) if values.size else b"", crc)
+
+
+def meta_crc(*parts: Any) -> int:
+    """CRC-32 of metadata: the parts' text joined by NUL."""
+    return zlib.crc32("\0".join(str(p) for p in parts).encode())
+
+
+def _verify(dataset: h5py.Dataset, values: np.ndarray, path: Path, episode: Any, key: str) -> None:
+    stored = dataset.attrs.get(CRC_ATTR)
+    if stored is not None and int(stored) != array_crc(values):
+        raise FormatError(
+            f"{key!r} does not match the checksum demosift stored with it: the file is corrupt, "
+            f"or was edited by another tool (if the edit was meant, delete that array's "
+            f"{CRC_ATTR} attribute)",
+            path=path,
+            episode=episode,
+            key=key,
+        )
 
 
 def _require_h5py() -> Any:
@@ -244,20 +302,94 @@ def _json_attr(attrs: Any, name: str, path: Path, where: str) -> Any:
         ) from None
 
 
+MAX_COMPRESSION_RATIO = {None: 1.0, "lzf": 100.0, "gzip": 1100.0}
+"""Most bytes one stored byte can decode to (measured on all-zero chunks: lzf 88, gzip 1002);
+a dataset declaring more than this is refused before anything is allocated."""
+UNKNOWN_FILTER_RATIO = 1100.0
+
+
+def check_storage(ds: h5py.Dataset, path: Path, episode: str | None, key: str) -> None:
+    """Refuse a dataset whose declared size its stored bytes cannot hold, before reading it.
+
+    A 10 KB file can declare an 8 GB array (chunks never written read as fill values); reading
+    it would allocate the declared size. Every chunk must be written, and the declared bytes
+    must not exceed the stored bytes times the filter's largest possible expansion.
+    """
+    shape = tuple(int(s) for s in ds.shape or ())
+    declared = int(np.prod(shape, dtype=object)) * ds.dtype.itemsize if shape else 0
+    if declared == 0 or ds.dtype.kind == "O" or h5py_string(ds):
+        return
+    where = {"path": path, "episode": episode, "key": key}
+    dsid = ds.id
+    stored = int(dsid.get_storage_size())
+    if ds.chunks is not None:
+        expected = 1
+        for size, chunk in zip(shape, ds.chunks):
+            expected *= -(-size // chunk)
+        written = int(dsid.get_num_chunks())
+        if written < expected:
+            raise FormatError(
+                f"{key!r} declares shape {shape} but only {written} of its {expected} chunks were "
+                "ever written; the file is truncated or was not finished",
+                **where,
+            )
+    elif stored < declared:
+        raise FormatError(
+            f"{key!r} declares shape {shape} ({declared} bytes) but stores {stored} bytes; the "
+            "file is truncated or corrupt",
+            **where,
+        )
+    ratio = MAX_COMPRESSION_RATIO.get(ds.compression, UNKNOWN_FILTER_RATIO)
+    file_size = path.stat().st_size
+    if stored > file_size or declared > max(stored, 1) * ratio + 4096:
+        raise FormatError(
+            f"{key!r} declares shape {shape} ({declared} bytes), more than its {stored} stored "
+            f"bytes can hold (file of {file_size} bytes); the file is corrupt",
+            **where,
+        )
+
+
+def _member(group: h5py.Group, name: str, path: Path, episode: str | None, key: str) -> Any:
+    """``group[name]`` without following external or dangling links (one error line each)."""
+    h5py = _require_h5py()
+    link = group.get(name, getlink=True)
+    if isinstance(link, h5py.ExternalLink):
+        raise FormatError(
+            f"{key!r} is a link to another file ({link.filename}); demosift reads only data "
+            "stored in the file itself (copy it in with h5py or h5copy)",
+            path=path,
+            episode=episode,
+            key=key,
+        )
+    item = group.get(name)
+    if item is None:
+        raise FormatError(
+            f"{key!r} is a link to {getattr(link, 'path', '?')!r}, which does not exist",
+            path=path,
+            episode=episode,
+            key=key,
+        )
+    return item
+
+
 def _read_array(dataset: h5py.Dataset, path: Path, episode: str, key: str) -> np.ndarray:
+    check_storage(dataset, path, episode, key)
     try:
         if dataset.dtype.kind in "OS" and h5py_string(dataset):
             stored = dataset.attrs.get("numpy_dtype")
             values = dataset.asstr()[()]
-            return np.asarray(values, dtype=_attr_str(stored) if stored is not None else None)
-        return dataset[()]
-    except (OSError, RuntimeError) as exc:
+            values = np.asarray(values, dtype=_attr_str(stored) if stored is not None else None)
+        else:
+            values = dataset[()]
+    except (OSError, RuntimeError, ValueError, TypeError, UnicodeDecodeError) as exc:
         raise FormatError(
             f"cannot read {key!r} ({exc}); the file may be corrupt or truncated",
             path=path,
             episode=episode,
             key=key,
         ) from None
+    _verify(dataset, values, path, episode, key)
+    return values
 
 
 def h5py_string(dataset: h5py.Dataset) -> bool:
@@ -265,15 +397,17 @@ def h5py_string(dataset: h5py.Dataset) -> bool:
     return h5py.check_string_dtype(dataset.dtype) is not None
 
 
-def _walk_arrays(group: h5py.Group, prefix: str = "") -> dict[str, h5py.Dataset]:
+def _walk_arrays(
+    group: h5py.Group, prefix: str = "", *, path: Path, episode: str
+) -> dict[str, h5py.Dataset]:
     h5py = _require_h5py()
     out: dict[str, h5py.Dataset] = {}
     for name in group:  # creation order where tracked (demosift writes it), else alphabetical
-        item = group[name]
+        item = _member(group, name, path, episode, prefix + name)
         if isinstance(item, h5py.Dataset):
             out[prefix + name] = item
         elif isinstance(item, h5py.Group):
-            out.update(_walk_arrays(item, prefix + name + "/"))
+            out.update(_walk_arrays(item, prefix + name + "/", path=path, episode=episode))
     return out
 
 
@@ -302,13 +436,29 @@ def load(
         An episode is inconsistent (missing ``actions``, ragged keys, empty, ...); the message
         names the episode as stored.
     """
-    from demosift.data.demonstrations import Demonstrations
-
     path = Path(path)
     f = _open(path)
+    try:
+        return _load_open(f, path, lazy=lazy, filter_key=filter_key)
+    except (OSError, RuntimeError, KeyError, TypeError) as exc:  # h5py on a corrupt structure
+        f.close()
+        raise FormatError(
+            f"cannot read the HDF5 structure ({type(exc).__name__}: {exc}); the file may be "
+            "corrupt or truncated",
+            path=path,
+        ) from None
+    except BaseException:
+        f.close()
+        raise
+
+
+def _load_open(f: h5py.File, path: Path, *, lazy: bool, filter_key: str | None) -> Demonstrations:
+    from demosift.data.demonstrations import Demonstrations
+
+    h5py = _require_h5py()
     keep_open = False
     try:
-        if "data" not in f:
+        if "data" not in f or not isinstance(f["data"], h5py.Group):
             hint = ""
             if "report" in f:
                 hint = (
@@ -322,20 +472,34 @@ def load(
         data = f["data"]
         version = data.attrs.get("format_version")
         if version is not None:
-            try:
-                version = int(version)
-            except (TypeError, ValueError):
+            stored = np.asarray(version)
+            if stored.shape != () or stored.dtype.kind not in "iu":
                 raise FormatError(
-                    f"format_version {version!r} is not an integer", path=path
-                ) from None
+                    f"format_version {version!r} is not an integer", path=path, key="format_version"
+                )
+            version = int(stored)
             if version > FORMAT_VERSION or version < 1:
                 raise FormatError(
                     f"format_version {version} is not supported (this demosift reads versions "
                     f"1..{FORMAT_VERSION}); upgrade demosift or re-export the file",
                     path=path,
                 )
-        meta_json = _json_attr(data.attrs, "demosift_meta", path, "group 'data'") or {}
-        fields = dataset_meta_from_json(meta_json)
+        _verify_meta(
+            data.attrs,
+            path,
+            None,
+            "data",
+            lambda a: (
+                a.get("format_version"),
+                a.get("total"),
+                a.get("demosift_meta"),
+                a.get("env_args", ""),
+            ),
+        )
+        meta_json = _json_attr(data.attrs, "demosift_meta", path, "group 'data'")
+        if meta_json is None and "demosift_meta" not in data.attrs:
+            meta_json = {}
+        fields = dataset_meta_from_json(meta_json, path=path)
         fields.pop("episode_meta", None)
         fields.pop("filter_keys", None)
         if version is None:  # written by robomimic or another tool
@@ -344,6 +508,7 @@ def load(
                 fields["attrs"] = {**fields["attrs"], "env_args": env_args}
 
         names = sorted(data.keys(), key=natural_key)
+        _check_total(data, names, path)
         masks = _read_masks(f, path, names)
         if filter_key is not None:
             if filter_key not in masks:
@@ -364,7 +529,8 @@ def load(
                 path=path,
             )
         pool = DatasetPool(f)  # frame-like arrays are read through it, now or later
-        episodes = [_read_episode(data, name, path, pool) for name in selected]
+        ours = version is not None
+        episodes = [_read_episode(data, name, path, pool, ours=ours) for name in selected]
         _check_across_episodes(episodes, path)
 
         positions = {name: i for i, name in enumerate(selected)}
@@ -393,7 +559,9 @@ def load(
             for key in episodes[0]["annotations"]
         }
         demos = Demonstrations(
-            actions=np.concatenate([ep["actions"] for ep in episodes]),
+            actions=np.concatenate([ep["actions"] for ep in episodes]).astype(
+                np.float32, copy=False
+            ),
             episode_ends=np.cumsum(lengths),
             observations=observations,
             annotations=annotations,
@@ -410,17 +578,103 @@ def load(
             f.close()
 
 
+def episode_problems(path: str | Path) -> list[str]:
+    """Every episode's problems, each episode checked on its own (for ``info --check``).
+
+    :func:`load` stops at the first problem; this reads each episode group independently and
+    returns one message per failing episode (plus the file-level ones), so a user sees them all.
+    """
+    h5py = _require_h5py()
+    path = Path(path)
+    problems: list[str] = []
+    try:
+        f = _open(path)
+    except DatasetError as exc:
+        return [str(exc)]
+    with f:
+        try:
+            data = f.get("data")
+            if not isinstance(data, h5py.Group):
+                return [
+                    str(FormatError("no 'data' group: not a robomimic-style dataset", path=path))
+                ]
+            names = sorted(data.keys(), key=natural_key)
+        except (OSError, RuntimeError, KeyError, TypeError) as exc:
+            return [str(FormatError(f"cannot read the HDF5 structure ({exc})", path=path))]
+        pool = DatasetPool(f)
+        episodes = []
+        checks: list[Callable[[], Any]] = [
+            lambda: _check_total(data, names, path),
+            lambda: _read_masks(f, path, names),
+        ]
+        for name in names:
+            ours = "format_version" in data.attrs
+            checks.append(
+                lambda name=name, ours=ours: episodes.append(
+                    _read_episode(data, name, path, pool, ours=ours)
+                )
+            )
+        for check in checks:
+            try:
+                check()
+            except DatasetError as exc:
+                problems.append(str(exc))
+            except (OSError, RuntimeError, KeyError, TypeError) as exc:
+                problems.append(
+                    str(FormatError(f"cannot read the HDF5 structure ({exc})", path=path))
+                )
+        if episodes:
+            try:
+                _check_across_episodes(episodes, path)
+            except DatasetError as exc:
+                problems.append(str(exc))
+    return problems
+
+
+def _check_total(data: h5py.Group, names: list[str], path: Path) -> None:
+    """``data.attrs["total"]`` (robomimic and demosift write it) equals the episodes' frames."""
+    h5py = _require_h5py()
+    if "total" not in data.attrs:
+        return
+    stored = np.asarray(data.attrs["total"])
+    if stored.shape != () or stored.dtype.kind not in "iu":
+        raise FormatError(
+            f"attribute total is {data.attrs['total']!r}; expected an integer frame count",
+            path=path,
+            key="total",
+        )
+    frames = 0
+    for name in names:
+        item = data.get(name)
+        actions = item.get("actions") if isinstance(item, h5py.Group) else None
+        if isinstance(actions, h5py.Dataset) and actions.shape:
+            frames += int(actions.shape[0])
+    if frames != int(stored):
+        raise DatasetError(
+            f"attribute total says {int(stored)} frames but the {len(names)} episodes hold "
+            f"{frames}; an episode is missing, extra or cut short",
+            path=path,
+            key="total",
+        )
+
+
 def _read_masks(f: h5py.File, path: Path, names: list[str]) -> dict[str, list[str]]:
     h5py = _require_h5py()
     if "mask" not in f:
         return {}
+    if not isinstance(f["mask"], h5py.Group):
+        raise FormatError("'mask' must be a group of filter keys", path=path, key="mask")
     known = set(names)
     masks: dict[str, list[str]] = {}
     for key in sorted(f["mask"], key=natural_key):
-        item = f["mask"][key]
-        if not isinstance(item, h5py.Dataset):
-            continue
-        values = [_attr_str(v) for v in np.asarray(item[()]).reshape(-1)]
+        item = _member(f["mask"], key, path, None, f"mask/{key}")
+        if not isinstance(item, h5py.Dataset) or item.dtype.kind not in "SUO" or item.ndim != 1:
+            raise FormatError(
+                "a filter key must be a 1-D array of episode names (bytes), e.g. [b'demo_0']",
+                path=path,
+                key=f"mask/{key}",
+            )
+        values = [_attr_str(v) for v in _read_array(item, path, None, f"mask/{key}").reshape(-1)]
         unknown = [v for v in values if v not in known]
         if unknown:
             raise FormatError(
@@ -432,7 +686,30 @@ def _read_masks(f: h5py.File, path: Path, names: list[str]) -> dict[str, list[st
     return masks
 
 
-def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) -> dict[str, Any]:
+def _verify_meta(
+    attrs: Any, path: Path, episode: str | None, where: str, parts: Callable[[Any], tuple]
+) -> None:
+    """Check a group's metadata against the checksum demosift stored with it (if any)."""
+    if CRC_ATTR not in attrs:
+        return
+    stored = np.asarray(attrs[CRC_ATTR])
+    values = tuple(_attr_str(v) if isinstance(v, bytes) else v for v in parts(attrs))
+    plain = tuple(v.item() if isinstance(v, np.generic) else v for v in values)
+    if stored.shape != () or stored.dtype.kind not in "iu" or int(stored) != meta_crc(*plain):
+        raise FormatError(
+            f"the metadata of {where} does not match the checksum demosift stored with it: the "
+            f"file is corrupt, or was edited by another tool (if the edit was meant, delete the "
+            f"{CRC_ATTR} attribute of {where})",
+            path=path,
+            episode=episode,
+            key=CRC_ATTR,
+        )
+
+
+def _read_episode(
+    data: h5py.Group, name: str, path: Path, pool: DatasetPool, *, ours: bool = False
+) -> dict[str, Any]:
+    """One episode group; ``ours``: written by demosift (its attributes are all known)."""
     h5py = _require_h5py()
     group = data[name]
     if not isinstance(group, h5py.Group):
@@ -450,37 +727,73 @@ def _read_episode(data: h5py.Group, name: str, path: Path, pool: DatasetPool) ->
             episode=name,
             key="actions",
         )
-    actions = _read_array(group["actions"], path, name, "actions")
+    actions_item = _member(group, "actions", path, name, "actions")
+    if not isinstance(actions_item, h5py.Dataset):
+        raise FormatError(
+            "'actions' is a group; it must be a T x d array", path=path, episode=name, key="actions"
+        )
+    actions = _read_array(actions_item, path, name, "actions")
     obs: dict[str, Any] = {}
+    for kind in ("obs", "annotations"):
+        if kind in members and not isinstance(_member(group, kind, path, name, kind), h5py.Group):
+            raise FormatError(
+                f"{kind!r} must be a group of arrays", path=path, episode=name, key=kind
+            )
     if "obs" in members:
-        for key, ds in _walk_arrays(group["obs"]).items():
+        for key, ds in _walk_arrays(group["obs"], path=path, episode=name).items():
             if is_frame_like(ds.shape):
+                check_storage(ds, path, name, f"obs/{key}")
                 obs[key] = H5Frames(pool, ds.name, ds, path, name, key)
             else:
                 obs[key] = _read_array(ds, path, name, f"obs/{key}")
     annotations: dict[str, np.ndarray] = {}
     if "annotations" in members:
-        for key, ds in _walk_arrays(group["annotations"]).items():
+        for key, ds in _walk_arrays(group["annotations"], path=path, episode=name).items():
             annotations[key] = _read_array(ds, path, name, f"annotations/{key}")
     for item_name in sorted(members, key=natural_key):  # robomimic: rewards, dones, next_obs
         if item_name in _RESERVED_DEMO_ITEMS:
             continue
-        item = group[item_name]
+        item = _member(group, item_name, path, name, item_name)
         found = (
             {item_name: item}
             if isinstance(item, h5py.Dataset)
-            else _walk_arrays(item, item_name + "/")
+            else _walk_arrays(item, item_name + "/", path=path, episode=name)
         )
         for key, ds in found.items():
             annotations.setdefault(key, _read_array(ds, path, name, key))
     attrs = dict(group.attrs.items())
-    meta = _json_attr(attrs, "meta", path, f"data/{name}") or {}
-    for attr, value in attrs.items():
-        if attr not in ("meta", "num_samples", "episode_id"):
+    _verify_meta(
+        attrs,
+        path,
+        name,
+        f"data/{name}",
+        lambda a: (name, a.get("num_samples"), a.get("episode_id"), a.get("meta")),
+    )
+    meta = _json_attr(attrs, "meta", path, f"data/{name}")
+    if meta is None:
+        meta = {}
+    if not isinstance(meta, dict):
+        raise FormatError(
+            f"attribute meta is {_attr_str(attrs['meta'])[:40]!r}; expected a JSON object",
+            path=path,
+            episode=name,
+            key="meta",
+        )
+    for attr, value in attrs.items():  # another tool's attributes become episode metadata
+        if attr not in _EPISODE_ATTRS and not ours:
             meta.setdefault(attr, to_jsonable(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
     frame_ids, episode_id = _read_ids(group, members, attrs, len(actions), path, name)
+    if "num_samples" in attrs:
+        stored = np.asarray(attrs["num_samples"])
+        if stored.shape != () or stored.dtype.kind not in "iu":
+            raise FormatError(
+                f"attribute num_samples is {attrs['num_samples']!r}; expected an integer",
+                path=path,
+                episode=name,
+                key="num_samples",
+            )
     if "num_samples" in attrs and int(attrs["num_samples"]) != len(actions):
         warnings.warn(
             f"file {path}: episode {name}: attribute num_samples = "
@@ -506,7 +819,7 @@ def _read_ids(
     h5py = _require_h5py()
     frame_ids = None
     if "frame_ids" in members:
-        item = group["frame_ids"]
+        item = _member(group, "frame_ids", path, name, "frame_ids")
         if not isinstance(item, h5py.Dataset) or item.dtype.kind not in "iu":
             raise FormatError(
                 "frame_ids must be an integer array, one id per frame",
@@ -559,6 +872,14 @@ def _check_across_episodes(episodes: list[dict[str, Any]], path: Path) -> None:
     first_name = first["meta"]["name"]
     for ep in episodes[1:]:
         name = ep["meta"]["name"]
+        if ep["actions"].dtype != first["actions"].dtype:
+            raise DatasetError(
+                f"actions have dtype {ep['actions'].dtype} but {first_name}'s have "
+                f"{first['actions'].dtype}; every episode needs the same dtype",
+                path=path,
+                episode=name,
+                key="actions",
+            )
         if ep["actions"].shape[1] != first["actions"].shape[1]:
             raise DatasetError(
                 f"actions have {ep['actions'].shape[1]} dimensions but {first_name}'s have "
@@ -643,7 +964,8 @@ def _write_small(group: h5py.Group, key: str, values: np.ndarray, path: Path) ->
             key=key,
         )
     else:
-        group.create_dataset(key, data=values)
+        ds = group.create_dataset(key, data=values)
+    ds.attrs[CRC_ATTR] = np.uint32(array_crc(values))
 
 
 def save(
@@ -692,8 +1014,13 @@ def save(
         data.attrs["format_version"] = FORMAT_VERSION
         data.attrs["total"] = int(demos.n_frames)
         data.attrs["demosift_meta"] = json.dumps(meta)
+        env_args = ""
         if isinstance(demos.attrs.get("env_args"), Mapping):
-            data.attrs["env_args"] = json.dumps(to_jsonable(demos.attrs["env_args"]))
+            env_args = json.dumps(to_jsonable(demos.attrs["env_args"]))
+            data.attrs["env_args"] = env_args
+        data.attrs[CRC_ATTR] = np.uint32(
+            meta_crc(FORMAT_VERSION, int(demos.n_frames), data.attrs["demosift_meta"], env_args)
+        )
         frame_like = {k for k, v in demos.observations.items() if is_frame_like(v.shape)}
         lazy_small = {
             k: np.asarray(v[:]) if isinstance(v, ConcatFrames) else np.asarray(v)
@@ -707,8 +1034,11 @@ def save(
             em = {k: v for k, v in episode_meta[i].items() if k != "name"}
             g.attrs["meta"] = json.dumps(em)
             g.attrs["episode_id"] = np.int64(demos.episode_ids[i])
-            g.create_dataset("actions", data=np.asarray(demos.actions[sl]))
-            g.create_dataset("frame_ids", data=np.asarray(demos.frame_ids[sl]))
+            g.attrs[CRC_ATTR] = np.uint32(
+                meta_crc(names[i], int(length), int(demos.episode_ids[i]), g.attrs["meta"])
+            )
+            _write_small(g, "actions", np.asarray(demos.actions[sl]), path)
+            _write_small(g, "frame_ids", np.asarray(demos.frame_ids[sl]), path)
             obs = g.create_group("obs", track_order=True)
             for key, arr in demos.observations.items():
                 if key in frame_like:
@@ -725,8 +1055,8 @@ def save(
             mask = f.create_group("mask")
             for key, idx in demos.filter_keys.items():
                 _check_key("filter key", key, path)
-                mask.create_dataset(
-                    key, data=np.array([names[int(j)].encode() for j in idx], dtype="S")
+                _write_small(
+                    mask, key, np.array([names[int(j)].encode() for j in idx], dtype="S"), path
                 )
     return path
 
@@ -754,9 +1084,13 @@ def _write_frames(
     )
     frame_bytes = max(1, int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize)
     block = max(1, WRITE_BLOCK_BYTES // frame_bytes)
+    crc = 0
     for start in range(0, length, block):
         stop = min(length, start + block)
-        ds[start:stop] = np.asarray(array[rows.start + start : rows.start + stop])
+        values = np.asarray(array[rows.start + start : rows.start + stop], dtype=dtype)
+        ds[start:stop] = values
+        crc = array_crc(values, crc)
+    ds.attrs[CRC_ATTR] = np.uint32(crc)
 
 
 # ---------------------------------------------------------------------------- filter keys
@@ -822,7 +1156,7 @@ def write_filter_key(
             mask = f.require_group("mask")
             if name in mask:
                 del mask[name]
-            mask.create_dataset(name, data=np.array([n.encode() for n in selected], dtype="S"))
+            _write_small(mask, name, np.array([n.encode() for n in selected], dtype="S"), target)
     return target
 
 
