@@ -302,16 +302,6 @@ def _json_attr(attrs: Any, name: str, path: Path, where: str) -> Any:
         ) from None
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, bytes):
-        return value.decode(errors="replace")
-    if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 MAX_COMPRESSION_RATIO = {None: 1.0, "lzf": 100.0, "gzip": 1100.0}
 """Most bytes one stored byte can decode to (measured on all-zero chunks: lzf 88, gzip 1002);
 a dataset declaring more than this is refused before anything is allocated."""
@@ -791,7 +781,7 @@ def _read_episode(
         )
     for attr, value in attrs.items():  # another tool's attributes become episode metadata
         if attr not in _EPISODE_ATTRS and not ours:
-            meta.setdefault(attr, _plain(value))
+            meta.setdefault(attr, to_jsonable(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
     frame_ids, episode_id = _read_ids(group, members, attrs, len(actions), path, name)
