@@ -1,7 +1,9 @@
 """Small files declaring huge arrays are refused before anything is allocated (< 200 MB peak).
 
 Each load runs in a child process whose address space is capped (a regression fails with
-MemoryError instead of taking the machine) and which reports its peak resident memory.
+MemoryError instead of taking the machine) and which reports its peak resident memory
+(``VmHWM`` of ``/proc/self/status``: ``ru_maxrss`` would carry over the parent's peak across
+``exec``).
 """
 
 from __future__ import annotations
@@ -22,10 +24,16 @@ CHILD = textwrap.dedent(
     """
     import json, resource, sys
     resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+
+    def peak_kb():
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+
     import demosift
     from demosift.data.frames import as_numpy
     from demosift.errors import DemosiftError
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    base = peak_kb()
     try:
         demos = demosift.load(sys.argv[1])
         for v in demos.observations.values():
@@ -35,7 +43,7 @@ CHILD = textwrap.dedent(
         outcome = "error: " + str(exc)
     except MemoryError as exc:
         outcome = "MemoryError: " + str(exc)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = peak_kb()
     print(json.dumps({"outcome": outcome, "peak_mb": peak / 1024, "after_imports_mb": base / 1024}))
     """
 )

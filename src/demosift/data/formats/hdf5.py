@@ -231,13 +231,13 @@ def array_crc(values: np.ndarray, crc: int = 0) -> int:
     values = np.ascontiguousarray(values)
     if values.dtype.kind in "OS":
         text = "\0".join(_attr_str(v) for v in values.reshape(-1).tolist())
-        return zlib.crc32(text.encode(), crc)
+        return zlib.crc32(text.encode("utf-8", "surrogatepass"), crc)
     return zlib.crc32(values.view(np.uint8).reshape(-1) if values.size else b"", crc)
 
 
 def meta_crc(*parts: Any) -> int:
     """CRC-32 of metadata: the parts' text joined by NUL."""
-    return zlib.crc32("\0".join(str(p) for p in parts).encode())
+    return zlib.crc32("\0".join(str(p) for p in parts).encode("utf-8", "surrogatepass"))
 
 
 def _verify(dataset: h5py.Dataset, values: np.ndarray, path: Path, episode: Any, key: str) -> None:

@@ -52,7 +52,7 @@ def _read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> p
         )
     check_parquet_footer(path, root)
     try:
-        table = pq.read_table(path, columns=columns)
+        table = pq.read_table(path, columns=columns, page_checksum_verification=True)
     except (pa.ArrowException, OSError, ValueError, UnicodeDecodeError) as exc:
         raise FormatError(
             f"cannot read parquet ({exc}); the file may be truncated or corrupt", path=path
