@@ -230,7 +230,7 @@ def clean(
             _warn_unapplied(changes["expert"] or changes["reviewer"], seen, result.report)
 
         result = Pipeline(steps).clean(demos, after_step=after_step)
-    result.demos.save(output)
+    result.demos.save(output, overwrite=overwrite)  # every format: LeRobot refuses by default
     _print_and_plot(result.reports, plots, marked=coherence.mark)
     console.print(
         f"wrote {output} ({result.demos.n_episodes} episodes, {result.demos.n_frames} frames)"
