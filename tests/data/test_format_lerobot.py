@@ -350,7 +350,10 @@ def test_reads_mp4_video_features(tmp_path):
     assert images.shape == frames.shape
     error = np.abs(images.astype(int) - frames.astype(int))
     assert error.mean() < 2.0  # lossless H.264 in YUV 4:4:4; only the colour conversion rounds
-    out = demos.save(tmp_path / "as_images")  # written back as PNG images
+    out = demos.save(tmp_path / "as_video")  # video features stay video
+    feature = json.loads((out / "meta/info.json").read_text())["features"]["observation.image"]
+    assert feature["dtype"] == "video" and feature["info"]["video.codec"] == "h264"
+    out = demos.save(tmp_path / "as_images", video=False)  # or PNG images on request
     assert (
         json.loads((out / "meta/info.json").read_text())["features"]["observation.image"]["dtype"]
         == "image"

@@ -117,6 +117,16 @@ class ConcatFrames:
         arr = self[:]
         return arr if dtype is None else arr.astype(dtype)
 
+    def part_rows(self, key: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Where rows ``key`` of this view live: (part index, row within that part) arrays.
+
+        Lets a writer see that an episode's frames are still one run of one stored part (and
+        copy the part's encoded bytes instead of re-encoding them).
+        """
+        rows = self._global_rows(key)
+        part = np.searchsorted(self._offsets, rows, side="right") - 1
+        return part, rows - self._offsets[part]
+
     def take(self, rows: np.ndarray) -> ConcatFrames:
         """Return a lazy view of the given rows (positions in this view)."""
         return ConcatFrames(self._parts, self._global_rows(np.asarray(rows, dtype=np.int64)))

@@ -22,7 +22,8 @@ Mapping to :class:`~demosift.data.demonstrations.Demonstrations`
 ``observation.<name>``     -> ``observations[<name>]`` (``observation.state`` -> ``state``,
                               ``observation.images.top`` -> ``images.top``); ``image`` features
                               (PNG in parquet) are decoded lazily, ``video`` features (mp4) are
-                              decoded with PyAV when the dataset is loaded
+                              decoded lazily one episode at a time with PyAV (see
+                              :mod:`demosift.data.formats.lerobot_video`)
 other features             -> ``annotations[<name>]`` (e.g. ``next.reward``)
 ``fps``                    <-> ``control_hz``
 ``tasks``                  -> ``episode_meta[i]["tasks"]``; ``episode_index`` and ``name``
@@ -42,8 +43,11 @@ A written dataset is one LeRobot's loader accepts: episode indices ``0..E-1``, f
 ``0..T-1`` per episode, global ``index`` ``0..N-1``, timestamps ``frame_index / fps``,
 per-episode lengths and ``dataset_from_index`` / ``dataset_to_index`` rewritten, and
 ``meta/stats.json`` recomputed from the written frames (see
-:mod:`demosift.data.formats.lerobot_stats`). Images are written as PNG in parquet (also those
-read from video). The target is written beside itself and renamed into place
+:mod:`demosift.data.formats.lerobot_stats`). Video features stay video: episodes that are
+unchanged runs of a source episode are copied packet by packet, the others encoded with the
+source's codec, pixel format and keyframe interval (:mod:`~demosift.data.formats.lerobot_video`);
+other images are written as PNG in parquet (``video=True`` encodes them as video too).
+The target is written beside itself and renamed into place
 (:func:`~demosift.data.atomic.atomic_directory`); an existing directory is replaced only with
 ``overwrite=True``, and never the directory a dataset was read from.
 """
@@ -59,7 +63,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from demosift.data.formats.lerobot_media import EncodedFrames, VideoCache
+from demosift.data.formats.lerobot_media import EncodedFrames
 from demosift.data.frames import ConcatFrames
 from demosift.data.validation import DatasetWarning, check_episode_arrays
 from demosift.errors import DatasetError, FormatError, did_you_mean
@@ -322,27 +326,13 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         else:
             annotations[key] = values
             keys["annotations"][key] = name
+    video_settings: dict[str, dict[str, Any]] = {}
     if video_keys:
         timestamps = ordered(_column_array(table.column("timestamp"), "timestamp", raw))
-        cache = VideoCache(tolerance_s=max(TIMESTAMP_TOLERANCE_S, 0.5 / fps))
         for name, key in video_keys:
-            parts = []
-            for i, e in enumerate(episodes):
-                if name not in e.videos:
-                    raise FormatError(
-                        f"no video file recorded for feature {name!r}", path=root, episode=names[i]
-                    )
-                file, start = e.videos[name]
-                parts.append(
-                    cache.frames(
-                        file,
-                        start + timestamps[slices[i]].astype(np.float64),
-                        episode=names[i],
-                        key=name,
-                        dataset=root,
-                    )
-                )
-            observations[key] = np.concatenate(parts)
+            observations[key], video_settings[name] = _video_frames(
+                raw, name, episodes, names, [timestamps[sl] for sl in slices], fps, lazy
+            )
 
     timestamps = ordered(_column_array(table.column("timestamp"), "timestamp", raw))
     frames_in_ep = np.concatenate([np.arange(sl.stop - sl.start) for sl in slices])
@@ -372,6 +362,8 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         "robot_type": info.get("robot_type"),
         "keys": keys,
         "names": {n: spec.get("names") for n, spec in features.items()},
+        "fps": info["fps"],
+        "video": video_settings,
     }
     episode_meta = []
     for i, e in enumerate(episodes):
@@ -408,6 +400,47 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
     )
 
 
+def _video_frames(
+    raw: RawDataset,
+    name: str,
+    episodes: list[RawEpisode],
+    labels: list[str],
+    timestamps: list[np.ndarray],
+    fps: float,
+    lazy: bool,
+) -> tuple[Any, dict[str, Any]]:
+    """One video feature's frames: lazy per-episode views (or decoded), and its settings."""
+    from demosift.data.formats.lerobot_video import VideoEpisode, VideoFile
+
+    spec = raw.info["features"][name]
+    hint = (spec.get("info") or {}).get("video.codec")
+    files: dict[Path, VideoFile] = {}
+    parts = []
+    for e, label, times in zip(episodes, labels, timestamps):
+        if name not in e.videos:
+            raise FormatError(
+                f"no video file recorded for feature {name!r}", path=raw.root, episode=label
+            )
+        file, start = e.videos[name]
+        if file not in files:
+            files[file] = VideoFile.probe(file, hint)
+        parts.append(
+            VideoEpisode(
+                files[file],
+                start,
+                times,
+                tolerance_s=max(TIMESTAMP_TOLERANCE_S, 0.5 / fps),
+                path=raw.root,
+                episode=label,
+                key=name,
+            )
+        )
+    settings = next(iter(files.values())).settings
+    frames: Any = ConcatFrames(parts) if lazy else np.concatenate([np.asarray(p) for p in parts])
+    record = {"codec": settings.codec, "pix_fmt": settings.pix_fmt, "gop": settings.gop}
+    return frames, record
+
+
 def _read_demosift_meta(root: Path) -> dict[str, Any] | None:
     path = root / DEMOSIFT_META
     if not path.is_file():
@@ -434,6 +467,7 @@ def save(
     data_file_mb: float = 100.0,
     chunks_size: int = 1000,
     progress: Callable[[int, int], None] | None = None,
+    video: bool | None = None,
     **_: Any,
 ) -> Path:
     """Write ``demos`` as a LeRobot v3.0 directory (see the module docstring).
@@ -457,6 +491,9 @@ def save(
         Files per ``chunk-XXX`` directory.
     progress
         Called as ``progress(episodes_written, n_episodes)``.
+    video
+        Image observations as mp4 video features (True), as PNG in parquet (False), or as
+        the source stored them (None, default: video features stay video).
     """
     from demosift.data.formats import lerobot_v3
 
@@ -469,4 +506,5 @@ def save(
         data_file_bytes=int(data_file_mb * 1024 * 1024),
         chunks_size=chunks_size,
         progress=progress,
+        video=video,
     )

@@ -1,11 +1,10 @@
-"""Images and videos of LeRobot datasets: PNG bytes in parquet (lazy), mp4 through PyAV.
+"""Images of LeRobot datasets: PNG bytes in parquet, decoded lazily (video: lerobot_video).
 
 LeRobot stores an ``image`` feature as a parquet struct ``{bytes: binary, path: string}``
 holding one PNG per frame, and a ``video`` feature as mp4 files under ``videos/`` indexed by
 timestamp. :class:`EncodedFrames` keeps the compressed PNGs in memory and decodes only the rows
 asked for, so a :class:`~demosift.data.frames.ConcatFrames` over it behaves like an image array.
-Videos are decoded with PyAV (the ``video`` extra); without it, reading a video feature raises
-:class:`~demosift.errors.MissingDependencyError`.
+Video features live in :mod:`demosift.data.formats.lerobot_video`.
 """
 
 from __future__ import annotations
@@ -17,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from demosift.errors import DatasetError, FormatError, MissingDependencyError
+from demosift.errors import DatasetError, FormatError
 
 
 def encode_png(image: np.ndarray) -> bytes:
@@ -134,71 +133,3 @@ class EncodedFrames:
     def encoded(self, row: int) -> bytes | None:
         """The stored bytes of one frame (None when the image lives in a file)."""
         return self._images[row]
-
-
-def _require_av() -> Any:
-    try:
-        import av
-    except ImportError:
-        raise MissingDependencyError(
-            "this dataset stores images as mp4 video; reading them needs PyAV: "
-            "pip install 'demosift[video]'"
-        ) from None
-    return av
-
-
-def decode_video(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Every frame of the first video stream of ``path``: (times in seconds, T x H x W x 3)."""
-    av = _require_av()
-    if not path.is_file():
-        raise FormatError("video file is missing", path=path)
-    times, frames = [], []
-    try:
-        with av.open(str(path)) as container:
-            stream = container.streams.video[0]
-            for frame in container.decode(stream):
-                times.append(float(frame.time) if frame.time is not None else np.nan)
-                frames.append(frame.to_ndarray(format="rgb24"))
-    except (av.error.FFmpegError, IndexError) as exc:
-        raise FormatError(f"cannot decode video ({exc})", path=path) from None
-    if not frames:
-        raise FormatError("video has no frames", path=path)
-    return np.asarray(times, dtype=np.float64), np.stack(frames)
-
-
-class VideoCache:
-    """Decodes each video file once and looks frames up by timestamp."""
-
-    def __init__(self, tolerance_s: float) -> None:
-        self.tolerance_s = tolerance_s
-        self._files: dict[Path, tuple[np.ndarray, np.ndarray]] = {}
-
-    def frames(
-        self, path: Path, timestamps: np.ndarray, *, episode: str, key: str, dataset: Path
-    ) -> np.ndarray:
-        """Frames of ``path`` nearest to ``timestamps`` (s); each must lie within tolerance."""
-        if path not in self._files:
-            self._files[path] = decode_video(path)
-        times, frames = self._files[path]
-        timestamps = np.asarray(timestamps, dtype=np.float64)
-        right = np.clip(np.searchsorted(times, timestamps), 1, len(times) - 1)
-        left = right - 1
-        nearest = np.where(
-            np.abs(times[left] - timestamps) <= np.abs(times[right] - timestamps), left, right
-        )
-        if len(times) == 1:
-            nearest = np.zeros(len(timestamps), dtype=np.int64)
-        off = np.abs(times[nearest] - timestamps)
-        bad = np.flatnonzero(off > self.tolerance_s)
-        if bad.size:
-            i = int(bad[0])
-            raise DatasetError(
-                f"video {path.name} has no frame within {self.tolerance_s:g} s of "
-                f"t = {timestamps[i]:.4f} s (nearest {times[nearest[i]]:.4f} s); "
-                "the video and the parquet timestamps disagree",
-                path=dataset,
-                episode=episode,
-                frame=i,
-                key=key,
-            )
-        return frames[nearest]

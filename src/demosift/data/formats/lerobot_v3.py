@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from demosift.data.atomic import atomic_directory
-from demosift.data.formats import lerobot_stats
+from demosift.data.formats import lerobot_stats, lerobot_video
 from demosift.data.formats.lerobot import (
     DEMOSIFT_FORMAT_VERSION,
     DEMOSIFT_META,
@@ -221,8 +221,9 @@ def _numpy_dtype_name(dtype: np.dtype, where: str) -> str:
     raise DatasetError(f"{where} has dtype {dtype}, which LeRobot cannot store")
 
 
-def _plan_features(demos: Demonstrations) -> list[_Feature]:
+def _plan_features(demos: Demonstrations, video: bool | None = None) -> list[_Feature]:
     lerobot = demos.attrs.get("lerobot") or {}
+    source_video = lerobot.get("video") or {}
     keys = lerobot.get("keys") or {}
     source_names = lerobot.get("names") or {}
     obs_names = keys.get("observations") or {}
@@ -250,12 +251,13 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
                     "LeRobot stores images as H x W x 3 uint8. Save it as .h5 instead",
                     key=key,
                 )
+            as_video = name in source_video if video is None else video
             features.append(
                 _Feature(
                     name,
                     "observation",
                     key,
-                    "image",
+                    "video" if as_video else "image",
                     shape,
                     ["height", "width", "channels"],
                     "image",
@@ -320,7 +322,7 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
         features.sort(key=lambda f: order.get(f.name, len(order)))
     else:  # LeRobot's habit: state, action, images, then the rest
         rank = {"observation": 0, "action": 1, "annotation": 3}
-        features.sort(key=lambda f: rank[f.source] + (2 if f.dtype == "image" else 0))
+        features.sort(key=lambda f: rank[f.source] + (2 if f.stats == "image" else 0))
     for name, dtype in zip(STANDARD_COLUMNS, ("float32", "int64", "int64", "int64", "int64")):
         features.append(_Feature(name, "standard", None, dtype, (1,), None, "vector"))
     return features
@@ -348,6 +350,18 @@ def _refuse_source(demos: Demonstrations, target: Path) -> None:
                 "directory (demosift never modifies its input)",
                 path=target,
             )
+
+
+def _video_settings(demos: Demonstrations, feature: _Feature) -> lerobot_video.VideoSettings:
+    """The source's codec, pixel format and keyframe interval; LeRobot's defaults otherwise."""
+    record = ((demos.attrs.get("lerobot") or {}).get("video") or {}).get(feature.name)
+    if not record:
+        return lerobot_video.VideoSettings()
+    return lerobot_video.VideoSettings(
+        codec=record.get("codec", "av1"),
+        pix_fmt=record.get("pix_fmt", "yuv420p"),
+        gop=record.get("gop", 2),
+    )
 
 
 def _fps(demos: Demonstrations) -> float | int:
@@ -434,6 +448,8 @@ def write(
     data_file_bytes: int,
     chunks_size: int,
     progress: Callable[[int, int], None] | None,
+    video: bool | None = None,
+    video_file_bytes: int = 200 * 1024**2,
 ) -> Path:
     """Write a v3.0 directory atomically (see :func:`demosift.data.formats.lerobot.save`)."""
     import pyarrow as pa
@@ -441,12 +457,14 @@ def write(
 
     _refuse_source(demos, path)
     fps = _fps(demos)
-    features = _plan_features(demos)
+    features = _plan_features(demos, video)
+    videos = [f for f in features if f.dtype == "video"]
+    columns = [f for f in features if f.dtype != "video"]
     schema = pa.schema(
-        [(f.name, f.arrow_type()) for f in features],
+        [(f.name, f.arrow_type()) for f in columns],
         metadata={
             "huggingface": json.dumps(
-                {"info": {"features": {f.name: f.hf_feature() for f in features}}}
+                {"info": {"features": {f.name: f.hf_feature() for f in columns}}}
             )
         },
     )
@@ -492,6 +510,17 @@ def write(
             all_stats[f.name] = lerobot_stats.episode_stats(np.asarray(flat_values(f)), lengths)
 
     with atomic_directory(path, overwrite=overwrite) as tmp:
+        video_writers = {
+            f.name: lerobot_video.VideoFeatureWriter(
+                tmp,
+                f.name,
+                fps,
+                _video_settings(demos, f),
+                file_bytes=video_file_bytes,
+                chunks_size=chunks_size,
+            )
+            for f in videos
+        }
         chunk, file_index = 0, 0
         writer: pq.ParquetWriter | None = None
         file_path: Path | None = None
@@ -500,9 +529,14 @@ def write(
             meta = demos.episode_meta[i]
             tasks = episode_tasks[i]
             arrays = []
+            video_columns: dict[str, Any] = {}
             for f in features:
                 values = np.asarray(flat_values(f)[sl])
-                arrays.append(f.to_arrow(values, start_frame=0))
+                if f.dtype == "video":
+                    source = lerobot_video.source_run(flat_values(f), sl)
+                    video_columns.update(video_writers[f.name].write_episode(values, source))
+                else:
+                    arrays.append(f.to_arrow(values, start_frame=0))
                 if f.stats == "image":
                     all_stats[f.name].append(lerobot_stats.feature_stats(values, kind="image"))
             table = pa.Table.from_arrays(arrays, schema=schema)
@@ -529,6 +563,7 @@ def write(
                 "data/file_index": file_index,
                 "dataset_from_index": sl.start,
                 "dataset_to_index": sl.stop,
+                **video_columns,
             }
             for f in stats_features:
                 stats = lerobot_stats.to_json(all_stats[f.name][i])
@@ -543,6 +578,8 @@ def write(
                 progress(i + 1, demos.n_episodes)
         if writer is not None:
             writer.close()
+        for w in video_writers.values():
+            w.close()
 
         episode_schema = pa.schema(
             [
@@ -553,6 +590,16 @@ def write(
                 ("data/file_index", pa.int64()),
                 ("dataset_from_index", pa.int64()),
                 ("dataset_to_index", pa.int64()),
+                *[
+                    (f"videos/{f.name}/{k}", kind)
+                    for f in videos
+                    for k, kind in (
+                        ("chunk_index", pa.int64()),
+                        ("file_index", pa.int64()),
+                        ("from_timestamp", pa.float64()),
+                        ("to_timestamp", pa.float64()),
+                    )
+                ],
                 *[
                     (f"stats/{f.name}/{k}", _stats_type(f, k))
                     for f in stats_features
@@ -580,13 +627,15 @@ def write(
             "total_tasks": len(task_list),
             "chunks_size": chunks_size,
             "data_files_size_in_mb": max(1, round(data_file_bytes / 1024**2)),
-            "video_files_size_in_mb": 200,
+            "video_files_size_in_mb": max(1, round(video_file_bytes / 1024**2)),
             "fps": fps,
             "splits": {"train": f"0:{demos.n_episodes}"},
             "data_path": DATA_PATH,
-            "video_path": None,
+            "video_path": lerobot_video.VIDEO_PATH if videos else None,
             "features": {f.name: f.info() for f in features},
         }
+        for f in videos:
+            info["features"][f.name]["info"] = video_writers[f.name].info()
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4))
         meta = dataset_meta_to_json(demos, DEMOSIFT_FORMAT_VERSION)
         meta.pop("episode_meta")
