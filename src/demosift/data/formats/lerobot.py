@@ -326,6 +326,7 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         else:
             annotations[key] = values
             keys["annotations"][key] = name
+    operators = _written_columns(annotations, keys)
     video_settings: dict[str, dict[str, Any]] = {}
     if video_keys:
         timestamps = ordered(_column_array(table.column("timestamp"), "timestamp", raw))
@@ -368,6 +369,8 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
     episode_meta = []
     for i, e in enumerate(episodes):
         meta = dict(e.meta or {})
+        if operators is not None and meta.get("operator") is None and operators[slices[i].start]:
+            meta["operator"] = str(operators[slices[i].start])
         meta.update({"name": names[i], "episode_index": e.episode_index, "tasks": e.tasks})
         episode_meta.append(meta)
     if stored is not None:
@@ -398,6 +401,32 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         source=root,
         **fields,
     )
+
+
+def _written_columns(annotations: dict[str, np.ndarray], keys: dict[str, Any]) -> np.ndarray | None:
+    """Undo what the writer stores for lerobot's sake; returns the per-frame operator column.
+
+    ``<name>.valid`` masks become NaN in ``<name>`` again (see ``lerobot_v3.VALID_SUFFIX``);
+    the ``demosift.operator`` column is taken out of the annotations.
+    """
+    from demosift.data.formats.lerobot_v3 import OPERATOR_COLUMN, VALID_SUFFIX
+
+    for name in [k for k in annotations if k.endswith(VALID_SUFFIX)]:
+        base = name[: -len(VALID_SUFFIX)]
+        valid, values = annotations[name], annotations.get(base)
+        if (
+            values is None
+            or valid.dtype != bool
+            or values.dtype.kind != "f"
+            or valid.shape != values.shape
+        ):
+            continue
+        annotations[base] = np.where(valid, values, np.nan).astype(values.dtype)
+        del annotations[name]
+        keys["annotations"].pop(name, None)
+    operators = annotations.pop(OPERATOR_COLUMN, None)
+    keys["annotations"].pop(OPERATOR_COLUMN, None)
+    return operators
 
 
 def _video_frames(

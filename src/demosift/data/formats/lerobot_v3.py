@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ from demosift.data.formats.lerobot import (
 from demosift.data.formats.lerobot_media import encode_png
 from demosift.data.frames import ConcatFrames
 from demosift.data.metadata import dataset_meta_to_json, to_jsonable
+from demosift.data.validation import DatasetWarning
 from demosift.errors import DatasetError, FormatError
 
 if TYPE_CHECKING:
@@ -32,6 +34,10 @@ if TYPE_CHECKING:
     from demosift.data.demonstrations import Demonstrations
 
 CODEBASE_VERSION = "v3.0"
+VALID_SUFFIX = ".valid"
+"""Feature ``<name>.valid`` (bool) marks the frames where annotation ``<name>`` has a value."""
+OPERATOR_COLUMN = "demosift.operator"
+"""Per-frame copy of each episode's operator, which survives lerobot's dataset tools."""
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
@@ -309,6 +315,15 @@ def _plan_features(demos: Demonstrations, video: bool | None = None) -> list[_Fe
                 None if dtype == "string" else "vector",
             )
         )
+        if np.dtype(arr.dtype).kind == "f" and np.isnan(arr).any():
+            # NaN (frames not scored) is written as 0 plus a mask: pandas-based tools turn NaN
+            # into nulls, which lerobot then cannot load
+            features.append(
+                _Feature(name + VALID_SUFFIX, "valid", key, "bool", shape or (1,), None, "vector")
+            )
+    if any(m.get("operator") is not None for m in demos.episode_meta):
+        # lerobot's dataset tools keep frame columns but drop demosift's episode metadata
+        features.append(_Feature(OPERATOR_COLUMN, "operator", None, "string", (1,), None, None))
     seen: set[str] = set()
     for f in features:
         if f.name in seen or (f.source != "action" and f.name in taken):
@@ -321,7 +336,7 @@ def _plan_features(demos: Demonstrations, video: bool | None = None) -> list[_Fe
     if order:
         features.sort(key=lambda f: order.get(f.name, len(order)))
     else:  # LeRobot's habit: state, action, images, then the rest
-        rank = {"observation": 0, "action": 1, "annotation": 3}
+        rank = {"observation": 0, "action": 1, "annotation": 3, "valid": 3, "operator": 3}
         features.sort(key=lambda f: rank[f.source] + (2 if f.stats == "image" else 0))
     for name, dtype in zip(STANDARD_COLUMNS, ("float32", "int64", "int64", "int64", "int64")):
         features.append(_Feature(name, "standard", None, dtype, (1,), None, "vector"))
@@ -365,13 +380,33 @@ def _video_settings(demos: Demonstrations, feature: _Feature) -> lerobot_video.V
 
 
 def _fps(demos: Demonstrations) -> float | int:
+    """The ``fps`` to declare: the source's value (and type) when the rate is unchanged.
+
+    LeRobot types ``fps`` as an integer; a rate that is not one (the part-extraction
+    simulator's one step per 0.35 s) is written exactly, so that timestamps stay true, with a
+    warning that says what lerobot's own tools will do with it.
+    """
     if demos.control_hz is None:
         raise DatasetError(
             "LeRobot needs the frame rate (fps); set it with demos.with_meta(control_hz=...)",
             path=demos.source,
         )
     hz = float(demos.control_hz)
-    return int(hz) if hz.is_integer() else hz
+    source = (demos.attrs.get("lerobot") or {}).get("fps")
+    if isinstance(source, (int, float)) and float(source) == hz:
+        return source
+    if hz.is_integer():
+        return int(hz)
+    warnings.warn(
+        f"the control rate {hz:.6g} Hz is not a whole number of frames per second; it is "
+        "written exactly (timestamps stay frame_index / fps), but LeRobot types fps as an "
+        f"integer: its loader reads the dataset, while lerobot's video encoding rounds the rate "
+        f"down to {int(hz)} fps. Resample the data to an integer rate (demos.with_meta("
+        "control_hz=...) only relabels time) if you need lerobot's video tools",
+        DatasetWarning,
+        stacklevel=4,
+    )
+    return hz
 
 
 def _default_task(demos: Demonstrations, task: str | None) -> str:
@@ -495,7 +530,20 @@ def write(
         ),
     }
 
+    derived: dict[str, np.ndarray] = {}  # columns demosift adds for lerobot's tools
+    filled: dict[str, np.ndarray] = {}  # annotations with NaN written as 0 (stats skip NaN)
+    for f in features:
+        if f.source == "valid":
+            values = np.asarray(demos.annotations[f.key])
+            derived[f.name] = ~np.isnan(values)
+            filled[f.name[: -len(VALID_SUFFIX)]] = np.where(np.isnan(values), 0, values)
+        elif f.source == "operator":
+            operators = [str(m.get("operator") or "") for m in demos.episode_meta]
+            derived[f.name] = np.repeat(np.asarray(operators, dtype=str), lengths)
+
     def flat_values(f: _Feature) -> Any:
+        if f.name in derived:
+            return derived[f.name]
         if f.source == "action":
             return demos.actions
         if f.source == "observation":
@@ -532,7 +580,9 @@ def write(
             video_columns: dict[str, Any] = {}
             for f in features:
                 values = np.asarray(flat_values(f)[sl])
-                if f.dtype == "video":
+                if f.name in filled:
+                    arrays.append(f.to_arrow(filled[f.name][sl]))
+                elif f.dtype == "video":
                     source = lerobot_video.source_run(flat_values(f), sl)
                     video_columns.update(video_writers[f.name].write_episode(values, source))
                 else:
