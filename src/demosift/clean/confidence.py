@@ -339,6 +339,27 @@ class LowConfidenceCorrection(CleaningMethod):
                 "pass group_by=None to score the whole dataset at once."
                 + did_you_mean(self.group_by, keys)
             )
+        unset = sum(m.get(self.group_by) is None for m in demos.episode_meta)
+        if unset:
+            import warnings
+
+            from demosift.data.validation import DatasetWarning
+
+            alone = unset == demos.n_episodes
+            warnings.warn(
+                f"{unset} of {demos.n_episodes} episodes have no {self.group_by!r} metadata; "
+                + (
+                    "the whole dataset is scored as one group"
+                    if alone
+                    else "they are scored together as one more group"
+                )
+                + f" instead of per {self.group_by}. (lerobot's dataset tools drop demosift's "
+                "episode metadata; demosift recovers the operator from the 'demosift.operator' "
+                "column where it was written.) Pass group_by=None (--group-by none) to score "
+                "the dataset as one group on purpose.",
+                DatasetWarning,
+                stacklevel=3,
+            )
         return demos.group_indices(self.group_by)
 
     # --------------------------------------------------------------- scoring

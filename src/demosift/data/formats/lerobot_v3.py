@@ -164,7 +164,27 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
         import pyarrow.compute as pc
 
         table = table.filter(pc.is_in(table.column("episode_index"), pa.array(sorted(wanted))))
+    _tasks_from_frames(root, episodes, table)
     return RawDataset(root=root, info=info, episodes=episodes, table=table)
+
+
+def _tasks_from_frames(root: Path, episodes: list[RawEpisode], table: pa.Table) -> None:
+    """Fill the tasks of episodes whose metadata lists none from their frames' ``task_index``.
+
+    ``meta/episodes`` written by some tools has no ``tasks`` column; the frames always carry
+    ``task_index`` into ``meta/tasks.parquet``.
+    """
+    missing = [e for e in episodes if not e.tasks]
+    if not missing or "task_index" not in table.column_names:
+        return
+    tasks = read_tasks(root)
+    ep = np.asarray(table.column("episode_index").to_numpy(), dtype=np.int64)
+    task = np.asarray(table.column("task_index").to_numpy(), dtype=np.int64)
+    for e in missing:
+        found = [
+            tasks[t] for t in dict.fromkeys(task[ep == e.episode_index].tolist()) if t in tasks
+        ]
+        e.tasks = found
 
 
 # ---------------------------------------------------------------------------- writing
