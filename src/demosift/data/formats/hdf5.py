@@ -228,6 +228,32 @@ def _attr_str(value: Any) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
+CONTROL_RATE_ATTRS = ("control_hz", "control_freq", "fps", "frequency")
+"""Attributes of ``data`` that other tools use for the control rate in Hz."""
+
+
+def control_rate(attrs: Any, env_args: Any) -> float | None:
+    """The control rate a file states: a ``data`` attribute, else robosuite's ``control_freq``.
+
+    robomimic keeps the environment's constructor arguments as JSON in ``data.attrs
+    ["env_args"]``; for robosuite environments ``env_kwargs["control_freq"]`` is the rate.
+    """
+    for name in CONTROL_RATE_ATTRS:
+        if name in attrs:
+            try:
+                value = float(np.asarray(attrs[name]).reshape(-1)[0])
+            except (TypeError, ValueError, IndexError):
+                continue
+            if np.isfinite(value) and value > 0:
+                return value
+    if isinstance(env_args, Mapping):
+        kwargs = env_args.get("env_kwargs")
+        value = kwargs.get("control_freq") if isinstance(kwargs, Mapping) else None
+        if isinstance(value, (int, float)) and value > 0:
+            return float(value)
+    return None
+
+
 def _json_attr(attrs: Any, name: str, path: Path, where: str) -> Any:
     if name not in attrs:
         return None
@@ -347,6 +373,8 @@ def load(
             env_args = _json_attr(data.attrs, "env_args", path, "group 'data'")
             if env_args is not None:
                 fields["attrs"] = {**fields["attrs"], "env_args": env_args}
+        if fields.get("control_hz") is None:
+            fields["control_hz"] = control_rate(data.attrs, fields["attrs"].get("env_args"))
 
         names = sorted(data.keys(), key=natural_key)
         masks = _read_masks(f, path, names)
