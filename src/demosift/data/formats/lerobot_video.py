@@ -132,6 +132,8 @@ class VideoFile:
     time_base: Fraction
     packets: list[_Packet] = field(repr=False)
     """Every packet of the first video stream, in presentation order."""
+    stamp: tuple[int, int] = (0, 0)
+    """The file's size and modification time when probed (keys the decoded-frame cache)."""
 
     @classmethod
     def probe(cls, path: Path, codec_hint: str | None = None) -> VideoFile:
@@ -148,7 +150,7 @@ class VideoFile:
                     for p in container.demux(stream)
                     if p.pts is not None and p.size
                 ]
-                codec = codec_hint or stream.codec.canonical_name or ctx.name
+                codec = stream.codec.canonical_name or codec_hint or ctx.name
                 width, height, pix_fmt = ctx.width, ctx.height, ctx.pix_fmt or "yuv420p"
         except (av.error.FFmpegError, IndexError) as exc:
             raise FormatError(f"cannot read video ({exc})", path=path) from None
@@ -158,7 +160,8 @@ class VideoFile:
         gop = int(np.median(gaps)) if gaps.size else max(len(packets), 1)
         codec = ENCODERS_CANONICAL.get(codec, codec)
         settings = VideoSettings(codec=codec, pix_fmt=pix_fmt, gop=gop)
-        return cls(path, settings, width, height, tb, packets)
+        stat = path.stat()
+        return cls(path, settings, width, height, tb, packets, (stat.st_size, stat.st_mtime_ns))
 
     def frame_pts(self, seconds: np.ndarray) -> np.ndarray:
         """Presentation timestamps (stream units) nearest to times in seconds."""
@@ -295,7 +298,7 @@ class VideoEpisode:
         return self.from_timestamp + self.timestamps
 
     def _frames(self) -> np.ndarray:
-        key = (self.path, self.from_timestamp, len(self))
+        key = (self.path, self.video.stamp, self.from_timestamp, len(self))
         frames = _CACHE.get(key)
         if frames is None:
             frames = decode_range(self.path, self.times, self.tolerance_s, label=self._label)

@@ -1,0 +1,163 @@
+"""LeRobot video features: written as mp4, copied when unchanged, decoded one episode at a time."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import av
+import numpy as np
+import pytest
+
+import demosift
+from demosift.data.formats import lerobot_video
+from demosift.data.synthetic import make_demos
+
+
+def _smooth_demos(n_episodes=4, length=(12, 20), size=32):
+    """Images a video codec can hold well: smooth gradients that move with the state."""
+    demos = make_demos(n_episodes, length, n_operators=2, seed=5, control_hz=10)
+    state = np.asarray(demos.observations["state"])
+    y, x = np.mgrid[0:size, 0:size] / size
+    phase = state[:, :1, None] * 0.3
+    red = 0.5 + 0.4 * np.sin(2 * np.pi * (x[None] + phase))
+    green = 0.5 + 0.4 * np.cos(2 * np.pi * (y[None] - phase))
+    images = np.stack([red, green, np.full_like(red, 0.5)], axis=-1)
+    images = (images * 255).astype(np.uint8)
+    return demos.with_meta(observations={"state": state, "image": images})
+
+
+def _mp4s(root: Path) -> list[Path]:
+    return sorted((root / "videos").rglob("*.mp4"))
+
+
+def _bytes(root: Path) -> int:
+    return sum(p.stat().st_size for p in _mp4s(root))
+
+
+def _stream(path: Path):
+    with av.open(str(path)) as c:
+        s = c.streams.video[0]
+        keys = [p.is_keyframe for p in sorted(c.demux(s), key=lambda p: p.pts or 0) if p.size]
+        return s.codec.canonical_name, s.pix_fmt, keys
+
+
+@pytest.fixture
+def video_dataset(tmp_path):
+    demos = _smooth_demos()
+    root = demos.save(tmp_path / "video", video=True)
+    return demos, root
+
+
+def test_images_written_as_video_features(video_dataset):
+    demos, root = video_dataset
+    info = json.loads((root / "meta/info.json").read_text())
+    feature = info["features"]["observation.image"]
+    assert feature["dtype"] == "video"
+    assert feature["info"]["video.codec"] == "av1" and feature["info"]["video.pix_fmt"] == "yuv420p"
+    assert info["video_path"] == lerobot_video.VIDEO_PATH
+    back = demosift.load(root)
+    images = np.asarray(back.observations["image"]).astype(int)
+    original = np.asarray(demos.observations["image"]).astype(int)
+    error = np.abs(images - original).mean()
+    other = np.abs(images - np.roll(original, 7, axis=0)).mean()
+    assert error < 0.3 * other  # lossy AV1 at LeRobot's quality, but each frame is its own
+    # every episode starts on a keyframe (so it can be copied later)
+    codec, pix_fmt, keys = _stream(_mp4s(root)[0])
+    assert all(keys[s] for s in back.episode_starts)
+
+
+def test_unchanged_episodes_are_copied_not_reencoded(video_dataset, tmp_path):
+    _, root = video_dataset
+    source = demosift.load(root)
+    out = source.save(tmp_path / "again")
+    again = demosift.load(out)
+    # copied packets decode to exactly the source's pixels; a re-encode would not
+    assert np.array_equal(
+        np.asarray(again.observations["image"]), np.asarray(source.observations["image"])
+    )
+    assert 0.9 < _bytes(out) / _bytes(root) < 1.1
+
+
+def test_frames_removed_reencode_only_that_episode(video_dataset, tmp_path):
+    _, root = video_dataset
+    source = demosift.load(root)
+    src = np.asarray(source.observations["image"])
+    keep = np.ones(source.n_frames, dtype=bool)
+    first = source.episode_slices()[1]
+    keep[first.start + 3 : first.start + 6] = False
+    out = source.keep_frames(keep).save(tmp_path / "removed")
+    back = demosift.load(out)
+    images = np.asarray(back.observations["image"])
+    kept = np.flatnonzero(keep)
+    for i, sl in enumerate(back.episode_slices()):
+        same = np.array_equal(images[sl], src[kept[sl]])
+        assert same == (i != 1), i  # only the changed episode is re-encoded
+        assert np.abs(images[sl].astype(int) - src[kept[sl]].astype(int)).mean() < 3
+    assert len(_mp4s(out)) == 3  # copied, encoded, copied: a file never mixes the two
+    assert _bytes(out) / _bytes(root) < 1.5
+
+
+def test_reencoding_keeps_the_sources_codec_pixel_format_and_keyframes(tmp_path):
+    demos = _smooth_demos(3, 20)
+    root = tmp_path / "h264"
+    root = demos.save(root, video=True)
+    # re-encode the source as H.264 4:4:4, a keyframe every 5 frames
+    path = _mp4s(root)[0]
+    frames = np.asarray(demosift.load(root).observations["image"])
+    with av.open(str(path), "w") as c:
+        s = c.add_stream("libx264", rate=10, options={"g": "5", "crf": "18"})
+        s.width = s.height = 32
+        s.pix_fmt = "yuv444p"
+        for i, image in enumerate(frames):
+            f = av.VideoFrame.from_ndarray(image, format="rgb24")
+            f.pts = i
+            for p in s.encode(f):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    source = demosift.load(root)
+    assert source.attrs["lerobot"]["video"]["observation.image"] == {
+        "codec": "h264",
+        "pix_fmt": "yuv444p",
+        "gop": 5,
+    }
+    keep = np.ones(source.n_frames, dtype=bool)
+    keep[2] = False  # episode 0 changes; episodes 1 and 2 start at frames 20, 40: keyframes
+    out = source.keep_frames(keep).save(tmp_path / "out")
+    files = _mp4s(out)
+    codec, pix_fmt, keys = _stream(files[0])  # the re-encoded episode 0
+    assert (codec, pix_fmt) == ("h264", "yuv444p")
+    assert np.flatnonzero(keys).tolist() == [0, 5, 10, 15]
+    assert len(files) == 2  # episodes 1 and 2 copied into one file
+    assert _stream(files[1])[:2] == ("h264", "yuv444p")
+    back = np.asarray(demosift.load(out).observations["image"])
+    assert np.array_equal(back[19:], np.asarray(source.observations["image"])[20:])
+
+
+def test_video_is_decoded_one_episode_at_a_time(video_dataset, monkeypatch):
+    _, root = video_dataset
+    calls = []
+    real = lerobot_video.decode_range
+
+    def counting(path, times, tolerance_s, *, label):
+        calls.append(len(times))
+        return real(path, times, tolerance_s, label=label)
+
+    monkeypatch.setattr(lerobot_video, "decode_range", counting)
+    lerobot_video._CACHE._items.clear()
+    demos = demosift.load(root)
+    assert calls == []  # loading decodes nothing
+    sl = demos.episode_slices()[2]
+    demos.observations["image"][sl.start + 1]
+    assert calls == [sl.stop - sl.start]  # one episode, not the file
+    demos.observations["image"][sl.start + 2 : sl.stop]
+    assert len(calls) == 1  # served from the cache
+
+
+def test_lazy_false_decodes_everything(video_dataset):
+    _, root = video_dataset
+    lazy = demosift.load(root)
+    eager = demosift.load(root, lazy=False)
+    assert isinstance(eager.observations["image"], np.ndarray)
+    assert np.array_equal(eager.observations["image"], np.asarray(lazy.observations["image"]))
