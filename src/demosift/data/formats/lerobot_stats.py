@@ -87,9 +87,67 @@ def _histogram_quantiles(values: np.ndarray, low: np.ndarray, high: np.ndarray) 
     return out
 
 
+def _byte_quantiles(values: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """:func:`_histogram_quantiles` of uint8 columns, from counts of their 256 possible values.
+
+    The same bins and the same interpolation, applied to each distinct value with its count
+    instead of to every sorted pixel: identical results, about 100 times faster on images
+    (an episode's sampled pixels are millions of values but at most 256 distinct ones).
+    """
+    n, dims = values.shape
+    out = np.empty((len(QUANTILES), dims))
+    for j in range(dims):
+        counts = np.bincount(values[:, j], minlength=256)
+        distinct = np.flatnonzero(counts)
+        weight = counts[distinct]
+        cumulative = np.cumsum(weight)
+        start, stop = low[j] - 1e-10, high[j] + 1e-10
+        step = (stop - start) / HISTOGRAM_BINS
+
+        def edge(i: np.ndarray, start: float = start, stop: float = stop, step: float = step):
+            return np.where(i >= HISTOGRAM_BINS, stop, i * step + start)
+
+        u = distinct.astype(np.float64)
+        scale = 1.0 / step if step > 0 else 0.0
+        index = np.clip(((u - start) * scale).astype(np.int64), 0, HISTOGRAM_BINS - 1)
+        index -= u < edge(index)
+        index = np.clip(index, 0, HISTOGRAM_BINS - 1)
+        index += (u >= edge(index + 1)) & (index != HISTOGRAM_BINS - 1)
+        for qi, q in enumerate(QUANTILES):
+            target = q * n
+            k = min(n, max(1, int(np.ceil(target))))
+            i = index[int(np.searchsorted(cumulative, k))]  # the bin of the k-th smallest
+            below = weight[index < i].sum()
+            inside = weight[index == i].sum()
+            left = float(edge(i))
+            value = left + (target - below) / max(inside, 1) * (float(edge(i + 1)) - left)
+            out[qi, j] = start if i == 0 else value
+    return out
+
+
+def _byte_stats(values: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`_vector_stats` of an n x D uint8 array (n >= 2) from per-column value counts."""
+    n, dims = values.shape
+    levels = np.arange(256, dtype=np.float64)
+    counts = np.stack([np.bincount(values[:, j], minlength=256) for j in range(dims)])
+    low = np.array([np.flatnonzero(c)[0] for c in counts], dtype=np.float64)
+    high = np.array([np.flatnonzero(c)[-1] for c in counts], dtype=np.float64)
+    mean = counts @ levels / n
+    square = counts @ levels**2 / n
+    out = {"min": low.astype(np.int64), "max": high.astype(np.int64), "mean": mean}
+    out["std"] = np.sqrt(np.maximum(0.0, square - mean**2))
+    for k, q in zip(QUANTILE_KEYS, _byte_quantiles(values, low, high)):
+        out[k] = q
+    out["count"] = np.array([n], dtype=np.int64)
+    out["_finite"] = np.full(dims, float(n))
+    return {k: out[k] for k in (*STAT_KEYS, "_finite")}
+
+
 def _vector_stats(values: np.ndarray) -> dict[str, np.ndarray]:
     """Stats of an n x D array, per column; NaN and inf are left out of each column."""
     n, dims = values.shape
+    if values.dtype == np.uint8 and n >= 2:
+        return _byte_stats(values)
     as_float = values.astype(np.float64)
     finite = np.isfinite(as_float)
     if finite.all():
