@@ -5,6 +5,7 @@
   threshold, treatment.
 - Treatments (:mod:`demosift.clean.treatments`): remove / select / robot / expert, the
   :class:`Expert` protocol and :class:`CorrectionsExpert`.
+- :class:`IdleTrim` (:mod:`demosift.clean.idle`): idle starts and ends of episodes trimmed.
 - :class:`Pipeline` (:mod:`demosift.clean.pipeline`): methods in order, one report list.
 """
 
@@ -30,6 +31,7 @@ _LAZY = {
     "replace_with_expert": "treatments",
     "replace_with_robot": "treatments",
     "CoherenceFilter": "coherence",
+    "IdleTrim": "idle",
 }
 
 
@@ -47,6 +49,7 @@ __all__ = [
     "CoherenceFilter",
     "CorrectionsExpert",
     "Expert",
+    "IdleTrim",
     "IssueReport",
     "JitterCorrection",
     "LowConfidenceCorrection",
