@@ -17,6 +17,8 @@ from demosift.data.formats import lerobot_stats, lerobot_video
 from demosift.data.formats.lerobot import (
     DEMOSIFT_FORMAT_VERSION,
     DEMOSIFT_META,
+    EPISODE_ID_COLUMN,
+    FRAME_ID_FEATURE,
     OBSERVATION_PREFIX,
     STANDARD_COLUMNS,
     RawDataset,
@@ -135,6 +137,7 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
                     episode=f"episode_{index:06d}",
                 ) from None
         meta = row.get("demosift/meta")
+        episode_id = row.get(EPISODE_ID_COLUMN)
         episodes.append(
             RawEpisode(
                 episode_index=index,
@@ -142,6 +145,7 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
                 tasks=[str(t) for t in (row.get("tasks") or [])],
                 meta=json.loads(meta) if meta else None,
                 videos=videos,
+                episode_id=None if episode_id is None else int(episode_id),
             )
         )
         if file_key not in files:
@@ -191,7 +195,7 @@ def _tasks_from_frames(root: Path, episodes: list[RawEpisode], table: pa.Table) 
 @dataclass
 class _Feature:
     name: str
-    source: str  # "action", "observation", "annotation" or "standard"
+    source: str  # "action", "observation", "annotation", "standard" or "frame_id"
     key: str | None
     dtype: str
     shape: tuple[int, ...]
@@ -255,7 +259,7 @@ def _plan_features(demos: Demonstrations, video: bool | None = None) -> list[_Fe
     obs_names = keys.get("observations") or {}
     ann_names = keys.get("annotations") or {}
     action_name = keys.get("action") or "action"
-    taken = {action_name, *STANDARD_COLUMNS}
+    taken = {action_name, FRAME_ID_FEATURE, *STANDARD_COLUMNS}
     features = [
         _Feature(
             action_name,
@@ -358,6 +362,8 @@ def _plan_features(demos: Demonstrations, video: bool | None = None) -> list[_Fe
     else:  # LeRobot's habit: state, action, images, then the rest
         rank = {"observation": 0, "action": 1, "annotation": 3, "valid": 3, "operator": 3}
         features.sort(key=lambda f: rank[f.source] + (2 if f.stats == "image" else 0))
+    # the stable frame ids: a declared feature (LeRobot's loader casts to the declared ones)
+    features.append(_Feature(FRAME_ID_FEATURE, "frame_id", None, "int64", (1,), None, "vector"))
     for name, dtype in zip(STANDARD_COLUMNS, ("float32", "int64", "int64", "int64", "int64")):
         features.append(_Feature(name, "standard", None, dtype, (1,), None, "vector"))
     return features
@@ -570,6 +576,8 @@ def write(
             return demos.observations[f.key]
         if f.source == "annotation":
             return demos.annotations[f.key]
+        if f.source == "frame_id":
+            return demos.frame_ids
         return standard[f.name]
 
     # statistics of scalar and vector features: every episode at once (image ones per episode)
@@ -643,6 +651,7 @@ def write(
             row["meta/episodes/file_index"] = 0
             stored = {k: v for k, v in meta.items() if k not in ("name", "episode_index", "tasks")}
             row["demosift/meta"] = json.dumps(to_jsonable(stored))
+            row[EPISODE_ID_COLUMN] = int(demos.episode_ids[i])
             episode_rows.append(row)
             if progress is not None:
                 progress(i + 1, demos.n_episodes)
@@ -678,6 +687,7 @@ def write(
                 ("meta/episodes/chunk_index", pa.int64()),
                 ("meta/episodes/file_index", pa.int64()),
                 ("demosift/meta", pa.string()),
+                (EPISODE_ID_COLUMN, pa.int64()),
             ]
         )
         episodes_path = tmp / EPISODES_PATH.format(chunk_index=0, file_index=0)

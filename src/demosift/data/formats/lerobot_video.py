@@ -38,7 +38,7 @@ import numpy as np
 
 from demosift.errors import DatasetError, FormatError, MissingDependencyError
 
-CACHE_BYTES = 256 * 1024**2
+CACHE_BYTES = 64 * 1024**2
 """Decoded episodes kept in memory (all features together), least recently used dropped."""
 
 ENCODERS = {
