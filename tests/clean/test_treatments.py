@@ -41,9 +41,10 @@ def _assert_unchanged(demos, snap):
 
 def test_remove_drops_exactly_the_flagged_frames(demos, flagged):
     snap = _snapshot(demos)
-    out, info = remove_flagged(demos, flagged)
+    with pytest.warns(UserWarning, match="joined up"):  # the old behaviour, for comparison
+        out, info = remove_flagged(demos, flagged, gaps="join")
     _assert_unchanged(demos, snap)
-    assert info == {"frames_removed": 5, "episodes_removed": 0}
+    assert info["frames_removed"] == 5 and info["episodes_removed"] == 0
     assert out.n_frames == demos.n_frames - 5
     np.testing.assert_array_equal(out.actions, demos.actions[~flagged])
     np.testing.assert_array_equal(out.frames("state"), demos.frames("state")[~flagged])
@@ -151,7 +152,8 @@ def test_corrections_expert_applies_a_reviewers_file(demos, flagged, tmp_path):
     _assert_unchanged(demos, snap)
     # frame (0, 3) corrected; (0, 4) removed; (1, 8) kept; 0 and 59 unreviewed; (2, 5) ignored
     assert out.n_frames == demos.n_frames - 1
-    assert out.episode_lengths[0] == 11
+    assert out.episode_lengths[:2].tolist() == [4, 7]  # split at the removed frame
+    assert [m["parent_frames"] for m in out.episode_meta[:2]] == [[0, 4], [5, 12]]
     np.testing.assert_allclose(out.actions[3], [0.25, -0.5])
     keep = np.ones(demos.n_frames, dtype=bool)
     keep[4] = False

@@ -278,6 +278,10 @@ class LowConfidenceCorrection(CleaningMethod):
         Worker processes for fold training (default 1: one batched ensemble in-process).
     progress
         Optional ``progress(done, total)`` callback for training.
+    gaps
+        How removed frames leave an episode (treatments that remove frames): ``"split"`` it at
+        them (default) or ``"mask"`` them with a ``sample_weight`` annotation; see
+        :mod:`demosift.data.gaps`.
     """
 
     name = "low_confidence"
@@ -298,6 +302,7 @@ class LowConfidenceCorrection(CleaningMethod):
         seed: int = 0,
         n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,
+        gaps: str = "split",
     ) -> None:
         self.n_folds = n_folds
         self.threshold = threshold
@@ -312,6 +317,7 @@ class LowConfidenceCorrection(CleaningMethod):
         self.seed = seed
         self.n_jobs = n_jobs
         self.progress = progress
+        self.gaps = gaps
 
     # --------------------------------------------------------------- validation
     def _check(self) -> ThresholdRule:
@@ -525,6 +531,7 @@ class LowConfidenceCorrection(CleaningMethod):
             heldout_predictions=preds,
             expert=self.expert,
             reviewer=self.reviewer,
+            gaps=self.gaps,
             reason=f"low-confidence correction ({report.info.get('threshold_rule')} threshold "
             f"{report.info.get('threshold'):.4g})",
         )

@@ -116,18 +116,32 @@ def _replace(
 
 # ------------------------------------------------------------------------------ treatments
 def remove_flagged(
-    demos: Demonstrations, flagged: Any, *, reason: str = "flagged frames removed (R-A)"
+    demos: Demonstrations,
+    flagged: Any,
+    *,
+    reason: str = "flagged frames removed (R-A)",
+    gaps: str = "split",
 ) -> tuple[Demonstrations, dict[str, Any]]:
-    """R-A: drop every flagged frame (episodes left empty are dropped too)."""
+    """R-A: drop every flagged frame (episodes left empty are dropped too).
+
+    ``gaps`` says what happens inside an episode (:func:`demosift.data.gaps.remove_frames`):
+    ``"split"`` it at the removed frames (default), or ``"mask"`` them with ``sample_weight``.
+    """
+    from demosift.data.gaps import remove_frames
+
     rows = _flag_rows(demos, flagged)
     if len(rows) == 0:
         return demos, {"frames_removed": 0, "episodes_removed": 0}
-    keep = np.ones(demos.n_frames, dtype=bool)
-    keep[rows] = False
-    out = demos.keep_frames(keep, reason=reason)
+    remove = np.zeros(demos.n_frames, dtype=bool)
+    remove[rows] = True
+    out = remove_frames(demos, remove, gaps=gaps, reason=reason)
+    step = out.provenance[-1]
     return out, {
-        "frames_removed": int(len(rows)),
-        "episodes_removed": int(demos.n_episodes - out.n_episodes),
+        "frames_removed": int(len(rows)) if gaps != "mask" else 0,
+        "frames_masked": int(len(rows)) if gaps == "mask" else 0,
+        "episodes_removed": int(step.get("episodes_removed", 0)),
+        "episodes_split": int(step.get("episodes_split", 0)),
+        "gaps": gaps,
     }
 
 
@@ -137,6 +151,7 @@ def remove_selected(
     reviewer: Reviewer | Any,
     *,
     reason: str = "flagged frames removed on review (R-S)",
+    gaps: str = "split",
 ) -> tuple[Demonstrations, dict[str, Any]]:
     """R-S: ask ``reviewer`` which flagged frames to drop; the others stay as demonstrated.
 
@@ -158,7 +173,7 @@ def remove_selected(
     drop = _bool_decisions(decide(demos, rows), len(rows), "the reviewer")
     mask = np.zeros(demos.n_frames, dtype=bool)
     mask[rows[drop]] = True
-    out, info = remove_flagged(demos, mask, reason=reason)
+    out, info = remove_flagged(demos, mask, reason=reason, gaps=gaps)
     info = {"frames_flagged": int(len(rows)), **info}
     if hasattr(reviewer, "unflagged"):
         info["decisions_on_unflagged_frames"] = int(reviewer.unflagged(demos, flagged))
@@ -185,7 +200,7 @@ def replace_with_robot(
 
 
 def replace_with_expert(
-    demos: Demonstrations, flagged: Any, expert: Expert
+    demos: Demonstrations, flagged: Any, expert: Expert, *, gaps: str = "split"
 ) -> tuple[Demonstrations, dict[str, Any]]:
     """Replace flagged controls by ``expert.correct(demos, rows)``.
 
@@ -219,7 +234,9 @@ def replace_with_expert(
         drop = _bool_decisions(removals(demos, rows), len(rows), "the expert's removals()")
         mask = np.zeros(out.n_frames, dtype=bool)
         mask[rows[drop]] = True  # replacing actions keeps rows aligned
-        out, removed = remove_flagged(out, mask, reason="frames the expert chose to remove")
+        out, removed = remove_flagged(
+            out, mask, reason="frames the expert chose to remove", gaps=gaps
+        )
         info.update(removed)
     return out, info
 
@@ -233,8 +250,13 @@ def apply_treatment(
     expert: Expert | None = None,
     reviewer: Any = None,
     reason: str | None = None,
+    gaps: str = "split",
 ) -> tuple[Demonstrations, dict[str, Any]]:
-    """Dispatch to one of the treatments by name; returns ``(dataset, what changed)``."""
+    """Dispatch to one of the treatments by name; returns ``(dataset, what changed)``.
+
+    ``gaps`` is how removed frames leave an episode: split at them, or masked
+    (:func:`demosift.data.gaps.remove_frames`).
+    """
     if name not in TREATMENTS:
         raise ConfigError(
             f"unknown treatment {name!r}; choose one of {TREATMENTS}."
@@ -244,13 +266,15 @@ def apply_treatment(
         _flag_rows(demos, flagged)
         return demos, {"treatment": "none"}
     if name == "remove":
-        out, info = remove_flagged(demos, flagged, **({"reason": reason} if reason else {}))
+        out, info = remove_flagged(
+            demos, flagged, gaps=gaps, **({"reason": reason} if reason else {})
+        )
     elif name == "select":
-        out, info = remove_selected(demos, flagged, reviewer)
+        out, info = remove_selected(demos, flagged, reviewer, gaps=gaps)
     elif name == "robot":
         out, info = replace_with_robot(demos, flagged, heldout_predictions)
     else:
-        out, info = replace_with_expert(demos, flagged, expert)  # type: ignore[arg-type]
+        out, info = replace_with_expert(demos, flagged, expert, gaps=gaps)  # type: ignore[arg-type]
     return out, {"treatment": name, **info}
 
 
