@@ -161,3 +161,28 @@ def test_lazy_false_decodes_everything(video_dataset):
     eager = demosift.load(root, lazy=False)
     assert isinstance(eager.observations["image"], np.ndarray)
     assert np.array_equal(eager.observations["image"], np.asarray(lazy.observations["image"]))
+
+
+def test_split_episodes_are_copied_with_a_lead_from_the_keyframe(video_dataset, tmp_path):
+    from demosift.data.gaps import remove_frames
+
+    _, root = video_dataset
+    source = demosift.load(root)
+    src = np.asarray(source.observations["image"])
+    remove = np.zeros(source.n_frames, dtype=bool)
+    sl = source.episode_slices()[1]
+    remove[sl.start + 5 : sl.start + 8] = True  # the second part starts at frame 8: a keyframe
+    start = source.episode_slices()[2].start
+    remove[start + 3 : start + 5] = True  # a part starting at frame 5: one frame after a keyframe
+    split = remove_frames(source, remove, gaps="split")
+    out = split.save(tmp_path / "split")
+    back = demosift.load(out)
+    assert np.array_equal(np.asarray(back.observations["image"]), src[~remove])  # all copied
+    assert len(_mp4s(out)) == 1
+    import pyarrow.parquet as pq
+
+    episodes = pq.read_table(next((out / "meta/episodes").rglob("*.parquet"))).to_pylist()
+    starts = [e["videos/observation.image/from_timestamp"] for e in episodes]
+    lengths = [e["length"] for e in episodes]
+    leads = np.round((np.diff(starts) - np.array(lengths[:-1]) / 10) * 10).astype(int)
+    assert leads.tolist().count(1) == 1 and set(leads.tolist()) <= {0, 1}  # one lead frame

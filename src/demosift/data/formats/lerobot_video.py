@@ -134,6 +134,8 @@ class VideoFile:
     """Every packet of the first video stream, in presentation order."""
     stamp: tuple[int, int] = (0, 0)
     """The file's size and modification time when probed (keys the decoded-frame cache)."""
+    reorders: bool = True
+    """Whether packets are stored out of presentation order (B-frames: some dts != pts)."""
 
     @classmethod
     def probe(cls, path: Path, codec_hint: str | None = None) -> VideoFile:
@@ -145,11 +147,9 @@ class VideoFile:
                 stream = container.streams.video[0]
                 ctx = stream.codec_context
                 tb, _ = _stream_times(stream)
-                packets = [
-                    _Packet(int(p.pts), bool(p.is_keyframe))
-                    for p in container.demux(stream)
-                    if p.pts is not None and p.size
-                ]
+                demuxed = [p for p in container.demux(stream) if p.pts is not None and p.size]
+                packets = [_Packet(int(p.pts), bool(p.is_keyframe)) for p in demuxed]
+                reorders = any(p.dts is None or p.dts != p.pts for p in demuxed)
                 codec = stream.codec.canonical_name or codec_hint or ctx.name
                 width, height, pix_fmt = ctx.width, ctx.height, ctx.pix_fmt or "yuv420p"
         except (av.error.FFmpegError, IndexError) as exc:
@@ -161,7 +161,8 @@ class VideoFile:
         codec = ENCODERS_CANONICAL.get(codec, codec)
         settings = VideoSettings(codec=codec, pix_fmt=pix_fmt, gop=gop)
         stat = path.stat()
-        return cls(path, settings, width, height, tb, packets, (stat.st_size, stat.st_mtime_ns))
+        stamp = (stat.st_size, stat.st_mtime_ns)
+        return cls(path, settings, width, height, tb, packets, stamp, reorders)
 
     def frame_pts(self, seconds: np.ndarray) -> np.ndarray:
         """Presentation timestamps (stream units) nearest to times in seconds."""
@@ -313,30 +314,37 @@ class VideoEpisode:
         frames = np.array(self._frames())
         return frames if dtype is None else frames.astype(dtype)
 
-    def copyable_run(self, start: int, stop: int, fps: float) -> tuple[int, int] | None:
-        """Packet pts ``[first, end)`` of frames ``start..stop-1`` if they can be copied as is.
+    def copyable_run(self, start: int, stop: int, fps: float) -> tuple[int, int, int] | None:
+        """How to copy frames ``start..stop-1`` as they are: ``(first pts, end pts, lead)``.
 
-        They can when the run starts on a keyframe, the packet after it (if any) is a keyframe
-        (so no kept frame depends on a dropped one), the run holds exactly one packet per frame
-        and the frames are ``1 / fps`` apart (the output's rate).
+        Packets ``[first, end)`` are copied: from the keyframe at or before the run's first
+        frame (``lead`` frames before it ride along, outside any episode; LeRobot finds an
+        episode's frames by timestamp) to the run's end. None when that is not possible: the
+        frames are not ``1 / fps`` apart (the output's rate), not one packet each, or, in a
+        stream with B-frames, the packet after the run is not a keyframe (a kept frame could
+        depend on a dropped one).
         """
         times = self.times[start:stop]
         if len(times) > 1 and np.max(np.abs(np.diff(times) - 1.0 / fps)) > self.tolerance_s:
             return None
         pts = self.video.frame_pts(times)
-        all_pts = np.fromiter((p.pts for p in self.video.packets), dtype=np.int64)
+        packets = self.video.packets
+        all_pts = np.fromiter((p.pts for p in packets), dtype=np.int64)
         lo = int(np.searchsorted(all_pts, pts[0]))
         hi = int(np.searchsorted(all_pts, pts[-1], side="right"))
-        if lo >= len(all_pts) or all_pts[lo] != pts[0] or hi - lo != len(pts):
+        if lo >= len(all_pts) or hi - lo != len(pts) or not np.array_equal(all_pts[lo:hi], pts):
             return None
-        if not np.array_equal(all_pts[lo:hi], pts):
+        keys = np.flatnonzero([p.keyframe for p in packets[: lo + 1]])
+        if not keys.size:
             return None
-        if not self.video.packets[lo].keyframe:
-            return None
-        if hi < len(all_pts) and not self.video.packets[hi].keyframe:
+        first = int(keys[-1])
+        step = np.diff(all_pts[first : lo + 1])
+        if step.size and np.any(np.abs(step * float(self.video.time_base) - 1 / fps) > 1e-6):
+            return None  # the lead frames are not at the output's rate either
+        if self.video.reorders and hi < len(all_pts) and not packets[hi].keyframe:
             return None
         end = int(all_pts[hi]) if hi < len(all_pts) else int(pts[-1]) + 1
-        return int(pts[0]), end
+        return int(all_pts[first]), end, lo - first
 
 
 # ---------------------------------------------------------------------------- writing
@@ -380,6 +388,7 @@ class _OutputFile:
         self.frames += len(frames)
 
     def copy(self, episode: VideoEpisode, pts_range: tuple[int, int], n_frames: int) -> None:
+        """Copy the packets of ``pts_range`` (``n_frames`` frames) after what is written."""
         assert self.source is not None
         if self._input is None:
             self._input = self.av.open(str(self.source.path))
@@ -397,7 +406,7 @@ class _OutputFile:
         for packet in self._input.demux(src):
             if packet.dts is None or packet.pts is None:
                 continue
-            if packet.pts >= end and packet.is_keyframe:
+            if packet.dts >= end:  # dts <= pts: every later packet shows a later frame
                 break
             if not first <= packet.pts < end:
                 continue
@@ -490,8 +499,8 @@ class VideoFeatureWriter:
                 or current.size() >= self.file_bytes
             ):
                 current = self._start(video)
-            start = current.frames
-            current.copy(source[0], run, n)
+            start = current.frames + run[2]
+            current.copy(source[0], run[:2], run[2] + n)
             self.copied += 1
         else:
             if current is None or current.source is not None or current.size() >= self.file_bytes:

@@ -1,0 +1,205 @@
+"""Demosift side of the real-lerobot check: write every kind of dataset demosift writes.
+
+Run by ``scripts/check_lerobot.sh`` with demosift's Python: ``check_lerobot_make.py WORK
+[VIDEO_SOURCE]``. Writes, under ``WORK``, one LeRobot v3 directory per kind and beside each an
+``<name>.expected.npz`` (what lerobot must return: actions, state, images, episode bounds, the
+stable frame ids and the original episode of every frame, the windows ``delta_timestamps``
+must give) and ``datasets.json`` listing them. ``VIDEO_SOURCE``, if given, is a video dataset
+that lerobot itself wrote (``convert_image_to_video_dataset``); demosift rewrites it unchanged
+and with frames removed. Part two (``check_lerobot_verify.py``) runs in lerobot's venv.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+import demosift  # noqa: E402
+from demosift.clean import IdleTrim, JitterCorrection  # noqa: E402
+from demosift.data.gaps import remove_frames, window_rows  # noqa: E402
+
+FIXTURES = Path("/work/shared/fixtures/lerobot")
+DELTAS = list(range(-3, 7))  # frames: 3 of history, 6 ahead (an ACT-like chunk)
+
+
+def _inner_removal(demos, seed: int, runs: int = 4, width: int = 3) -> np.ndarray:
+    """Runs of ``width`` frames removed from the middle of ``runs`` episodes."""
+    rng = np.random.default_rng(seed)
+    remove = np.zeros(demos.n_frames, dtype=bool)
+    long = np.flatnonzero(demos.episode_lengths > 3 * width)
+    for e in rng.choice(long, size=min(runs, len(long)), replace=False):
+        s, n = int(demos.episode_starts[e]), int(demos.episode_lengths[e])
+        at = int(rng.integers(width, n - 2 * width))
+        remove[s + at : s + at + width] = True
+    return remove
+
+
+def _expected(demos, original, path: Path) -> None:
+    """What lerobot must give back for ``demos`` (a dataset derived from ``original``)."""
+    rows, pad = window_rows(demos, DELTAS)
+    arrays = {
+        "actions": demos.actions,
+        "episode_ends": demos.episode_ends,
+        "frame_ids": demos.frame_ids,
+        "original_episode": original.episode_index[original.rows_of(demos.frame_ids)],
+        "window_rows": rows,
+        "window_pad": pad,
+    }
+    if "state" in demos.observations:
+        arrays["state"] = np.asarray(demos.observations["state"])
+    for key in demos.observations:
+        if np.asarray(demos.observations[key][:1]).ndim == 4:
+            arrays["image:" + key] = np.asarray(demos.observations[key])
+    for key in ("cv_error", "sample_weight"):
+        if key in demos.annotations:
+            arrays[key] = demos.annotations[key]
+    if demos.control_hz is not None:
+        arrays["fps"] = np.array(demos.control_hz)
+    np.savez(path, **arrays)
+
+
+def readback(work: Path) -> None:
+    """Demosift reads lerobot's edited datasets back; prints the whole table (Markdown)."""
+    made = json.loads((work / "datasets.json").read_text())
+    results = json.loads((work / "results.json").read_text())
+    warnings.simplefilter("ignore")
+    for row in results:
+        name = row["dataset"]
+        exp = dict(np.load(work / f"{name}.expected.npz"))
+        first = int(exp["episode_ends"][0])
+        try:
+            deleted = demosift.load(work / "edited" / f"{name}-deleted")
+            operators = [m.get("operator") for m in deleted.episode_meta]
+            ok = np.array_equal(deleted.frame_ids, exp["frame_ids"][first:])
+            ok &= np.array_equal(deleted.actions, exp["actions"][first:])
+            ok &= operators == made[name]["operators"][1:]
+            if "cv_error" in exp:
+                ok &= np.array_equal(
+                    deleted.annotations["cv_error"], exp["cv_error"][first:], equal_nan=True
+                )
+            row["demosift_reads_deleted"] = bool(ok)
+        except Exception as exc:
+            row["demosift_reads_deleted"] = f"{type(exc).__name__}: {exc}"[:160]
+        for suffix in ("tasks", "video"):
+            path = work / "edited" / f"{name}-{suffix}"
+            if not path.exists():
+                continue
+            try:
+                back = demosift.load(path)
+                ok = np.array_equal(back.actions, exp["actions"])
+                if "cv_error" in exp:
+                    ok &= np.array_equal(
+                        back.annotations["cv_error"], exp["cv_error"], equal_nan=True
+                    )
+                row[f"demosift_reads_{suffix}"] = bool(ok)
+            except Exception as exc:
+                row[f"demosift_reads_{suffix}"] = f"{type(exc).__name__}: {exc}"[:160]
+    (work / "results.json").write_text(json.dumps(results, indent=1))
+    columns = [
+        "dataset", "fps", "loads", "values", "image_error", "timestamps", "episode_bounds",
+        "windows", "windows_across_gaps", "dataloader", "nan_masked", "delete_episodes",
+        "video_conversion", "modify_tasks", "demosift_reads_deleted", "demosift_reads_tasks",
+        "demosift_reads_video",
+    ]  # fmt: skip
+    print("| " + " | ".join(columns) + " |")
+    print("|" + "---|" * len(columns))
+    for row in results:
+        print("| " + " | ".join(str(row.get(c, "")) for c in columns) + " |")
+    failed = [
+        (row["dataset"], c)
+        for row in results
+        for c in columns[2:]
+        if c not in ("image_error", "windows_across_gaps", "fps")
+        and c in row
+        and row[c] is not True
+        and not str(row[c]).startswith(("ok", "video already", "no images"))
+    ]
+    failed += [
+        (r["dataset"], "windows_across_gaps") for r in results if r.get("windows_across_gaps")
+    ]
+    print("failed:", failed or "none")
+    (work / "failed.json").write_text(json.dumps(failed))
+
+
+def main() -> None:
+    if sys.argv[1] == "--readback":
+        readback(Path(sys.argv[2]))
+        return
+    work = Path(sys.argv[1])
+    video_source = Path(sys.argv[2]) if len(sys.argv) > 2 else None
+    work.mkdir(parents=True, exist_ok=True)
+    made: dict[str, dict] = {}
+    warnings.simplefilter("ignore")
+
+    def write(name: str, demos, original, note: str, **options) -> None:
+        out = work / name
+        shutil.rmtree(out, ignore_errors=True)
+        demos.save(out, **options)
+        _expected(demos, original, work / f"{name}.expected.npz")
+        operators = [m.get("operator") for m in demos.episode_meta]
+        made[name] = {"note": note, "operators": operators}
+
+    # 1. simulated (the part-extraction simulator, 2 operators x 4 episodes, 32 px images)
+    sim = work / "simulated.h5"
+    if not sim.exists():
+        subprocess.run(
+            [sys.executable, "-m", "demosift", "simulate", "part-extraction", "-o", str(sim),
+             "--operators", "2", "--episodes", "4", "--image-size", "32", "--jobs", "1"],
+            check=True, env={"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin"},
+            capture_output=True,
+        )  # fmt: skip
+    simulated = demosift.load(sim, lazy=False)
+    write("simulated", simulated, simulated, "part-extraction simulator, 2.857 Hz, images")
+    # the same at an integer rate (what a LeRobot user should write; timestamps relabelled)
+    write(
+        "simulated_3hz",
+        simulated.with_meta(control_hz=3),
+        simulated,
+        "simulator relabelled at 3 fps",
+    )
+    # 2. frames removed inside episodes: split at the gaps, and masked instead
+    remove = _inner_removal(simulated, seed=1)
+    split = remove_frames(simulated.with_meta(control_hz=3), remove, gaps="split")
+    write("removed_split", split, simulated, "4 runs of 3 frames removed: episodes split")
+    masked = remove_frames(simulated.with_meta(control_hz=3), remove, gaps="mask")
+    write("removed_masked", masked, simulated, "the same frames masked with sample_weight")
+    # 3. NaN annotations (unscored frames), as clean --lcc writes them
+    cv = np.linspace(0, 2, simulated.n_frames)
+    cv[::7] = np.nan
+    nan = simulated.with_meta(control_hz=3).with_annotations(cv_error=cv)
+    write("nan_annotations", nan, simulated, "cv_error with NaN on every 7th frame")
+    # 4. jitter-corrected LeRobot fixture (written by lerobot 0.3.3, v2.1)
+    v21 = demosift.load(FIXTURES / "v21_state_only")
+    jitter = JitterCorrection(cutoff_hz=2.0).clean(v21).demos
+    write("jitter_corrected", jitter, v21, "v2.1 fixture, Butterworth 2 Hz")
+    # 5. idle ends trimmed
+    trimmed = IdleTrim(relative_tolerance=0.05).clean(v21).demos
+    write("idle_trimmed", trimmed, v21, "v2.1 fixture, idle ends trimmed (5% tolerance)")
+    # 6. video: written as video by demosift, and lerobot's own video rewritten
+    fixture = demosift.load(FIXTURES / "images_parquet")
+    write("video_written", fixture, fixture, "v3 image fixture written as AV1 video", video=True)
+    if video_source is not None:
+        lr_video = demosift.load(video_source)
+        write("video_copied", lr_video, lr_video, "lerobot's video dataset rewritten unchanged")
+        remove = _inner_removal(lr_video, seed=2, runs=2)
+        write(
+            "video_split",
+            remove_frames(lr_video, remove, gaps="split"),
+            lr_video,
+            "lerobot's video with 2 runs of 3 frames removed: split, only those re-encoded",
+        )
+    (work / "datasets.json").write_text(json.dumps(made, indent=1))
+    print(json.dumps(sorted(made)))
+
+
+if __name__ == "__main__":
+    main()
