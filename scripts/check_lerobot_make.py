@@ -75,6 +75,13 @@ def readback(work: Path) -> None:
     for row in results:
         name = row["dataset"]
         exp = dict(np.load(work / f"{name}.expected.npz"))
+        if "video_source" in made[name]:
+            mp4 = sum(p.stat().st_size for p in (work / name).rglob("*.mp4"))
+            src = sum(p.stat().st_size for p in Path(made[name]["video_source"]).rglob("*.mp4"))
+            row["mp4_bytes_vs_source"] = round(mp4 / src, 3)
+        for column, why in made[name].get("expected_failures", {}).items():
+            if row.get(column) is not True:
+                row[column] = f"expected: {why}"
         first = int(exp["episode_ends"][0])
         try:
             deleted = demosift.load(work / "edited" / f"{name}-deleted")
@@ -105,7 +112,8 @@ def readback(work: Path) -> None:
                 row[f"demosift_reads_{suffix}"] = f"{type(exc).__name__}: {exc}"[:160]
     (work / "results.json").write_text(json.dumps(results, indent=1))
     columns = [
-        "dataset", "fps", "loads", "values", "image_error", "timestamps", "episode_bounds",
+        "dataset", "fps", "loads", "values", "image_error", "mp4_bytes_vs_source", "timestamps",
+        "episode_bounds",
         "windows", "windows_across_gaps", "dataloader", "nan_masked", "delete_episodes",
         "video_conversion", "modify_tasks", "demosift_reads_deleted", "demosift_reads_tasks",
         "demosift_reads_video",
@@ -118,10 +126,10 @@ def readback(work: Path) -> None:
         (row["dataset"], c)
         for row in results
         for c in columns[2:]
-        if c not in ("image_error", "windows_across_gaps", "fps")
+        if c not in ("image_error", "windows_across_gaps", "fps", "mp4_bytes_vs_source")
         and c in row
         and row[c] is not True
-        and not str(row[c]).startswith(("ok", "video already", "no images"))
+        and not str(row[c]).startswith(("ok", "video already", "no images", "expected"))
     ]
     failed += [
         (r["dataset"], "windows_across_gaps") for r in results if r.get("windows_across_gaps")
@@ -140,13 +148,14 @@ def main() -> None:
     made: dict[str, dict] = {}
     warnings.simplefilter("ignore")
 
-    def write(name: str, demos, original, note: str, **options) -> None:
+    def write(name: str, demos, original, note: str, extra=None, **options) -> None:
+        extra = extra or {}
         out = work / name
         shutil.rmtree(out, ignore_errors=True)
         demos.save(out, **options)
         _expected(demos, original, work / f"{name}.expected.npz")
         operators = [m.get("operator") for m in demos.episode_meta]
-        made[name] = {"note": note, "operators": operators}
+        made[name] = {"note": note, "operators": operators, **extra}
 
     # 1. simulated (the part-extraction simulator, 2 operators x 4 episodes, 32 px images)
     sim = work / "simulated.h5"
@@ -158,7 +167,18 @@ def main() -> None:
             capture_output=True,
         )  # fmt: skip
     simulated = demosift.load(sim, lazy=False)
-    write("simulated", simulated, simulated, "part-extraction simulator, 2.857 Hz, images")
+    write(
+        "simulated",
+        simulated,
+        simulated,
+        "part-extraction simulator, 2.857 Hz, images",
+        extra={
+            "expected_failures": {
+                "video_conversion": "fps 2.857 is not an integer: lerobot encodes at int(fps) "
+                "= 2 and cannot read its own result back (demosift warns when writing it)"
+            }
+        },
+    )
     # the same at an integer rate (what a LeRobot user should write; timestamps relabelled)
     write(
         "simulated_3hz",
@@ -189,13 +209,21 @@ def main() -> None:
     write("video_written", fixture, fixture, "v3 image fixture written as AV1 video", video=True)
     if video_source is not None:
         lr_video = demosift.load(video_source)
-        write("video_copied", lr_video, lr_video, "lerobot's video dataset rewritten unchanged")
+        extra = {"video_source": str(video_source)}
+        write(
+            "video_copied",
+            lr_video,
+            lr_video,
+            "lerobot's video dataset rewritten unchanged",
+            extra=extra,
+        )
         remove = _inner_removal(lr_video, seed=2, runs=2)
         write(
             "video_split",
             remove_frames(lr_video, remove, gaps="split"),
             lr_video,
-            "lerobot's video with 2 runs of 3 frames removed: split, only those re-encoded",
+            "lerobot's video with 2 runs of 3 frames removed: split",
+            extra=extra,
         )
     (work / "datasets.json").write_text(json.dumps(made, indent=1))
     print(json.dumps(sorted(made)))
