@@ -333,8 +333,9 @@ class JitterCorrection(CleaningMethod):
         fs = self.control_hz if self.control_hz is not None else demos.control_hz
         if fs is None:
             raise DatasetError(
-                "the dataset declares no control_hz, which the filter needs; pass "
-                "JitterCorrection(control_hz=...) (the paper's rate is 1/0.35 Hz)",
+                "the dataset declares no control rate, which the filter needs; pass "
+                "--control-hz HZ on the command line, or JitterCorrection(control_hz=...) in "
+                "Python (the paper's rate is 1/0.35 Hz)",
                 path=demos.source,
             )
         return float(fs)
