@@ -115,7 +115,8 @@ def readback(work: Path) -> None:
         "dataset", "fps", "loads", "values", "image_error", "mp4_bytes_vs_source", "timestamps",
         "episode_bounds",
         "windows", "windows_across_gaps", "dataloader", "nan_masked", "delete_episodes",
-        "video_conversion", "modify_tasks", "demosift_reads_deleted", "demosift_reads_tasks",
+        "video_conversion", "modify_tasks", "keep_list_command", "demosift_reads_deleted",
+        "demosift_reads_tasks",
         "demosift_reads_video",
     ]  # fmt: skip
     print("| " + " | ".join(columns) + " |")
@@ -207,6 +208,25 @@ def main() -> None:
     # 6. video: written as video by demosift, and lerobot's own video rewritten
     fixture = demosift.load(FIXTURES / "images_parquet")
     write("video_written", fixture, fixture, "v3 image fixture written as AV1 video", video=True)
+    # 7. episodes dropped: the keep list's lerobot-edit-dataset command must give the same data
+    source = demosift.load(work / "simulated_3hz")
+    dropped = source.select([0, 2, 3, 5, 7])
+    write(
+        "episodes_dropped",
+        dropped,
+        source,
+        "episodes 1, 4, 6 dropped; keep list + lerobot command",
+        extra={"command_of": "simulated_3hz"},
+    )
+    from demosift.data.keep_lists import write_keep_list
+
+    write_keep_list(
+        source,
+        dropped,
+        work / "episodes_dropped",
+        source_path=work / "simulated_3hz",
+        source_format="lerobot",
+    )
     if video_source is not None:
         lr_video = demosift.load(video_source)
         extra = {"video_source": str(video_source)}

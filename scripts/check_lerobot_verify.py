@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shutil
 import sys
 import traceback
@@ -155,6 +156,26 @@ def check(work: Path, name: str) -> dict:
             row["video_conversion"] = f"{type(exc).__name__}: {exc}"[:160]
     else:
         row["video_conversion"] = "video already" if ds.meta.video_keys else "no images"
+    commands = work / f"{name}.commands.txt"
+    if commands.exists():  # the keep list's command, run as a user would
+        import shlex
+        import subprocess
+
+        line = next(x for x in commands.read_text().splitlines() if "lerobot-edit" in x)
+        assignment, *args = shlex.split(line)
+        home = Path(assignment.split("=", 1)[1])
+        made = home / args[args.index("--new_repo_id") + 1]
+        shutil.rmtree(made, ignore_errors=True)
+        tool = Path(sys.executable).with_name(args[0])
+        env = {**os.environ, "HF_LEROBOT_HOME": str(home)}
+        done = subprocess.run([str(tool), *args[1:]], capture_output=True, text=True, env=env)
+        try:
+            result = _dataset(made)
+            got = np.stack([np.asarray(result[i]["action"]) for i in range(len(result))])
+            row["keep_list_command"] = bool(np.array_equal(got, exp["actions"]))
+        except Exception as exc:
+            row["keep_list_command"] = f"{type(exc).__name__}: {exc} {done.stderr[-300:]}"[:300]
+        shutil.rmtree(made, ignore_errors=True)
     try:
         out = edited / f"{name}-tasks"
         shutil.rmtree(out, ignore_errors=True)

@@ -43,6 +43,7 @@ def test_lerobot_keep_list_and_commands(tmp_path):
     assert record["drop_names"] == ["episode_000001", "episode_000004"]
     text = commands.read_text()
     assert '--operation.type delete_episodes --operation.episode_indices "[1, 4]"' in text
+    assert f"HF_LEROBOT_HOME={root.parent.resolve()} lerobot-edit-dataset --repo_id src " in text
     assert '--dataset.episodes "[0, 2, 3, 5]"' in text
 
 

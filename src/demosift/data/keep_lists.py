@@ -9,8 +9,10 @@ beside the output,
 ``<output>.keep.json``
     the source, its format, the kept and dropped episodes (source indices and names);
 ``<output>.commands.txt``
-    the commands that apply it: ``lerobot-edit-dataset --operation.type delete_episodes
-    --operation.episode_indices "[...]"`` (a new dataset), ``lerobot-train ...
+    the commands that apply it: ``HF_LEROBOT_HOME=<parent> lerobot-edit-dataset --repo_id
+    <name> --new_repo_id <name>_demosift --operation.type delete_episodes
+    --operation.episode_indices "[...]"`` (a new dataset beside the source; with ``--root``,
+    lerobot 0.4.4 would write it inside the source directory), ``lerobot-train ...
     --dataset.episodes "[...]"`` (train on the kept episodes, nothing rewritten), and for
     robomimic files a filter key (``create_hdf5_filter_key``, then
     ``train.hdf5_filter_key=demosift_keep``).
@@ -120,17 +122,17 @@ def commands(decisions: EpisodeDecisions, source_path: Path, source_format: str)
             "the episode drops: use demosift's output for the rest"
         )
     if source_format == "lerobot":
-        repo = f"local/{root.name}"
+        home, name = root.parent, root.name
         lines += [
             "",
-            "# LeRobot: a new dataset without the dropped episodes (lerobot writes it to",
-            f"# {root}/local/{root.name}_demosift; your dataset is not changed)",
-            f"lerobot-edit-dataset --repo_id {repo} --root {root} "
-            f"--new_repo_id local/{root.name}_demosift --operation.type delete_episodes "
+            f"# LeRobot: a new dataset {home / (name + '_demosift')} without the dropped "
+            "episodes (yours is not changed)",
+            f"HF_LEROBOT_HOME={home} lerobot-edit-dataset --repo_id {name} "
+            f"--new_repo_id {name}_demosift --operation.type delete_episodes "
             f'--operation.episode_indices "{d["drop"]}"',
             "",
             "# LeRobot: or train on the kept episodes only, nothing rewritten",
-            f"lerobot-train --dataset.repo_id {repo} --dataset.root {root} "
+            f"HF_LEROBOT_HOME={home} lerobot-train --dataset.repo_id {name} "
             f'--dataset.episodes "{d["keep"]}" ...',
         ]  # fmt: skip
     elif source_format == "hdf5":
