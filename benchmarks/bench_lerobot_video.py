@@ -10,7 +10,9 @@ rendered scene: a disc moving over a gradient, with mild sensor noise. Then, eac
 process reporting its own peak resident memory (``ru_maxrss``):
 
 * ``rewrite``   load lazily and write it back unchanged (every episode copied packet by packet);
-* ``remove``    load, remove 3 frames inside every 10th episode, write (those re-encoded);
+* ``remove``    load, remove 3 frames inside every 10th episode and join the rest (those
+                episodes re-encoded), write;
+* ``split``     the same frames removed, episodes split at the gap (every part copied), write;
 * ``png``       load and write with ``video=False`` (PNG in parquet, demosift's old behaviour);
 * ``pass``      a lazy pass over every frame, episode by episode (what a scorer reads);
 * ``eager``     ``load(lazy=False)``: every frame decoded into memory, for contrast;
@@ -102,6 +104,16 @@ def child(task: str, source: Path, work: Path) -> dict:
         demos.keep_frames(keep).save(work / "remove")
         out["after_over_before"] = _mp4_bytes(work / "remove") / _mp4_bytes(source)
         out["dir_after_over_before"] = _all_bytes(work / "remove") / _all_bytes(source)
+    elif task == "split":
+        from demosift.data.gaps import remove_frames
+
+        demos = demosift.load(source)
+        remove = np.zeros(demos.n_frames, dtype=bool)
+        for sl in demos.episode_slices()[::10]:
+            remove[sl.start + 40 : sl.start + 43] = True
+        remove_frames(demos, remove, gaps="split").save(work / "split")
+        out["after_over_before"] = _mp4_bytes(work / "split") / _mp4_bytes(source)
+        out["dir_after_over_before"] = _all_bytes(work / "split") / _all_bytes(source)
     elif task == "png":
         demosift.load(source).save(work / "png", video=False)
         out["dir_after_over_before"] = _all_bytes(work / "png") / _all_bytes(source)
@@ -156,7 +168,7 @@ def main() -> None:
             f" mp4 {_mp4_bytes(source) / 1e6:.2f} MB, directory {_all_bytes(source) / 1e6:.2f} MB"
             f" (written in {time.perf_counter() - start:.1f} s)"
         )
-        tasks = ["import", "rewrite", "remove", "png", "pass", "eager"]
+        tasks = ["import", "rewrite", "remove", "split", "png", "pass", "eager"]
         if args.score:
             tasks.append("score")
         print(

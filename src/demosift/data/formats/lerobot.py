@@ -501,7 +501,14 @@ def _video_frames(
             )
         )
     settings = next(iter(files.values())).settings
-    frames: Any = ConcatFrames(parts) if lazy else np.concatenate([np.asarray(p) for p in parts])
+    frames: Any = ConcatFrames(parts)
+    if not lazy:  # one array filled episode by episode (no second copy for concatenating)
+        out = np.empty(frames.shape, dtype=np.uint8)
+        start = 0
+        for part in parts:
+            out[start : start + len(part)] = part[:]
+            start += len(part)
+        frames = out
     record = {"codec": settings.codec, "pix_fmt": settings.pix_fmt, "gop": settings.gop}
     return frames, record
 
