@@ -108,7 +108,9 @@ def test_operator_survives_losing_demosift_metadata(tmp_path):
     demos = make_demos(6, 10, n_operators=3, seed=1, control_hz=10)
     out = demos.save(tmp_path / "lr")
     _strip_demosift_metadata(out)
-    back = demosift.load(out)
+    with pytest.warns(DatasetWarning, match="edited by another tool"):
+        back = demosift.load(out)
+    assert np.array_equal(back.frame_ids, demos.frame_ids)
     assert [m["operator"] for m in back.episode_meta] == [m["operator"] for m in demos.episode_meta]
     assert "demosift.operator" not in back.annotations
 
