@@ -167,9 +167,18 @@ class TreatmentConfig(Config):
         default=False,
         metadata=option("--oracle", help="Use the simulator's expert (simulated datasets only)."),
     )
+    gaps: str = field(
+        default="split",
+        metadata=option(
+            "--gaps",
+            help="Frames removed inside an episode: split it there (default; sequence windows "
+            "never span the cut) or mask (keep them, sample_weight 0).",
+        ),
+    )
 
     def __post_init__(self) -> None:
         _choose("--treatment", self.treatment, LCC_TREATMENTS)
+        _choose("--gaps", self.gaps, ("split", "mask"))
         if self.corrections is not None and self.oracle:
             raise ConfigError("choose --corrections FILE or --oracle, not both")
 
@@ -197,7 +206,12 @@ class TreatmentConfig(Config):
             reviewer = CorrectionsExpert(self.corrections)
         elif self.treatment == "expert":
             expert = self._expert(demos)
-        return {"treatment": self.treatment, "expert": expert, "reviewer": reviewer}
+        return {
+            "treatment": self.treatment,
+            "expert": expert,
+            "reviewer": reviewer,
+            "gaps": self.gaps,
+        }
 
     def _expert(self, demos: Any) -> Any:
         if self.corrections is not None:

@@ -22,13 +22,15 @@ is applied to the change ``u_t - u_{t-1}`` instead.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 
 from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.config import Config, option
 from demosift.data.demonstrations import Demonstrations
-from demosift.errors import ConfigError
+from demosift.errors import ConfigError, did_you_mean
 
 SIDES = ("both", "start", "end")
 
@@ -214,3 +216,50 @@ class IdleTrim(CleaningMethod):
         if report.n_issues:
             out = demos.keep_frames(~report.is_issue, reason="idle start and end frames trimmed")
         return CleaningResult(out, [report])
+
+
+@dataclass(frozen=True)
+class IdleConfig(Config):
+    """``clean --trim-idle``: which ends, and how still a frame must be to count as idle."""
+
+    side: str = field(
+        default="both",
+        metadata=option("--idle-side", help="Trim idle frames at the start, end or both."),
+    )
+    tolerance: float | None = field(
+        default=None,
+        metadata=option(
+            "--idle-tolerance",
+            help="Idle when every action is within this of zero (action units; default 1% of "
+            "each dimension's 1-99% range).",
+        ),
+    )
+    controls: str = field(
+        default="delta",
+        metadata=option(
+            "--idle-controls",
+            help="delta (velocity or delta actions: idle = zero) or absolute (position "
+            "targets: idle = unchanged).",
+        ),
+    )
+
+    def __post_init__(self) -> None:
+        if self.side not in SIDES:
+            raise ConfigError(
+                f"--idle-side must be one of {', '.join(SIDES)}, got {self.side!r}."
+                + did_you_mean(str(self.side), SIDES)
+            )
+        if self.controls not in ("delta", "absolute"):
+            raise ConfigError(f"--idle-controls must be delta or absolute, got {self.controls!r}")
+        if self.tolerance is not None and not self.tolerance >= 0:
+            raise ConfigError(f"--idle-tolerance must be >= 0, got {self.tolerance}")
+
+    def method(self, **changes: Any) -> IdleTrim:
+        """An :class:`IdleTrim` with these settings."""
+        params: dict[str, Any] = dict(
+            side=self.side,
+            tolerance=self.tolerance,
+            controls=self.controls,  # type: ignore[arg-type]
+        )
+        params.update(changes)
+        return IdleTrim(**params)

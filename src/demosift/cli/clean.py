@@ -17,6 +17,8 @@ from typing import Any
 import typer
 
 from demosift.clean.config import CoherenceConfig, JitterConfig, ScoringConfig, TreatmentConfig
+from demosift.clean.idle import IdleConfig
+from demosift.cli.ecosystem import control_hz_option, with_control_hz
 from demosift.cli.options import (
     check_output,
     data_argument,
@@ -115,7 +117,26 @@ def _print_cbf_summary(report: Any, marked: bool = False) -> None:
     )
 
 
+def _print_idle_summary(report: Any) -> None:
+    from demosift.cli import console
+
+    s, info = report.summary, report.info
+    console.print(
+        f"idle trimming ({info['side']}, tolerance {info['tolerance_rule']}): "
+        f"{s['frames_trimmed_at_start']} frames from the start of "
+        f"{s['episodes_trimmed_at_start']} episodes, {s['frames_trimmed_at_end']} from the end "
+        f"of {s['episodes_trimmed_at_end']}"
+        + (
+            f"; {s['episodes_left_one_frame']} episodes were idle throughout (one frame kept)"
+            if s["episodes_left_one_frame"]
+            else ""
+        ),
+        highlight=False,
+    )
+
+
 SUMMARIES = {
+    "idle_trim": _print_idle_summary,
     "low_confidence": _print_lcc_summary,
     "jitter": _print_jitter_summary,
     "coherence": _print_cbf_summary,
@@ -128,7 +149,7 @@ def _print_and_plot(reports: list[Any], plots: Path | None, *, marked: bool = Fa
             _print_cbf_summary(report, marked)
         else:
             SUMMARIES[report.method](report)
-        if plots is not None:
+        if plots is not None and report.method in FIGURE_NAMES:
             from demosift.plots import plot_report
 
             plot_report(report, plots / FIGURE_NAMES[report.method])
@@ -141,6 +162,7 @@ def score(
     output: Path = typer.Option(..., "-o", "--output", help="Scores file to write (.h5)."),
     plots: Path | None = plots_option("fig4_cv_error.png"),
     overwrite: bool = overwrite_option(),
+    control_hz: float | None = control_hz_option(),
     *,
     scoring: ScoringConfig,
 ) -> None:
@@ -149,7 +171,7 @@ def score(
     from demosift.data.io import load
 
     check_output(data, output, overwrite)
-    demos = load(data)
+    demos = with_control_hz(load(data), control_hz)
     with progress_bar("training fold policies") as progress:
         report = scoring.method(progress=progress).score(demos)
     report.save(output)
@@ -159,11 +181,21 @@ def score(
 
 # ------------------------------------------------------------------------------ clean
 @with_configs(
-    scoring=ScoringConfig, treatment=TreatmentConfig, jitter=JitterConfig, coherence=CoherenceConfig
+    scoring=ScoringConfig,
+    treatment=TreatmentConfig,
+    jitter=JitterConfig,
+    coherence=CoherenceConfig,
+    idle=IdleConfig,
 )
 def clean(
     data: Path = data_argument(),
-    output: Path = typer.Option(..., "-o", "--output", help="Cleaned dataset to write."),
+    output: Path = typer.Option(
+        ...,
+        "-o",
+        "--output",
+        help="Cleaned dataset to write (and OUT.keep.json, OUT.commands.txt beside it when "
+        "episodes are dropped).",
+    ),
     cbf: bool = typer.Option(
         False,
         "--cbf",
@@ -185,26 +217,43 @@ def clean(
     ),
     plots: Path | None = plots_option("each method's figure (fig4/fig5/cbf PNGs)"),
     overwrite: bool = overwrite_option(),
+    trim_idle: bool = typer.Option(
+        False,
+        "--trim-idle",
+        help="First trim the idle start and end of every episode (zero or tiny actions, "
+        "gripper unchanged); never a whole episode.",
+    ),
+    control_hz: float | None = control_hz_option(),
     *,
     scoring: ScoringConfig,
     treatment: TreatmentConfig,
     jitter: JitterConfig,
     coherence: CoherenceConfig,
+    idle: IdleConfig,
 ) -> None:
-    """Clean a dataset: coherence filtering, low-confidence and/or jitter correction."""
+    """Clean a dataset: idle trimming, coherence filtering, LCC and/or jitter correction.
+
+    LeRobot video features stay video; frames removed inside an episode split it (--gaps).
+
+    Dropped episodes: OUT.keep.json and OUT.commands.txt (lerobot-edit-dataset, lerobot-train
+    --dataset.episodes, robomimic filter key) are written beside OUT.
+    """
     from demosift.clean import IssueReport, Pipeline
     from demosift.clean.pipeline import TreatScores
     from demosift.cli import console
+    from demosift.cli.ecosystem import write_keep_list
     from demosift.data.io import load
 
-    if not (jitter_correct or lcc or cbf):
-        raise ConfigError("nothing to do: pass --jitter, --lcc, --cbf or a combination")
+    if not (jitter_correct or lcc or cbf or trim_idle):
+        raise ConfigError(
+            "nothing to do: pass --jitter, --lcc, --cbf, --trim-idle or a combination"
+        )
     if coherence.mark and not cbf:
         raise ConfigError("--cbf-mark needs --cbf")
     check_output(data, output, overwrite)
     if lcc:
         treatment.check()
-    demos = load(data)
+    demos = with_control_hz(load(data), control_hz)
     saved = None if scores is None or not lcc else IssueReport.load(scores)
     with progress_bar("training fold policies", enabled=lcc and saved is None) as progress:
         steps: list[Any] = []
@@ -221,6 +270,8 @@ def clean(
             steps.insert(0 if jitter_first else len(steps), jitter.method())
         if cbf:
             steps.insert(0, coherence.method())
+        if trim_idle:
+            steps.insert(0, idle.method())
 
         def after_step(i: int, step: Any, seen: Any, result: Any) -> None:
             if result.report.method != "low_confidence":
@@ -235,6 +286,8 @@ def clean(
     console.print(
         f"wrote {output} ({result.demos.n_episodes} episodes, {result.demos.n_frames} frames)"
     )
+    for path in write_keep_list(demos, result.demos, output, data):
+        console.print(f"wrote {path}")
 
 
 def _warn_unapplied(expert: Any, demos: Any, report: Any) -> None:

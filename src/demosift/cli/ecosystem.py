@@ -18,11 +18,6 @@ CONTROL_HZ_HELP = (
     "The control rate in Hz, when the dataset does not state it (or states it wrongly); "
     "LeRobot's fps and robomimic's control_freq are read otherwise."
 )
-KEEP_LIST_HELP = (
-    "When episodes are dropped, OUT.keep.json (kept/dropped source episodes) and "
-    "OUT.commands.txt (lerobot-edit-dataset delete_episodes, lerobot-train "
-    "--dataset.episodes, robomimic filter key) are written beside OUT."
-)
 
 
 def control_hz_option() -> Any:
