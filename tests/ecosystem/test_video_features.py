@@ -186,3 +186,50 @@ def test_split_episodes_are_copied_with_a_lead_from_the_keyframe(video_dataset, 
     lengths = [e["length"] for e in episodes]
     leads = np.round((np.diff(starts) - np.array(lengths[:-1]) / 10) * 10).astype(int)
     assert leads.tolist().count(1) == 1 and set(leads.tolist()) <= {0, 1}  # one lead frame
+
+
+def test_v21_per_episode_videos_are_copied_into_one_v3_file(tmp_path):
+    """LeRobot v2.1 keeps one mp4 per episode; their packets can share one v3 file."""
+    import shutil
+
+    src = Path("/work/shared/fixtures/lerobot/v21_state_only")
+    root = shutil.copytree(src, tmp_path / "v21")
+    for p in root.rglob("*"):
+        p.chmod(0o755 if p.is_dir() else 0o644)
+    info = json.loads((root / "meta/info.json").read_text())
+    info["video_path"] = (
+        "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
+    )
+    info["features"]["observation.image"] = {
+        "dtype": "video",
+        "shape": [32, 32, 3],
+        "names": ["height", "width", "channels"],
+    }
+    (root / "meta/info.json").write_text(json.dumps(info))
+    lengths = [json.loads(line)["length"] for line in (root / "meta/episodes.jsonl").open()]
+    rng = np.random.default_rng(0)
+    for e, n in enumerate(lengths):  # each episode encoded on its own, as LeRobot does
+        path = root / f"videos/chunk-000/observation.image/episode_{e:06d}.mp4"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        base = rng.integers(0, 255, 3)
+        with av.open(str(path), "w") as c:
+            s = c.add_stream("libsvtav1", rate=10, options={"g": "2", "crf": "30", "preset": "12"})
+            s.width = s.height = 32
+            s.pix_fmt = "yuv420p"
+            for i in range(n):
+                image = np.full((32, 32, 3), base, dtype=np.uint8)
+                image[:, : (i % 32)] = 255 - base
+                f = av.VideoFrame.from_ndarray(image, format="rgb24")
+                f.pts = i
+                for p in s.encode(f):
+                    c.mux(p)
+            for p in s.encode():
+                c.mux(p)
+    source = demosift.load(root)
+    out = source.save(tmp_path / "v3")
+    assert len(_mp4s(out)) == 1  # compatible parameter sets: one file
+    back = demosift.load(out)
+    assert np.array_equal(
+        np.asarray(back.observations["image"]), np.asarray(source.observations["image"])
+    )
+    assert _bytes(out) / _bytes(root) < 1.1

@@ -136,6 +136,18 @@ class VideoFile:
     """The file's size and modification time when probed (keys the decoded-frame cache)."""
     reorders: bool = True
     """Whether packets are stored out of presentation order (B-frames: some dts != pts)."""
+    extradata: bytes = b""
+    """The stream's codec parameters (SPS/PPS, AV1 sequence header): copies share them."""
+
+    def compatible(self, other: VideoFile) -> bool:
+        """Whether packets of both files can follow each other in one stream."""
+        return self.path == other.path or (
+            self.settings.codec,
+            self.width,
+            self.height,
+            self.time_base,
+            self.extradata,
+        ) == (other.settings.codec, other.width, other.height, other.time_base, other.extradata)
 
     @classmethod
     def probe(cls, path: Path, codec_hint: str | None = None) -> VideoFile:
@@ -150,6 +162,7 @@ class VideoFile:
                 demuxed = [p for p in container.demux(stream) if p.pts is not None and p.size]
                 packets = [_Packet(int(p.pts), bool(p.is_keyframe)) for p in demuxed]
                 reorders = any(p.dts is None or p.dts != p.pts for p in demuxed)
+                extradata = bytes(ctx.extradata or b"")
                 codec = stream.codec.canonical_name or codec_hint or ctx.name
                 width, height, pix_fmt = ctx.width, ctx.height, ctx.pix_fmt or "yuv420p"
         except (av.error.FFmpegError, IndexError) as exc:
@@ -162,7 +175,7 @@ class VideoFile:
         settings = VideoSettings(codec=codec, pix_fmt=pix_fmt, gop=gop)
         stat = path.stat()
         stamp = (stat.st_size, stat.st_mtime_ns)
-        return cls(path, settings, width, height, tb, packets, stamp, reorders)
+        return cls(path, settings, width, height, tb, packets, stamp, reorders, extradata)
 
     def frame_pts(self, seconds: np.ndarray) -> np.ndarray:
         """Presentation timestamps (stream units) nearest to times in seconds."""
@@ -364,6 +377,7 @@ class _OutputFile:
         self.container = self.av.open(str(path), "w", options={"movflags": "faststart"})
         self.stream: Any = None
         self._input: Any = None
+        self._input_path: Path | None = None
 
     def _open_encoder(self, settings: VideoSettings, width: int, height: int) -> None:
         rate = Fraction(self.fps).limit_denominator(1001)
@@ -389,15 +403,18 @@ class _OutputFile:
 
     def copy(self, episode: VideoEpisode, pts_range: tuple[int, int], n_frames: int) -> None:
         """Copy the packets of ``pts_range`` (``n_frames`` frames) after what is written."""
-        assert self.source is not None
-        if self._input is None:
-            self._input = self.av.open(str(self.source.path))
-            src = self._input.streams.video[0]
+        video = episode.video
+        if self._input is None or self._input_path != video.path:
+            if self._input is not None:
+                self._input.close()
+            self._input = self.av.open(str(video.path))
+            self._input_path = video.path
+        src = self._input.streams.video[0]
+        if self.stream is None:
             self.stream = self.container.add_stream_from_template(src, opaque=True)
             self.stream.time_base = src.time_base
-        src = self._input.streams.video[0]
         first, end = pts_range
-        tb = self.source.time_base
+        tb = video.time_base
         shift = (
             round(Fraction(self.frames) / Fraction(self.fps).limit_denominator(1001) / tb) - first
         )
@@ -418,7 +435,7 @@ class _OutputFile:
         if copied != n_frames:
             raise FormatError(
                 f"copied {copied} video packets for an episode of {n_frames} frames",
-                path=self.source.path,
+                path=video.path,
             )
         self.frames += n_frames
 
@@ -494,10 +511,7 @@ class VideoFeatureWriter:
         if run is not None:
             video = source[0].video
             same = current is not None and current.source is not None
-            if (
-                not (same and current.source.path == video.path)
-                or current.size() >= self.file_bytes
-            ):
+            if not (same and current.source.compatible(video)) or current.size() >= self.file_bytes:
                 current = self._start(video)
             start = current.frames + run[2]
             current.copy(source[0], run[:2], run[2] + n)
