@@ -361,7 +361,7 @@ class LowConfidenceCorrection(CleaningMethod):
                 )
                 + f" instead of per {self.group_by}. (lerobot's dataset tools drop demosift's "
                 "episode metadata; demosift recovers the operator from the 'demosift.operator' "
-                "column where it was written.) Pass group_by=None (--group-by none) to score "
+                "column where it was written.) Pass group_by=None to score "
                 "the dataset as one group on purpose.",
                 DatasetWarning,
                 stacklevel=3,

@@ -489,7 +489,8 @@ def _fps(demos: Demonstrations) -> float | int:
     """
     if demos.control_hz is None:
         raise DatasetError(
-            "LeRobot needs the frame rate (fps); set it with demos.with_meta(control_hz=...)",
+            "LeRobot needs the frame rate (fps) and this dataset states no control rate; pass "
+            "--control-hz HZ on the command line, or demos.with_meta(control_hz=...) in Python",
             path=demos.source,
         )
     hz = float(demos.control_hz)
