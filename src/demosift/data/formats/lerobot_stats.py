@@ -87,19 +87,28 @@ def _histogram_quantiles(values: np.ndarray, low: np.ndarray, high: np.ndarray) 
     return out
 
 
-def _byte_quantiles(values: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+def _byte_counts(values: np.ndarray) -> np.ndarray:
+    """D x 256 counts of each byte value per column of an n x D uint8 array (one pass)."""
+    dims = values.shape[1]
+    offset = (np.arange(dims, dtype=np.int64) * 256)[None, :]
+    return np.bincount((values + offset).reshape(-1), minlength=256 * dims).reshape(dims, 256)
+
+
+def _byte_quantiles(
+    values: np.ndarray, low: np.ndarray, high: np.ndarray, counts: np.ndarray | None = None
+) -> np.ndarray:
     """:func:`_histogram_quantiles` of uint8 columns, from counts of their 256 possible values.
 
     The same bins and the same interpolation, applied to each distinct value with its count
-    instead of to every sorted pixel: identical results, about 100 times faster on images
-    (an episode's sampled pixels are millions of values but at most 256 distinct ones).
+    instead of to every sorted pixel: identical results, many times faster on images (an
+    episode's sampled pixels are millions of values but at most 256 distinct ones).
     """
     n, dims = values.shape
+    counts = _byte_counts(values) if counts is None else counts
     out = np.empty((len(QUANTILES), dims))
     for j in range(dims):
-        counts = np.bincount(values[:, j], minlength=256)
-        distinct = np.flatnonzero(counts)
-        weight = counts[distinct]
+        distinct = np.flatnonzero(counts[j])
+        weight = counts[j][distinct]
         cumulative = np.cumsum(weight)
         start, stop = low[j] - 1e-10, high[j] + 1e-10
         step = (stop - start) / HISTOGRAM_BINS
@@ -129,14 +138,14 @@ def _byte_stats(values: np.ndarray) -> dict[str, np.ndarray]:
     """:func:`_vector_stats` of an n x D uint8 array (n >= 2) from per-column value counts."""
     n, dims = values.shape
     levels = np.arange(256, dtype=np.float64)
-    counts = np.stack([np.bincount(values[:, j], minlength=256) for j in range(dims)])
+    counts = _byte_counts(values)
     low = np.array([np.flatnonzero(c)[0] for c in counts], dtype=np.float64)
     high = np.array([np.flatnonzero(c)[-1] for c in counts], dtype=np.float64)
     mean = counts @ levels / n
     square = counts @ levels**2 / n
     out = {"min": low.astype(np.int64), "max": high.astype(np.int64), "mean": mean}
     out["std"] = np.sqrt(np.maximum(0.0, square - mean**2))
-    for k, q in zip(QUANTILE_KEYS, _byte_quantiles(values, low, high)):
+    for k, q in zip(QUANTILE_KEYS, _byte_quantiles(values, low, high, counts)):
         out[k] = q
     out["count"] = np.array([n], dtype=np.int64)
     out["_finite"] = np.full(dims, float(n))
