@@ -278,6 +278,10 @@ class LowConfidenceCorrection(CleaningMethod):
         Worker processes for fold training (default 1: one batched ensemble in-process).
     progress
         Optional ``progress(done, total)`` callback for training.
+    gaps
+        How removed frames leave an episode (treatments that remove frames): ``"split"`` it at
+        them (default) or ``"mask"`` them with a ``sample_weight`` annotation; see
+        :mod:`demosift.data.gaps`.
     """
 
     name = "low_confidence"
@@ -298,6 +302,7 @@ class LowConfidenceCorrection(CleaningMethod):
         seed: int = 0,
         n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,
+        gaps: str = "split",
     ) -> None:
         self.n_folds = n_folds
         self.threshold = threshold
@@ -312,6 +317,7 @@ class LowConfidenceCorrection(CleaningMethod):
         self.seed = seed
         self.n_jobs = n_jobs
         self.progress = progress
+        self.gaps = gaps
 
     # --------------------------------------------------------------- validation
     def _check(self) -> ThresholdRule:
@@ -338,6 +344,27 @@ class LowConfidenceCorrection(CleaningMethod):
                 f"no episode has metadata {self.group_by!r} to group by (keys: {keys}); "
                 "pass group_by=None to score the whole dataset at once."
                 + did_you_mean(self.group_by, keys)
+            )
+        unset = sum(m.get(self.group_by) is None for m in demos.episode_meta)
+        if unset:
+            import warnings
+
+            from demosift.data.validation import DatasetWarning
+
+            alone = unset == demos.n_episodes
+            warnings.warn(
+                f"{unset} of {demos.n_episodes} episodes have no {self.group_by!r} metadata; "
+                + (
+                    "the whole dataset is scored as one group"
+                    if alone
+                    else "they are scored together as one more group"
+                )
+                + f" instead of per {self.group_by}. (lerobot's dataset tools drop demosift's "
+                "episode metadata; demosift recovers the operator from the 'demosift.operator' "
+                "column where it was written.) Pass group_by=None to score "
+                "the dataset as one group on purpose.",
+                DatasetWarning,
+                stacklevel=3,
             )
         return demos.group_indices(self.group_by)
 
@@ -504,6 +531,7 @@ class LowConfidenceCorrection(CleaningMethod):
             heldout_predictions=preds,
             expert=self.expert,
             reviewer=self.reviewer,
+            gaps=self.gaps,
             reason=f"low-confidence correction ({report.info.get('threshold_rule')} threshold "
             f"{report.info.get('threshold'):.4g})",
         )
