@@ -19,10 +19,10 @@ changing its physics, control or success test:
   goal relative to the block (``desired_goal - achieved_goal``): one vector a state policy reads.
 - **success**: FetchPush's own test, the block's centre within 5 cm of the goal
   (``info["is_success"]``). Like part extraction, an episode **terminates** on the step that
-  succeeds and is truncated after ``max_steps`` (default :data:`MAX_STEPS` = 150 steps = 6 s;
-  the registered ``FetchPush-v4`` truncates at 50 steps, 2 s, too short for a person's
-  teleoperation at a person's pace; 150 is about 1.5 times the scripted expert's longest
-  episode).
+  succeeds and is truncated after ``max_steps`` (default :data:`MAX_STEPS` = 200 steps = 8 s;
+  the registered ``FetchPush-v4`` truncates at 50 steps, 2 s, too short for teleoperation at a
+  person's pace: the human-paced scripted expert needs 65-70 steps in the median and up to 140,
+  the simulated operators 100-170 on average).
 - **initial states**: FetchPush's distribution (block and goal each uniform within 15 cm of the
   gripper's start in x and y, the block at least 10 cm from the gripper), except that draws
   whose block already lies within 10 cm of the goal are redrawn (FetchPush allows a goal solved
@@ -55,7 +55,7 @@ from demosift.errors import ConfigError
 ENV_ID = "demosift/FetchPush-v0"
 STEP_SECONDS = 0.04
 """One control step: 20 MuJoCo substeps of 2 ms (FetchPush's 25 Hz)."""
-MAX_STEPS = 150
+MAX_STEPS = 200
 FETCH_DISPLACEMENT_PER_UNIT = 0.05
 """Metres of mocap-target displacement per step of FetchPush's own unit action."""
 DISPLACEMENT_PER_UNIT = 0.015

@@ -1,0 +1,638 @@
+"""Simulated human operators who teleoperate FetchPush with a 3-axis hand controller.
+
+The same kinds of people and mistakes as part extraction's operators
+(:mod:`demosift.sim.operators`), on another task, at another rate (25 Hz instead of 2.9 Hz) and
+with another device, so that nothing in demosift is tuned to one simulator. Each operator wants
+what the scripted expert (:class:`~demosift.sim.fetch_push_expert.FetchPushExpert`) wants and
+gets it through a model of a person steering, plus occasional misaligned intentions. Every frame
+records the demonstrated control ``u_H`` (what the robot received), the intended control ``u*``
+(the expert's control at the true state) and a ground-truth ``mistake`` label.
+
+Steering: a crossover-model operator (jitter)
+---------------------------------------------
+The controller commands the gripper's velocity, so its position is the integral of the command
+(a ``K/s`` element), and McRuer's crossover model applies as in part extraction: a gain with an
+effective time delay and a first-order neuromotor lag ``T_N`` (McRuer and Jex 1967). At every
+40 ms step:
+
+1. **Reaction delay.** The operator sees the scene as it was ``delay`` seconds ago (linear
+   interpolation between the recorded steps; the steps are short next to a person's delay).
+2. **Intent and gain.** They compute the expert's desired displacement from that stale view and
+   command ``gain`` times the expert's command for it. The expert's own loop gain is a crossover
+   frequency of 3.75 rad/s; ``gain`` scales it, so an operator's crossover frequency is
+   ``3.75 * gain`` rad/s. With the delay and the lag, a gain above ~1.2 leaves little phase
+   margin: the gripper overshoots each waypoint and oscillates about it (back-and-forth motion),
+   and it lags behind after each phase switch.
+3. **Remnant.** Observation noise multiplies each perceived displacement by ``1 + N(0, s_o)``
+   per axis and motor noise adds ``N(0, s_m |c|)`` per axis to the command ``c`` (noise that
+   scales with the signal; Levison, Baron and Kleinman 1969).
+4. **Device.** The hand cannot deflect the controller past its travel (commands are clipped to
+   the unit ball), the hand follows the command through the lag ``T_N`` (at 40 ms steps a 0.1 s
+   lag keeps 67% of the previous command), and the driver zeroes deflections inside a small
+   radial dead zone (:data:`DEAD_ZONE`) and rescales the rest.
+
+Misaligned intentions (obstructive actions)
+-------------------------------------------
+Each episode, each of four error modes happens at most once, with a per-operator probability;
+while one is active it replaces the operator's intent (and still goes through the steering
+model). They are this task's versions of part extraction's four:
+
+- ``overshoot_approach`` (a late switch, like ``overshoot_extension``): when the gripper reaches
+  the push point behind the block, the operator keeps moving the same way by a few centimetres
+  (over or into the block), then notices and the expert's intent brings it back.
+- ``early_descend`` (an early switch, like ``early_sweep``): still a few centimetres short of the
+  push point, the operator starts lowering the gripper while moving on (onto the block's edge),
+  until the gripper is low or a few steps have passed.
+- ``misdirected_push`` (a misjudged direction, like ``overshoot_rotation``'s misjudged angle):
+  for a few steps of the push, the operator pushes at an angle of 20-40 degrees off the line to
+  the goal (depth along the view is what a camera shows worst).
+- ``backtrack`` (like part extraction's): the operator commits for a few steps to a move in a
+  wrong horizontal direction, then undoes it by reversing the same moves.
+
+Durations are in steps of 40 ms: a mistake of 6-15 steps lasts 0.24-0.6 s, one or two reaction
+times.
+
+Labels
+------
+A frame's ``mistake`` is ``none`` when its demonstrated control is within
+:data:`LABEL_TOLERANCE` (Euclidean, action units) of the intended one; otherwise ``obstructive``
+when an error mode was active at that frame and ``jitter`` when the deviation came from the
+steering model alone. :data:`LABEL_TOLERANCE` is part extraction's: a quarter of the controller's
+travel.
+
+Numbers
+-------
+The steering parameters of :data:`PUSH_OPERATOR_PROFILES` sit inside the ranges above. The
+error-mode probabilities and sizes are set a priori, not measured (no paper reports them for
+this task): the probabilities are part extraction's operators', taken mode by mode in the order
+of :data:`ERROR_MODES` (from a practised operator to an erratic novice), the sizes are the task's
+analogues of part extraction's. They were fixed before any cleaning method was run on these data
+and are not to be adjusted on cleaning results. The steering parameters were checked once
+against the demonstrations' own success (all but the two novices succeed on nearly every start
+within the time limit), never against a cleaning result.
+
+At 25 Hz a person's delay and neuromotor lag make the demonstrated control trail the expert's
+for a few frames after every change of the expert's direction (lift, approach, descend, push),
+and the over-correcting operators oscillate about each waypoint: most ``jitter`` frames of this
+task are such lags and oscillations, not the frame-to-frame shake a low-pass filter removes (at
+part extraction's 0.35 s steps the same lag hides inside one step).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from demosift.data.demonstrations import Demonstrations
+from demosift.data.labels import MISTAKE_JITTER, MISTAKE_LABELS, MISTAKE_NONE, MISTAKE_OBSTRUCTIVE
+from demosift.errors import ConfigError
+from demosift.sim.fetch_push import (
+    ACTION_NAMES,
+    BLOCK_HALF_SIZE,
+    DISPLACEMENT_PER_UNIT,
+    ENV_ID,
+    GRIPPER,
+    MAX_STEPS,
+    STATE_NAMES,
+    STEP_SECONDS,
+    TABLE_HEIGHT,
+    FetchPushEnv,
+    PushState,
+    initial_states,
+)
+from demosift.sim.fetch_push_expert import FetchPushExpert, clip_to_ball
+
+LABEL_TOLERANCE = 0.25
+"""Deviation (action units, Euclidean) above which a frame is labelled as a mistake: a quarter
+of the controller's travel, as in part extraction."""
+DEAD_ZONE = 0.03
+"""Radial dead zone of the controller's driver, as a fraction of travel (chosen a priori)."""
+ERROR_MODES = ("overshoot_approach", "early_descend", "misdirected_push", "backtrack")
+HISTORY_SECONDS = 0.6
+"""How much of the past the operator model keeps (longer than any delay it allows)."""
+
+
+@dataclass(frozen=True)
+class PushOperatorProfile:
+    """One simulated person: steering parameters and error-mode rates.
+
+    Attributes
+    ----------
+    name, description
+        Identifier (``op0``..) and a one-line portrait.
+    gain
+        Loop gain relative to the expert's (crossover frequency = 3.75 rad/s x gain).
+    delay
+        Effective reaction delay in seconds.
+    neuromotor_lag
+        Time constant ``T_N`` of the hand's first-order lag, seconds.
+    observation_noise, motor_noise
+        Remnant noise standard deviations as fractions of the perceived displacement / the
+        command.
+    p_overshoot_approach, p_early_descend, p_misdirected_push, p_backtrack
+        Probability per episode of each error mode.
+    overshoot_cm
+        Range (uniform) of the overshoot past the push point.
+    early_descend_cm
+        Range of the remaining distance to the push point at which an early descent starts.
+    misdirection_deg
+        Range of the misdirected push's angle off the goal line.
+    mistake_steps
+        Range (inclusive integers) of steps of an early descent, a misdirected push and a
+        backtrack's wrong move.
+    """
+
+    name: str
+    description: str
+    gain: float
+    delay: float
+    neuromotor_lag: float
+    observation_noise: float
+    motor_noise: float
+    p_overshoot_approach: float
+    p_early_descend: float
+    p_misdirected_push: float
+    p_backtrack: float
+    dead_zone: float = DEAD_ZONE
+    overshoot_cm: tuple[float, float] = (3.0, 7.0)
+    early_descend_cm: tuple[float, float] = (3.0, 8.0)
+    misdirection_deg: tuple[float, float] = (20.0, 40.0)
+    mistake_steps: tuple[int, int] = (6, 15)
+
+    def __post_init__(self) -> None:
+        if not 0 < self.gain < 3:
+            raise ConfigError(f"{self.name}: gain must lie in (0, 3), got {self.gain}")
+        if not 0 <= self.delay < HISTORY_SECONDS - 2 * STEP_SECONDS:
+            raise ConfigError(f"{self.name}: delay must lie in [0, 0.5) s, got {self.delay}")
+        if not self.neuromotor_lag > 0:
+            raise ConfigError(f"{self.name}: neuromotor_lag must be positive")
+        for mode in ERROR_MODES:
+            if not 0 <= self.mode_probability(mode) <= 1:
+                raise ConfigError(f"{self.name}: p_{mode} must be a probability")
+        if not 0 <= self.dead_zone < 1:
+            raise ConfigError(f"{self.name}: dead_zone must lie in [0, 1)")
+        lo, hi = self.mistake_steps
+        if not 1 <= lo <= hi:
+            raise ConfigError(f"{self.name}: mistake_steps must be 1 <= low <= high")
+
+    def mode_probability(self, mode: str) -> float:
+        return float(getattr(self, f"p_{mode}"))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+PUSH_OPERATOR_PROFILES: tuple[PushOperatorProfile, ...] = (
+    PushOperatorProfile(
+        "op0", "practised and cautious: low gain, short delay, steady hand",
+        gain=0.8, delay=0.12, neuromotor_lag=0.10, observation_noise=0.12, motor_noise=0.06,
+        p_overshoot_approach=0.10, p_early_descend=0.10, p_misdirected_push=0.05,
+        p_backtrack=0.05,
+    ),
+    PushOperatorProfile(
+        "op1", "practised and brisk: the expert's gain, quick reactions",
+        gain=1.0, delay=0.12, neuromotor_lag=0.10, observation_noise=0.14, motor_noise=0.08,
+        p_overshoot_approach=0.15, p_early_descend=0.10, p_misdirected_push=0.10,
+        p_backtrack=0.10,
+    ),
+    PushOperatorProfile(
+        "op2", "average: a little over-correcting, typical remnant",
+        gain=1.1, delay=0.16, neuromotor_lag=0.12, observation_noise=0.18, motor_noise=0.10,
+        p_overshoot_approach=0.25, p_early_descend=0.20, p_misdirected_push=0.15,
+        p_backtrack=0.15,
+    ),
+    PushOperatorProfile(
+        "op3", "average with slow reactions: the expert's gain but a long delay",
+        gain=1.0, delay=0.22, neuromotor_lag=0.15, observation_noise=0.18, motor_noise=0.10,
+        p_overshoot_approach=0.25, p_early_descend=0.20, p_misdirected_push=0.20,
+        p_backtrack=0.15,
+    ),
+    PushOperatorProfile(
+        "op4", "over-corrector: high gain from fast-paced habits",
+        gain=1.3, delay=0.16, neuromotor_lag=0.10, observation_noise=0.18, motor_noise=0.12,
+        p_overshoot_approach=0.30, p_early_descend=0.30, p_misdirected_push=0.20,
+        p_backtrack=0.20,
+    ),
+    PushOperatorProfile(
+        "op5", "hesitant novice: low gain, long delay, unsure plan",
+        gain=0.8, delay=0.25, neuromotor_lag=0.18, observation_noise=0.22, motor_noise=0.12,
+        p_overshoot_approach=0.35, p_early_descend=0.30, p_misdirected_push=0.30,
+        p_backtrack=0.25,
+    ),
+    PushOperatorProfile(
+        "op6", "aggressive novice: high gain and a long delay, overshoots and oscillates",
+        gain=1.4, delay=0.22, neuromotor_lag=0.12, observation_noise=0.22, motor_noise=0.15,
+        p_overshoot_approach=0.40, p_early_descend=0.35, p_misdirected_push=0.30,
+        p_backtrack=0.30,
+    ),
+    PushOperatorProfile(
+        "op7", "erratic novice: everything at once, noisiest hand",
+        gain=1.2, delay=0.25, neuromotor_lag=0.15, observation_noise=0.25, motor_noise=0.18,
+        p_overshoot_approach=0.50, p_early_descend=0.40, p_misdirected_push=0.40,
+        p_backtrack=0.35,
+    ),
+)  # fmt: skip
+"""The eight operator profiles, from most to least skilled (roughly). The error-mode
+probabilities are part extraction's operators' (``overshoot_extension`` -> ``overshoot_approach``,
+``overshoot_rotation`` -> ``early_descend``, ``early_sweep`` -> ``misdirected_push``,
+``backtrack`` -> ``backtrack``), set a priori."""
+
+
+def apply_dead_zone(command: np.ndarray, dead_zone: float) -> np.ndarray:
+    """Radial scaled dead zone: zero inside ``dead_zone``, rescaled to [0, 1] outside."""
+    c = np.asarray(command, dtype=np.float64)
+    norm = float(np.linalg.norm(c))
+    if norm <= dead_zone:
+        return np.zeros_like(c)
+    return c * (min((norm - dead_zone) / (1.0 - dead_zone), 1.0) / norm)
+
+
+@dataclass
+class _Mode:
+    kind: str
+    start: int
+    steps_left: int
+    target: np.ndarray | None = None  # overshoot: the gripper x-y it heads for
+    angle: float = 0.0  # misdirected push: rotation of the push direction (radians)
+    intent: np.ndarray | None = None  # backtrack: the wrong move (action-unit increment)
+    replay: list[np.ndarray] | None = None  # backtrack: intents to undo, in order
+    undoing: bool = False
+
+
+def _rotate_xy(v: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    out = np.array(v, dtype=np.float64)
+    out[0], out[1] = c * v[0] - s * v[1], s * v[0] + c * v[1]
+    return out
+
+
+class PushOperator:
+    """One operator teleoperating FetchPush; :meth:`reset` per episode, :meth:`act` per step.
+
+    Parameters
+    ----------
+    profile
+        The person's parameters.
+    expert
+        Whose intent they follow (default :class:`FetchPushExpert`).
+    """
+
+    def __init__(self, profile: PushOperatorProfile, expert: FetchPushExpert | None = None):
+        self.profile = profile
+        self.expert = expert or FetchPushExpert()
+        self._lag = math.exp(-STEP_SECONDS / profile.neuromotor_lag)
+        self._history_length = int(math.ceil(HISTORY_SECONDS / STEP_SECONDS)) + 1
+        self.events: list[dict[str, Any]] = []
+
+    def reset(self, state: np.ndarray, rng: np.random.Generator) -> None:
+        """Start an episode from ``state``; ``rng`` drives every random choice in it."""
+        p = self.profile
+        self._rng = rng
+        self._history = [np.asarray(state, dtype=np.float64)]
+        self._command = np.zeros(3)
+        self._t = 0
+        self._mode: _Mode | None = None
+        self._pending = [m for m in ERROR_MODES if rng.random() < p.mode_probability(m)]
+        self._early_at = rng.uniform(*p.early_descend_cm) * 0.01
+        self._misdirect_after = int(rng.integers(0, 10))
+        self._push_steps = 0
+        self._backtrack_at = int(rng.integers(10, 60))
+        self._last_phase: str | None = None
+        self._approach_direction = np.zeros(2)
+        self.events = []
+
+    # ------------------------------------------------------------ perception
+    def _perceived(self) -> np.ndarray:
+        """The state as it was ``delay`` seconds ago (linear interpolation between steps)."""
+        lag_steps = self.profile.delay / STEP_SECONDS
+        whole = int(lag_steps)
+        frac = lag_steps - whole
+        h = self._history
+        newer = h[max(len(h) - 1 - whole, 0)]
+        older = h[max(len(h) - 2 - whole, 0)]
+        return newer + frac * (older - newer)
+
+    def _steps(self) -> int:
+        lo, hi = self.profile.mistake_steps
+        return int(self._rng.integers(lo, hi + 1))
+
+    # ------------------------------------------------------------ error modes
+    def _maybe_start_mode(self, plan, perceived: np.ndarray) -> None:
+        p, rng = self.profile, self._rng
+        grip = perceived[GRIPPER]
+        previous = self._last_phase
+        for kind in list(self._pending):
+            mode = None
+            if kind == "overshoot_approach" and previous == "approach" and plan.phase == "descend":
+                # just over the push point: keep going the way the approach went
+                direction = self._approach_direction
+                if np.hypot(*direction) > 0:
+                    extra = rng.uniform(*p.overshoot_cm) * 0.01
+                    target = np.asarray(plan.waypoint[:2]) + extra * direction
+                    mode = _Mode(kind, self._t, 40, target=target)
+            elif kind == "early_descend" and plan.phase == "approach":
+                high = grip[2] > TABLE_HEIGHT + 0.75 * self.expert.travel_height
+                remaining = math.hypot(*(np.asarray(plan.waypoint[:2]) - grip[:2]))
+                if high and remaining <= self._early_at:
+                    mode = _Mode(kind, self._t, self._steps())
+            elif kind == "misdirected_push" and plan.phase == "push":
+                if self._push_steps >= self._misdirect_after:
+                    angle = math.radians(rng.uniform(*p.misdirection_deg))
+                    angle *= 1.0 if rng.random() < 0.5 else -1.0
+                    mode = _Mode(kind, self._t, self._steps(), angle=angle)
+            elif kind == "backtrack" and self._t >= self._backtrack_at:
+                if plan.phase in ("approach", "push"):
+                    heading = np.asarray(plan.increment[:2], dtype=np.float64)
+                    heading_angle = math.atan2(heading[1], heading[0])
+                    # a wrong horizontal direction: at least 90 degrees off the intended one
+                    wrong = heading_angle + math.pi + rng.uniform(-0.5, 0.5) * math.pi
+                    size = 0.6 / self.expert.gain  # a brisk move: 0.6 of the travel
+                    intent = np.array([size * math.cos(wrong), size * math.sin(wrong), 0.0])
+                    mode = _Mode(kind, self._t, self._steps(), intent=intent, replay=[])
+            if mode is not None:
+                self._pending.remove(kind)
+                self._mode = mode
+                self.events.append({"mode": kind, "start": self._t})
+                return
+
+    def _mode_intent(self, plan, perceived: np.ndarray) -> np.ndarray | None:
+        """The misaligned intent (increment in action units) of the active mode, if any."""
+        m = self._mode
+        if m is None:
+            return None
+        grip = perceived[GRIPPER]
+        intent: np.ndarray | None
+        if m.kind == "overshoot_approach":
+            remaining = (m.target - grip[:2]) / DISPLACEMENT_PER_UNIT
+            intent = None if math.hypot(*remaining) <= 0.3 else np.array([*remaining, 0.0])
+        elif m.kind == "early_descend":
+            low_z = TABLE_HEIGHT + self.expert.push_height
+            if grip[2] <= TABLE_HEIGHT + 0.5 * BLOCK_HALF_SIZE:
+                intent = None
+            else:
+                waypoint = np.array([*plan.waypoint[:2], low_z])
+                intent = (waypoint - grip) / DISPLACEMENT_PER_UNIT
+        elif m.kind == "misdirected_push":
+            intent = _rotate_xy(np.asarray(plan.increment, dtype=np.float64), m.angle)
+        else:  # backtrack: the wrong move, then the same moves undone in reverse order
+            if not m.undoing:
+                intent = m.intent
+                m.replay.append(m.intent)
+            elif m.replay:
+                intent = -m.replay.pop()
+            else:
+                intent = None
+        m.steps_left -= 1
+        if m.kind == "backtrack" and not m.undoing and m.steps_left <= 0:
+            m.undoing = True
+            m.steps_left = len(m.replay) + 1
+        if intent is None or m.steps_left < 0:
+            self.events[-1]["end"] = self._t
+            self._mode = None
+            return None
+        return np.asarray(intent, dtype=np.float64)
+
+    # ------------------------------------------------------------ acting
+    def act(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """One step: ``(demonstrated control, intended control, mistake code)``.
+
+        ``state`` is the true current state; the operator sees a delayed version of it.
+        """
+        state = np.asarray(state, dtype=np.float64)
+        if self._t > 0:
+            self._history.append(state)
+            if len(self._history) > self._history_length:
+                self._history.pop(0)
+        p, rng, expert = self.profile, self._rng, self.expert
+        intended = expert.act(state)
+        perceived = self._perceived()
+        plan = expert.plan(perceived)
+        if plan.phase == "approach":
+            heading = np.asarray(plan.increment[:2], dtype=np.float64)
+            norm = math.hypot(*heading)
+            if norm > 0:
+                self._approach_direction = heading / norm
+        if plan.phase == "push":
+            self._push_steps += 1
+        if self._mode is None and self._pending:
+            self._maybe_start_mode(plan, perceived)
+        self._last_phase = plan.phase
+        mode_intent = self._mode_intent(plan, perceived)
+        in_mode = mode_intent is not None
+        error = np.asarray(plan.increment if mode_intent is None else mode_intent, dtype=float)
+        error = error * (1.0 + p.observation_noise * rng.standard_normal(3))
+        command = p.gain * expert.gain * error
+        command = command + p.motor_noise * float(np.linalg.norm(command)) * rng.standard_normal(3)
+        gated = clip_to_ball(command).astype(np.float64)
+        self._command = self._lag * self._command + (1.0 - self._lag) * gated
+        demonstrated = apply_dead_zone(self._command, p.dead_zone).astype(np.float32)
+        self._t += 1
+        if float(np.linalg.norm(demonstrated - intended)) <= LABEL_TOLERANCE:
+            label = MISTAKE_NONE
+        else:
+            label = MISTAKE_OBSTRUCTIVE if in_mode else MISTAKE_JITTER
+        return demonstrated, intended, label
+
+
+# ---------------------------------------------------------------- datasets
+def run_push_episode(
+    env: FetchPushEnv, operator: PushOperator, initial_state: PushState, rng: np.random.Generator
+) -> dict[str, Any]:
+    """Let ``operator`` demonstrate once from ``initial_state``; returns per-frame arrays.
+
+    Frames are ``(observation before the step, control)`` pairs; the episode ends on the step
+    that brings the block to the goal or after ``env.max_steps`` steps.
+    """
+    obs, info = env.reset(options={"initial_state": initial_state})
+    operator.reset(obs["state"], rng)
+    states, actions, intended, labels = [], [], [], []
+    success = False
+    for _ in range(env.max_steps):
+        u, u_star, label = operator.act(obs["state"])
+        states.append(obs["state"])
+        actions.append(u)
+        intended.append(u_star)
+        labels.append(label)
+        obs, _, terminated, truncated, info = env.step(u)
+        if terminated or truncated:
+            success = bool(info["success"])
+            break
+    return {
+        "state": np.asarray(states, dtype=np.float32),
+        "actions": np.asarray(actions, dtype=np.float32),
+        "intended_actions": np.asarray(intended, dtype=np.float32),
+        "mistake": np.asarray(labels, dtype=np.int8),
+        "success": success,
+        "events": list(operator.events),
+    }
+
+
+def _episode_seed(seed: int, operator: int, episode: int) -> np.random.SeedSequence:
+    # 7 tags the FetchPush task, so its operators never share a stream with part extraction's
+    return np.random.SeedSequence([int(seed), 7, int(operator), int(episode)])
+
+
+def _simulate_chunk(
+    profile: PushOperatorProfile,
+    operator_index: int,
+    states: Sequence[tuple[int, PushState]],
+    seed: int,
+    max_steps: int,
+) -> list[dict[str, Any]]:
+    """Episodes of one operator; ``states`` are (position in the state list, state) pairs."""
+    env = FetchPushEnv(max_steps=max_steps)
+    operator = PushOperator(profile)
+    out = []
+    try:
+        for position, s in states:
+            rng = np.random.default_rng(_episode_seed(seed, operator_index, position))
+            episode = run_push_episode(env, operator, s, rng)
+            episode["index"] = s.index if s.index >= 0 else position
+            episode["initial_state"] = s.to_dict()
+            out.append(episode)
+    finally:
+        env.close()
+    return out
+
+
+def simulate_push_demonstrations(
+    n_operators: int = 8,
+    n_episodes: int = 60,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+    n_jobs: int = 1,
+    *,
+    profiles: Sequence[PushOperatorProfile] | None = None,
+    states: Sequence[PushState] | None = None,
+    max_steps: int = MAX_STEPS,
+) -> Demonstrations:
+    """Simulate the protocol's data collection on FetchPush: every operator, the same starts.
+
+    Parameters
+    ----------
+    n_operators
+        How many of :data:`PUSH_OPERATOR_PROFILES` (or of ``profiles``) demonstrate, in order.
+    n_episodes
+        Episodes per operator: the first ``n_episodes`` training starts (at most 60).
+    seed
+        Seeds the operators' randomness (the episode on the ``i``-th start by operator ``k``
+        draws from ``SeedSequence([seed, 7, k, i])``, so the data do not depend on ``n_jobs``,
+        and the first episodes do not change when ``n_episodes`` grows). The starts are the
+        fixed training set (``initial_states("train", 0)``) unless ``states`` is given.
+    progress
+        Called as ``progress(episodes_done, episodes_total)`` as work completes.
+    n_jobs
+        Worker processes (joblib); 1 runs in this process.
+    profiles
+        Operator profiles to use instead of :data:`PUSH_OPERATOR_PROFILES`.
+    states
+        Starts to use instead of the training set (``n_episodes`` is then ignored).
+    max_steps
+        Time limit of a demonstration in steps.
+
+    Returns
+    -------
+    Demonstrations
+        Episodes ordered by operator, then start, with observation ``state``, annotations
+        ``mistake`` (int8, :data:`demosift.data.labels.MISTAKE_LABELS`), ``gripper_xy`` (N x 2
+        metres) and ``intended_actions`` (N x 3), and episode metadata ``operator``, ``index``,
+        ``success``, ``source`` (``"sim"``), ``initial_state`` and ``events`` (the error modes
+        that occurred, with their start and end steps).
+    """
+    profiles = tuple(PUSH_OPERATOR_PROFILES if profiles is None else profiles)
+    if not 1 <= n_operators <= len(profiles):
+        raise ConfigError(f"n_operators must lie in [1, {len(profiles)}], got {n_operators}")
+    if states is None:
+        train = initial_states("train")
+        if not 1 <= n_episodes <= len(train):
+            raise ConfigError(
+                f"n_episodes must lie in [1, {len(train)}] (the training starts), got {n_episodes}"
+            )
+        states = train[:n_episodes]
+    numbered = list(enumerate(states))
+    if not numbered:
+        raise ConfigError("states is empty: give at least one start")
+    chunk = 10
+    tasks = [
+        (profiles[k], k, numbered[i : i + chunk])
+        for k in range(n_operators)
+        for i in range(0, len(numbered), chunk)
+    ]
+    total = n_operators * len(numbered)
+    results: list[list[dict[str, Any]]] = []
+    done = 0
+    if n_jobs == 1:
+        for profile, k, part in tasks:
+            episodes = []
+            for s in part:  # one episode at a time, for a finer progress bar
+                episodes.extend(_simulate_chunk(profile, k, [s], seed, max_steps))
+                done += 1
+                if progress is not None:
+                    progress(done, total)
+            results.append(episodes)
+    else:
+        from joblib import Parallel, delayed
+
+        runner = Parallel(n_jobs=n_jobs, return_as="generator")
+        jobs = (
+            delayed(_simulate_chunk)(profile, k, part, seed, max_steps)
+            for profile, k, part in tasks
+        )
+        for episodes in runner(jobs):
+            results.append(episodes)
+            done += len(episodes)
+            if progress is not None:
+                progress(done, total)
+    flat = [(task[1], ep) for task, eps in zip(tasks, results) for ep in eps]
+    return _assemble(flat, profiles, seed, max_steps)
+
+
+def _assemble(
+    episodes: list[tuple[int, dict[str, Any]]],
+    profiles: Sequence[PushOperatorProfile],
+    seed: int,
+    max_steps: int,
+) -> Demonstrations:
+    lengths = np.array([len(ep["actions"]) for _, ep in episodes], dtype=np.int64)
+    state = np.concatenate([ep["state"] for _, ep in episodes])
+    meta = [
+        {
+            "operator": profiles[k].name,
+            "index": int(ep["index"]),
+            "success": bool(ep["success"]),
+            "source": "sim",
+            "initial_state": ep["initial_state"],
+            "events": ep["events"],
+        }
+        for k, ep in episodes
+    ]
+    used = sorted({k for k, _ in episodes})
+    return Demonstrations(
+        actions=np.concatenate([ep["actions"] for _, ep in episodes]),
+        episode_ends=np.cumsum(lengths),
+        observations={"state": state},
+        annotations={
+            "mistake": np.concatenate([ep["mistake"] for _, ep in episodes]),
+            "gripper_xy": state[:, :2].copy(),
+            "intended_actions": np.concatenate([ep["intended_actions"] for _, ep in episodes]),
+        },
+        episode_meta=meta,
+        control_hz=1.0 / STEP_SECONDS,
+        action_low=-np.ones(3),
+        action_high=np.ones(3),
+        action_names=list(ACTION_NAMES),
+        attrs={
+            "env_id": ENV_ID,
+            "state_names": list(STATE_NAMES),
+            "label_names": {"mistake": list(MISTAKE_LABELS)},
+            "generator": "demosift.sim.fetch_push_operators.simulate_push_demonstrations",
+            "seed": int(seed),
+            "label_tolerance": LABEL_TOLERANCE,
+            "max_steps": int(max_steps),
+            "operators": {profiles[k].name: profiles[k].to_dict() for k in used},
+        },
+    )

@@ -1,0 +1,110 @@
+"""Simulated FetchPush operators: labels that mean what they say, seeding, the dataset's shape."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+pytest.importorskip(
+    "gymnasium_robotics", reason="the FetchPush task needs the [fetch] extra (gymnasium-robotics)"
+)
+
+from demosift.data.labels import MISTAKE_NONE, MISTAKE_OBSTRUCTIVE  # noqa: E402
+from demosift.errors import ConfigError  # noqa: E402
+from demosift.sim.fetch_push import ENV_ID, STATE_DIM, initial_states  # noqa: E402
+from demosift.sim.fetch_push_expert import FetchPushExpert  # noqa: E402
+from demosift.sim.fetch_push_operators import (  # noqa: E402
+    ERROR_MODES,
+    LABEL_TOLERANCE,
+    PUSH_OPERATOR_PROFILES,
+    PushOperatorProfile,
+    simulate_push_demonstrations,
+)
+
+NO_MODES = {f"p_{m}": 0.0 for m in ERROR_MODES}
+ALL_MODES = {f"p_{m}": 1.0 for m in ERROR_MODES}
+
+
+def _profile(**changes) -> PushOperatorProfile:
+    return dataclasses.replace(PUSH_OPERATOR_PROFILES[2], **changes)
+
+
+def test_a_perfect_operator_demonstrates_what_the_expert_does():
+    perfect = _profile(
+        gain=1.0, delay=0.0, neuromotor_lag=1e-4, observation_noise=0.0, motor_noise=0.0,
+        dead_zone=0.0, **NO_MODES,
+    )  # fmt: skip
+    demos = simulate_push_demonstrations(
+        n_operators=1, profiles=[perfect], states=initial_states("test")[:3]
+    )
+    np.testing.assert_allclose(demos.actions, demos.annotations["intended_actions"], atol=1e-5)
+    assert np.all(demos.annotations["mistake"] == MISTAKE_NONE)
+    assert demos.meta_column("success").astype(bool).all()
+    expert = FetchPushExpert()
+    np.testing.assert_allclose(
+        expert.correct(demos, np.arange(demos.n_frames)), demos.actions, atol=1e-5
+    )
+
+
+def test_labels_follow_deviations_and_error_modes():
+    demos = simulate_push_demonstrations(
+        n_operators=1, profiles=[_profile(**ALL_MODES)], states=initial_states("train")[:4]
+    )
+    mistake = np.asarray(demos.annotations["mistake"])
+    deviation = np.linalg.norm(demos.actions - demos.annotations["intended_actions"], axis=1)
+    np.testing.assert_array_equal(mistake == MISTAKE_NONE, deviation <= LABEL_TOLERANCE)
+    kinds = set()
+    in_event = np.zeros(demos.n_frames, dtype=bool)
+    for ep, rows in zip(demos.episode_meta, demos.episode_slices()):
+        for event in ep["events"]:
+            kinds.add(event["mode"])
+            end = event.get("end", rows.stop - rows.start)
+            in_event[rows.start + event["start"] : rows.start + end + 1] = True
+    assert kinds == set(ERROR_MODES)  # every mode happened somewhere in four episodes
+    obstructive = mistake == MISTAKE_OBSTRUCTIVE
+    assert obstructive.sum() > 10
+    assert not np.any(obstructive & ~in_event)  # obstructive only while a mode is active
+
+
+def test_same_seed_same_data_and_first_episodes_stable():
+    a = simulate_push_demonstrations(n_operators=2, n_episodes=1, seed=3)
+    b = simulate_push_demonstrations(n_operators=2, n_episodes=1, seed=3)
+    c = simulate_push_demonstrations(n_operators=2, n_episodes=1, seed=4)
+    np.testing.assert_array_equal(a.actions, b.actions)
+    np.testing.assert_array_equal(a.observations["state"], b.observations["state"])
+    assert not np.array_equal(a.actions[:50], c.actions[:50])
+    one = simulate_push_demonstrations(n_operators=1, n_episodes=1, seed=3)
+    np.testing.assert_array_equal(one.actions, a.actions[: one.n_frames])
+
+
+def test_dataset_shape_and_metadata():
+    demos = simulate_push_demonstrations(n_operators=2, n_episodes=1, seed=0)
+    assert demos.observations["state"].shape == (demos.n_frames, STATE_DIM)
+    assert demos.actions.shape == (demos.n_frames, 3)
+    assert demos.action_names == ["dx", "dy", "dz"]
+    assert demos.attrs["env_id"] == ENV_ID
+    assert demos.control_hz == pytest.approx(25.0)
+    assert list(demos.meta_column("operator")) == ["op0", "op1"]
+    assert set(demos.annotations) >= {"mistake", "intended_actions", "gripper_xy"}
+    assert np.all(np.linalg.norm(demos.actions, axis=1) <= 1.0 + 1e-5)
+
+
+def test_bad_settings_are_config_errors():
+    with pytest.raises(ConfigError, match="n_operators"):
+        simulate_push_demonstrations(n_operators=9)
+    with pytest.raises(ConfigError, match="n_episodes"):
+        simulate_push_demonstrations(n_operators=1, n_episodes=61)
+    with pytest.raises(ConfigError, match="delay"):
+        _profile(delay=0.9)
+    with pytest.raises(ConfigError, match="probability"):
+        _profile(p_backtrack=1.5)
+
+
+@pytest.mark.slow
+def test_parallel_generation_gives_the_same_data():
+    serial = simulate_push_demonstrations(n_operators=2, n_episodes=3, seed=1, n_jobs=1)
+    parallel = simulate_push_demonstrations(n_operators=2, n_episodes=3, seed=1, n_jobs=2)
+    np.testing.assert_array_equal(serial.actions, parallel.actions)
+    np.testing.assert_array_equal(serial.annotations["mistake"], parallel.annotations["mistake"])
