@@ -100,12 +100,8 @@ def main() -> None:
     from demosift.sim.fetch_push import initial_states, sample_push_state
 
     out: dict = {}
-    speeds: dict[str, list[float]] = {
-        "bare FetchPush-v4": [],
-        "gym.make FetchPush-v4": [],
-        "ours": [],
-    }
     makers = {"bare FetchPush-v4": _bare, "gym.make FetchPush-v4": _made, "ours": _ours}
+    speeds: dict[str, list[float]] = {name: [] for name in makers}
     for r in range(args.rounds):
         for name, make in makers.items():
             speeds[name].append(_steps_per_second(make, args.seconds, seed=r))
