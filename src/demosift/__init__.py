@@ -2,7 +2,8 @@
 
 Start with :func:`load` and :class:`Demonstrations`; cleaning methods live in
 :mod:`demosift.clean`, simulators in :mod:`demosift.sim` (their gymnasium ids are registered
-on import), the papers' experiments in :mod:`demosift.experiments`.
+on import), the papers' experiments in :mod:`demosift.experiments`; :func:`find_issues` runs
+every detector on a dataset.
 """
 
 from demosift._version import __version__
@@ -14,6 +15,15 @@ from demosift.sim import register_environments
 # gymnasium-robotics' and Meta-World's do after theirs; string entry points keep it cheap
 register_environments()
 
+
+def __getattr__(name: str):
+    if name == "find_issues":  # imported on first use: it pulls in the cleaning methods
+        from demosift.clean.issues import find_issues
+
+        return find_issues
+    raise AttributeError(f"module 'demosift' has no attribute {name!r}")
+
+
 __all__ = [
     "ConfigError",
     "DatasetError",
@@ -21,6 +31,7 @@ __all__ = [
     "Demonstrations",
     "Episode",
     "FormatError",
+    "find_issues",
     "__version__",
     "load",
     "save",
