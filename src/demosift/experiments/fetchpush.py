@@ -79,3 +79,45 @@ def test_states(n: int) -> Sequence[Any]:
     from demosift.sim.fetch_push import initial_states
 
     return initial_states("test")[:n]
+
+
+PRESETS = ("paper", "demo", "tiny")
+"""The scales of ``demosift reproduce fetchpush --scale``."""
+
+
+def fetchpush_config(scale: str = "paper", **changes: Any) -> Any:
+    """The protocol's configuration for this task at a preset scale.
+
+    Parameters
+    ----------
+    scale
+        ``"paper"`` (8 operators x 60 demonstrations, 30 test starts, 3 training seeds),
+        ``"demo"`` (4 x 30, a few minutes) or ``"tiny"`` (seconds; numbers mean nothing). The
+        presets are the part-extraction presets with this task's settings (see the module
+        docstring); ``tiny`` keeps rollouts at 60 steps.
+    **changes
+        Any other :class:`~demosift.experiments.chuck2017.Chuck2017Config` setting.
+
+    Returns
+    -------
+    Chuck2017Config
+    """
+    from demosift.errors import did_you_mean
+    from demosift.experiments.chuck2017 import Chuck2017Config
+
+    if scale not in PRESETS:
+        raise ConfigError(
+            f"--scale must be one of {list(PRESETS)}, got {scale!r}." + did_you_mean(scale, PRESETS)
+        )
+    values: dict[str, Any] = dict(
+        task=TASK_NAME,
+        policy="mlp",
+        image_size=16,
+        max_steps=MAX_STEPS,
+        cutoff_hz=JITTER_CUTOFF_HZ,
+        cutoff_sweep=CUTOFF_SWEEP_HZ if scale == "paper" else (CUTOFF_SWEEP_HZ[2],),
+    )
+    if scale == "tiny":
+        values["max_steps"] = 60
+    values.update(changes)
+    return Chuck2017Config.preset(scale, **values)

@@ -126,3 +126,45 @@ PART_EXTRACTION = register_task(
         max_episodes=60,
     )
 )
+
+
+# ------------------------------------------------------------------ FetchPush (the second task)
+def _fetch_push_simulate(
+    n_operators: int, n_episodes: int, image_size: int, seed: int, n_jobs: int
+) -> Demonstrations:
+    from demosift.experiments.fetchpush import simulate
+
+    return simulate(n_operators, n_episodes, image_size, seed, n_jobs)
+
+
+def _fetch_push_expert() -> Any:
+    from demosift.experiments.fetchpush import make_expert
+
+    return make_expert()
+
+
+def _fetch_push_env(image_size: int, obs_mode: str, max_steps: int) -> Any:
+    from demosift.experiments.fetchpush import make_env
+
+    return make_env(image_size, obs_mode, max_steps)
+
+
+def _fetch_push_test_states(n: int) -> Sequence[Any]:
+    from demosift.experiments.fetchpush import test_states
+
+    return test_states(n)
+
+
+FETCH_PUSH = register_task(
+    Task(
+        name="fetch_push",
+        env_id="demosift/FetchPush-v0",
+        control_hz=25.0,
+        simulate=_fetch_push_simulate,
+        make_expert=_fetch_push_expert,
+        make_env=_fetch_push_env,
+        test_states=_fetch_push_test_states,
+        max_operators=8,
+        max_episodes=60,
+    )
+)
