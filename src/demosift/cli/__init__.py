@@ -34,6 +34,7 @@ COMMAND_MODULES = (
     "train",
     "reproduce",
     "reproduce_chuck",
+    "reproduce_fetchpush",
     "reproduce_remy",
     "demo",
     "review",

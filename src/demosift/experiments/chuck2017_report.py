@@ -51,6 +51,14 @@ def label(treatment: str) -> str:
 
 
 # ============================================================================ numbers
+PAPER_TASK = "part_extraction"
+"""The paper's task: the only one whose report sets the paper's numbers beside ours."""
+TASK_TITLES = {
+    PAPER_TASK: "Chuck et al. 2017 reproduced on the simulated part-extraction task",
+    "fetch_push": "The Chuck et al. 2017 protocol on gymnasium-robotics' FetchPush (a second task)",
+}
+
+
 def summarize(results: Chuck2017Results) -> dict[str, Any]:
     """The report's tables as plain data (percent units where the paper uses them)."""
     table = runs_table(results)
@@ -127,11 +135,14 @@ def summarize(results: Chuck2017Results) -> dict[str, Any]:
         "baseline_success_per_data_seed": per_data_seed,
         "expert_success": results.expert.get("success_rate"),
         "demonstrations": demo_quality,
+        "task": cfg.get("task", PAPER_TASK),
         "paper": {
             "success": PAPER_SUCCESS,
             "difference": PAPER_DIFFERENCE,
             "training_error": PAPER_TRAINING_ERROR,
-        },
+        }
+        if cfg.get("task", PAPER_TASK) == PAPER_TASK
+        else {"success": {}, "difference": {}, "training_error": {}},
         "wall_seconds": results.wall_seconds,
         "cutoff_hz": cfg["cutoff_hz"],
     }
@@ -185,7 +196,8 @@ def make_figures(results: Chuck2017Results, summary: dict[str, Any], out: Path) 
         errs = [100 * diffs[t]["se"] for t in main]
         colors = ["tab:green" if m > 0 else "tab:red" for m in means]
         ax.bar(range(len(main)), means, yerr=errs, capsize=4, color=colors, label="ours")
-        paper = [PAPER_DIFFERENCE.get(t, (np.nan, np.nan)) for t in main]
+        paper_numbers = summary["paper"]["difference"]
+        paper = [paper_numbers.get(t, (np.nan, np.nan)) for t in main]
         ax.errorbar(
             range(len(main)),
             [p[0] for p in paper],
@@ -410,8 +422,8 @@ def headline_rows(summary: dict[str, Any]) -> list[list[str]]:
     rows = []
     for t, s in summary["success"].items():
         d = summary["difference_to_baseline"].get(t)
-        paper_s = PAPER_SUCCESS.get(t)
-        paper_d = PAPER_DIFFERENCE.get(t)
+        paper_s = summary["paper"]["success"].get(t)
+        paper_d = summary["paper"]["difference"].get(t)
         rows.append(
             [
                 label(t),
@@ -514,7 +526,8 @@ def findings(summary: dict[str, Any]) -> list[str]:
         out.append(
             f"Across the cutoff sweep, success peaked at {best['cutoff_hz']:g} Hz "
             f"({_pct(best['success'])}%); the configured {summary['cutoff_hz']:g} Hz "
-            f"(paper: 0.2 Hz) gave "
+            + ("(paper: 0.2 Hz) " if summary.get("task", PAPER_TASK) == PAPER_TASK else "")
+            + "gave "
             f"{_pct(_at_cutoff(sweep, summary['cutoff_hz']))}%."
         )
     det = summary["lcc_detection"]
@@ -543,6 +556,8 @@ def report_document(
         if cfg["policy"] == "conv"
         else " on the state vector"
     )
+    task = cfg.get("task", PAPER_TASK)
+    paper_task = task == PAPER_TASK
     intro: list[Any] = []
     if summary["small_sample"]:
         intro.append("**Small-sample run** — numbers are indicative only.")
@@ -564,7 +579,10 @@ def report_document(
                 Table(HEADLINE_COLUMNS, headline_rows(summary)),
                 "† The paper states the baseline (62.5%), the combined result (73.7%) and the "
                 "differences; JC's and LCC's absolute rates are the baseline plus the "
-                "difference.",
+                "difference."
+                if paper_task
+                else "† The paper's numbers belong to its own task (part extraction) and are "
+                "not shown for this one.",
                 f"The scripted expert itself succeeds on "
                 f"{100 * (summary['expert_success'] or 0):.1f}% of the test states. The "
                 f"operators' own demonstrations succeed "
@@ -574,8 +592,15 @@ def report_document(
             ],
         ),
         Section("What the numbers say", [Bullets(findings(summary))]),
-        Section(
-            "Where our numbers differ from the paper's, and why", [Bullets(discussion(summary))]
+        *(
+            [
+                Section(
+                    "Where our numbers differ from the paper's, and why",
+                    [Bullets(discussion(summary))],
+                )
+            ]
+            if paper_task
+            else []
         ),
         Section(
             "Training error at fixed iterations (table I)",
@@ -587,9 +612,9 @@ def report_document(
                             label(t),
                             f"{e['mean']:.4f} ± {e['se']:.4f}",
                             "-"
-                            if t not in PAPER_TRAINING_ERROR
-                            else f"{PAPER_TRAINING_ERROR[t][0]:.2f} ± "
-                            f"{PAPER_TRAINING_ERROR[t][1]:.2f}",
+                            if t not in summary["paper"]["training_error"]
+                            else f"{summary['paper']['training_error'][t][0]:.2f} ± "
+                            f"{summary['paper']['training_error'][t][1]:.2f}",
                         ]
                         for t, e in summary["training_error"].items()
                     ],
@@ -671,9 +696,8 @@ def report_document(
             ],
         ),
     ]
-    return Document(
-        "Chuck et al. 2017 reproduced on the simulated part-extraction task", sections, intro
-    )
+    title = TASK_TITLES.get(task, f"The Chuck et al. 2017 protocol on the simulated {task} task")
+    return Document(title, sections, intro)
 
 
 def write_report(results: Chuck2017Results, out: str | Path) -> dict[str, Any]:

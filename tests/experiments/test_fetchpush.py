@@ -1,0 +1,95 @@
+"""The Chuck et al. protocol on the second task (FetchPush): wiring, report, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+pytest.importorskip(
+    "gymnasium_robotics", reason="the FetchPush task needs the [fetch] extra (gymnasium-robotics)"
+)
+
+from demosift.cli import app  # noqa: E402
+from demosift.errors import ConfigError  # noqa: E402
+from demosift.experiments.fetchpush import (  # noqa: E402
+    CUTOFF_SWEEP_HZ,
+    JITTER_CUTOFF_HZ,
+    fetchpush_config,
+)
+
+
+@pytest.fixture(scope="module")
+def tiny_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fetchpush") / "report"
+    result = CliRunner().invoke(
+        app,
+        ["reproduce", "fetchpush", "-o", str(out), "--scale", "tiny", "--test-states", "2"],
+        catch_exceptions=False,
+    )
+    assert result.exit_code == 0, result.output
+    return out, json.loads((out / "results.json").read_text()), result.output
+
+
+def test_reproduce_lists_the_task_beside_the_papers():
+    result = CliRunner().invoke(app, ["reproduce", "--help"])
+    assert result.exit_code == 0
+    for name in ("chuck2017", "remy2009", "fetchpush"):
+        assert name in result.output
+
+
+def test_presets_carry_the_task_settings():
+    paper = fetchpush_config("paper")
+    assert (paper.task, paper.policy, paper.max_steps) == ("fetch_push", "mlp", 200)
+    assert (paper.n_operators, paper.n_episodes, paper.n_test_states) == (8, 60, 30)
+    assert paper.cutoff_hz == pytest.approx(1.75) == pytest.approx(JITTER_CUTOFF_HZ)
+    assert paper.cutoff_sweep == CUTOFF_SWEEP_HZ and max(CUTOFF_SWEEP_HZ) < 12.5
+    with pytest.raises(ConfigError, match="scale"):
+        fetchpush_config("huge")
+    with pytest.raises(ConfigError, match="Nyquist"):
+        fetchpush_config("tiny", cutoff_hz=13.0)
+
+
+def test_every_treatment_ran_on_the_fetch_task(tiny_report):
+    _, doc, _ = tiny_report
+    config = doc["config"]
+    assert config["task"] == "fetch_push"
+    expected = {(op, t) for op in ("op0", "op1") for t in fetchpush_config("tiny").all_treatments}
+    assert {(r["operator"], r["treatment"]) for r in doc["runs"]} == expected
+    by = {(r["operator"], r["treatment"]): r for r in doc["runs"]}
+    for o in doc["operators"]:
+        op, flagged = o["operator"], o["lcc_detection"]["flagged"]
+        assert 0 < o["share_jitter"] + o["share_obstructive"] < 1
+        assert flagged > 0
+        assert by[(op, "lcc_remove")]["frames_removed"] == flagged
+        assert 0 < by[(op, "lcc")]["frames_changed"] <= flagged
+        # the oracle relabels (nearly) every frame with the FetchPush expert's control
+        assert by[(op, "oracle")]["frames_changed"] > 0.9 * by[(op, "oracle")]["n_frames"]
+        for r in (by[(op, t)] for t in ("baseline", "oracle")):
+            assert len(r["successes"]) == 2 and max(r["lengths"]) <= 60
+
+
+def test_report_is_about_this_task_not_the_papers(tiny_report):
+    out, doc, output = tiny_report
+    text = (out / "README.md").read_text()
+    assert "FetchPush" in text.splitlines()[0]
+    assert "Where our numbers differ from the paper's" not in text
+    assert "62.5" not in text  # the paper's part-extraction baseline is not set beside ours
+    assert doc["summary"]["task"] == "fetch_push"
+    assert doc["summary"]["paper"]["success"] == {}
+    assert (out / "index.html").exists() and (out / "fig1_differences.png").exists()
+    assert "Success on 2 test states" in output
+
+
+@pytest.mark.slow
+def test_demo_scale_expert_and_operators(tmp_path):
+    from demosift.experiments.chuck2017 import run_chuck2017
+
+    config = fetchpush_config("demo", n_jobs=1)
+    results = run_chuck2017(config, cache_dir=tmp_path)
+    assert results.expert["success_rate"] >= 0.95
+    success = {o["operator"]: o["demo_success"] for o in results.operators}
+    assert np.mean(list(success.values())) >= 0.8
+    assert {r["treatment"] for r in results.runs} == set(config.all_treatments)
