@@ -108,3 +108,23 @@ def test_parallel_generation_gives_the_same_data():
     parallel = simulate_push_demonstrations(n_operators=2, n_episodes=3, seed=1, n_jobs=2)
     np.testing.assert_array_equal(serial.actions, parallel.actions)
     np.testing.assert_array_equal(serial.annotations["mistake"], parallel.annotations["mistake"])
+
+
+def test_cli_oracle_answers_with_the_fetch_expert(tmp_path):
+    from demosift.cli import main
+    from demosift.data import load
+
+    demos = simulate_push_demonstrations(n_operators=1, n_episodes=4, seed=2)
+    data = demos.save(tmp_path / "push.npz")
+    out = tmp_path / "clean.npz"
+    args = ["clean", data, "-o", out, "--lcc", "--oracle", "--folds", "3", "--group-by",
+            "none", "--iterations", "30", "--threshold", "q0.9"]  # fmt: skip
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in args])
+    assert exc.value.code == 0
+    cleaned = load(out)
+    changed = np.flatnonzero(np.any(cleaned.actions != demos.actions, axis=1))
+    assert changed.size > 0
+    np.testing.assert_allclose(
+        cleaned.actions[changed], FetchPushExpert().correct(demos, changed), atol=1e-6
+    )

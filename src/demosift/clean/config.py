@@ -204,17 +204,18 @@ class TreatmentConfig(Config):
             from demosift.clean.treatments import CorrectionsExpert
 
             return CorrectionsExpert(self.corrections)
-        env_id = None if demos is None else demos.attrs.get("env_id")
-        if demos is not None and env_id != "demosift/PartExtraction-v0":
+        from demosift.sim import EXPERTS, make_expert
+
+        env_id = "demosift/PartExtraction-v0" if demos is None else demos.attrs.get("env_id")
+        if env_id not in EXPERTS:
             raise ConfigError(
-                "--oracle is the part-extraction simulator's expert; this dataset's env_id is "
-                f"{env_id!r}, not 'demosift/PartExtraction-v0'. Use --corrections"
+                "--oracle is a simulator's scripted expert; this dataset's env_id is "
+                f"{env_id!r}, and only {sorted(EXPERTS)} have one. Use --corrections"
             )
         try:
-            from demosift.sim.experts import PartExtractionExpert
+            return make_expert(env_id)
         except ImportError as exc:
             raise ConfigError(f"the simulator's expert is not available ({exc})") from None
-        return PartExtractionExpert()
 
 
 @dataclass(frozen=True)
