@@ -79,8 +79,11 @@ def test_reset_places_block_and_goal_and_seeds_determine_episodes():
     assert not np.array_equal(s1, s3)
     assert s1.shape == (31, STATE_DIM) and s1.dtype == np.float32
     np.testing.assert_allclose(s1[0, 3:5], start1.block_xy, atol=1e-6)
-    np.testing.assert_allclose(s1[0, 25:28], start1.goal_xyz, atol=1e-6)
-    np.testing.assert_allclose(s1[0, 28:31], s1[0, 25:28] - s1[0, 3:6], atol=1e-6)
+    np.testing.assert_allclose(s1[0, 16:18], start1.goal_xyz[:2], atol=1e-6)
+    np.testing.assert_allclose(s1[0, 18:20], s1[0, 16:18] - s1[0, 3:5], atol=1e-6)
+    np.testing.assert_allclose(s1[0, 8:10], [1.0, 0.0], atol=1e-6)  # the block starts square
+    np.testing.assert_allclose(s1[0, 5:7], s1[0, 3:5] - s1[0, 0:2], atol=1e-6)
+    assert np.all(np.isfinite(s1)) and np.all(np.abs(s1[:, 8:10]) <= 1.0 + 1e-6)
 
 
 def test_fixed_initial_states_are_seeded_disjoint_and_admissible():
@@ -164,7 +167,7 @@ def test_expert_correct_reads_state_rows_and_checks_the_dataset():
     wrong = Demonstrations(
         actions=np.zeros((12, 3), np.float32),
         episode_ends=np.array([12]),
-        observations={"state": states[:, :20]},
+        observations={"state": states[:, :12]},
     )
     with pytest.raises(DatasetError, match="FetchPush"):
         expert.correct(wrong, rows)

@@ -13,10 +13,15 @@ changing its physics, control or success test:
   steers a gripper near a block). FetchPush's fourth entry, the gripper command, is ignored by
   the push task (the gripper is blocked closed) and is always sent as 0. One step is 20 MuJoCo
   substeps of 2 ms = 0.04 s (25 Hz).
-- **observation** ``state`` (float32, :data:`STATE_NAMES`): FetchPush's 25-value
-  ``observation`` (gripper and block positions, the block relative to the gripper, finger
-  joints, block rotation, velocities scaled by the step time), then its ``desired_goal`` and the
-  goal relative to the block (``desired_goal - achieved_goal``): one vector a state policy reads.
+- **observation** ``state`` (float32, :data:`STATE_NAMES`, 20 values), built from FetchPush's
+  observation dict: the gripper's position, the block's x-y, the block relative to the gripper,
+  the block's yaw modulo the cube's quarter-turn symmetry (``cos 4 psi``, ``sin 4 psi``), the
+  block's velocity relative to the gripper and the gripper's velocity (both in metres per step,
+  as FetchPush scales them), the goal's x-y and the goal relative to the block. Left out of
+  FetchPush's 25-value ``observation``: the finger joints and their velocities (constant: the
+  push task blocks the gripper), the block's height and the goal's (on the table, constant but
+  for millimetres of contact noise that a per-dimension standardisation would blow up), and
+  the block's Euler angles (they wrap at +-pi); the angular velocity is left out with them.
 - **success**: FetchPush's own test, the block's centre within 5 cm of the goal
   (``info["is_success"]``). Like part extraction, an episode **terminates** on the step that
   succeeds and is truncated after ``max_steps`` (default :data:`MAX_STEPS` = 200 steps = 8 s;
@@ -78,48 +83,34 @@ MIN_PUSH_DISTANCE = 0.1
 N_TRAIN, N_TEST = 60, 30
 ACTION_NAMES = ("dx", "dy", "dz")
 
-FETCH_OBSERVATION_NAMES: tuple[str, ...] = (
+STATE_NAMES: tuple[str, ...] = (
     "gripper_x",
     "gripper_y",
     "gripper_z",
     "block_x",
     "block_y",
-    "block_z",
     "block_rel_x",
     "block_rel_y",
     "block_rel_z",
-    "finger_right",
-    "finger_left",
-    "block_rot_x",
-    "block_rot_y",
-    "block_rot_z",
-    "block_velp_rel_x",
-    "block_velp_rel_y",
-    "block_velp_rel_z",
-    "block_velr_x",
-    "block_velr_y",
-    "block_velr_z",
-    "gripper_velp_x",
-    "gripper_velp_y",
-    "gripper_velp_z",
-    "finger_right_vel",
-    "finger_left_vel",
-)
-"""FetchPush's 25 ``observation`` entries, in its documented order."""
-STATE_NAMES: tuple[str, ...] = (
-    *FETCH_OBSERVATION_NAMES,
+    "block_yaw_cos4",
+    "block_yaw_sin4",
+    "block_vel_rel_x",
+    "block_vel_rel_y",
+    "block_vel_rel_z",
+    "gripper_vel_x",
+    "gripper_vel_y",
+    "gripper_vel_z",
     "goal_x",
     "goal_y",
-    "goal_z",
     "goal_rel_x",
     "goal_rel_y",
-    "goal_rel_z",
 )
 """Names of the ``state`` observation's entries (metres; velocities in metres per step)."""
 STATE_DIM = len(STATE_NAMES)
 GRIPPER = slice(0, 3)
-BLOCK = slice(3, 6)
-GOAL = slice(25, 28)
+BLOCK_XY = slice(3, 5)
+GOAL_XY = slice(16, 18)
+GOAL_REL_XY = slice(18, 20)
 
 
 @dataclass(frozen=True)
@@ -224,10 +215,23 @@ def initial_states(split: str = "train", seed: int = 0) -> list[PushState]:
     return list(_initial_states(split, int(seed)))
 
 
-def block_goal_distance(state: np.ndarray) -> np.ndarray:
-    """x-y-z distance of the block to the goal for ``state`` vectors (..., STATE_DIM)."""
-    s = np.asarray(state, dtype=np.float64)
-    return np.linalg.norm(s[..., GOAL] - s[..., BLOCK], axis=-1)
+def state_vector(fetch_obs: dict[str, np.ndarray], block_yaw: float) -> np.ndarray:
+    """The ``state`` (STATE_DIM,) float32 from FetchPush's observation dict and the block's yaw."""
+    o = fetch_obs["observation"]
+    goal = fetch_obs["desired_goal"]
+    block = fetch_obs["achieved_goal"]
+    return np.concatenate(
+        [
+            o[0:3],  # gripper position
+            o[3:5],  # block x-y
+            o[6:9],  # block relative to the gripper
+            [np.cos(4 * block_yaw), np.sin(4 * block_yaw)],
+            o[14:17],  # block velocity relative to the gripper
+            o[20:23],  # gripper velocity
+            goal[:2],
+            goal[:2] - block[:2],
+        ]
+    ).astype(np.float32)
 
 
 class FetchPushEnv(gym.Env):
@@ -286,16 +290,21 @@ class FetchPushEnv(gym.Env):
         self._initial_state: PushState | None = None
         self._steps = 0
         self._state = np.zeros(STATE_DIM, dtype=np.float32)
+        self._distance = float("inf")
 
     def _observe(self, fetch_obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        goal = fetch_obs["desired_goal"]
-        self._state = np.concatenate(
-            [fetch_obs["observation"], goal, goal - fetch_obs["achieved_goal"]]
-        ).astype(np.float32)
+        fetch = self._fetch
+        rotation = fetch._utils.get_site_xmat(fetch.model, fetch.data, "object0")
+        yaw = float(np.arctan2(rotation[1, 0], rotation[0, 0]))
+        self._state = state_vector(fetch_obs, yaw)
+        # FetchPush's own success test: 3-D distance of the block's centre to the goal
+        self._distance = float(
+            np.linalg.norm(fetch_obs["achieved_goal"] - fetch_obs["desired_goal"])
+        )
         return {"state": self._state.copy()}
 
     def _info(self) -> dict[str, Any]:
-        distance = float(block_goal_distance(self._state))
+        distance = self._distance
         return {"success": distance < SUCCESS_DISTANCE, "distance": distance, "steps": self._steps}
 
     # ------------------------------------------------------------ gymnasium API

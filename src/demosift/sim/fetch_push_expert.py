@@ -31,10 +31,10 @@ import numpy as np
 
 from demosift.errors import DatasetError
 from demosift.sim.fetch_push import (
-    BLOCK,
     BLOCK_HALF_SIZE,
+    BLOCK_XY,
     DISPLACEMENT_PER_UNIT,
-    GOAL,
+    GOAL_XY,
     GRIPPER,
     STATE_DIM,
     TABLE_HEIGHT,
@@ -126,7 +126,7 @@ class FetchPushExpert:
     def plan(self, state: np.ndarray) -> PushPlan:
         """The expert's phase and desired displacement in ``state`` (see the module docstring)."""
         s = np.asarray(state, dtype=np.float64)
-        grip, block, goal = s[GRIPPER], s[BLOCK], s[GOAL]
+        grip, block, goal = s[GRIPPER], s[BLOCK_XY], s[GOAL_XY]
         to_goal = goal[:2] - block[:2]
         distance = math.hypot(to_goal[0], to_goal[1])
         direction = to_goal / distance if distance > 1e-6 else np.array([1.0, 0.0])
