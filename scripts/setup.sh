@@ -14,7 +14,8 @@ python -m pip install -q --upgrade pip
 # a multi-GB CUDA build. pyproject.toml declares a range that 2.13.0 satisfies.
 python -m pip install -q "torch==2.13.0"
 if ((want_test)); then
-  python -m pip install -q -e ".[test,video]"
+  # fetch: gymnasium-robotics + mujoco<3.4 for the second task (demosift/FetchPush-v0)
+  python -m pip install -q -e ".[test,video,fetch]"
   if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1; then
     if command -v apt-get >/dev/null 2>&1; then
       SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
