@@ -105,13 +105,13 @@ def time_backends(
     """Fold models of one operator with every backend, interleaved; min wall time of each."""
     op0 = demos.select(demos.group_indices("operator")[demos.episode_meta[0]["operator"]])
     setups = {
-        "sequential, 1 thread": dict(backend="sequential", n_jobs=1, num_threads=1),
-        "ensemble, 1 thread": dict(backend="ensemble", n_jobs=1, num_threads=1),
-        "sequential, 2 workers x 1 thread": dict(backend="sequential", n_jobs=2, num_threads=1),
-        "ensemble, 2 workers x 1 thread": dict(backend="ensemble", n_jobs=2, num_threads=1),
+        "sequential, 1 thread": dict(training="sequential", n_jobs=1, num_threads=1),
+        "ensemble, 1 thread": dict(training="ensemble", n_jobs=1, num_threads=1),
+        "sequential, 2 workers x 1 thread": dict(training="sequential", n_jobs=2, num_threads=1),
+        "ensemble, 2 workers x 1 thread": dict(training="ensemble", n_jobs=2, num_threads=1),
     }
     if two_threads:
-        setups["sequential, 2 threads"] = dict(backend="sequential", n_jobs=1, num_threads=2)
+        setups["sequential, 2 threads"] = dict(training="sequential", n_jobs=1, num_threads=2)
     times: dict[str, list[float]] = {name: [] for name in setups}
     predictions: dict[str, np.ndarray] = {}
     for _ in range(repeats):
@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             results["paper_scale"][kind] = {
                 "seconds": seconds,
-                "backend": cv.backend,
+                "training": cv.training,
                 "models": int(cv.train_errors.size),
                 "scored_frames": int(scored.sum()),
                 "mean_train_error": float(np.nanmean(cv.train_errors)),
@@ -230,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
                 "auroc_obstructive": score_auroc,
             }
             print(
-                f"  {kind:5s} {seconds:7.1f} s  backend={cv.backend}  "
+                f"  {kind:5s} {seconds:7.1f} s  training={cv.training}  "
                 f"{cv.train_errors.size} models, {int(scored.sum())} frames scored; "
                 f"train error {np.nanmean(cv.train_errors):.4f}, "
                 f"test error {np.nanmean(cv.test_errors):.4f}, "

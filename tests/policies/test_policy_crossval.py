@@ -95,9 +95,9 @@ def test_heldout_prediction_comes_from_a_model_that_never_saw_the_episode(outlie
 
 def test_ensemble_and_sequential_give_the_same_models(outlier_demos):
     kwargs = dict(n_folds=4, seed=1, train_kwargs={"iterations": 120, "batch_size": 16})
-    ens = cross_val_predict(outlier_demos, "mlp", backend="ensemble", **kwargs)
-    seq = cross_val_predict(outlier_demos, "mlp", backend="sequential", **kwargs)
-    assert ens.backend == "ensemble" and seq.backend == "sequential"
+    ens = cross_val_predict(outlier_demos, "mlp", training="ensemble", **kwargs)
+    seq = cross_val_predict(outlier_demos, "mlp", training="sequential", **kwargs)
+    assert ens.training == "ensemble" and seq.training == "sequential"
     np.testing.assert_array_equal(ens.fold, seq.fold)
     np.testing.assert_allclose(ens.heldout_predictions, seq.heldout_predictions, atol=1e-4)
     np.testing.assert_allclose(ens.loss_curves, seq.loss_curves, rtol=1e-4, atol=1e-6)
@@ -135,9 +135,46 @@ def test_callable_factory_and_per_episode_labels(outlier_demos):
 
 def test_joblib_workers_match_in_process(outlier_demos):
     kwargs = dict(n_folds=3, seed=0, train_kwargs={"iterations": 40, "batch_size": 16})
-    local = cross_val_predict(outlier_demos, "mlp", backend="sequential", **kwargs)
-    workers = cross_val_predict(outlier_demos, "mlp", backend="sequential", n_jobs=2, **kwargs)
-    np.testing.assert_allclose(local.heldout_predictions, workers.heldout_predictions, atol=1e-5)
+    local = cross_val_predict(outlier_demos, "mlp", training="sequential", **kwargs)
+    workers = cross_val_predict(outlier_demos, "mlp", training="sequential", n_jobs=2, **kwargs)
+    np.testing.assert_array_equal(local.heldout_predictions, workers.heldout_predictions)
+
+
+def test_tasks_do_not_depend_on_n_jobs_with_ensembles(outlier_demos):
+    # a task is the fold models of one group, whatever n_jobs: the batched ensembles are the
+    # same, so the numbers are bit-identical (not only close)
+    kwargs = dict(n_folds=3, seed=0, groups="operator", train_kwargs={"iterations": 40})
+    one = cross_val_predict(outlier_demos, "mlp", training="ensemble", **kwargs)
+    two = cross_val_predict(outlier_demos, "mlp", training="ensemble", n_jobs=2, **kwargs)
+    assert one.extra["tasks"] == 2 and one.backend == {"backend": "local", "n_jobs": 1}
+    np.testing.assert_array_equal(one.heldout_predictions, two.heldout_predictions)
+    np.testing.assert_array_equal(one.train_errors, two.train_errors)
+
+
+def test_predict_rows_keeps_the_policy_mode(outlier_demos):
+    from demosift.policies.runtime import as_tensor
+    from demosift.policies.training import predict_rows
+
+    policy = MLPPolicy.from_demos(outlier_demos)
+    x = as_tensor(np.asarray(outlier_demos.frames("state")))
+    policy.eval()
+    predict_rows(policy, x, np.arange(10))
+    assert not policy.training
+    policy.train()
+    predict_rows(policy, x, np.arange(10))
+    assert policy.training
+
+
+def test_old_backend_values_point_to_training(outlier_demos):
+    with pytest.raises(ConfigError, match="training='ensemble'"):
+        cross_val_predict(outlier_demos, "mlp", backend="ensemble")
+
+
+def test_cuda_device_without_a_gpu_is_a_clear_error(outlier_demos):
+    if torch.cuda.is_available():
+        pytest.skip("a GPU is present: the error path cannot be exercised")
+    with pytest.raises(ConfigError, match="no CUDA GPU"):
+        cross_val_predict(outlier_demos, "mlp", device="cuda")
 
 
 def test_progress_reaches_the_total(outlier_demos):

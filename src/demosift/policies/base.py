@@ -199,7 +199,15 @@ class Policy(nn.Module):
 
     # ----------------------------------------------------------------- using it
     def observations_of(self, demos: Any) -> np.ndarray:
-        """The dataset's frames for :attr:`obs_key`, checked against this policy."""
+        """The dataset's frames for :attr:`obs_key` (in memory), checked against this policy."""
+        self.check_dataset(demos)
+        return demos.frames(self.obs_key)
+
+    def check_dataset(self, demos: Any) -> None:
+        """Raise :class:`DatasetError` unless the dataset's frames and actions fit this policy.
+
+        Reads shapes and dtypes only (lazy frames stay on disk).
+        """
         frames = demos.observations.get(self.obs_key)
         if frames is None:
             raise DatasetError(
@@ -217,7 +225,6 @@ class Policy(nn.Module):
                 path=demos.source,
                 key="actions",
             )
-        return demos.frames(self.obs_key)
 
     @torch.no_grad()
     def predict(self, observations: Any, *, batch_size: int = 1024) -> np.ndarray:

@@ -10,8 +10,11 @@ Glossary (Chuck et al. 2017, section VI-A and Algorithm 1): ``K`` -> ``n_folds``
 ``heldout_predictions``, ``||CONTROLS(l) - D(l)||^2`` -> ``cv_error``. The paper trains one policy
 per operator with 12 folds of 5 trajectories (K = 11): ``groups="operator"``.
 
-The fold models are independent and are trained concurrently: as one batched ensemble, in
-``n_jobs`` worker processes, or both (see :mod:`demosift.policies.ensemble`).
+The fold models are independent. They are trained in tasks (the fold models of one group, at
+most ``max_ensemble`` per task), each task as one batched ensemble or one model after another
+(``training``, see :mod:`demosift.policies.ensemble`), the tasks on a backend: this process,
+``n_jobs`` local worker processes, or a Ray cluster (:mod:`demosift.backends`). The same seeds
+give the same numbers on every backend.
 """
 
 from __future__ import annotations
@@ -24,12 +27,20 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
+from demosift.backends import Backend, DatasetRef, LocalBackend, get_backend
 from demosift.data.demonstrations import assign_folds
+from demosift.data.frames import take_rows
 from demosift.errors import ConfigError, DatasetError
 from demosift.policies.base import Policy
 from demosift.policies.config import DEFAULT_NUM_THREADS, TrainConfig
 from demosift.policies.factory import PolicyFactory, as_factory
-from demosift.policies.runtime import as_tensor, available_cpus, derive_seeds, torch_threads
+from demosift.policies.runtime import (
+    as_tensor,
+    available_cpus,
+    derive_seeds,
+    resolve_device,
+    torch_threads,
+)
 from demosift.policies.training import (
     BACKENDS,
     ProgressCallback,
@@ -38,7 +49,7 @@ from demosift.policies.training import (
     squared_error,
 )
 
-BackendChoice = Literal["auto", "ensemble", "sequential"]
+TrainingChoice = Literal["auto", "ensemble", "sequential"]
 #: Fold models trained in one batched ensemble at most (bounds memory; speed saturates earlier).
 DEFAULT_MAX_ENSEMBLE = 32
 
@@ -71,8 +82,14 @@ class CrossValPrediction:
         ``G x K``: mean ``cv_error`` over each fold's held-out frames.
     loss_curves
         ``G x K x iterations`` minibatch losses.
-    n_folds, holdout_test_fold, seed, groups, config, policy_config, backend, n_jobs, seconds
-        How it was computed (``seconds``: wall time of training and prediction).
+    n_folds, holdout_test_fold, seed, groups, config, policy_config, training, n_jobs, seconds
+        How it was computed (``training``: ``"ensemble"`` or ``"sequential"``; ``seconds``: wall
+        time of training and prediction).
+    backend
+        Where the tasks ran (:meth:`demosift.backends.Backend.describe`).
+    extra
+        ``tasks`` (how many), ``task_seconds``, ``task_memory_bytes`` (the per-task bound
+        declared to the scheduler), ``device``.
     """
 
     heldout_predictions: np.ndarray
@@ -91,9 +108,10 @@ class CrossValPrediction:
     groups: str | None
     config: TrainConfig
     policy_config: dict[str, Any]
-    backend: str
+    training: str
     n_jobs: int
     seconds: float
+    backend: dict[str, Any] = field(default_factory=lambda: {"backend": "local"})
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -119,8 +137,10 @@ class CrossValPrediction:
             "episode_fold": self.fold.tolist(),
             "train": self.config.to_dict(),
             "policy": self.policy_config,
+            "training": self.training,
             "backend": self.backend,
             "n_jobs": self.n_jobs,
+            **{k: v for k, v in self.extra.items() if k != "task_seconds"},
             "train_errors": self.train_errors.tolist(),
             "test_errors": np.where(np.isnan(self.test_errors), None, self.test_errors).tolist(),
             "heldout_errors": self.heldout_errors.tolist(),
@@ -137,6 +157,91 @@ class _FoldJob:
     test_rows: np.ndarray
     init_seed: int
     batch_seed: int
+
+
+@dataclass
+class _InMemory:
+    """The dataset itself, for tasks that run in this process (nothing is copied)."""
+
+    demos: Any
+
+    def load(self) -> Any:
+        return self.demos
+
+
+@dataclass
+class FoldTask:
+    """One task of cross-validated prediction: some fold models of one group.
+
+    ``jobs`` hold row positions *within* ``rows`` (the group's flat frame rows, the only rows
+    the task reads); ``data`` is the dataset (in this process) or a
+    :class:`~demosift.backends.DatasetRef` that the worker opens itself.
+    """
+
+    group: int
+    jobs: list[_FoldJob]
+    rows: np.ndarray
+    data: Any
+    template: Policy
+    config: TrainConfig
+    training: str
+    max_ensemble: int | None
+    num_threads: int | None
+    device: str
+
+
+@dataclass
+class FoldTaskResult:
+    """What a :class:`FoldTask` sends back: numbers only (no models, no frames)."""
+
+    heldout_predictions: list[np.ndarray]
+    train_errors: list[float]
+    test_errors: list[float]
+    heldout_errors: list[float]
+    curves: list[np.ndarray]
+    seconds: float
+
+
+def run_fold_task(task: FoldTask) -> FoldTaskResult:
+    """Train a task's fold models on its group's frames and predict their held-out frames.
+
+    A pure function of the task: the same payload gives the same numbers on any backend (with
+    the same torch thread count, on the same kind of CPU).
+    """
+    start = time.perf_counter()
+    demos = task.data.load()
+    obs = demos.observations[task.template.obs_key]
+    device = torch.device(task.device)
+    with torch_threads(task.num_threads):
+        # only the group's rows are read (lazily from an HDF5 file's per-episode datasets)
+        x = as_tensor(np.asarray(take_rows(obs, task.rows))).to(device)
+        y = as_tensor(np.asarray(demos.actions)[task.rows].astype(np.float32)).to(device)
+        policies = [task.template.clone(seed=j.init_seed).to(device) for j in task.jobs]
+        curves = fit_policies(
+            policies, x, y, [j.train_rows for j in task.jobs], [j.batch_seed for j in task.jobs],
+            task.config, backend=task.training, max_ensemble=task.max_ensemble,
+        )  # fmt: skip
+        out = FoldTaskResult([], [], [], [], list(curves), 0.0)
+        batch = task.config.eval_batch_size
+        for job, policy in zip(task.jobs, policies):
+            pred = predict_rows(policy, x, job.heldout_rows, batch)
+            out.heldout_predictions.append(pred.cpu().numpy())
+            out.heldout_errors.append(_mean_error(pred, y, job.heldout_rows))
+            out.train_errors.append(
+                _mean_error(predict_rows(policy, x, job.train_rows, batch), y, job.train_rows)
+            )
+            out.test_errors.append(
+                _mean_error(predict_rows(policy, x, job.test_rows, batch), y, job.test_rows)
+                if len(job.test_rows)
+                else float("nan")
+            )
+    out.seconds = time.perf_counter() - start
+    return out
+
+
+def _mean_error(pred: torch.Tensor, y: torch.Tensor, rows: np.ndarray) -> float:
+    target = y[torch.as_tensor(rows, device=y.device)]
+    return float(squared_error(pred, target).mean())
 
 
 def _episode_rows(starts: np.ndarray, lengths: np.ndarray, episodes: np.ndarray) -> np.ndarray:
@@ -217,35 +322,83 @@ def _plan(
     return fold, jobs
 
 
-def _train_chunk(
-    policies: list[Policy],
-    x: Any,
-    y: Any,
-    row_sets: list[np.ndarray],
-    batch_seeds: list[int],
-    config: TrainConfig,
-    backend: str,
-    max_ensemble: int | None,
-    n_threads: int | None,
-) -> tuple[list[dict[str, torch.Tensor]], list[np.ndarray]]:
-    """Train some fold models (runs in a joblib worker when ``n_jobs > 1``)."""
-    with torch_threads(n_threads):
-        xt = x if isinstance(x, torch.Tensor) else as_tensor(x)
-        yt = y if isinstance(y, torch.Tensor) else as_tensor(y)
-        curves = fit_policies(
-            policies, xt, yt, row_sets, batch_seeds, config, backend=backend,
-            max_ensemble=max_ensemble,
-        )  # fmt: skip
-    return [p.state_dict() for p in policies], curves
+def _local_rows(group_rows: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Positions of ``rows`` inside the sorted ``group_rows``."""
+    return np.searchsorted(group_rows, rows).astype(np.int64)
 
 
-def resolve_backend(backend: str, policy: Policy) -> str:
-    """``"auto"`` -> the policy class's faster backend (:attr:`Policy.preferred_backend`)."""
-    if backend == "auto":
+def _tasks(
+    jobs: list[_FoldJob],
+    episode_rows: np.ndarray,
+    models_per_task: int,
+) -> list[tuple[int, np.ndarray, list[_FoldJob]]]:
+    """Split the fold models into tasks: consecutive folds of one group, at most
+    ``models_per_task`` each.
+
+    The split depends only on the plan, never on the backend or on ``n_jobs``, so every backend
+    trains the same batched ensembles and gets the same numbers.
+    """
+    tasks = []
+    for g in sorted({j.group for j in jobs}):
+        group_jobs = [j for j in jobs if j.group == g]
+        rows = episode_rows[g]
+        for start in range(0, len(group_jobs), models_per_task):
+            part = group_jobs[start : start + models_per_task]
+            local = [
+                _FoldJob(
+                    group=j.group,
+                    fold=j.fold,
+                    train_rows=_local_rows(rows, j.train_rows),
+                    heldout_rows=_local_rows(rows, j.heldout_rows),
+                    test_rows=_local_rows(rows, j.test_rows),
+                    init_seed=j.init_seed,
+                    batch_seed=j.batch_seed,
+                )
+                for j in part
+            ]
+            tasks.append((g, rows, local))
+    return tasks
+
+
+def _frame_nbytes(demos: Any, key: str) -> int:
+    arr = demos.observations[key]
+    return int(np.prod(arr.shape[1:], dtype=np.int64)) * np.dtype(arr.dtype).itemsize
+
+
+def task_memory_bytes(n_rows: int, frame_nbytes: int, n_models: int, policy: Policy) -> int:
+    """The memory bound of one fold task, as declared to the scheduler.
+
+    The task holds its group's frames (uint8 images are kept as uint8) and actions, one
+    minibatch-sized float copy per model, and per model its weights, gradients and Adam's two
+    moments (4 copies of the parameters), plus 256 MiB for the interpreter and torch.
+    """
+    params = sum(p.numel() for p in policy.parameters())
+    return int(n_rows * (frame_nbytes + 64) + n_models * 16 * params + (256 << 20))
+
+
+def resolve_training(training: str, policy: Policy) -> str:
+    """``"auto"`` -> the policy class's faster way (:attr:`Policy.preferred_backend`)."""
+    if training == "auto":
         return policy.preferred_backend
-    if backend not in BACKENDS:
-        raise ConfigError(f"backend must be 'auto' or one of {BACKENDS}, got {backend!r}")
-    return backend
+    if training not in BACKENDS:
+        raise ConfigError(f"training must be 'auto' or one of {BACKENDS}, got {training!r}")
+    return training
+
+
+#: Kept for callers of the old name.
+resolve_backend = resolve_training
+
+
+def _data_for(demos: Any, runner: Backend) -> Any:
+    """How tasks get the dataset: itself in this process, else a reference to its file."""
+    if isinstance(runner, LocalBackend):
+        if runner.in_process:
+            return _InMemory(demos)
+        try:
+            return DatasetRef.of(demos)
+        except ConfigError:  # built in memory: joblib pickles it to the workers
+            return _InMemory(demos)
+    return DatasetRef.of(demos)
 
 
 def cross_val_predict(
@@ -257,10 +410,12 @@ def cross_val_predict(
     train_kwargs: Mapping[str, Any] | TrainConfig | None = None,
     groups: str | Sequence[Any] | None = None,
     holdout_test_fold: bool = True,
-    backend: BackendChoice = "auto",
+    training: TrainingChoice = "auto",
+    backend: str | Backend = "local",
     n_jobs: int = 1,
     num_threads: int | None = DEFAULT_NUM_THREADS,
     max_ensemble: int | None = DEFAULT_MAX_ENSEMBLE,
+    device: str = "cpu",
     progress: ProgressCallback | None = None,
 ) -> CrossValPrediction:
     """Predict every training-fold frame with a policy that never saw its episode.
@@ -277,8 +432,7 @@ def cross_val_predict(
         ``K``, the number of training folds (default 11, the paper's 12 folds minus the test fold).
     seed
         Seeds the fold assignment, each fold model's initial weights and its minibatch order.
-        Fold model ``(group g, fold k)`` gets seeds derived from ``(seed, g, k)`` alone, so its
-        result does not depend on the backend or on which other models train beside it.
+        Fold model ``(group g, fold k)`` gets seeds derived from ``(seed, g, k)`` alone.
     train_kwargs
         :class:`~demosift.policies.TrainConfig` fields (``iterations``, ``batch_size``, ``lr``,
         ...) or a ``TrainConfig``; unset fields keep the documented defaults.
@@ -288,20 +442,29 @@ def cross_val_predict(
     holdout_test_fold
         True (the paper): ``K + 1`` folds, the last held out as a test set and not predicted
         (NaN). False: ``K`` folds, every frame predicted.
+    training
+        How the fold models of one task train together: ``"ensemble"`` (one batched model),
+        ``"sequential"`` (one after another) or ``"auto"`` (the faster of the two for this
+        policy class, as measured by ``benchmarks/bench_crossval.py``).
     backend
-        How the fold models train together: ``"ensemble"`` (one batched model), ``"sequential"``
-        (one after another) or ``"auto"`` (the faster of the two for this policy class, as
-        measured by ``benchmarks/bench_crossval.py``).
+        Where the tasks run: ``"local"`` (this machine, ``n_jobs`` processes), ``"ray"`` (a Ray
+        cluster: ``RAY_ADDRESS`` or a new local instance) or a
+        :class:`~demosift.backends.Backend` (``RayBackend(address="auto")``). A task is the fold
+        models of one group (at most ``max_ensemble``); the split never depends on the backend,
+        so every backend returns the same numbers. Distributed workers read the dataset from
+        its file (see :class:`~demosift.backends.DatasetRef`), only their group's rows.
     n_jobs
-        Worker processes (joblib, loky); each trains a share of the fold models.
+        Worker processes of the local backend.
     num_threads
-        Torch intra-op threads per process while training and predicting (default 1, measured
-        fastest here: :data:`~demosift.policies.config.DEFAULT_NUM_THREADS`). None: leave
-        torch's setting in-process, and give each worker ``available CPUs // n_jobs``.
+        Torch intra-op threads per task (default 1, measured fastest here:
+        :data:`~demosift.policies.config.DEFAULT_NUM_THREADS`). None: torch's setting.
     max_ensemble
-        At most this many models in one batched ensemble (memory bound).
+        At most this many fold models in one task (and one batched ensemble).
+    device
+        ``"cpu"``, ``"cuda"`` (``"cuda:1"``...) or ``"auto"`` (cuda when available): where
+        each task trains and predicts. Results on a GPU differ from CPU ones in the last bits.
     progress
-        Called as ``progress(model_iterations_done, total)`` during training.
+        Called as ``progress(model_iterations_done, total)`` as tasks finish.
 
     Returns
     -------
@@ -311,63 +474,61 @@ def cross_val_predict(
     ----------
     Chuck et al. 2017, section VI-A and Algorithm 1.
     """
+    if backend in BACKENDS or backend == "auto":
+        raise ConfigError(
+            f"backend={backend!r} now names where tasks run ('local' or 'ray'); pass "
+            f"training={backend!r} for how fold models train together"
+        )
     if int(n_folds) < 2:
         raise ConfigError(f"n_folds must be at least 2 (train on K - 1 folds), got {n_folds}")
     if int(n_jobs) < 1:
         raise ConfigError(f"n_jobs must be at least 1, got {n_jobs}")
     n_folds, n_jobs = int(n_folds), int(n_jobs)
     config = TrainConfig.from_kwargs(train_kwargs)
+    used_device = resolve_device(device)
     factory: Callable[[Any], Policy] = as_factory(make_policy)
     template = factory(demos)
     if not isinstance(template, Policy):
         raise ConfigError(f"make_policy returned {type(template).__name__}, not a Policy")
-    used_backend = resolve_backend(backend, template)
+    template.check_dataset(demos)
+    used_training = resolve_training(training, template)
     names, episode_group = _groups_of(demos, groups)
     fold, jobs = _plan(demos, names, episode_group, n_folds, int(seed), holdout_test_fold)
+    runner = get_backend(backend, n_jobs=n_jobs)
+    threads = num_threads
+    if threads is None and isinstance(runner, LocalBackend) and not runner.in_process:
+        threads = max(1, available_cpus() // n_jobs)
 
     start = time.perf_counter()
-    x_np = template.observations_of(demos)
-    y_np = np.asarray(demos.actions, dtype=np.float32)
-    policies = [template.clone(seed=job.init_seed) for job in jobs]
-    row_sets = [job.train_rows for job in jobs]
-    batch_seeds = [job.batch_seed for job in jobs]
-    if n_jobs == 1:
-        x, y = as_tensor(x_np), as_tensor(y_np)
-        with torch_threads(num_threads):
-            curves = fit_policies(
-                policies, x, y, row_sets, batch_seeds, config, backend=used_backend,
-                max_ensemble=max_ensemble, progress=progress,
-            )  # fmt: skip
-    else:
-        from joblib import Parallel, delayed
+    starts, lengths = demos.episode_starts, demos.episode_lengths
+    group_rows = [
+        _episode_rows(starts, lengths, np.flatnonzero(episode_group == g))
+        for g in range(len(names))
+    ]
+    per_task = len(jobs) if max_ensemble is None else max(1, int(max_ensemble))
+    planned = _tasks(jobs, group_rows, per_task)
+    data = _data_for(demos, runner)
+    payloads = [
+        FoldTask(g, task_jobs, rows, data, template, config, used_training, max_ensemble,
+                 threads, used_device)
+        for g, rows, task_jobs in planned
+    ]  # fmt: skip
+    frame_bytes = _frame_nbytes(demos, template.obs_key)
+    memory = max(
+        task_memory_bytes(len(rows), frame_bytes, len(task_jobs), template)
+        for _, rows, task_jobs in planned
+    )
+    models_done = np.cumsum([len(t[2]) for t in planned]) * config.iterations
 
-        threads = num_threads if num_threads is not None else max(1, available_cpus() // n_jobs)
-        chunks = [c for c in np.array_split(np.arange(len(jobs)), n_jobs) if len(c)]
-        tasks = (
-            delayed(_train_chunk)(
-                [policies[i] for i in c],
-                x_np,
-                y_np,
-                [row_sets[i] for i in c],
-                [batch_seeds[i] for i in c],
-                config,
-                used_backend,
-                max_ensemble,
-                threads,
-            )  # fmt: skip
-            for c in chunks
-        )
-        results = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")(tasks)
-        curves = [np.zeros(0)] * len(jobs)
-        done = 0
-        for c, (states, chunk_curves) in zip(chunks, results):
-            for i, state, curve in zip(c, states, chunk_curves):
-                policies[i].load_state_dict(state)
-                curves[i] = curve
-            done += len(c) * config.iterations
-            if progress is not None:
-                progress(done, len(jobs) * config.iterations)
-        x, y = as_tensor(x_np), as_tensor(y_np)
+    def tick(done: int, _total: int) -> None:
+        if progress is not None:
+            progress(int(models_done[done - 1]), len(jobs) * config.iterations)
+
+    try:
+        results = runner.map(run_fold_task, payloads, memory=memory, progress=tick)
+    finally:
+        if runner is not backend:
+            runner.close()
 
     n_groups = len(names)
     heldout = np.full((demos.n_frames, demos.action_dim), np.nan, dtype=np.float32)
@@ -375,19 +536,18 @@ def cross_val_predict(
     test_errors = np.full((n_groups, n_folds), np.nan)
     heldout_errors = np.full((n_groups, n_folds), np.nan)
     loss_curves = np.zeros((n_groups, n_folds, config.iterations), dtype=np.float32)
-    with torch_threads(num_threads):
-        for job, policy, curve in zip(jobs, policies, curves):
-            g, k = job.group, job.fold
-            loss_curves[g, k] = curve
-            pred = predict_rows(policy, x, job.heldout_rows, config.eval_batch_size)
-            heldout[job.heldout_rows] = pred.numpy()
-            heldout_errors[g, k] = float(squared_error(pred, y[job.heldout_rows]).mean())
-            pred = predict_rows(policy, x, job.train_rows, config.eval_batch_size)
-            train_errors[g, k] = float(squared_error(pred, y[job.train_rows]).mean())
-            if len(job.test_rows):
-                pred = predict_rows(policy, x, job.test_rows, config.eval_batch_size)
-                test_errors[g, k] = float(squared_error(pred, y[job.test_rows]).mean())
+    task_seconds = []
+    for (g, rows, task_jobs), res in zip(planned, results):
+        task_seconds.append(res.seconds)
+        for i, job in enumerate(task_jobs):
+            k = job.fold
+            heldout[rows[job.heldout_rows]] = res.heldout_predictions[i]
+            heldout_errors[g, k] = res.heldout_errors[i]
+            train_errors[g, k] = res.train_errors[i]
+            test_errors[g, k] = res.test_errors[i]
+            loss_curves[g, k] = res.curves[i]
     seconds = time.perf_counter() - start
+    y_np = np.asarray(demos.actions, dtype=np.float32)
     cv_error = np.sum((heldout.astype(np.float64) - y_np) ** 2, axis=1)
     return CrossValPrediction(
         heldout_predictions=heldout,
@@ -406,7 +566,14 @@ def cross_val_predict(
         groups=groups if isinstance(groups, str) or groups is None else "labels",
         config=config,
         policy_config=template.config,
-        backend=used_backend,
+        training=used_training,
         n_jobs=n_jobs,
         seconds=seconds,
+        backend=runner.describe(),
+        extra={
+            "tasks": len(payloads),
+            "task_seconds": task_seconds,
+            "task_memory_bytes": memory,
+            "device": used_device,
+        },
     )

@@ -48,7 +48,7 @@ def fit_ensemble(
     optimizer = torch.optim.Adam(
         list(params.values()), lr=config.lr, weight_decay=config.weight_decay, fused=True
     )
-    curves = torch.empty(iterations, len(policies))
+    curves = torch.empty(iterations, len(policies), device=x.device)
     every = max(1, iterations // 100)
     for i in range(iterations):
         rows = stacked[i]
@@ -64,4 +64,5 @@ def fit_ensemble(
         for k, policy in enumerate(policies):
             for name, param in policy.named_parameters():
                 param.copy_(params[name][k])
+    curves = curves.cpu()
     return [curves[:, k].numpy().copy() for k in range(len(policies))]

@@ -76,3 +76,25 @@ def derive_seeds(seed: int, *path: int) -> tuple[int, int]:
     """
     state = np.random.SeedSequence([int(seed), *map(int, path)]).generate_state(2)
     return int(state[0] & 0x7FFFFFFF), int(state[1] & 0x7FFFFFFF)
+
+
+def resolve_device(device: str | torch.device | None = "cpu") -> str:
+    """``"cpu"``, ``"cuda"``, ``"cuda:N"`` or ``"auto"`` (cuda when available) -> a device name.
+
+    Raises :class:`~demosift.errors.ConfigError` for a CUDA device on a machine without one.
+    """
+    from demosift.errors import ConfigError
+
+    name = "cpu" if device is None else str(device)
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name.startswith("cuda"):
+        if not torch.cuda.is_available():
+            raise ConfigError(
+                f"device={name!r} but torch sees no CUDA GPU here (torch {torch.__version__}); "
+                "use --device cpu, or install a CUDA build of torch on a machine with a GPU"
+            )
+        return name
+    if name != "cpu":
+        raise ConfigError(f"device must be 'cpu', 'cuda', 'cuda:N' or 'auto', got {name!r}")
+    return name

@@ -121,7 +121,7 @@ def _fit_one(
         policy.parameters(), lr=config.lr, weight_decay=config.weight_decay, fused=True
     )
     iterations = len(schedule)
-    curve = torch.empty(iterations)
+    curve = torch.empty(iterations, device=x.device)
     every = _report_every(iterations)
     policy.train()
     for i in range(iterations):
@@ -133,7 +133,7 @@ def _fit_one(
         curve[i] = loss.detach()
         if (i + 1) % every == 0 or i + 1 == iterations:
             tick(i + 1)
-    return curve.numpy()
+    return curve.cpu().numpy()
 
 
 def fit_policies(
@@ -191,9 +191,9 @@ def fit_policies(
     for policy, rows, seed in zip(policies, row_sets, batch_seeds):
         rows = np.asarray(rows, dtype=np.int64)
         order = batch_schedule(len(rows), config.iterations, config.batch_size, int(seed))
-        schedules.append(torch.from_numpy(rows[order]))
+        schedules.append(torch.from_numpy(rows[order]).to(x.device))
         if type(policy).fit_normalization is not Policy.fit_normalization:
-            policy.fit_normalization(x[torch.from_numpy(rows)])
+            policy.fit_normalization(x[torch.from_numpy(rows).to(x.device)])
     curves: list[np.ndarray] = []
     if backend == "sequential":
         for policy, schedule in zip(policies, schedules):
@@ -229,13 +229,20 @@ def training_frames(policy: Policy, demos: Any) -> tuple[torch.Tensor, torch.Ten
 def predict_rows(
     policy: Policy, x: torch.Tensor, rows: np.ndarray, batch_size: int = 1024
 ) -> torch.Tensor:
-    """The policy's controls for rows of ``x`` (eval mode, no gradients), as a tensor."""
+    """The policy's controls for rows of ``x`` (eval mode, no gradients), as a tensor.
+
+    The policy's train/eval mode is restored afterwards. ``x``, the policy and the result share
+    one device.
+    """
+    was_training = policy.training
     policy.eval()
-    idx = torch.as_tensor(np.asarray(rows, dtype=np.int64))
-    parts = [policy(x[idx[i : i + batch_size]]) for i in range(0, len(idx), batch_size)]
-    policy.train()
+    try:
+        idx = torch.as_tensor(np.asarray(rows, dtype=np.int64), device=x.device)
+        parts = [policy(x[idx[i : i + batch_size]]) for i in range(0, len(idx), batch_size)]
+    finally:
+        policy.train(was_training)
     if not parts:
-        return torch.zeros((0, policy.action_dim))
+        return torch.zeros((0, policy.action_dim), device=x.device)
     return torch.cat(parts)
 
 
@@ -296,7 +303,7 @@ def train(
         )
         seconds = time.perf_counter() - start
         pred = predict_rows(policy, x, train_rows, cfg.eval_batch_size)
-        error = float(squared_error(pred, y[torch.from_numpy(train_rows)]).mean())
+        error = float(squared_error(pred, y[torch.from_numpy(train_rows).to(y.device)]).mean())
     return TrainResult(
         loss_curve=curve,
         training_error=error,
