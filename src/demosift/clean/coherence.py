@@ -59,7 +59,7 @@ from demosift.data.demonstrations import Demonstrations
 from demosift.data.frames import iter_batches
 from demosift.errors import ConfigError, DatasetError, did_you_mean
 from demosift.stats.graph import components_from_adjacency
-from demosift.stats.ks2d import ks2d_pairwise
+from demosift.stats.ks_graph import ks2d_pairwise_on
 
 __all__ = [
     "CoherenceFilter",
@@ -336,7 +336,16 @@ class CoherenceFilter(CleaningMethod):
     n_jobs
         Threads for the pairwise tests (None = all cores).
     seed
-        Seeds randomised reducers.
+        Seeds randomised reducers (and the sparse graph's random pairs).
+    graph
+        ``"all"`` (the paper: every pair tested) or ``"knn"``: a sparse comparison graph, KS
+        only on each episode's ``n_neighbors`` nearest episodes and a random sample for the
+        median, close to linear in the episodes (:mod:`demosift.clean.coherence_knn`).
+    n_neighbors
+        Nearest episodes tested per episode with ``graph="knn"``.
+    backend
+        Where the tests run: ``"local"``, ``"ray"`` or a :class:`~demosift.backends.Backend`
+        (identical statistics on every backend).
 
     Attributes
     ----------
@@ -369,6 +378,9 @@ class CoherenceFilter(CleaningMethod):
         filter_key: str = "coherent",
         n_jobs: int | None = None,
         seed: int = 0,
+        graph: Literal["all", "knn"] = "all",
+        n_neighbors: int = 10,
+        backend: Any = "local",
     ) -> None:
         self.sensing = sensing
         self.sensing_columns = sensing_columns
@@ -385,9 +397,14 @@ class CoherenceFilter(CleaningMethod):
         self.filter_key = filter_key
         self.n_jobs = n_jobs
         self.seed = seed
+        self.graph = graph
+        self.n_neighbors = n_neighbors
+        self.backend = backend
 
     # ---------------------------------------------------------------- features
     def _check_params(self) -> None:
+        if self.graph not in ("all", "knn"):
+            raise ConfigError(f"graph must be 'all' or 'knn', got {self.graph!r}")
         if self.mode not in ("drop", "mark"):
             raise ConfigError(f"mode must be 'drop' or 'mark', got {self.mode!r}")
         if not 0 < float(self.alpha) < 1:
@@ -491,6 +508,11 @@ class CoherenceFilter(CleaningMethod):
     def score(self, demos: Demonstrations) -> IssueReport:
         """Test all pairs, build the graph and candidate sets; drop or repair nothing."""
         self._check_params()
+        if self.graph == "knn":
+            from demosift.clean.coherence_knn import score_knn
+
+            self.report_ = score_knn(self, demos)
+            return self.report_
         n = demos.n_episodes
         if self.group_by is None:
             groups = {None: np.arange(n)}
@@ -508,7 +530,7 @@ class CoherenceFilter(CleaningMethod):
         for value, members in groups.items():
             sub = demos if self.group_by is None else demos.select(members)
             points, feat_info = self.point_sets(sub)
-            pair = ks2d_pairwise(points, n_jobs=self.n_jobs)
+            pair = ks2d_pairwise_on(points, backend=self.backend, n_jobs=self.n_jobs)
             adj, thr = coherence_graph(pair.statistic, pair.pvalue, self.threshold, self.alpha)
             sets = candidate_sets(adj)
             best, why = choose_candidate_set(sets, pair.statistic)

@@ -108,3 +108,45 @@ def _draw_squares(state: np.ndarray, size: int) -> np.ndarray:
     for i, (cx, cy) in enumerate(centres):
         images[i, cy - half : cy + half, cx - half : cx + half] = (220, 40, 40)
     return images
+
+
+def planted_point_sets(
+    n_episodes: int,
+    *,
+    frames: tuple[int, int] = (40, 80),
+    planted_fraction: float = 0.05,
+    seed: int = 0,
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """2-D point sets ``(s_j, a_j)`` of coherent episodes with incoherent ones planted.
+
+    For coherence filtering at scale (:mod:`demosift.stats.ks_graph`). A coherent episode
+    follows ``a = A sin(2 pi s) + noise`` over a sensing value ``s`` that advances at its own
+    speed (``A`` varies per episode); of the planted episodes, half follow the mirrored
+    behaviour ``a = -A sin(2 pi s)`` (together a second coherent set), half act at random around
+    a level of their own (each incoherent with every other episode).
+
+    Returns
+    -------
+    samples
+        ``n_episodes`` arrays of shape (T_i, 2).
+    kind
+        Per episode: 0 coherent, 1 mirrored, 2 random.
+    """
+    rng = np.random.default_rng(seed)
+    kind = np.zeros(n_episodes, np.int64)
+    n_planted = int(round(planted_fraction * n_episodes))
+    planted = rng.choice(n_episodes, n_planted, replace=False)
+    kind[planted[: n_planted // 2]] = 1
+    kind[planted[n_planted // 2 :]] = 2
+    samples = []
+    for k in kind:
+        t = int(rng.integers(frames[0], frames[1] + 1))
+        speed = rng.uniform(0.8, 1.2)
+        s = np.clip(np.linspace(0, 1, t) ** speed + rng.normal(0, 0.02, t), 0, 1)
+        amp = rng.uniform(0.4, 0.6)
+        if k == 2:
+            a = rng.uniform(-0.6, 0.6) + rng.uniform(0.05, 0.3) * rng.standard_normal(t)
+        else:
+            a = (1 if k == 0 else -1) * amp * np.sin(2 * np.pi * s) + rng.normal(0, 0.05, t)
+        samples.append(np.c_[s, a])
+    return samples, kind

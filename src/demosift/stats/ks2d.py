@@ -276,6 +276,51 @@ def _all_pairs(xs, ys, offsets, order_x, order_y, n_chunks):
     return out
 
 
+@njit(cache=True, parallel=True)
+def _listed_pairs(xs, ys, offsets, order_x, order_y, first, second, n_chunks):
+    """D for the listed pairs ``(first[k], second[k])`` (the same arithmetic as ``_all_pairs``).
+
+    Added for sparse comparison graphs (:mod:`demosift.stats.ks_graph`): one pair's D is
+    bit-identical to the one :func:`_all_pairs` computes for it.
+    """
+    n_pairs = first.shape[0]
+    out = np.zeros(n_pairs)
+    n_samples = offsets.shape[0] - 1
+    max_len = 0
+    for s in range(n_samples):
+        length = offsets[s + 1] - offsets[s]
+        if length > max_len:
+            max_len = length
+    size = 2 * max_len
+    chunk = (n_pairs + n_chunks - 1) // n_chunks
+    for c in prange(n_chunks):
+        start = c * chunk
+        stop = min(n_pairs, start + chunk)
+        if start >= stop:
+            continue
+        x = np.empty(size)
+        y = np.empty(size)
+        ox = np.empty(size, np.int64)
+        oy = np.empty(size, np.int64)
+        ranks = np.empty(size, np.int64)
+        tree1 = np.empty(size + 1, np.int64)
+        tree2 = np.empty(size + 1, np.int64)
+        cum1 = np.empty(size + 1, np.int64)
+        cum2 = np.empty(size + 1, np.int64)
+        for k in range(start, stop):
+            i = first[k]
+            j = second[k]
+            n = offsets[i + 1] - offsets[i] + offsets[j + 1] - offsets[j]
+            _merge_orders(xs, offsets, order_x, i, j, x, ox)
+            _merge_orders(ys, offsets, order_y, i, j, y, oy)
+            d1, d2 = _pair_maxima(
+                x[:n], y[:n], offsets[i + 1] - offsets[i], ox[:n], oy[:n],
+                ranks, tree1, tree2, cum1, cum2,
+            )  # fmt: skip
+            out[k] = 0.5 * (d1 + d2)
+    return out
+
+
 def _one_pair(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """(d1, d2) of two validated samples; numpy sorts (introsort), the numba kernel sweeps."""
     n1 = len(a)

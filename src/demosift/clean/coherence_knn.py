@@ -1,0 +1,128 @@
+"""Coherence-based filtering on a sparse comparison graph: ``CoherenceFilter(graph="knn")``.
+
+The same point sets, threshold rule and candidate sets as the all-pairs filter
+(:mod:`demosift.clean.coherence`), but KS tests only on the pairs that
+:func:`demosift.stats.ks_graph.knn_coherence_graph` chooses (nearest episodes in an embedding of
+the point sets, a random sample for the median, a wider search for episodes left outside the
+largest set), so 100,000 episodes take minutes instead of days and no E x E matrix is held.
+
+Report (episode level, method ``"coherence"``): as the all-pairs report, except that ``arrays``
+hold the tested pairs instead of E x E matrices: ``pair_first`` / ``pair_second`` (episode
+positions), ``pair_statistic``, ``pair_p_value``, ``pair_edge``, plus ``candidate_set`` and
+``degree`` per episode; ``scores`` are each episode's mean D over its tested pairs (lower than
+the all-pairs mean, whose partners include every dissimilar episode; compare scores within one
+run only). ``info["groups"][g]["graph"]`` says how many pairs of each kind were tested.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from demosift.clean.base import IssueReport
+from demosift.stats.ks_graph import choose_sparse_set, knn_coherence_graph
+
+
+def score_knn(method: Any, demos: Any) -> IssueReport:
+    """Score ``demos`` with a :class:`~demosift.clean.coherence.CoherenceFilter`'s settings
+    on the sparse graph (its ``n_neighbors``, ``backend``, ``threshold``, ``alpha``, ``seed``).
+    """
+    n = demos.n_episodes
+    groups = (
+        {None: np.arange(n)} if method.group_by is None else demos.group_indices(method.group_by)
+    )
+    set_id = np.full(n, -1, np.int64)
+    kept = np.zeros(n, bool)
+    scores = np.zeros(n)
+    degree = np.zeros(n, np.int64)
+    pair_parts: list[tuple[np.ndarray, ...]] = []
+    all_points: list[np.ndarray | None] = [None] * n
+    all_sets: list[list[int]] = []
+    group_info = []
+    for value, members in groups.items():
+        sub = demos if method.group_by is None else demos.select(members)
+        points, feat_info = method.point_sets(sub)
+        graph = knn_coherence_graph(
+            points,
+            n_neighbors=method.n_neighbors,
+            threshold=method.threshold,
+            alpha=method.alpha,
+            seed=method.seed,
+            backend=method.backend,
+            n_jobs=method.n_jobs,
+        )
+        best, why = choose_sparse_set(graph)
+        first_id = len(all_sets)
+        for k, s in enumerate(graph.sets):
+            set_id[members[s]] = first_id + k
+            all_sets.append([int(members[i]) for i in s])
+        kept[members[graph.sets[best]]] = True
+        scores[members] = graph.scores
+        degree[members] = graph.degree
+        pair_parts.append(
+            (
+                members[graph.first],
+                members[graph.second],
+                graph.statistic,
+                graph.pvalue,
+                graph.is_edge,
+            )
+        )
+        for i, p in zip(members, points):
+            all_points[int(i)] = p
+        group_info.append(
+            {
+                "group": value,
+                "episodes": [int(i) for i in members],
+                "threshold_value": graph.threshold_value,
+                "candidate_sets": [[int(members[i]) for i in s] for s in graph.sets],
+                "kept_set": first_id + best,
+                "kept_episodes": [int(members[i]) for i in graph.sets[best]],
+                "why": why,
+                "n_edges": int(graph.is_edge.sum()),
+                "n_pairs": len(members) * (len(members) - 1) // 2,
+                "graph": graph.info,
+                **feat_info,
+            }
+        )
+    method.points_ = all_points
+    first, second, stat, pval, edge = (np.concatenate(c) for c in zip(*pair_parts))
+    info = {
+        "graph": "knn",
+        "n_neighbors": int(method.n_neighbors),
+        "threshold_rule": method.threshold if isinstance(method.threshold, str) else "value",
+        "alpha": method.alpha if method.threshold == "alpha" else None,
+        "levels": list(method.levels) if method.levels is not None else None,
+        "group_by": method.group_by,
+        "include_time": method.include_time,
+        "reducer": method.reducer if isinstance(method.reducer, str) else repr(method.reducer),
+        "candidate_sets": all_sets,
+        "kept_episodes": np.flatnonzero(kept).tolist(),
+        "groups": group_info,
+        "score": "mean 2-D KS D over the episode's tested pairs (higher = less coherent)",
+    }
+    return IssueReport(
+        method=method.name,
+        level="episode",
+        scores=scores,
+        is_issue=~kept,
+        info=info,
+        arrays={
+            "pair_first": first.astype(np.int64),
+            "pair_second": second.astype(np.int64),
+            "pair_statistic": stat,
+            "pair_p_value": pval,
+            "pair_edge": edge,
+            "candidate_set": set_id,
+            "degree": degree,
+        },
+        summary={
+            "episodes": n,
+            "kept": int(kept.sum()),
+            "removed": int((~kept).sum()),
+            "candidate_sets": len(all_sets),
+            "groups": len(groups),
+            "pairs_tested": int(len(first)),
+        },
+    )
