@@ -278,6 +278,11 @@ class LowConfidenceCorrection(CleaningMethod):
         Worker processes for fold training (default 1: one batched ensemble in-process).
     progress
         Optional ``progress(done, total)`` callback for training.
+    backend
+        Where the fold tasks run: ``"local"`` (default), ``"ray"`` or a
+        :class:`~demosift.backends.Backend` (the same scores on every backend).
+    device
+        ``"cpu"`` (default), ``"cuda"`` or ``"auto"``: where fold models train and predict.
     """
 
     name = "low_confidence"
@@ -298,6 +303,8 @@ class LowConfidenceCorrection(CleaningMethod):
         seed: int = 0,
         n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,
+        backend: Any = "local",
+        device: str = "cpu",
     ) -> None:
         self.n_folds = n_folds
         self.threshold = threshold
@@ -312,6 +319,8 @@ class LowConfidenceCorrection(CleaningMethod):
         self.seed = seed
         self.n_jobs = n_jobs
         self.progress = progress
+        self.backend = backend
+        self.device = device
 
     # --------------------------------------------------------------- validation
     def _check(self) -> ThresholdRule:
@@ -375,6 +384,8 @@ class LowConfidenceCorrection(CleaningMethod):
             holdout_test_fold=bool(self.holdout_test_fold),
             n_jobs=int(self.n_jobs),
             progress=self.progress,
+            backend=self.backend,
+            device=self.device,
         )
         report = self.report_from_predictions(
             demos,

@@ -1,0 +1,72 @@
+"""The Ray backend gives exactly the local backend's numbers (one Ray instance, loopback only).
+
+Runs inside a private network namespace (see ``ray_netns.py``); about 20-30 s, most of it Ray's
+start-up on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from ray_netns import inside_private_netns, rerun_in_private_netns
+
+from demosift.backends import LocalBackend, get_backend
+from demosift.clean.coherence import CoherenceFilter
+from demosift.data.io import load
+from demosift.data.synthetic import make_demos
+from demosift.errors import ConfigError
+from demosift.policies import cross_val_predict
+
+
+def test_get_backend_names_and_errors():
+    assert isinstance(get_backend("local", n_jobs=2), LocalBackend)
+    with pytest.raises(ConfigError, match="Did you mean .ray."):
+        get_backend("rey")
+    with pytest.raises(ConfigError, match="ray only|backend='ray'"):
+        get_backend("local", address="auto")
+
+
+def test_ray_refuses_a_dataset_without_its_file():
+    from demosift.backends import DatasetRef
+
+    demos = make_demos(6, 10, seed=0)
+    with pytest.raises(ConfigError, match="built in memory"):
+        DatasetRef.of(demos)
+
+
+def test_ray_equals_local_for_scoring_and_filtering(request, tmp_path):
+    if not inside_private_netns():
+        rerun_in_private_netns(request.node.nodeid)
+        return
+    import ray
+
+    from demosift.backends import RayBackend
+
+    torch.set_num_threads(1)
+    path = make_demos(30, (20, 30), n_operators=2, outlier_fraction=0.1, seed=5).save(
+        tmp_path / "demos.h5"
+    )
+    demos = load(path)
+    kwargs = dict(n_folds=3, seed=4, groups="operator", train_kwargs={"iterations": 60})
+    local = cross_val_predict(demos, "mlp", **kwargs)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        with RayBackend() as backend:  # joins the session above, leaves it running
+            remote = cross_val_predict(demos, "mlp", backend=backend, **kwargs)
+            np.testing.assert_array_equal(remote.heldout_predictions, local.heldout_predictions)
+            np.testing.assert_array_equal(remote.train_errors, local.train_errors)
+            assert remote.backend["backend"] == "ray" and remote.extra["tasks"] == 2
+            # a dataset changed in memory is not what the workers would read
+            changed = demos.with_actions(np.asarray(demos.actions) * 0.5, step={"step": "t"})
+            with pytest.raises(ConfigError, match="differs from its file"):
+                cross_val_predict(changed, "mlp", backend=backend, **kwargs)
+            for graph in ("all", "knn"):
+                params = dict(n_jobs=1, graph=graph, n_neighbors=4)
+                here = CoherenceFilter(**params).score(demos)
+                there = CoherenceFilter(**params, backend=backend).score(demos)
+                np.testing.assert_array_equal(there.scores, here.scores)
+                assert there.info["candidate_sets"] == here.info["candidate_sets"]
+        assert ray.is_initialized()
+    finally:
+        ray.shutdown()
