@@ -142,6 +142,10 @@ class Policy(nn.Module):
     def fit_normalization(self, obs: torch.Tensor) -> None:
         """Fit input statistics on training observations (default: nothing to fit)."""
 
+    def augment(self, obs: torch.Tensor, shift: int, generator: torch.Generator) -> torch.Tensor:
+        """A training minibatch, augmented (default: unchanged; images: random shifts)."""
+        return obs
+
     def architecture(self) -> dict[str, Any]:
         """The constructor arguments beyond the action box and seed (JSON-able)."""
         return {}

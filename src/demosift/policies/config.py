@@ -53,6 +53,11 @@ class TrainConfig:
         Adam's L2 weight decay (default 0: plain squared L2 loss, as in the paper).
     eval_batch_size
         Frames per forward pass when predicting (memory only; no effect on results).
+    random_shift
+        Image policies: shift each training image by up to this many pixels in x and y
+        (independently per image and step, edges replicated), the random-shift augmentation of
+        DrQ (Kostrikov et al. 2020, 4 pixels at 84 x 84). 0 (default): no augmentation; state
+        policies ignore it. Seeded with the minibatch order.
     """
 
     iterations: int = DEFAULT_ITERATIONS
@@ -60,6 +65,7 @@ class TrainConfig:
     lr: float = DEFAULT_LR
     weight_decay: float = 0.0
     eval_batch_size: int = 1024
+    random_shift: int = 0
 
     def __post_init__(self) -> None:
         for name in ("iterations", "batch_size", "eval_batch_size"):
@@ -71,6 +77,10 @@ class TrainConfig:
             raise ConfigError(f"lr must be positive, got {self.lr!r}")
         if not float(self.weight_decay) >= 0:
             raise ConfigError(f"weight_decay must be non-negative, got {self.weight_decay!r}")
+        shift = self.random_shift
+        if isinstance(shift, bool) or int(shift) != shift or shift < 0:
+            raise ConfigError(f"random_shift must be a non-negative integer, got {shift!r}")
+        object.__setattr__(self, "random_shift", int(shift))
         object.__setattr__(self, "lr", float(self.lr))
         object.__setattr__(self, "weight_decay", float(self.weight_decay))
 

@@ -121,6 +121,21 @@ class ConvPolicy(Policy):
         x = torch.relu(self.fc1(x))
         return self.fc2(x)
 
+    def augment(self, obs: torch.Tensor, shift: int, generator: torch.Generator) -> torch.Tensor:
+        """DrQ's random shift: each image moved by up to ``shift`` pixels, edges replicated.
+
+        Integer shifts drawn from ``generator`` (on the CPU, so CPU and GPU runs draw the same
+        shifts); the result has the input's shape and dtype.
+        """
+        if shift <= 0:
+            return obs
+        b, h, w = obs.shape[:3]
+        offsets = torch.randint(-shift, shift + 1, (2, b), generator=generator).to(obs.device)
+        rows = (torch.arange(h, device=obs.device)[None] + offsets[0][:, None]).clamp_(0, h - 1)
+        cols = (torch.arange(w, device=obs.device)[None] + offsets[1][:, None]).clamp_(0, w - 1)
+        batch = torch.arange(b, device=obs.device)[:, None, None]
+        return obs[batch, rows[:, :, None], cols[:, None, :]]
+
     def ensemble_function(self) -> EnsembleFunction:
         """:meth:`forward` for K stacked models on ``K x B x H x W x 3`` images.
 

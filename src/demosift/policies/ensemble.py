@@ -32,11 +32,13 @@ def fit_ensemble(
     schedules: Sequence[torch.Tensor],
     config: TrainConfig,
     tick: Callable[[int], None] | None = None,
+    generators: Sequence[torch.Generator] | None = None,
 ) -> list[np.ndarray]:
     """Train ``policies`` (in place) together; ``schedules[k]`` holds model k's minibatch rows.
 
-    Every schedule must be ``(iterations, b)`` with the same ``b``. Returns each model's loss
-    curve.
+    Every schedule must be ``(iterations, b)`` with the same ``b``; ``generators[k]`` draws
+    model k's augmentation (``config.random_shift``), as in sequential training. Returns each
+    model's loss curve.
     """
     kinds = {type(p) for p in policies}
     if len(kinds) > 1 or len({repr({**p.config, "seed": 0}) for p in policies}) > 1:
@@ -52,7 +54,15 @@ def fit_ensemble(
     every = max(1, iterations // 100)
     for i in range(iterations):
         rows = stacked[i]
-        pred = batched(params, buffers, x[rows])
+        obs = x[rows]
+        if config.random_shift and generators is not None:
+            obs = torch.stack(
+                [
+                    policies[0].augment(o, config.random_shift, g)
+                    for o, g in zip(obs.unbind(0), generators)
+                ]
+            )
+        pred = batched(params, buffers, obs)
         per_model = (pred - y[rows]).square().sum(dim=-1).mean(dim=-1)
         optimizer.zero_grad(set_to_none=True)
         per_model.sum().backward()

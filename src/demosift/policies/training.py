@@ -109,6 +109,13 @@ def _report_every(iterations: int) -> int:
     return max(1, iterations // 100)
 
 
+def augmentation_generator(batch_seed: int) -> torch.Generator:
+    """The random stream of a model's augmentation (derived from its minibatch seed)."""
+    return torch.Generator().manual_seed(
+        int(np.random.SeedSequence([int(batch_seed), 1]).generate_state(1)[0])
+    )
+
+
 def _fit_one(
     policy: Policy,
     x: torch.Tensor,
@@ -116,6 +123,7 @@ def _fit_one(
     schedule: torch.Tensor,
     config: TrainConfig,
     tick: Callable[[int], None],
+    generator: torch.Generator | None = None,
 ) -> np.ndarray:
     optimizer = torch.optim.Adam(
         policy.parameters(), lr=config.lr, weight_decay=config.weight_decay, fused=True
@@ -126,7 +134,10 @@ def _fit_one(
     policy.train()
     for i in range(iterations):
         rows = schedule[i]
-        loss = squared_error(policy(x[rows]), y[rows]).mean()
+        obs = x[rows]
+        if config.random_shift and generator is not None:
+            obs = policy.augment(obs, config.random_shift, generator)
+        loss = squared_error(policy(obs), y[rows]).mean()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -188,6 +199,7 @@ def fit_policies(
         return tick
 
     schedules = []
+    generators = [augmentation_generator(s) for s in batch_seeds]
     for policy, rows, seed in zip(policies, row_sets, batch_seeds):
         rows = np.asarray(rows, dtype=np.int64)
         order = batch_schedule(len(rows), config.iterations, config.batch_size, int(seed))
@@ -196,8 +208,8 @@ def fit_policies(
             policy.fit_normalization(x[torch.from_numpy(rows).to(x.device)])
     curves: list[np.ndarray] = []
     if backend == "sequential":
-        for policy, schedule in zip(policies, schedules):
-            curves.append(_fit_one(policy, x, y, schedule, config, ticker(1)))
+        for policy, schedule, gen in zip(policies, schedules, generators):
+            curves.append(_fit_one(policy, x, y, schedule, config, ticker(1), gen))
             done_before += config.iterations
         return curves
 
@@ -207,13 +219,16 @@ def fit_policies(
     for start in range(0, len(policies), chunk):
         part = list(policies[start : start + chunk])
         group_schedules = schedules[start : start + chunk]
+        group_gens = generators[start : start + chunk]
         sizes = {s.shape[1] for s in group_schedules}
         if len(sizes) > 1:  # a training set smaller than batch_size: batch sizes differ
-            for policy, schedule in zip(part, group_schedules):
-                curves.append(_fit_one(policy, x, y, schedule, config, ticker(1)))
+            for policy, schedule, gen in zip(part, group_schedules, group_gens):
+                curves.append(_fit_one(policy, x, y, schedule, config, ticker(1), gen))
                 done_before += config.iterations
             continue
-        curves.extend(fit_ensemble(part, x, y, group_schedules, config, ticker(len(part))))
+        curves.extend(
+            fit_ensemble(part, x, y, group_schedules, config, ticker(len(part)), group_gens)
+        )
         done_before += len(part) * config.iterations
     return curves
 
