@@ -77,7 +77,7 @@ def test_check_episode_arrays_direct():
     check_episode_arrays(np.zeros((3, 2)), {"state": np.zeros((3, 1))})
     with pytest.raises(DatasetError, match="episode ep9, key 'state'"):
         check_episode_arrays(np.zeros((3, 2)), {"state": np.zeros((4, 1))}, episode="ep9")
-    with pytest.raises(DatasetError, match="must be numeric"):
+    with pytest.raises(DatasetError, match="must be real numbers"):
         check_episode_arrays(np.array([["a"]]), {})
 
 
@@ -175,6 +175,10 @@ def test_hdf5_out_of_bounds_warns_once_loaded(tmp_path):
     path = demos.save(tmp_path / "d.h5")
     with h5py.File(path, "r+") as f:
         f["data/demo_1/actions"][2, 0] = 3.0
+    with pytest.raises(FormatError, match="edited by another tool"):
+        demosift.load(path)  # demosift's checksum notices the edit
+    with h5py.File(path, "r+") as f:
+        del f["data/demo_1/actions"].attrs["demosift_crc32"]  # the edit was meant
     with pytest.warns(DatasetWarning, match=r"1 frames .* first at episode 1 \(demo_1\), frame 2"):
         demosift.load(path)
 

@@ -106,7 +106,7 @@ def test_knn_filter_equals_all_pairs_on_reach_to_grasp(seed):
     # threshold given and no random pairs, the neighbour search alone must find the same sets
     for g in exact.info["groups"]:
         members = np.asarray(g["episodes"])
-        points = [exact_filter.points_[i] for i in members]
+        points, _ = exact_filter.point_sets(demos.select(members))
         graph = knn_coherence_graph(
             points, n_neighbors=3, threshold=g["threshold_value"], threshold_pairs=0, n_jobs=1
         )

@@ -37,7 +37,6 @@ def score_knn(method: Any, demos: Any) -> IssueReport:
     scores = np.zeros(n)
     degree = np.zeros(n, np.int64)
     pair_parts: list[tuple[np.ndarray, ...]] = []
-    all_points: list[np.ndarray | None] = [None] * n
     all_sets: list[list[int]] = []
     group_info = []
     for value, members in groups.items():
@@ -69,8 +68,6 @@ def score_knn(method: Any, demos: Any) -> IssueReport:
                 graph.is_edge,
             )
         )
-        for i, p in zip(members, points):
-            all_points[int(i)] = p
         group_info.append(
             {
                 "group": value,
@@ -86,7 +83,6 @@ def score_knn(method: Any, demos: Any) -> IssueReport:
                 **feat_info,
             }
         )
-    method.points_ = all_points
     first, second, stat, pval, edge = (np.concatenate(c) for c in zip(*pair_parts))
     info = {
         "graph": "knn",
