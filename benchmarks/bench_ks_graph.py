@@ -6,7 +6,8 @@ Run: ``python benchmarks/bench_ks_graph.py [--sizes 1000,10000,100000] [--exact-
 Data: ``planted_point_sets(E, planted_fraction=0.05)`` (``demosift.data.synthetic``): 2-D point
 sets of 40-80 frames of one coherent behaviour, with 5% planted incoherent episodes (half a
 mirrored behaviour, half random levels). For each size E, in a fresh process that reports its
-peak resident memory: :func:`~demosift.stats.ks_graph.knn_coherence_graph` (10 neighbours,
+peak resident memory and CPU seconds (under contention the CPU time is the steadier
+figure): :func:`~demosift.stats.ks_graph.knn_coherence_graph` (10 neighbours,
 200,000 random pairs for the median, 1 numba thread): seconds per stage, pairs tested, sets;
 and up to ``--exact-up-to`` episodes the all-pairs filter too (``ks2d_pairwise``, 1 thread):
 its time, the ratio, and the adjusted Rand index of the two partitions into candidate sets
@@ -65,7 +66,9 @@ def run(n: int, exact: bool, seed: int) -> dict:
         row["ari"] = float(adjusted_rand_score(labels, graph.labels))
         row["same_kept_set"] = sorted(sets[0]) == sorted(graph.sets[0])
         row["all_pairs_sets"] = len(sets)
-    row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    row["peak_rss_mb"] = usage.ru_maxrss / 1024
+    row["cpu_s"] = usage.ru_utime + usage.ru_stime
     return row
 
 
@@ -91,7 +94,8 @@ def main() -> None:
         line = (
             f"E={n:>7,}: sparse {row['sparse_s']:7.1f} s, {row['pairs_tested']:>10,} of "
             f"{row['all_pairs']:>14,} pairs tested, {row['sets']} sets, kept {row['kept']:,} "
-            f"({row['planted_kept']} planted), peak RSS {row['peak_rss_mb']:,.0f} MB"
+            f"({row['planted_kept']} planted), peak RSS {row['peak_rss_mb']:,.0f} MB, "
+            f"process CPU {row['cpu_s']:.0f} s"
         )
         if "ari" in row:
             ratio = row["all_pairs_s"] / row["sparse_s"]

@@ -73,6 +73,8 @@ def score(path: str, out: str, backend: str) -> dict:
         "save_s": t3 - t2,
         "frames_per_s": demos.n_frames / (t2 - t1),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "cpu_s": resource.getrusage(resource.RUSAGE_SELF).ru_utime
+        + resource.getrusage(resource.RUSAGE_SELF).ru_stime,
         "auroc": float(roc_auc_score(labels, report.scores[ok])),
         "scores_sha": __import__("hashlib")
         .sha1(np.nan_to_num(report.scores).tobytes())
@@ -108,7 +110,8 @@ def main() -> None:
         print(
             f"  {backend}: load {row['load_s']:.1f} s, score {row['score_s']:.1f} s "
             f"({row['frames_per_s']:,.0f} frames/s), save {row['save_s']:.1f} s, "
-            f"peak RSS {row['peak_rss_mb']:,.0f} MB, AUROC {row['auroc']:.3f}, "
+            f"peak RSS {row['peak_rss_mb']:,.0f} MB, process CPU {row['cpu_s']:.0f} s, "
+            f"AUROC {row['auroc']:.3f}, "
             f"{row['scored_frames']:,} of {row['frames']:,} frames scored",
             flush=True,
         )

@@ -18,10 +18,10 @@ joblib.
 """
 
 from demosift.backends.base import Backend, get_backend
-from demosift.backends.dataset import DatasetRef, dataset_fingerprint
+from demosift.backends.dataset import DatasetRef, content_fingerprint
 from demosift.backends.local import LocalBackend
 
-__all__ = ["Backend", "DatasetRef", "LocalBackend", "dataset_fingerprint", "get_backend"]
+__all__ = ["Backend", "DatasetRef", "LocalBackend", "content_fingerprint", "get_backend"]
 
 
 def __getattr__(name: str):  # RayBackend without importing ray at ``import demosift``

@@ -20,11 +20,13 @@ import numpy as np
 from demosift.errors import ConfigError, DatasetError
 
 
-def dataset_fingerprint(demos: Any) -> str:
-    """A short hash of what cross-validation reads besides the frames: episode ends, actions.
+def content_fingerprint(demos: Any) -> str:
+    """A short hash of what a worker reads besides the frames: episode ends, current actions.
 
     Observation frames are not hashed (images may be gigabytes); their keys, shapes and dtypes
-    are.
+    are. (Unlike :func:`demosift.clean.corrections.dataset_fingerprint`, which hashes the
+    *original* actions so that corrections survive a repair, this one changes with any change
+    of the actions: a worker must read exactly the data the driver holds.)
     """
     h = hashlib.blake2b(digest_size=12)
     h.update(np.ascontiguousarray(demos.episode_ends, dtype=np.int64).tobytes())
@@ -55,7 +57,7 @@ class DatasetRef:
     format
         ``"hdf5"``, ``"lerobot"``, ``"npz"`` or None (detected).
     fingerprint
-        :func:`dataset_fingerprint` of the dataset the driver is working on.
+        :func:`content_fingerprint` of the dataset the driver is working on.
     """
 
     path: str
@@ -76,9 +78,9 @@ class DatasetRef:
                 "this dataset was built in memory; save it (demos.save(path)), load it back, "
                 "and pass the loaded dataset (or use backend='local')"
             )
-        ref = cls(str(Path(demos.source).resolve()), format, dataset_fingerprint(demos))
+        ref = cls(str(Path(demos.source).resolve()), format, content_fingerprint(demos))
         on_disk = ref.load(check=False)
-        if dataset_fingerprint(on_disk) != ref.fingerprint:
+        if content_fingerprint(on_disk) != ref.fingerprint:
             raise ConfigError(
                 f"this dataset differs from its file {demos.source} ({demos.n_frames} frames in "
                 f"memory, {on_disk.n_frames} in the file, or changed actions): it was derived "
@@ -98,7 +100,7 @@ class DatasetRef:
                 path=self.path,
             ) from None
         demos = _open(self.path, self.format, mtime)
-        if check and dataset_fingerprint(demos) != self.fingerprint:
+        if check and content_fingerprint(demos) != self.fingerprint:
             raise DatasetError(
                 "the dataset file changed since the run started (fingerprint differs)",
                 path=self.path,
