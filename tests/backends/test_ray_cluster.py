@@ -118,6 +118,32 @@ def test_two_node_cluster_survives_a_killed_node(request, tmp_path):
         )
         np.testing.assert_array_equal(disturbed.train_errors, undisturbed.train_errors)
         np.testing.assert_array_equal(disturbed.loss_curves, undisturbed.loss_curves)
+
+        # the command line on the same cluster (its own driver process): the same scores
+        from demosift.clean import IssueReport
+
+        ray.shutdown()
+        cli = [sys.executable, "-m", "demosift"]
+        common = ["--folds", "3", "--iterations", "50", "--seed", "1"]
+        address = ["--backend", "ray", "--ray-address", f"127.0.0.1:{PORT}"]
+        env = {**os.environ, "PYTHONPATH": SRC}
+        for where, extra in (("local", []), ("ray", address)):
+            out = tmp_path / f"scores_{where}.h5"
+            done = subprocess.run(
+                [*cli, "score", str(path), "-o", str(out), *common, *extra],
+                env=env, capture_output=True, text=True, timeout=600,
+            )  # fmt: skip
+            assert done.returncode == 0, done.stdout + done.stderr
+        local_scores = IssueReport.load(tmp_path / "scores_local.h5")
+        ray_scores = IssueReport.load(tmp_path / "scores_ray.h5")
+        np.testing.assert_array_equal(ray_scores.scores, local_scores.scores)
+        done = subprocess.run(
+            [*cli, "clean", str(path), "-o", str(tmp_path / "kept.h5"), "--cbf", *address],
+            env=env, capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stdout + done.stderr
+        kept = load(tmp_path / "kept.h5")
+        assert kept.n_episodes == len(local_cbf.info["kept_episodes"])
     finally:
         if ray.is_initialized():
             ray.shutdown()

@@ -90,6 +90,15 @@ class ScoringConfig(Config):
         default=None, metadata=option("--batch-size", help="Frames per step.")
     )
     lr: float | None = field(default=None, metadata=option("--lr", help="Adam learning rate."))
+    random_shift: int | None = field(
+        default=None,
+        metadata=option(
+            "--random-shift",
+            help="Image policies: DrQ random-shift augmentation of up to this many pixels "
+            "(default 0: none; 4 measured to cut conv overfitting, benchmarks/"
+            "bench_conv_generalise.py).",
+        ),
+    )
     holdout_test_fold: bool = field(
         default=True,
         metadata=option(
@@ -124,7 +133,12 @@ class ScoringConfig(Config):
     @property
     def train_kwargs(self) -> dict[str, Any]:
         """The training settings that were set (the others keep TrainConfig's defaults)."""
-        values = (("iterations", self.iterations), ("batch_size", self.batch_size), ("lr", self.lr))
+        values = (
+            ("iterations", self.iterations),
+            ("batch_size", self.batch_size),
+            ("lr", self.lr),
+            ("random_shift", self.random_shift),
+        )
         return {k: v for k, v in values if v is not None}
 
     def method(self, **changes: Any) -> Any:
@@ -277,11 +291,33 @@ class CoherenceConfig(Config):
         ),
     )
     seed: int = _seed_field()
+    graph: str = field(
+        default="all",
+        metadata=option(
+            "--cbf-graph",
+            help="all: test every pair of episodes (the paper); knn: only each episode's "
+            "nearest episodes, for large datasets (demosift.stats.ks_graph).",
+        ),
+    )
+    n_neighbors: int = field(
+        default=10,
+        metadata=option(
+            "--cbf-neighbors", help="With --cbf-graph knn: episodes tested per episode."
+        ),
+    )
+
+    def __post_init__(self) -> None:
+        _choose("--cbf-graph", self.graph, ("all", "knn"))
 
     def method(self, **changes: Any) -> Any:
         """A :class:`~demosift.clean.CoherenceFilter` with these settings."""
         from demosift.clean.coherence import CoherenceFilter
 
-        params: dict[str, Any] = dict(mode="mark" if self.mark else "drop", seed=self.seed)
+        params: dict[str, Any] = dict(
+            mode="mark" if self.mark else "drop",
+            seed=self.seed,
+            graph=self.graph,
+            n_neighbors=self.n_neighbors,
+        )
         params.update(changes)
         return CoherenceFilter(**params)

@@ -16,6 +16,7 @@ from typing import Any
 
 import typer
 
+from demosift.backends.config import ExecutionConfig
 from demosift.clean.config import CoherenceConfig, JitterConfig, ScoringConfig, TreatmentConfig
 from demosift.cli.options import (
     check_output,
@@ -135,7 +136,7 @@ def _print_and_plot(reports: list[Any], plots: Path | None, *, marked: bool = Fa
 
 
 # ------------------------------------------------------------------------------ score
-@with_configs(scoring=ScoringConfig)
+@with_configs(scoring=ScoringConfig, execution=ExecutionConfig)
 def score(
     data: Path = data_argument(),
     output: Path = typer.Option(..., "-o", "--output", help="Scores file to write (.h5)."),
@@ -143,6 +144,7 @@ def score(
     overwrite: bool = overwrite_option(),
     *,
     scoring: ScoringConfig,
+    execution: ExecutionConfig,
 ) -> None:
     """Cross-validate a policy and write every frame's low-confidence score (no repair)."""
     from demosift.cli import console
@@ -151,7 +153,7 @@ def score(
     check_output(data, output, overwrite)
     demos = load(data)
     with progress_bar("training fold policies") as progress:
-        report = scoring.method(progress=progress).score(demos)
+        report = scoring.method(progress=progress, **execution.method_arguments()).score(demos)
     report.save(output)
     _print_and_plot([report], plots)
     console.print(f"wrote {output}")
@@ -159,7 +161,11 @@ def score(
 
 # ------------------------------------------------------------------------------ clean
 @with_configs(
-    scoring=ScoringConfig, treatment=TreatmentConfig, jitter=JitterConfig, coherence=CoherenceConfig
+    scoring=ScoringConfig,
+    treatment=TreatmentConfig,
+    jitter=JitterConfig,
+    coherence=CoherenceConfig,
+    execution=ExecutionConfig,
 )
 def clean(
     data: Path = data_argument(),
@@ -190,6 +196,7 @@ def clean(
     treatment: TreatmentConfig,
     jitter: JitterConfig,
     coherence: CoherenceConfig,
+    execution: ExecutionConfig,
 ) -> None:
     """Clean a dataset: coherence filtering, low-confidence and/or jitter correction."""
     from demosift.clean import IssueReport, Pipeline
@@ -209,7 +216,9 @@ def clean(
     with progress_bar("training fold policies", enabled=lcc and saved is None) as progress:
         steps: list[Any] = []
         if lcc:
-            changes: dict[str, Any] = dict(treatment.method_arguments(demos), progress=progress)
+            changes: dict[str, Any] = dict(
+                treatment.method_arguments(demos), progress=progress, **execution.method_arguments()
+            )
             if saved is not None and scoring.threshold is None:
                 # No rule given: keep the scores file's own flags (the frames reviewed).
                 changes["threshold"] = float(saved.info["threshold"])
@@ -220,7 +229,7 @@ def clean(
         if jitter_correct:
             steps.insert(0 if jitter_first else len(steps), jitter.method())
         if cbf:
-            steps.insert(0, coherence.method())
+            steps.insert(0, coherence.method(backend=execution.make_backend()))
 
         def after_step(i: int, step: Any, seen: Any, result: Any) -> None:
             if result.report.method != "low_confidence":
