@@ -109,7 +109,10 @@ def test_rerun_uses_cache_and_a_fresh_run_gives_the_same_numbers(tiny_run, tmp_p
     again = run_chuck2017(config, cache_dir=root / "cache")
     assert again.cached_jobs == config.n_operators * len(config.data_seeds)
     assert [r["successes"] for r in again.runs] == [r["successes"] for r in results.runs]
-    fresh = run_chuck2017(config, cache_dir=tmp_path / "fresh")  # recomputed from scratch
+    # recomputed from scratch, the jobs run through a backend (tasks, not the joblib pool)
+    from demosift.backends import LocalBackend
+
+    fresh = run_chuck2017(config, cache_dir=tmp_path / "fresh", backend=LocalBackend(n_jobs=1))
     assert fresh.cached_jobs == 0
     key = lambda r: (r["operator"], r["treatment"], r["train_seed"])  # noqa: E731
     got = {key(r): (r["successes"], r["training_error"]) for r in fresh.runs}

@@ -37,6 +37,7 @@ def run_chuck2017(
     *,
     cache_dir: str | Path | None = None,
     progress: Progress | None = None,
+    backend: Any = "local",
 ) -> Chuck2017Results:
     """Run the experiment (resuming from ``cache_dir`` when given) and return its results.
 
@@ -48,8 +49,17 @@ def run_chuck2017(
         Where per-job results and simulated datasets are cached; ``None`` caches nothing.
     progress
         Called as ``progress(jobs_done, jobs_total, stage)`` (:mod:`demosift.progress`).
+    backend
+        Where the jobs (treat, train, evaluate one operator) run: ``"local"`` (``config.n_jobs``
+        joblib processes), ``"ray"`` or a :class:`~demosift.backends.Backend`. A job is a pure
+        function of its arguments, so every backend gives the same results; on Ray each job's
+        operator dataset and scores travel with the task (one operator, not the dataset).
     """
     from joblib import Parallel, delayed
+
+    from demosift.backends import get_backend
+
+    runner = None if backend == "local" else get_backend(backend)
 
     start = time.perf_counter()
     cache = JobCache(cache_dir, config.fingerprint(), config.to_dict())
@@ -72,9 +82,12 @@ def run_chuck2017(
         seed_jobs = [job for job in pending if job[0] == d]
         job_args = list(_operator_datasets(config, d, seed_jobs, cache, progress, (done, total)))
         n_jobs = max(1, min(config.n_jobs, len(job_args)))
-        stream = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-            delayed(run_job)(config, *args) for args in job_args
-        )
+        if runner is None:
+            stream = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
+                delayed(run_job)(config, *args) for args in job_args
+            )
+        else:
+            stream = runner.map(run_job_task, [(config, *args) for args in job_args])
         for out in stream:
             key = (out["data_seed"], out["operator_index"])
             outputs[key] = out
@@ -194,6 +207,11 @@ def simulate_dataset(
 
 
 # ============================================================================ one job
+def run_job_task(payload: tuple) -> dict[str, Any]:
+    """:func:`run_job` with its arguments as one payload (a backend task)."""
+    return run_job(*payload)
+
+
 def run_job(
     config: Chuck2017Config,
     data_seed: int,
