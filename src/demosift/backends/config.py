@@ -58,7 +58,8 @@ class ExecutionConfig(Config):
     def make_backend(self) -> Backend:
         """The backend (a :class:`~demosift.backends.RayBackend` connects on first use)."""
         if self.backend == "ray":
-            return get_backend("ray", address=self.ray_address)
+            gpus = 1 if str(self.device).startswith("cuda") else 0
+            return get_backend("ray", address=self.ray_address, num_gpus=gpus)
         return get_backend("local")
 
     def method_arguments(self) -> dict[str, Any]:

@@ -52,6 +52,9 @@ class RayBackend(Backend):
         Re-runs of a task whose worker or node died (default 3).
     num_cpus
         CPUs reserved per task (default 1; the tasks use that many torch / numba threads).
+    num_gpus
+        GPUs reserved per task (default 0; 1 with ``device="cuda"`` puts each fold task on a
+        GPU node).
     init_kwargs
         Extra arguments to ``ray.init`` (``runtime_env``, ``num_cpus`` of a new instance, ...).
     """
@@ -64,6 +67,7 @@ class RayBackend(Backend):
         *,
         max_retries: int = DEFAULT_MAX_RETRIES,
         num_cpus: float = 1,
+        num_gpus: float = 0,
         init_kwargs: dict[str, Any] | None = None,
     ) -> None:
         if int(max_retries) < 0:
@@ -73,6 +77,7 @@ class RayBackend(Backend):
         self.address = address
         self.max_retries = int(max_retries)
         self.num_cpus = float(num_cpus)
+        self.num_gpus = float(num_gpus)
         self.init_kwargs = dict(init_kwargs or {})
         self._started = False
 
@@ -131,6 +136,8 @@ class RayBackend(Backend):
         }
         if memory is not None:
             options["memory"] = int(memory)
+        if self.num_gpus:
+            options["num_gpus"] = self.num_gpus
         remote = ray.remote(fn).options(**options)
         refs = [remote.remote(p) for p in payloads]
         if progress is not None:
@@ -146,6 +153,7 @@ class RayBackend(Backend):
             "address": self.address,
             "max_retries": self.max_retries,
             "num_cpus_per_task": self.num_cpus,
+            "num_gpus_per_task": self.num_gpus,
         }
 
     def close(self) -> None:

@@ -211,7 +211,7 @@ def run_fold_task(task: FoldTask) -> FoldTaskResult:
     start = time.perf_counter()
     demos = task.data.load()
     obs = demos.observations[task.template.obs_key]
-    device = torch.device(task.device)
+    device = torch.device(resolve_device(task.device))
     with torch_threads(task.num_threads):
         # only the group's rows are read (lazily from an HDF5 file's per-episode datasets)
         x = as_tensor(np.asarray(take_rows(obs, task.rows))).to(device)
@@ -485,7 +485,6 @@ def cross_val_predict(
         raise ConfigError(f"n_jobs must be at least 1, got {n_jobs}")
     n_folds, n_jobs = int(n_folds), int(n_jobs)
     config = TrainConfig.from_kwargs(train_kwargs)
-    used_device = resolve_device(device)
     factory: Callable[[Any], Policy] = as_factory(make_policy)
     template = factory(demos)
     if not isinstance(template, Policy):
@@ -495,6 +494,8 @@ def cross_val_predict(
     names, episode_group = _groups_of(demos, groups)
     fold, jobs = _plan(demos, names, episode_group, n_folds, int(seed), holdout_test_fold)
     runner = get_backend(backend, n_jobs=n_jobs)
+    # a distributed backend's workers resolve the device themselves (the driver may have no GPU)
+    used_device = resolve_device(device) if isinstance(runner, LocalBackend) else str(device)
     threads = num_threads
     if threads is None and isinstance(runner, LocalBackend) and not runner.in_process:
         threads = max(1, available_cpus() // n_jobs)
