@@ -282,6 +282,11 @@ class LowConfidenceCorrection(CleaningMethod):
         How removed frames leave an episode (treatments that remove frames): ``"split"`` it at
         them (default) or ``"mask"`` them with a ``sample_weight`` annotation; see
         :mod:`demosift.data.gaps`.
+    backend
+        Where the fold tasks run: ``"local"`` (default), ``"ray"`` or a
+        :class:`~demosift.backends.Backend` (the same scores on every backend).
+    device
+        ``"cpu"`` (default), ``"cuda"`` or ``"auto"``: where fold models train and predict.
     """
 
     name = "low_confidence"
@@ -303,6 +308,8 @@ class LowConfidenceCorrection(CleaningMethod):
         n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,
         gaps: str = "split",
+        backend: Any = "local",
+        device: str = "cpu",
     ) -> None:
         self.n_folds = n_folds
         self.threshold = threshold
@@ -318,6 +325,8 @@ class LowConfidenceCorrection(CleaningMethod):
         self.n_jobs = n_jobs
         self.progress = progress
         self.gaps = gaps
+        self.backend = backend
+        self.device = device
 
     # --------------------------------------------------------------- validation
     def _check(self) -> ThresholdRule:
@@ -402,6 +411,8 @@ class LowConfidenceCorrection(CleaningMethod):
             holdout_test_fold=bool(self.holdout_test_fold),
             n_jobs=int(self.n_jobs),
             progress=self.progress,
+            backend=self.backend,
+            device=self.device,
         )
         report = self.report_from_predictions(
             demos,

@@ -16,6 +16,7 @@ from typing import Any
 
 import typer
 
+from demosift.backends.config import ExecutionConfig
 from demosift.clean.config import CoherenceConfig, JitterConfig, ScoringConfig, TreatmentConfig
 from demosift.clean.idle import IdleConfig
 from demosift.cli.ecosystem import control_hz_option, with_control_hz
@@ -156,7 +157,7 @@ def _print_and_plot(reports: list[Any], plots: Path | None, *, marked: bool = Fa
 
 
 # ------------------------------------------------------------------------------ score
-@with_configs(scoring=ScoringConfig)
+@with_configs(scoring=ScoringConfig, execution=ExecutionConfig)
 def score(
     data: Path = data_argument(),
     output: Path = typer.Option(..., "-o", "--output", help="Scores file to write (.h5)."),
@@ -165,6 +166,7 @@ def score(
     control_hz: float | None = control_hz_option(),
     *,
     scoring: ScoringConfig,
+    execution: ExecutionConfig,
 ) -> None:
     """Cross-validate a policy and write every frame's low-confidence score (no repair)."""
     from demosift.cli import console
@@ -173,7 +175,7 @@ def score(
     check_output(data, output, overwrite)
     demos = with_control_hz(load(data), control_hz)
     with progress_bar("training fold policies") as progress:
-        report = scoring.method(progress=progress).score(demos)
+        report = scoring.method(progress=progress, **execution.method_arguments()).score(demos)
     report.save(output)
     _print_and_plot([report], plots)
     console.print(f"wrote {output}")
@@ -186,6 +188,7 @@ def score(
     jitter=JitterConfig,
     coherence=CoherenceConfig,
     idle=IdleConfig,
+    execution=ExecutionConfig,
 )
 def clean(
     data: Path = data_argument(),
@@ -230,6 +233,7 @@ def clean(
     jitter: JitterConfig,
     coherence: CoherenceConfig,
     idle: IdleConfig,
+    execution: ExecutionConfig,
 ) -> None:
     """Clean a dataset: idle trimming, coherence filtering, LCC and/or jitter correction.
 
@@ -258,7 +262,9 @@ def clean(
     with progress_bar("training fold policies", enabled=lcc and saved is None) as progress:
         steps: list[Any] = []
         if lcc:
-            changes: dict[str, Any] = dict(treatment.method_arguments(demos), progress=progress)
+            changes: dict[str, Any] = dict(
+                treatment.method_arguments(demos), progress=progress, **execution.method_arguments()
+            )
             if saved is not None and scoring.threshold is None:
                 # No rule given: keep the scores file's own flags (the frames reviewed).
                 changes["threshold"] = float(saved.info["threshold"])
@@ -269,7 +275,7 @@ def clean(
         if jitter_correct:
             steps.insert(0 if jitter_first else len(steps), jitter.method())
         if cbf:
-            steps.insert(0, coherence.method())
+            steps.insert(0, coherence.method(backend=execution.make_backend()))
         if trim_idle:
             steps.insert(0, idle.method())
 
