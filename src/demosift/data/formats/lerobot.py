@@ -22,7 +22,8 @@ Mapping to :class:`~demosift.data.demonstrations.Demonstrations`
 ``observation.<name>``     -> ``observations[<name>]`` (``observation.state`` -> ``state``,
                               ``observation.images.top`` -> ``images.top``); ``image`` features
                               (PNG in parquet) are decoded lazily, ``video`` features (mp4) are
-                              decoded with PyAV when the dataset is loaded
+                              decoded lazily one episode at a time with PyAV (see
+                              :mod:`demosift.data.formats.lerobot_video`)
 other features             -> ``annotations[<name>]`` (e.g. ``next.reward``)
 ``fps``                    <-> ``control_hz``
 ``tasks``                  -> ``episode_meta[i]["tasks"]``; ``episode_index`` and ``name``
@@ -46,8 +47,11 @@ A written dataset is one LeRobot's loader accepts: episode indices ``0..E-1``, f
 ``0..T-1`` per episode, global ``index`` ``0..N-1``, timestamps ``frame_index / fps``,
 per-episode lengths and ``dataset_from_index`` / ``dataset_to_index`` rewritten, and
 ``meta/stats.json`` recomputed from the written frames (see
-:mod:`demosift.data.formats.lerobot_stats`). Images are written as PNG in parquet (also those
-read from video). The target is written beside itself and renamed into place
+:mod:`demosift.data.formats.lerobot_stats`). Video features stay video: episodes that are
+unchanged runs of a source episode are copied packet by packet, the others encoded with the
+source's codec, pixel format and keyframe interval (:mod:`~demosift.data.formats.lerobot_video`);
+other images are written as PNG in parquet (``video=True`` encodes them as video too).
+The target is written beside itself and renamed into place
 (:func:`~demosift.data.atomic.atomic_directory`); an existing directory is replaced only with
 ``overwrite=True``, and never the directory a dataset was read from.
 """
@@ -55,6 +59,7 @@ read from video). The target is written beside itself and renamed into place
 from __future__ import annotations
 
 import json
+import re
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -63,7 +68,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from demosift.data.formats.lerobot_media import EncodedFrames, VideoCache
+from demosift.data.formats.lerobot_media import EncodedFrames
 from demosift.data.frames import ConcatFrames
 from demosift.data.validation import DatasetWarning, check_episode_arrays
 from demosift.errors import DatasetError, FormatError, did_you_mean
@@ -131,10 +136,9 @@ def read_json(path: Path, root: Path) -> Any:
 def read_info(path: str | Path) -> dict[str, Any]:
     """The dataset's ``meta/info.json``."""
     root = Path(path)
-    info = read_json(root / "meta" / "info.json", root)
-    if not isinstance(info, dict) or "features" not in info or "fps" not in info:
-        raise FormatError("meta/info.json lacks 'features' or 'fps'", path=root)
-    return info
+    from demosift.data.formats.lerobot_checks import check_info
+
+    return check_info(read_json(root / "meta" / "info.json", root), root)
 
 
 # ---------------------------------------------------------------------------- reading
@@ -176,7 +180,7 @@ def load(
         raise FormatError("a LeRobot dataset is a directory; this is a file", path=root)
     info = read_info(root)
     version = str(info.get("codebase_version", ""))
-    if version.startswith("v3"):
+    if re.fullmatch(r"v3\.\d+", version):
         raw = lerobot_v3.read(root, info)
     elif version in ("v2.0", "v2.1"):
         raw = lerobot_v21.read(root, info)
@@ -254,9 +258,16 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
             + " Pass action_key= to choose another.",
             path=root,
         )
+    from demosift.data.formats import lerobot_checks as checks
+
     fps = float(info["fps"])
     episodes = sorted(raw.episodes, key=lambda e: e.episode_index)
     names = [f"episode_{e.episode_index:06d}" for e in episodes]
+    checks.check_unique_episodes((e.episode_index for e in episodes), root, "the episode list")
+    checks.check_totals(info, len(episodes), table.num_rows, root)
+    for name, spec in features.items():
+        if spec["dtype"] != "video" and name in table.column_names:
+            checks.check_column_type(name, spec, table.schema.field(name).type, root)
 
     # rows in episode order, then frame order
     ep_col = _column_array(table.column("episode_index"), "episode_index", raw).astype(np.int64)
@@ -288,6 +299,21 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         return values if order is None else values[order]
 
     labels = [(names[i], f) for i, sl in enumerate(slices) for f in range(sl.stop - sl.start)]
+    frames_in_ep = np.concatenate([np.arange(sl.stop - sl.start) for sl in slices])
+    checks.check_frame_columns(
+        frame_index=ordered(frame_col),
+        frames_in_episode=frames_in_ep,
+        timestamps=ordered(_column_array(table.column("timestamp"), "timestamp", raw)),
+        index=(
+            ordered(_column_array(table.column("index"), "index", raw))
+            if "index" in table.column_names
+            else None
+        ),
+        fps=fps,
+        labels=names,
+        episode_of_row=np.repeat(np.arange(len(episodes)), counts),
+        root=root,
+    )
     actions = ordered(_column_array(table.column(action_key), action_key, raw))
     if actions.ndim == 1:
         actions = actions[:, None]
@@ -337,6 +363,7 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
             paths = column.field("path").to_pylist()
             if order is not None:
                 images, paths = [images[r] for r in order], [paths[r] for r in order]
+            checks.check_first_image(images, spec["shape"], labels, root, name)
             frames = EncodedFrames(
                 images, spec["shape"], paths=paths, root=root, labels=labels, path=root, key=name
             )
@@ -356,30 +383,16 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         else:
             annotations[key] = values
             keys["annotations"][key] = name
+    operators = _written_columns(annotations, keys)
+    video_settings: dict[str, dict[str, Any]] = {}
     if video_keys:
         timestamps = ordered(_column_array(table.column("timestamp"), "timestamp", raw))
-        cache = VideoCache(tolerance_s=max(TIMESTAMP_TOLERANCE_S, 0.5 / fps))
         for name, key in video_keys:
-            parts = []
-            for i, e in enumerate(episodes):
-                if name not in e.videos:
-                    raise FormatError(
-                        f"no video file recorded for feature {name!r}", path=root, episode=names[i]
-                    )
-                file, start = e.videos[name]
-                parts.append(
-                    cache.frames(
-                        file,
-                        start + timestamps[slices[i]].astype(np.float64),
-                        episode=names[i],
-                        key=name,
-                        dataset=root,
-                    )
-                )
-            observations[key] = np.concatenate(parts)
+            observations[key], video_settings[name] = _video_frames(
+                raw, name, episodes, names, [timestamps[sl] for sl in slices], fps, lazy
+            )
 
     timestamps = ordered(_column_array(table.column("timestamp"), "timestamp", raw))
-    frames_in_ep = np.concatenate([np.arange(sl.stop - sl.start) for sl in slices])
     expected = (frames_in_ep / fps).astype(np.float32)
     if not np.array_equal(timestamps.astype(np.float32), expected):
         annotations["source_timestamp"] = timestamps
@@ -401,24 +414,63 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         )
 
     stored = _read_demosift_meta(root)
+    if stored is None and (frame_ids is not None or episode_ids is not None):
+        # lerobot's own tools (delete_episodes, split_dataset, merge_datasets) drop it: read on
+        # with what survives (frame ids, operators), and say what was lost
+        warnings.warn(
+            f"file {root}: {DEMOSIFT_META} is missing, but the frames carry demosift's ids: "
+            "the dataset was written by demosift and edited by another tool (lerobot's "
+            "delete_episodes or split_dataset drop it). Frame ids and operators are recovered "
+            "from the frame columns; action bounds, provenance, filter keys and exact "
+            "control_hz are lost",
+            DatasetWarning,
+            stacklevel=3,
+        )
     lerobot_attrs = {
         "codebase_version": info.get("codebase_version"),
         "robot_type": info.get("robot_type"),
         "keys": keys,
         "names": {n: spec.get("names") for n, spec in features.items() if n != FRAME_ID_FEATURE},
+        "fps": info["fps"],
+        "video": video_settings,
     }
     episode_meta = []
     for i, e in enumerate(episodes):
+        if e.meta is not None and not isinstance(e.meta, dict):
+            raise FormatError(
+                f"the demosift/meta column holds {type(e.meta).__name__}; expected a JSON object",
+                path=root,
+                episode=names[i],
+                key="demosift/meta",
+            )
         meta = dict(e.meta or {})
+        if operators is not None and meta.get("operator") is None and operators[slices[i].start]:
+            meta["operator"] = str(operators[slices[i].start])
         meta.update({"name": names[i], "episode_index": e.episode_index, "tasks": e.tasks})
         episode_meta.append(meta)
     if stored is not None:
-        fields = dataset_meta_from_json(stored)
+        fields = dataset_meta_from_json(stored, path=root / DEMOSIFT_META)
         fields.pop("episode_meta", None)
+        for k, v in fields["filter_keys"].items():
+            unknown = [j for j in v if j not in position]
+            if unknown:
+                raise DatasetError(
+                    f"filter key {k!r} names episode_index {unknown[0]}, which the dataset "
+                    "does not hold",
+                    path=root / DEMOSIFT_META,
+                    key=k,
+                )
         fields["filter_keys"] = {
-            k: [position[int(j)] for j in v if int(j) in position]
-            for k, v in (stored.get("filter_keys") or {}).items()
+            k: [position[j] for j in v] for k, v in fields["filter_keys"].items()
         }
+        hz = fields.get("control_hz")
+        if hz is not None and abs(hz - fps) > 1e-6 * fps:
+            raise DatasetError(
+                f"meta/info.json fps {info['fps']} disagrees with control_hz {hz} in "
+                f"{DEMOSIFT_META}",
+                path=root,
+                key="fps",
+            )
     else:
         state_names = _names(features.get("observation.state", {}))
         fields = {
@@ -444,13 +496,89 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
     )
 
 
+def _written_columns(annotations: dict[str, np.ndarray], keys: dict[str, Any]) -> np.ndarray | None:
+    """Undo what the writer stores for lerobot's sake; returns the per-frame operator column.
+
+    ``<name>.valid`` masks become NaN in ``<name>`` again (see ``lerobot_v3.VALID_SUFFIX``);
+    the ``demosift.operator`` column is taken out of the annotations.
+    """
+    from demosift.data.formats.lerobot_v3 import OPERATOR_COLUMN, VALID_SUFFIX
+
+    for name in [k for k in annotations if k.endswith(VALID_SUFFIX)]:
+        base = name[: -len(VALID_SUFFIX)]
+        valid, values = annotations[name], annotations.get(base)
+        if (
+            values is None
+            or valid.dtype != bool
+            or values.dtype.kind != "f"
+            or valid.shape != values.shape
+        ):
+            continue
+        annotations[base] = np.where(valid, values, np.nan).astype(values.dtype)
+        del annotations[name]
+        keys["annotations"].pop(name, None)
+    operators = annotations.pop(OPERATOR_COLUMN, None)
+    keys["annotations"].pop(OPERATOR_COLUMN, None)
+    return operators
+
+
+def _video_frames(
+    raw: RawDataset,
+    name: str,
+    episodes: list[RawEpisode],
+    labels: list[str],
+    timestamps: list[np.ndarray],
+    fps: float,
+    lazy: bool,
+) -> tuple[Any, dict[str, Any]]:
+    """One video feature's frames: lazy per-episode views (or decoded), and its settings."""
+    from demosift.data.formats.lerobot_video import VideoEpisode, VideoFile
+
+    spec = raw.info["features"][name]
+    hint = (spec.get("info") or {}).get("video.codec")
+    files: dict[Path, VideoFile] = {}
+    parts = []
+    for e, label, times in zip(episodes, labels, timestamps):
+        if name not in e.videos:
+            raise FormatError(
+                f"no video file recorded for feature {name!r}", path=raw.root, episode=label
+            )
+        file, start = e.videos[name]
+        if file not in files:
+            files[file] = VideoFile.probe(file, hint)
+        parts.append(
+            VideoEpisode(
+                files[file],
+                start,
+                times,
+                tolerance_s=max(TIMESTAMP_TOLERANCE_S, 0.5 / fps),
+                path=raw.root,
+                episode=label,
+                key=name,
+            )
+        )
+    settings = next(iter(files.values())).settings
+    frames: Any = ConcatFrames(parts)
+    if not lazy:  # one array filled episode by episode (no second copy for concatenating)
+        out = np.empty(frames.shape, dtype=np.uint8)
+        start = 0
+        for part in parts:
+            out[start : start + len(part)] = part[:]
+            start += len(part)
+        frames = out
+    record = {"codec": settings.codec, "pix_fmt": settings.pix_fmt, "gop": settings.gop}
+    return frames, record
+
+
 def _read_demosift_meta(root: Path) -> dict[str, Any] | None:
     path = root / DEMOSIFT_META
     if not path.is_file():
         return None
     meta = read_json(path, root)
+    if not isinstance(meta, dict):
+        raise FormatError(f"{DEMOSIFT_META} must hold a JSON object", path=root)
     version = meta.get("format_version")
-    if version != DEMOSIFT_FORMAT_VERSION:
+    if version != DEMOSIFT_FORMAT_VERSION or isinstance(version, bool):
         raise FormatError(
             f"{DEMOSIFT_META} has format_version {version!r}; this demosift reads "
             f"{DEMOSIFT_FORMAT_VERSION}; upgrade demosift",
@@ -470,6 +598,7 @@ def save(
     data_file_mb: float = 100.0,
     chunks_size: int = 1000,
     progress: Callable[[int, int], None] | None = None,
+    video: bool | None = None,
     **_: Any,
 ) -> Path:
     """Write ``demos`` as a LeRobot v3.0 directory (see the module docstring).
@@ -493,6 +622,9 @@ def save(
         Files per ``chunk-XXX`` directory.
     progress
         Called as ``progress(episodes_written, n_episodes)``.
+    video
+        Image observations as mp4 video features (True), as PNG in parquet (False), or as
+        the source stored them (None, default: video features stay video).
     """
     from demosift.data.formats import lerobot_v3
 
@@ -505,4 +637,5 @@ def save(
         data_file_bytes=int(data_file_mb * 1024 * 1024),
         chunks_size=chunks_size,
         progress=progress,
+        video=video,
     )
