@@ -15,7 +15,8 @@ python -m pip install -q --upgrade pip
 python -m pip install -q "torch==2.13.0"
 if ((want_test)); then
   # fetch: gymnasium-robotics + mujoco<3.4 for the second task (demosift/FetchPush-v0)
-  python -m pip install -q -e ".[test,video,fetch]"
+  # the tests use every optional part: video (PyAV), the FetchPush task, a real Ray cluster
+  python -m pip install -q -e ".[test,video,fetch,ray]"
   if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1; then
     if command -v apt-get >/dev/null 2>&1; then
       SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
