@@ -126,8 +126,8 @@ def test_cli_score_then_clean_from_the_scores_file(planted, tmp_path):
         "100",
         "--group-by",
         "none",
-        "--quantile",
-        "0.9",
+        "--threshold",
+        "q0.9",
         "--plots",
         tmp_path / "plots",
     ]
@@ -152,7 +152,8 @@ def test_cli_score_then_clean_from_the_scores_file(planted, tmp_path):
         scores,
         "--treatment",
         "remove",
-        "--knee",
+        "--threshold",
+        "knee",
         "--jitter",
     ]
     with pytest.raises(SystemExit) as exc:

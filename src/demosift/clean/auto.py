@@ -45,6 +45,7 @@ input's ``frame_ids``.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -59,7 +60,9 @@ from demosift.clean.segments import (
     hysteresis_segments,
     null_thresholds,
 )
+from demosift.config import Config, option
 from demosift.data.demonstrations import Demonstrations
+from demosift.data.gaps import remove_frames
 from demosift.errors import ConfigError, did_you_mean
 
 FALLBACKS = ("remove", "robot", "keep")
@@ -118,6 +121,12 @@ class AutoClean(CleaningMethod):
     holdout_test_fold
         Keep the experiments' held-out fold unscored and untreated (default False: score
         every frame).
+    gaps
+        Frames removed inside an episode: ``"split"`` it there (default, as every removal in
+        demosift; the parts get fresh episode ids) or ``"join"`` the rest
+        (:func:`demosift.data.gaps.remove_frames`).
+    backend, device
+        Where the fold models train (:class:`~demosift.clean.confidence.LowConfidenceCorrection`).
     """
 
     name = "auto"
@@ -145,7 +154,13 @@ class AutoClean(CleaningMethod):
         seed: int = 0,
         n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,
+        gaps: str = "split",
+        backend: Any = "local",
+        device: str = "cpu",
     ) -> None:
+        self.gaps = gaps
+        self.backend = backend
+        self.device = device
         self.budget = budget
         self.expert = expert
         self.fallback = fallback
@@ -174,6 +189,8 @@ class AutoClean(CleaningMethod):
                 f"expert_answers must be one of {EXPERT_ANSWERS}, got {self.expert_answers!r}."
                 + did_you_mean(str(self.expert_answers), EXPERT_ANSWERS)
             )
+        if self.gaps not in ("split", "join"):
+            raise ConfigError(f"gaps must be 'split' or 'join' for AutoClean, got {self.gaps!r}")
         if self.fallback not in FALLBACKS:
             raise ConfigError(
                 f"fallback must be one of {FALLBACKS}, got {self.fallback!r}."
@@ -214,6 +231,8 @@ class AutoClean(CleaningMethod):
             seed=self.seed,
             n_jobs=self.n_jobs,
             progress=self.progress,
+            backend=self.backend,
+            device=self.device,
         )
 
     # ------------------------------------------------------------------ running
@@ -410,8 +429,11 @@ class AutoClean(CleaningMethod):
                         "every frame was flagged for removal; use --fallback robot or keep, or "
                         "check the scores (is the policy learning anything?)"
                     )
-                current = current.keep_frames(
-                    ~remove, reason=f"auto-clean round {r + 1}: flagged segments / episodes"
+                current = remove_frames(
+                    current,
+                    remove,
+                    gaps=self.gaps,
+                    reason=f"auto-clean round {r + 1}: flagged segments / episodes",
                 )
             round_info.update(
                 expert_queries=int(asked_arr.size),
@@ -568,3 +590,86 @@ class AutoClean(CleaningMethod):
             },
             segments=seg,
         )
+
+
+# ------------------------------------------------------------------------------ configuration
+def _parse_budget(value: Any) -> float | str | None:
+    if value is None or value == "auto":
+        return value
+    try:
+        share = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"--budget must be a share such as 0.1, or 'auto'; got {value!r}"
+        ) from None
+    if not 0 < share <= 1:
+        raise ConfigError(f"--budget is a share of the frames in (0, 1], got {value}")
+    return share
+
+
+@dataclass(frozen=True)
+class AutoConfig(Config):
+    """The settings of ``demosift clean --auto`` beside scoring's and the expert's.
+
+    The scoring settings come from :class:`~demosift.clean.config.ScoringConfig` (folds,
+    policy, training, ``--holdout-test-fold``) and the expert from
+    :class:`~demosift.clean.config.TreatmentConfig` (``--corrections`` / ``--oracle``).
+    """
+
+    budget: str | None = field(
+        default=None,
+        metadata=option(
+            "--budget",
+            help="With --auto: the share of frames the expert may be asked about (0.1 = 10%) "
+            "or 'auto'; needs --corrections FILE or --oracle.",
+            type=str | None,
+        ),
+    )
+    fallback: str = field(
+        default="remove",
+        metadata=option(
+            "--fallback",
+            help="With --auto: what flagged segments nobody reviewed get: remove (default), "
+            "robot (the cross-validated policy's control) or keep.",
+        ),
+    )
+    rounds: int = field(
+        default=3,
+        metadata=option("--rounds", help="With --auto: at most this many score-and-treat rounds."),
+    )
+
+    def __post_init__(self) -> None:
+        _parse_budget(self.budget)
+        if self.fallback not in FALLBACKS:
+            raise ConfigError(
+                f"--fallback must be one of {', '.join(FALLBACKS)}, got {self.fallback!r}."
+                + did_you_mean(str(self.fallback), FALLBACKS)
+            )
+        if int(self.rounds) != self.rounds or self.rounds < 1:
+            raise ConfigError(f"--rounds must be a positive integer, got {self.rounds!r}")
+
+    def method(self, scoring: Any, expert: Any = None, **changes: Any) -> AutoClean:
+        """An :class:`AutoClean` scoring with ``scoring``'s settings and asking ``expert``."""
+        budget = _parse_budget(self.budget)
+        if budget is not None and expert is None:
+            raise ConfigError(
+                "--budget needs an expert: --corrections FILE (from `demosift review`) or "
+                "--oracle (simulated data); without one, drop --budget"
+            )
+        if expert is not None and budget is None:
+            raise ConfigError("an expert was given but no --budget; pass --budget 0.1 (or auto)")
+        params: dict[str, Any] = dict(
+            budget=budget,
+            expert=expert,
+            fallback=self.fallback,
+            max_rounds=int(self.rounds),
+            n_folds=scoring.n_folds,
+            group_by=scoring.group_by,
+            make_policy=scoring.policy,
+            train_kwargs=scoring.train_kwargs,
+            normalisation=scoring.normalisation,
+            holdout_test_fold=scoring.holdout_test_fold,
+            seed=scoring.seed,
+        )
+        params.update(changes)
+        return AutoClean(**params)

@@ -34,7 +34,7 @@ Steps, and where each is configured
    episode position).
 
 Glossary (paper -> code): ``B_i`` -> episode ``i``; ``s_j``, ``a_j`` -> the 1-D sensing and action
-values of frame ``j`` (``points_[i]`` columns 0 and 1); ``D_{n,m}`` -> ``ks_statistic[i, j]``;
+values of frame ``j`` (``point_sets(demos)[0][i]``); ``D_{n,m}`` -> ``ks_statistic[i, j]``;
 "behaviour candidate set" -> ``candidate_sets``.
 
 Report (an episode-level :class:`~demosift.clean.base.IssueReport`, method ``"coherence"``)
@@ -54,12 +54,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.frames import iter_batches
+from demosift.data.metadata import to_jsonable
 from demosift.errors import ConfigError, DatasetError, did_you_mean
 from demosift.stats.graph import components_from_adjacency
-from demosift.stats.ks2d import ks2d_pairwise
+from demosift.stats.ks_graph import ks2d_pairwise_on
 
 __all__ = [
     "CoherenceFilter",
@@ -281,21 +282,6 @@ def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -
     return best, why
 
 
-def _plain(value: Any) -> Any:
-    """A JSON-able form of a parameter (objects and callables by their repr)."""
-    if value is None or isinstance(value, (str, int, float, bool)):
-        return value
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return repr(value)
-
-
-def _stamp(step: dict[str, Any]) -> dict[str, Any]:
-    import datetime as dt
-
-    return {**step, "time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")}
-
-
 # ------------------------------------------------------------------------------ the method
 class CoherenceFilter(CleaningMethod):
     """Coherence-based filtering of whole episodes with the 2-D two-sample KS test.
@@ -336,14 +322,16 @@ class CoherenceFilter(CleaningMethod):
     n_jobs
         Threads for the pairwise tests (None = all cores).
     seed
-        Seeds randomised reducers.
-
-    Attributes
-    ----------
-    report_
-        The last :class:`IssueReport`.
-    points_
-        The per-episode (T_i, 2) point sets ``(s_j, a_j)`` of the last run.
+        Seeds randomised reducers (and the sparse graph's random pairs).
+    graph
+        ``"all"`` (the paper: every pair tested) or ``"knn"``: a sparse comparison graph, KS
+        only on each episode's ``n_neighbors`` nearest episodes and a random sample for the
+        median, close to linear in the episodes (:mod:`demosift.clean.coherence_knn`).
+    n_neighbors
+        Nearest episodes tested per episode with ``graph="knn"``.
+    backend
+        Where the tests run: ``"local"``, ``"ray"`` or a :class:`~demosift.backends.Backend`
+        (identical statistics on every backend).
 
     References
     ----------
@@ -351,6 +339,22 @@ class CoherenceFilter(CleaningMethod):
     """
 
     name = "coherence"
+    _parameter_constraints = {
+        "include_time": ["boolean"],
+        "image_size": [Interval(int, 1, None)],
+        "image_components": [Interval(int, 1, None)],
+        "levels": [tuple, list, None],
+        "threshold": [Options("median", "alpha"), Interval(float, 0, None)],
+        "alpha": [Interval(float, 0, 1, closed="neither")],
+        "set_rule": [Options("components", "majority")],
+        "group_by": [str, None],
+        "mode": [Options("drop", "mark")],
+        "filter_key": [str],
+        "n_jobs": [Interval(int, None, None), None],
+        "seed": [Interval(int, None, None)],
+        "graph": [Options("all", "knn")],
+        "n_neighbors": [Interval(int, 1, None)],
+    }
 
     def __init__(
         self,
@@ -369,6 +373,9 @@ class CoherenceFilter(CleaningMethod):
         filter_key: str = "coherent",
         n_jobs: int | None = None,
         seed: int = 0,
+        graph: Literal["all", "knn"] = "all",
+        n_neighbors: int = 10,
+        backend: Any = "local",
     ) -> None:
         self.sensing = sensing
         self.sensing_columns = sensing_columns
@@ -385,20 +392,14 @@ class CoherenceFilter(CleaningMethod):
         self.filter_key = filter_key
         self.n_jobs = n_jobs
         self.seed = seed
+        self.graph = graph
+        self.n_neighbors = n_neighbors
+        self.backend = backend
 
     # ---------------------------------------------------------------- features
-    def _check_params(self) -> None:
-        if self.mode not in ("drop", "mark"):
-            raise ConfigError(f"mode must be 'drop' or 'mark', got {self.mode!r}")
-        if not 0 < float(self.alpha) < 1:
-            raise ConfigError(f"alpha must lie in (0, 1), got {self.alpha}")
+    def _check_params(self) -> None:  # the rest is declared in _parameter_constraints
         if self.levels is not None and (len(self.levels) != 2 or min(self.levels) < 1):
             raise ConfigError(f"levels must be (sensing_levels, action_levels), got {self.levels}")
-        if isinstance(self.threshold, str) and self.threshold not in ("median", "alpha"):
-            raise ConfigError(
-                f"unknown threshold {self.threshold!r}; use 'median', 'alpha' or a D value."
-                + did_you_mean(self.threshold, ["median", "alpha"])
-            )
 
     def _sensing_features(self, demos: Demonstrations) -> tuple[np.ndarray, list[str], np.ndarray]:
         keys = [self.sensing] if isinstance(self.sensing, str) else list(self.sensing)
@@ -491,6 +492,10 @@ class CoherenceFilter(CleaningMethod):
     def score(self, demos: Demonstrations) -> IssueReport:
         """Test all pairs, build the graph and candidate sets; drop or repair nothing."""
         self._check_params()
+        if self.graph == "knn":
+            from demosift.clean.coherence_knn import score_knn
+
+            return score_knn(self, demos)
         n = demos.n_episodes
         if self.group_by is None:
             groups = {None: np.arange(n)}
@@ -502,13 +507,12 @@ class CoherenceFilter(CleaningMethod):
         set_id = np.full(n, -1, np.int64)
         kept = np.zeros(n, bool)
         scores = np.zeros(n)
-        all_points: list[np.ndarray | None] = [None] * n
         all_sets: list[list[int]] = []
         group_info = []
         for value, members in groups.items():
             sub = demos if self.group_by is None else demos.select(members)
             points, feat_info = self.point_sets(sub)
-            pair = ks2d_pairwise(points, n_jobs=self.n_jobs)
+            pair = ks2d_pairwise_on(points, backend=self.backend, n_jobs=self.n_jobs)
             adj, thr = coherence_graph(pair.statistic, pair.pvalue, self.threshold, self.alpha)
             sets = candidate_sets(adj)
             best, why = choose_candidate_set(sets, pair.statistic)
@@ -521,8 +525,6 @@ class CoherenceFilter(CleaningMethod):
             kept[members[sets[best]]] = True
             m = len(members)
             scores[members] = pair.statistic.sum(axis=1) / max(m - 1, 1)
-            for i, p in zip(members, points):
-                all_points[int(i)] = p
             group_info.append(
                 {
                     "group": value,
@@ -537,7 +539,6 @@ class CoherenceFilter(CleaningMethod):
                     **feat_info,
                 }
             )
-        self.points_ = all_points
         info = {
             "threshold_rule": self.threshold if isinstance(self.threshold, str) else "value",
             "alpha": self.alpha if self.threshold == "alpha" else None,
@@ -571,7 +572,6 @@ class CoherenceFilter(CleaningMethod):
                 "groups": len(groups),
             },
         )
-        self.report_ = report
         return report
 
     def clean(self, demos: Demonstrations) -> CleaningResult:
@@ -580,7 +580,7 @@ class CoherenceFilter(CleaningMethod):
         kept = np.flatnonzero(~report.is_issue)
         step = {
             "step": "coherence_filter",
-            "params": {k: _plain(v) for k, v in self.get_params().items()},
+            "params": to_jsonable(self.get_params(deep=False), default=repr),
             "kept_episodes": kept.tolist(),
             "removed_episodes": np.flatnonzero(report.is_issue).tolist(),
             "why": [g["why"] for g in report.info["groups"]],
@@ -591,7 +591,7 @@ class CoherenceFilter(CleaningMethod):
                 out = out.with_filter_key(f"{self.filter_key}_set{k}", members)
         else:
             out = demos.select(kept)
-        out = out.with_meta(provenance=[*demos.provenance, _stamp(step)])
+        out = out.with_step(step)
         return CleaningResult(out, [report])
 
     def split(

@@ -21,12 +21,15 @@ cleaned data with the same cross-validation. The simulator's oracle is the exper
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.labels import MISTAKE_OBSTRUCTIVE
+from demosift.errors import ConfigError
+from demosift.experiments.chuck2017.treatments import TreatmentContext, register_treatment
 
 AUTO_TREATMENTS = (
     "seg_remove",
@@ -66,10 +69,15 @@ def pooled_thresholds(report: Any) -> dict[str, float]:
     return null_thresholds(report.scores)
 
 
+def needs_every_frame_scores(names: Any) -> bool:
+    """Whether any of the treatments ``names`` is an auto treatment."""
+    return any(n in AUTO_TREATMENTS for n in names)
+
+
 def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, float]) -> Any:
     """The :class:`AutoClean` behind treatment ``name``."""
     from demosift.clean.auto import AutoClean
-    from demosift.sim.experts import PartExtractionExpert
+    from demosift.experiments.tasks import get_task
 
     budget = BUDGETS[name]
     train_kwargs = {
@@ -83,7 +91,7 @@ def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, fl
     }
     return AutoClean(
         budget=budget,
-        expert=None if budget is None else PartExtractionExpert(),
+        expert=None if budget is None else get_task(config.task).make_expert(),
         fallback="remove",
         max_rounds=1 if name == "seg_remove" else 3,
         drop_episodes=name != "seg_remove",
@@ -97,37 +105,43 @@ def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, fl
     )
 
 
-def auto_treatments(
-    config: Any,
-    op: Demonstrations,
-    data_seed: int,
-    report: Any,
-    thresholds: dict[str, float],
-    wanted: set[str],
-) -> tuple[dict[str, Demonstrations], dict[str, Any]]:
-    """Every wanted auto treatment of one operator, and what each flagged, asked and changed.
+def _run_auto(name: str) -> Callable[[TreatmentContext], Demonstrations]:
+    def run(ctx: TreatmentContext) -> Demonstrations:
+        if ctx.auto is None:
+            raise ConfigError(f"treatment {name!r} needs the data seed's every-frame scores")
+        report, thresholds = ctx.auto
+        method = auto_method(ctx.config, name, ctx.data_seed, thresholds)
+        result = method.clean(ctx.op, first_report=report)
+        ctx.reports[f"auto:{name}"] = result.report
+        return result.demos
 
-    ``report`` is the operator's slice of the data seed's every-frame scores.
-    """
+    return run
+
+
+for _name in AUTO_TREATMENTS:
+    register_treatment(_name, AUTO_LABELS[_name])(_run_auto(_name))
+
+
+def auto_metrics(ctx: TreatmentContext) -> dict[str, Any]:
+    """What each auto treatment of one operator flagged, asked and changed."""
     from demosift.clean.auto import TREATMENT_CODES
     from demosift.experiments.stats import auroc, precision_recall
 
+    report, thresholds = ctx.auto  # type: ignore[misc]
+    op = ctx.op
     mistake = np.asarray(op.annotations["mistake"])
     obstructive = mistake == MISTAKE_OBSTRUCTIVE
-    treated: dict[str, Demonstrations] = {}
     info: dict[str, Any] = {
         "thresholds": thresholds,
         "auroc_all_frames": auroc(np.asarray(report.scores), obstructive),
     }
     for name in AUTO_TREATMENTS:
-        if name not in wanted:
+        summary = ctx.reports.get(f"auto:{name}")
+        if summary is None:
             continue
-        result = auto_method(config, name, data_seed, thresholds).clean(op, first_report=report)
-        treated[name] = result.demos
-        summary = result.report
         code = summary.arrays["treatment"]
-        touched = code > 0
         asked = np.isin(code, [TREATMENT_CODES["expert"], TREATMENT_CODES["expert_kept"]])
+        kept = ctx.treated(name).n_frames
         info[name] = {
             "summary": summary.summary,
             "rounds": summary.info["rounds"],
@@ -136,10 +150,10 @@ def auto_treatments(
             "flagged_vs_any_mistake": precision_recall(summary.is_issue, mistake > 0),
             "asked_vs_obstructive": precision_recall(asked, obstructive),
             "query_share": float(asked.mean()),
-            "touched_share": float(touched.mean()),
-            "removed_share": float(1 - result.demos.n_frames / op.n_frames),
+            "touched_share": float((code > 0).mean()),
+            "removed_share": float(1 - kept / op.n_frames),
         }
-    return treated, info
+    return info
 
 
 # ============================================================================ report
@@ -204,66 +218,94 @@ def _f(v: Any, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
 
 
-def auto_markdown(section: dict[str, Any]) -> list[str]:
-    """Markdown lines of the auto section (nothing when it is empty)."""
+def auto_sections(section: dict[str, Any]) -> list[Any]:
+    """The report sections of the auto treatments (none when they did not run)."""
+    from demosift.experiments.document import Section, Table
+
     if not section:
         return []
-    header = (
-        "| variant | diff. to baseline (pts ±SE) | 95% bootstrap CI | share of oracle gain | "
-        "queries (% frames) | flagged % | removed % | precision | recall | rounds |"
-    )
-    lines = [
-        "## The recommended pipeline and its parts (issue 10)",
-        "",
-        "Scored on every frame (no held-out fold), segment thresholds from a Gamma null fitted "
-        "to the lower half of the pooled scores (seed p = 0.01, growth p = 0.2), growth <= 8 "
-        "frames; the expert is the simulator's oracle; what it does not review is removed. "
-        "Precision and recall of the flagged frames against the obstructive labels; queries = "
-        "frames the expert was asked about.",
-        "",
-        header,
-        "|" + "---|" * 10,
-    ]
+
+    def pct(v: Any, fmt: str = ".1f") -> str:
+        return "-" if v is None else format(100 * v, fmt)
+
+    rows = []
     for row in section["variants"].values():
         d = row["difference"]
-        lines.append(
-            f"| {row['label']} | {100 * d['mean']:+.1f} ± {100 * d['se']:.1f} | "
-            f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}] | "
-            f"{_f(row['share_of_oracle_gain'] and 100 * row['share_of_oracle_gain'], '.0f')}% | "
-            f"{_f(row['query_share'] and 100 * row['query_share'], '.1f')} | "
-            f"{_f(row['flagged_share'] and 100 * row['flagged_share'], '.1f')} | "
-            f"{_f(row['removed_share'] and 100 * row['removed_share'], '.1f')} | "
-            f"{_f(row['precision'], '.2f')} | {_f(row['recall'], '.2f')} | "
-            f"{_f(row['rounds'], '.1f')} |"
+        rows.append(
+            [
+                row["label"],
+                f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f}",
+                f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}]",
+                pct(row["share_of_oracle_gain"], ".0f") + "%",
+                pct(row["query_share"]),
+                pct(row["flagged_share"]),
+                pct(row["removed_share"]),
+                _f(row["precision"], ".2f"),
+                _f(row["recall"], ".2f"),
+                _f(row["rounds"], ".1f"),
+            ]
         )
-    lines += [
-        "",
+    blocks: list[Any] = [
+        "Scored on every frame (no held-out fold); segment thresholds from a Gamma null fitted "
+        "to the lower half of each data seed's pooled scores (seed p = 0.01, growth p = 0.2), "
+        "growth <= 8 frames; the expert is the simulator's oracle (asked per frame), and what "
+        "it does not review is removed. Precision and recall: the flagged frames against the "
+        "obstructive labels. Queries: frames the expert was asked about.",
+        Table(
+            [
+                "variant",
+                "diff. to baseline (pts ±SE)",
+                "95% bootstrap CI",
+                "share of oracle gain",
+                "queries (% frames)",
+                "flagged %",
+                "removed %",
+                "precision",
+                "recall",
+                "rounds",
+            ],
+            rows,
+        ),
         f"AUROC of the every-frame scores against the obstructive labels: "
         f"{_f(section['auroc_all_frames'], '.3f')}. Oracle relabelling gains "
-        f"{_f(section['oracle_gain'] and 100 * section['oracle_gain'], '+.1f')} points. Episodes "
-        "dropped whole by the episode rule (mean per unit): "
+        f"{pct(section['oracle_gain'], '+.1f')} points. Episodes dropped whole by the episode "
+        "rule (mean per unit): "
         + ", ".join(
             f"{r['label']}: {r['episodes_dropped']:.2f}" for r in section["variants"].values()
         )
         + ".",
-        "",
     ]
+    out = [Section("The recommended pipeline and its parts (issue 10)", blocks)]
     if section["budget_sweep"]:
-        lines += [
-            "### Budget sweep",
-            "",
-            "| expert budget | queries used (% frames) | diff. to baseline (pts ±SE) | 95% CI | "
-            "share of oracle gain |",
-            "|---|---|---|---|---|",
-        ]
+        sweep_rows = []
         for row in section["budget_sweep"]:
             d = row["difference"]
-            lines.append(
-                f"| {100 * row['budget']:.0f}% | "
-                f"{_f(row['query_share'] and 100 * row['query_share'], '.1f')} | "
-                f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f} | "
-                f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}] | "
-                f"{_f(row['share_of_oracle_gain'] and 100 * row['share_of_oracle_gain'], '.0f')}% |"
+            sweep_rows.append(
+                [
+                    f"{100 * row['budget']:.0f}%",
+                    pct(row["query_share"]),
+                    f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f}",
+                    f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}]",
+                    pct(row["share_of_oracle_gain"], ".0f") + "%",
+                ]
             )
-        lines.append("")
-    return lines
+        out.append(
+            Section(
+                "Expert budget sweep",
+                [
+                    "The recommended pipeline with the expert allowed this share of the frames "
+                    "(0%: no expert).",
+                    Table(
+                        [
+                            "expert budget",
+                            "queries used (% frames)",
+                            "diff. to baseline (pts ±SE)",
+                            "95% CI",
+                            "share of oracle gain",
+                        ],
+                        sweep_rows,
+                    ),
+                ],
+            )
+        )
+    return out

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from demosift.errors import ConfigError
+from demosift.errors import ConfigError, did_you_mean
 
 
 def _finite(scores: Any) -> np.ndarray:
@@ -243,7 +243,7 @@ def _parse_float(s: str, text: str) -> float:
     except ValueError:
         raise ConfigError(
             f"cannot read threshold {text!r}; use a number (0.65), a quantile (q0.95), 'knee' "
-            "or 'null' / 'null:0.01'"
+            "or 'null' / 'null:0.01'." + did_you_mean(s, ["knee", "null"])
         ) from None
 
 

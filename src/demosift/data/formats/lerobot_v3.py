@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from demosift.data.atomic import atomic_directory
-from demosift.data.formats import lerobot_stats
+from demosift.data.formats import lerobot_stats, lerobot_video
 from demosift.data.formats.lerobot import (
     DEMOSIFT_FORMAT_VERSION,
     DEMOSIFT_META,
@@ -26,6 +27,7 @@ from demosift.data.formats.lerobot import (
 from demosift.data.formats.lerobot_media import encode_png
 from demosift.data.frames import ConcatFrames
 from demosift.data.metadata import dataset_meta_to_json, to_jsonable
+from demosift.data.validation import DatasetWarning
 from demosift.errors import DatasetError, FormatError
 
 if TYPE_CHECKING:
@@ -34,22 +36,30 @@ if TYPE_CHECKING:
     from demosift.data.demonstrations import Demonstrations
 
 CODEBASE_VERSION = "v3.0"
+VALID_SUFFIX = ".valid"
+"""Feature ``<name>.valid`` (bool) marks the frames where annotation ``<name>`` has a value."""
+OPERATOR_COLUMN = "demosift.operator"
+"""Per-frame copy of each episode's operator, which survives lerobot's dataset tools."""
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 
 
 def _read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> pa.Table:
+    """A parquet file, footer checked first (declared sizes against the file's bytes)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+
+    from demosift.data.formats.lerobot_checks import check_parquet_footer
 
     if not path.is_file():
         raise FormatError(
             f"{path.relative_to(root)} is missing; the dataset is incomplete", path=root
         )
+    check_parquet_footer(path, root)
     try:
-        table = pq.read_table(path, columns=columns)
-    except (pa.ArrowInvalid, OSError) as exc:
+        table = pq.read_table(path, columns=columns, page_checksum_verification=True)
+    except (pa.ArrowException, OSError, ValueError, UnicodeDecodeError) as exc:
         raise FormatError(
             f"cannot read parquet ({exc}); the file may be truncated or corrupt", path=path
         ) from None
@@ -71,6 +81,8 @@ def concat_data(tables: list[pa.Table], root: Path) -> pa.Table:
 
 def read_tasks(root: Path) -> dict[int, str]:
     """``meta/tasks.parquet``: task_index -> task (the task is the pandas index)."""
+    import pyarrow as pa
+
     table = _read_parquet(root / "meta" / "tasks.parquet", root)
     names = table.column_names
     text_col = next((c for c in ("task", "__index_level_0__") if c in names), None)
@@ -78,17 +90,42 @@ def read_tasks(root: Path) -> dict[int, str]:
         raise FormatError(
             f"meta/tasks.parquet has columns {names}; expected task_index and task", path=root
         )
-    return dict(
-        zip(
-            (int(i) for i in table.column("task_index").to_pylist()),
-            (str(t) for t in table.column(text_col).to_pylist()),
+    index_type, text_type = table.schema.field("task_index").type, table.schema.field(text_col).type
+    if not pa.types.is_integer(index_type) or not (
+        pa.types.is_string(text_type) or pa.types.is_large_string(text_type)
+    ):
+        raise FormatError(
+            f"meta/tasks.parquet holds task_index as {index_type} and task as {text_type}; "
+            "expected integers and strings",
+            path=root,
         )
-    )
+    indices = table.column("task_index").to_pylist()
+    texts = table.column(text_col).to_pylist()
+    if None in indices or None in texts or len(set(indices)) != len(indices):
+        raise FormatError("meta/tasks.parquet has missing or repeated tasks", path=root)
+    return dict(zip(indices, texts))
+
+
+def _episode_file_key(row: dict[str, Any], root: Path) -> tuple[int, int]:
+    label = f"episode_{row['episode_index']:06d}"
+    for key in ("data/chunk_index", "data/file_index"):
+        if row.get(key) is None:
+            raise FormatError(
+                f"meta/episodes lacks column {key!r}", path=root, episode=label, key=key
+            )
+    return int(row["data/chunk_index"]), int(row["data/file_index"])
 
 
 def read(root: Path, info: dict[str, Any]) -> RawDataset:
-    """Read a v3.0 directory into a :class:`~.lerobot.RawDataset`."""
+    """Read a v3.0 directory into a :class:`~.lerobot.RawDataset`.
+
+    Every episode row, task and data file is checked (see
+    :mod:`~demosift.data.formats.lerobot_checks`); frames of episodes that ``meta/episodes``
+    does not list are an error, never dropped.
+    """
     import pyarrow as pa
+
+    from demosift.data.formats import lerobot_checks as checks
 
     episode_files = sorted((root / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
     if not episode_files:
@@ -100,21 +137,27 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
     for f in episode_files:
         t = _read_parquet(f, root)
         tables.append(t.select([c for c in t.column_names if not c.startswith("stats/")]))
-    rows = pa.concat_tables(tables, promote_options="default").to_pylist()
+    try:
+        rows = pa.concat_tables(tables, promote_options="default").to_pylist()
+    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+        raise FormatError(
+            f"the meta/episodes files disagree on their columns ({exc})", path=root
+        ) from None
     if not rows:
         raise DatasetError("the dataset has no episodes", path=root)
+    rows = [checks.check_episode_row(row, root, "meta/episodes") for row in rows]
+    checks.check_unique_episodes((r["episode_index"] for r in rows), root, "meta/episodes")
+    tasks = read_tasks(root)
+    checks.check_tasks(tasks, info, (r.get("tasks") or [] for r in rows), root)
     features = info["features"]
     video_keys = [k for k, spec in features.items() if spec.get("dtype") == "video"]
     video_path = info.get("video_path") or VIDEO_PATH
     data_path = info.get("data_path") or DATA_PATH
     episodes, files = [], []
     for row in rows:
-        try:
-            index = int(row["episode_index"])
-            length = int(row["length"])
-            file_key = (int(row["data/chunk_index"]), int(row["data/file_index"]))
-        except (KeyError, TypeError) as exc:
-            raise FormatError(f"meta/episodes lacks column {exc}", path=root) from None
+        index = int(row["episode_index"])
+        label = f"episode_{index:06d}"
+        file_key = _episode_file_key(row, root)
         videos = {}
         for key in video_keys:
             try:
@@ -123,23 +166,52 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
                     chunk_index=int(row[f"videos/{key}/chunk_index"]),
                     file_index=int(row[f"videos/{key}/file_index"]),
                 )
-                videos[key] = (root / file, float(row[f"videos/{key}/from_timestamp"]))
-            except (KeyError, TypeError):
+                start = float(row[f"videos/{key}/from_timestamp"])
+            except (KeyError, TypeError, ValueError):
                 raise FormatError(
-                    f"meta/episodes lacks the video columns of {key!r}",
-                    path=root,
-                    episode=f"episode_{index:06d}",
+                    f"meta/episodes lacks the video columns of {key!r}", path=root, episode=label
                 ) from None
+            if not np.isfinite(start) or start < 0:
+                raise FormatError(
+                    f"videos/{key}/from_timestamp is {start}; expected a time >= 0",
+                    path=root,
+                    episode=label,
+                    key=key,
+                )
+            videos[key] = (root / file, start)
         meta = row.get("demosift/meta")
+        if meta is not None and not isinstance(meta, str):
+            raise FormatError(
+                "the demosift/meta column must hold JSON strings",
+                path=root,
+                episode=label,
+                key="demosift/meta",
+            )
+        try:
+            parsed = json.loads(meta) if meta else None
+        except json.JSONDecodeError as exc:
+            raise FormatError(
+                f"the demosift/meta column is not valid JSON ({exc})",
+                path=root,
+                episode=label,
+                key="demosift/meta",
+            ) from None
         episode_id = row.get(EPISODE_ID_COLUMN)
+        if episode_id is not None and not isinstance(episode_id, int):
+            raise FormatError(
+                f"{EPISODE_ID_COLUMN} must be an integer",
+                path=root,
+                episode=label,
+                key=EPISODE_ID_COLUMN,
+            )
         episodes.append(
             RawEpisode(
                 episode_index=index,
-                length=length,
-                tasks=[str(t) for t in (row.get("tasks") or [])],
-                meta=json.loads(meta) if meta else None,
+                length=int(row["length"]),
+                tasks=list(row.get("tasks") or []),
+                meta=parsed,
                 videos=videos,
-                episode_id=None if episode_id is None else int(episode_id),
+                episode_id=episode_id,
             )
         )
         if file_key not in files:
@@ -154,15 +226,44 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
             raise FormatError(f"data file lacks the columns {missing}", path=path)
         data.append(table.select(columns))
     table = concat_data(data, root)
-    wanted = {e.episode_index for e in episodes}
-    if (
-        len(files)
-        and not set(np.unique(table.column("episode_index").to_numpy()).tolist()) <= wanted
-    ):
-        import pyarrow.compute as pc
-
-        table = table.filter(pc.is_in(table.column("episode_index"), pa.array(sorted(wanted))))
+    if "task_index" in table.column_names:
+        _check_task_index(table, tasks, root)
+        _tasks_from_frames(episodes, table, tasks)
     return RawDataset(root=root, info=info, episodes=episodes, table=table)
+
+
+def _check_task_index(table: pa.Table, tasks: dict[int, str], root: Path) -> None:
+    import pyarrow as pa
+
+    column = table.column("task_index")
+    if not pa.types.is_integer(column.type):
+        return  # the declared-vs-stored type check names it
+    values = set(np.unique(column.to_numpy(zero_copy_only=False)).tolist())
+    unknown = sorted(values - set(tasks))
+    if unknown:
+        raise DatasetError(
+            f"frames name task_index {unknown[0]}, which meta/tasks.parquet does not list",
+            path=root,
+            key="task_index",
+        )
+
+
+def _tasks_from_frames(episodes: list[RawEpisode], table: pa.Table, tasks: dict[int, str]) -> None:
+    """Fill the tasks of episodes whose metadata lists none from their frames' ``task_index``.
+
+    ``meta/episodes`` written by some tools has no ``tasks`` column; the frames always carry
+    ``task_index`` into ``meta/tasks.parquet``.
+    """
+    missing = [e for e in episodes if not e.tasks]
+    if not missing or "task_index" not in table.column_names:
+        return
+    ep = np.asarray(table.column("episode_index").to_numpy(), dtype=np.int64)
+    task = np.asarray(table.column("task_index").to_numpy(), dtype=np.int64)
+    for e in missing:
+        found = [
+            tasks[t] for t in dict.fromkeys(task[ep == e.episode_index].tolist()) if t in tasks
+        ]
+        e.tasks = found
 
 
 # ---------------------------------------------------------------------------- writing
@@ -225,8 +326,9 @@ def _numpy_dtype_name(dtype: np.dtype, where: str) -> str:
     raise DatasetError(f"{where} has dtype {dtype}, which LeRobot cannot store")
 
 
-def _plan_features(demos: Demonstrations) -> list[_Feature]:
+def _plan_features(demos: Demonstrations, video: bool | None = None) -> list[_Feature]:
     lerobot = demos.attrs.get("lerobot") or {}
+    source_video = lerobot.get("video") or {}
     keys = lerobot.get("keys") or {}
     source_names = lerobot.get("names") or {}
     obs_names = keys.get("observations") or {}
@@ -254,12 +356,13 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
                     "LeRobot stores images as H x W x 3 uint8. Save it as .h5 instead",
                     key=key,
                 )
+            as_video = name in source_video if video is None else video
             features.append(
                 _Feature(
                     name,
                     "observation",
                     key,
-                    "image",
+                    "video" if as_video else "image",
                     shape,
                     ["height", "width", "channels"],
                     "image",
@@ -311,6 +414,15 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
                 None if dtype == "string" else "vector",
             )
         )
+        if np.dtype(arr.dtype).kind == "f" and np.isnan(arr).any():
+            # NaN (frames not scored) is written as 0 plus a mask: pandas-based tools turn NaN
+            # into nulls, which lerobot then cannot load
+            features.append(
+                _Feature(name + VALID_SUFFIX, "valid", key, "bool", shape or (1,), None, "vector")
+            )
+    if any(m.get("operator") is not None for m in demos.episode_meta):
+        # lerobot's dataset tools keep frame columns but drop demosift's episode metadata
+        features.append(_Feature(OPERATOR_COLUMN, "operator", None, "string", (1,), None, None))
     seen: set[str] = set()
     for f in features:
         if f.name in seen or (f.source != "action" and f.name in taken):
@@ -323,8 +435,8 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
     if order:
         features.sort(key=lambda f: order.get(f.name, len(order)))
     else:  # LeRobot's habit: state, action, images, then the rest
-        rank = {"observation": 0, "action": 1, "annotation": 3}
-        features.sort(key=lambda f: rank[f.source] + (2 if f.dtype == "image" else 0))
+        rank = {"observation": 0, "action": 1, "annotation": 3, "valid": 3, "operator": 3}
+        features.sort(key=lambda f: rank[f.source] + (2 if f.stats == "image" else 0))
     # the stable frame ids: a declared feature (LeRobot's loader casts to the declared ones)
     features.append(_Feature(FRAME_ID_FEATURE, "frame_id", None, "int64", (1,), None, "vector"))
     for name, dtype in zip(STANDARD_COLUMNS, ("float32", "int64", "int64", "int64", "int64")):
@@ -356,14 +468,47 @@ def _refuse_source(demos: Demonstrations, target: Path) -> None:
             )
 
 
+def _video_settings(demos: Demonstrations, feature: _Feature) -> lerobot_video.VideoSettings:
+    """The source's codec, pixel format and keyframe interval; LeRobot's defaults otherwise."""
+    record = ((demos.attrs.get("lerobot") or {}).get("video") or {}).get(feature.name)
+    if not record:
+        return lerobot_video.VideoSettings()
+    return lerobot_video.VideoSettings(
+        codec=record.get("codec", "av1"),
+        pix_fmt=record.get("pix_fmt", "yuv420p"),
+        gop=record.get("gop", 2),
+    )
+
+
 def _fps(demos: Demonstrations) -> float | int:
+    """The ``fps`` to declare: the source's value (and type) when the rate is unchanged.
+
+    LeRobot types ``fps`` as an integer; a rate that is not one (the part-extraction
+    simulator's one step per 0.35 s) is written exactly, so that timestamps stay true, with a
+    warning that says what lerobot's own tools will do with it.
+    """
     if demos.control_hz is None:
         raise DatasetError(
-            "LeRobot needs the frame rate (fps); set it with demos.with_meta(control_hz=...)",
+            "LeRobot needs the frame rate (fps) and this dataset states no control rate; pass "
+            "--control-hz HZ on the command line, or demos.with_meta(control_hz=...) in Python",
             path=demos.source,
         )
     hz = float(demos.control_hz)
-    return int(hz) if hz.is_integer() else hz
+    source = (demos.attrs.get("lerobot") or {}).get("fps")
+    if isinstance(source, (int, float)) and float(source) == hz:
+        return source
+    if hz.is_integer():
+        return int(hz)
+    warnings.warn(
+        f"the control rate {hz:.6g} Hz is not a whole number of frames per second; it is "
+        "written exactly (timestamps stay frame_index / fps), but LeRobot types fps as an "
+        f"integer: its loader reads the dataset, while lerobot's video encoding rounds the rate "
+        f"down to {int(hz)} fps. Resample the data to an integer rate (demos.with_meta("
+        "control_hz=...) only relabels time) if you need lerobot's video tools",
+        DatasetWarning,
+        stacklevel=4,
+    )
+    return hz
 
 
 def _default_task(demos: Demonstrations, task: str | None) -> str:
@@ -440,6 +585,8 @@ def write(
     data_file_bytes: int,
     chunks_size: int,
     progress: Callable[[int, int], None] | None,
+    video: bool | None = None,
+    video_file_bytes: int = 200 * 1024**2,
 ) -> Path:
     """Write a v3.0 directory atomically (see :func:`demosift.data.formats.lerobot.save`)."""
     import pyarrow as pa
@@ -447,12 +594,14 @@ def write(
 
     _refuse_source(demos, path)
     fps = _fps(demos)
-    features = _plan_features(demos)
+    features = _plan_features(demos, video)
+    videos = [f for f in features if f.dtype == "video"]
+    columns = [f for f in features if f.dtype != "video"]
     schema = pa.schema(
-        [(f.name, f.arrow_type()) for f in features],
+        [(f.name, f.arrow_type()) for f in columns],
         metadata={
             "huggingface": json.dumps(
-                {"info": {"features": {f.name: f.hf_feature() for f in features}}}
+                {"info": {"features": {f.name: f.hf_feature() for f in columns}}}
             )
         },
     )
@@ -483,7 +632,20 @@ def write(
         ),
     }
 
+    derived: dict[str, np.ndarray] = {}  # columns demosift adds for lerobot's tools
+    filled: dict[str, np.ndarray] = {}  # annotations with NaN written as 0 (stats skip NaN)
+    for f in features:
+        if f.source == "valid":
+            values = np.asarray(demos.annotations[f.key])
+            derived[f.name] = ~np.isnan(values)
+            filled[f.name[: -len(VALID_SUFFIX)]] = np.where(np.isnan(values), 0, values)
+        elif f.source == "operator":
+            operators = [str(m.get("operator") or "") for m in demos.episode_meta]
+            derived[f.name] = np.repeat(np.asarray(operators, dtype=str), lengths)
+
     def flat_values(f: _Feature) -> Any:
+        if f.name in derived:
+            return derived[f.name]
         if f.source == "action":
             return demos.actions
         if f.source == "observation":
@@ -500,6 +662,17 @@ def write(
             all_stats[f.name] = lerobot_stats.episode_stats(np.asarray(flat_values(f)), lengths)
 
     with atomic_directory(path, overwrite=overwrite) as tmp:
+        video_writers = {
+            f.name: lerobot_video.VideoFeatureWriter(
+                tmp,
+                f.name,
+                fps,
+                _video_settings(demos, f),
+                file_bytes=video_file_bytes,
+                chunks_size=chunks_size,
+            )
+            for f in videos
+        }
         chunk, file_index = 0, 0
         writer: pq.ParquetWriter | None = None
         file_path: Path | None = None
@@ -508,9 +681,16 @@ def write(
             meta = demos.episode_meta[i]
             tasks = episode_tasks[i]
             arrays = []
+            video_columns: dict[str, Any] = {}
             for f in features:
                 values = np.asarray(flat_values(f)[sl])
-                arrays.append(f.to_arrow(values, start_frame=0))
+                if f.name in filled:
+                    arrays.append(f.to_arrow(filled[f.name][sl]))
+                elif f.dtype == "video":
+                    source = lerobot_video.source_run(flat_values(f), sl)
+                    video_columns.update(video_writers[f.name].write_episode(values, source))
+                else:
+                    arrays.append(f.to_arrow(values, start_frame=0))
                 if f.stats == "image":
                     all_stats[f.name].append(lerobot_stats.feature_stats(values, kind="image"))
             table = pa.Table.from_arrays(arrays, schema=schema)
@@ -537,6 +717,7 @@ def write(
                 "data/file_index": file_index,
                 "dataset_from_index": sl.start,
                 "dataset_to_index": sl.stop,
+                **video_columns,
             }
             for f in stats_features:
                 stats = lerobot_stats.to_json(all_stats[f.name][i])
@@ -552,6 +733,8 @@ def write(
                 progress(i + 1, demos.n_episodes)
         if writer is not None:
             writer.close()
+        for w in video_writers.values():
+            w.close()
 
         episode_schema = pa.schema(
             [
@@ -562,6 +745,16 @@ def write(
                 ("data/file_index", pa.int64()),
                 ("dataset_from_index", pa.int64()),
                 ("dataset_to_index", pa.int64()),
+                *[
+                    (f"videos/{f.name}/{k}", kind)
+                    for f in videos
+                    for k, kind in (
+                        ("chunk_index", pa.int64()),
+                        ("file_index", pa.int64()),
+                        ("from_timestamp", pa.float64()),
+                        ("to_timestamp", pa.float64()),
+                    )
+                ],
                 *[
                     (f"stats/{f.name}/{k}", _stats_type(f, k))
                     for f in stats_features
@@ -590,13 +783,15 @@ def write(
             "total_tasks": len(task_list),
             "chunks_size": chunks_size,
             "data_files_size_in_mb": max(1, round(data_file_bytes / 1024**2)),
-            "video_files_size_in_mb": 200,
+            "video_files_size_in_mb": max(1, round(video_file_bytes / 1024**2)),
             "fps": fps,
             "splits": {"train": f"0:{demos.n_episodes}"},
             "data_path": DATA_PATH,
-            "video_path": None,
+            "video_path": lerobot_video.VIDEO_PATH if videos else None,
             "features": {f.name: f.info() for f in features},
         }
+        for f in videos:
+            info["features"][f.name]["info"] = video_writers[f.name].info()
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4))
         meta = dataset_meta_to_json(demos, DEMOSIFT_FORMAT_VERSION)
         meta.pop("episode_meta")
