@@ -32,6 +32,8 @@ def test_score_scores_every_frame_by_default_and_can_hold_out_a_fold(data, tmp_p
     assert f"{demos.n_frames} of {demos.n_frames}" in printed and "frames flagged" in printed
     assert every.info["threshold_rule"] == "null"
     assert 0 < every.summary["flagged_share"] < 0.5
+    assert len(every.segments) == every.summary["segments"] > 0  # the review app shows them
+    assert (every.arrays["segment"] >= 0).sum() == every.summary["frames_in_segments"]
     assert run(["score", path, "-o", tmp_path / "held.h5", *FAST, "--holdout-test-fold"]) == 0
     held = IssueReport.load(tmp_path / "held.h5")
     assert np.isnan(held.scores).any() and held.info["holdout_test_fold"] is True

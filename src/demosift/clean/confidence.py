@@ -174,6 +174,23 @@ def rethreshold(report: IssueReport, threshold: float | str | ThresholdRule) -> 
     )
 
 
+def _segments_of(
+    scores: np.ndarray, episode_ends: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The report's mistake segments (:mod:`demosift.clean.segments`, default thresholds), so
+    the review app can show whole runs; none when too few frames are scored to fit the null.
+    """
+    from demosift.clean.segments import empty_segments, hysteresis_segments, null_thresholds
+
+    if np.isfinite(scores).sum() < 4:
+        return empty_segments(), np.full(len(scores), -1, dtype=np.int64), {}
+    thresholds = null_thresholds(scores)
+    table, segment = hysteresis_segments(
+        scores, episode_ends, thresholds["high"], thresholds["low"]
+    )
+    return table, segment, thresholds
+
+
 def _flagged_per_group(names: list[Any], group: np.ndarray, is_issue: np.ndarray) -> dict:
     return {str(n): int(is_issue[group == g].sum()) for g, n in enumerate(names)}
 
@@ -445,6 +462,11 @@ class LowConfidenceCorrection(CleaningMethod):
         }
         summary = threshold_summary(scores, is_issue, tau)
         summary["flagged_per_group"] = _flagged_per_group(info["groups"], group, is_issue)
+        segments, segment, segment_thresholds = _segments_of(scores, demos.episode_ends)
+        if segment_thresholds:
+            info["segment_thresholds"] = segment_thresholds
+            summary["segments"] = int(len(segments))
+            summary["frames_in_segments"] = int((segment >= 0).sum())
         return IssueReport(
             method=self.name,
             level="frame",
@@ -456,8 +478,10 @@ class LowConfidenceCorrection(CleaningMethod):
                 "cv_error": raw,
                 "fold": np.asarray(fold, dtype=np.int64),
                 "group": group.astype(np.int64),
+                "segment": segment,
             },
             summary=summary,
+            segments=segments,
         )
 
     # --------------------------------------------------------------- repairing

@@ -58,6 +58,10 @@ def _print_lcc_summary(report: Any) -> None:
     )
     table.add_row("frames flagged", f"{s['frames_flagged']} ({100 * s['flagged_share']:.2f}%)")
     table.add_row("mean normalised error", f"{s['mean_score']:.4g}")
+    if "segments" in s:
+        table.add_row(
+            "mistake segments", f"{s['segments']} ({s['frames_in_segments']} frames; README)"
+        )
     for group, count in s.get("flagged_per_group", {}).items():
         if group != "None":
             table.add_row(f"  flagged, {report.info.get('group_by')} {group}", str(count))
