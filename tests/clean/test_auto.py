@@ -145,3 +145,14 @@ def test_bad_settings_fail_before_any_training(planted):
         AutoClean(fallback="robt").clean(planted)
     with pytest.raises(ConfigError, match="budget must be"):
         AutoClean(budget=1.5, expert=TruthExpert()).clean(planted)
+
+
+def test_removed_runs_split_their_episodes_unless_joined(planted):
+    report = _report(planted)
+    split = AutoClean(max_rounds=1).clean(planted, first_report=report).demos
+    joined = AutoClean(max_rounds=1, gaps="join").clean(planted, first_report=report).demos
+    np.testing.assert_array_equal(split.frame_ids, joined.frame_ids)
+    np.testing.assert_array_equal(split.actions, joined.actions)
+    assert joined.n_episodes == planted.n_episodes < split.n_episodes
+    parents = {m.get("parent_episode_id") for m in split.episode_meta} - {None}
+    assert parents and parents <= set(planted.episode_ids.tolist())

@@ -62,7 +62,6 @@ from demosift.clean.segments import (
 )
 from demosift.config import Config, option
 from demosift.data.demonstrations import Demonstrations
-from demosift.data.gaps import remove_frames
 from demosift.errors import ConfigError, did_you_mean
 
 FALLBACKS = ("remove", "robot", "keep")
@@ -429,11 +428,10 @@ class AutoClean(CleaningMethod):
                         "every frame was flagged for removal; use --fallback robot or keep, or "
                         "check the scores (is the policy learning anything?)"
                     )
-                current = remove_frames(
-                    current,
-                    remove,
-                    gaps=self.gaps,
-                    reason=f"auto-clean round {r + 1}: flagged segments / episodes",
+                # rounds score whole demonstrations (folds by episode), so the rest of an
+                # episode stays one episode here; the gaps are split once, at the end
+                current = current.keep_frames(
+                    ~remove, reason=f"auto-clean round {r + 1}: flagged segments / episodes"
                 )
             round_info.update(
                 expert_queries=int(asked_arr.size),
@@ -443,7 +441,7 @@ class AutoClean(CleaningMethod):
                 queries_total=int(queries),
             )
             rounds.append(round_info)
-        cleaned = current
+        cleaned = self._split_gaps(demos, current) if self.gaps == "split" else current
         summary_report = self._summary_report(
             demos, first_scores, first_preds, flagged_round, treatment, all_segments,
             thresholds or {}, rounds, queries, budget_frames, stop_reason,
@@ -451,6 +449,26 @@ class AutoClean(CleaningMethod):
         return CleaningResult(cleaned, [*reports, summary_report])
 
     # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _split_gaps(demos: Demonstrations, current: Demonstrations) -> Demonstrations:
+        """``current`` with every episode split where frames were removed inside it."""
+        kept = np.zeros(demos.n_frames, dtype=bool)
+        kept[demos.rows_of(current.frame_ids)] = True
+        parts = demos.keep_frames(kept, reason="auto-clean: removed frames", split_gaps=True)
+        if parts.n_episodes == current.n_episodes or not np.array_equal(
+            parts.frame_ids, current.frame_ids
+        ):
+            return current  # nothing removed inside an episode
+        # the same frames in the same order, episodes split at the gaps: the cleaned controls,
+        # annotations and the rounds' provenance come from the rounds
+        return current.with_meta(
+            episode_ends=parts.episode_ends,
+            episode_meta=parts.episode_meta,
+            episode_ids=parts.episode_ids,
+            filter_keys=parts.filter_keys,
+            provenance=[*current.provenance, parts.provenance[-1]],
+        )
+
     def _budget_frames(self, n: int) -> int | None:
         if self.budget is None or self.expert is None:
             return 0
