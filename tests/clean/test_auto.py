@@ -156,3 +156,18 @@ def test_removed_runs_split_their_episodes_unless_joined(planted):
     assert joined.n_episodes == planted.n_episodes < split.n_episodes
     parents = {m.get("parent_episode_id") for m in split.episode_meta} - {None}
     assert parents and parents <= set(planted.episode_ids.tolist())
+
+
+def test_the_uncertain_queue_asks_about_the_lowest_scored_segments_first(planted):
+    report = _report(planted)
+    asked = {}
+    for order in ("score", "uncertain"):
+        result = AutoClean(
+            budget=0.02, expert=TruthExpert(), max_rounds=1, queue_order=order, extend=False
+        ).clean(planted, first_report=report)
+        segs = result.report.segments
+        seg_of = result.report.arrays["segment"]
+        code = result.report.arrays["treatment"]
+        hit = np.unique(seg_of[np.isin(code, [1, 7]) & (seg_of >= 0)])
+        asked[order] = segs["score"][hit].mean()
+    assert asked["uncertain"] < asked["score"]

@@ -112,6 +112,11 @@ class AutoClean(CleaningMethod):
         every asked frame), ``"remove"`` (drop the frames the expert disagrees with) or
         ``"extent"`` (the expert only finds the mistake's extent: the segment and the frames
         beyond its edges the expert disagrees with are dropped).
+    queue_order
+        ``"score"`` (default: the segments with the highest mean score first, the expected
+        error a correction removes) or ``"uncertain"`` (the lowest-scored flagged segments
+        first: where the fallback's decision is least clear-cut, so an answer is worth most
+        relative to the fallback; not yet measured downstream).
     thresholds
         ``{"high": ..., "low": ...}`` to use instead of fitting them on round 1 (e.g. pooled
         over a larger dataset).
@@ -143,6 +148,7 @@ class AutoClean(CleaningMethod):
         drop_episodes: bool = True,
         extend: bool = True,
         expert_answers: str = "correct",
+        queue_order: str = "score",
         thresholds: dict[str, float] | None = None,
         n_folds: int = 11,
         group_by: str | None = "operator",
@@ -170,6 +176,7 @@ class AutoClean(CleaningMethod):
         self.drop_episodes = drop_episodes
         self.extend = extend
         self.expert_answers = expert_answers
+        self.queue_order = queue_order
         self.thresholds = thresholds
         self.n_folds = n_folds
         self.group_by = group_by
@@ -187,6 +194,10 @@ class AutoClean(CleaningMethod):
             raise ConfigError(
                 f"expert_answers must be one of {EXPERT_ANSWERS}, got {self.expert_answers!r}."
                 + did_you_mean(str(self.expert_answers), EXPERT_ANSWERS)
+            )
+        if self.queue_order not in ("score", "uncertain"):
+            raise ConfigError(
+                f"queue_order must be 'score' or 'uncertain', got {self.queue_order!r}"
             )
         if self.gaps not in ("split", "join"):
             raise ConfigError(f"gaps must be 'split' or 'join' for AutoClean, got {self.gaps!r}")
@@ -348,7 +359,11 @@ class AutoClean(CleaningMethod):
             agreed_rows: list[int] = []
             if self.expert is not None and self.budget is not None and queue_open:
                 asked_now = np.zeros(current.n_frames, dtype=bool)
-                for k, s in enumerate(segments):
+                order = np.arange(len(segments))
+                if self.queue_order == "uncertain":  # the least clear-cut segments first
+                    order = order[::-1]
+                for k in order:
+                    s = segments[k]
                     if budget_frames is not None and queries >= budget_frames:
                         queue_open = False
                         break
@@ -587,6 +602,7 @@ class AutoClean(CleaningMethod):
                 "max_grow": self.max_grow,
                 "extend": bool(self.extend),
                 "expert_answers": self.expert_answers,
+                "queue_order": self.queue_order,
                 "drop_episodes": bool(self.drop_episodes),
                 "rounds": rounds,
                 "stop_reason": stop_reason,
