@@ -178,10 +178,18 @@ def auto_summary(results: Any, summary: dict[str, Any]) -> dict[str, Any]:
                 values.append(float(v))
         return float(np.mean(values)) if values else None
 
+    from demosift.experiments.chuck2017.metrics import runs_table
+    from demosift.experiments.stats import paired_difference
+
+    table = runs_table(results)
     rows = {}
     for name in names:
         d = diffs[name]
+        versus_auto = None
+        if name.startswith("auto_b") and "auto" in table:  # is a query worth a deletion?
+            versus_auto = paired_difference(table[name], table["auto"]).to_dict()
         rows[name] = {
+            "versus_auto": versus_auto,
             "label": AUTO_LABELS[name],
             "budget": BUDGETS[name],
             "difference": d,
@@ -243,6 +251,11 @@ def auto_sections(section: dict[str, Any]) -> list[Any]:
                 _f(row["precision"], ".2f"),
                 _f(row["recall"], ".2f"),
                 _f(row["rounds"], ".1f"),
+                "-"
+                if row.get("versus_auto") is None
+                else f"{100 * row['versus_auto']['mean']:+.1f} "
+                f"[{100 * row['versus_auto']['ci_low']:+.1f}, "
+                f"{100 * row['versus_auto']['ci_high']:+.1f}]",
             ]
         )
     blocks: list[Any] = [
@@ -263,6 +276,7 @@ def auto_sections(section: dict[str, Any]) -> list[Any]:
                 "precision",
                 "recall",
                 "rounds",
+                "vs. no expert (pts, 95% CI)",
             ],
             rows,
         ),
