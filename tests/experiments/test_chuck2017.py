@@ -140,3 +140,23 @@ def test_several_data_seeds_in_parallel_workers(tmp_path):
     assert {(r["data_seed"], r["operator_index"]) for r in results.runs} == {
         (d, op) for d in (0, 1) for op in (0, 1)
     }
+
+
+def test_auto_treatments_report_their_queries_rounds_and_budget_sweep(tiny_run):
+    config, results, summary, root, _ = tiny_run
+    auto = summary["auto"]
+    assert set(auto["variants"]) >= {"seg_remove", "auto", "auto_b10", "auto_bauto"}
+    for o in results.operators:
+        info = o["auto"]
+        assert info["auto"]["query_share"] == 0.0  # no expert, no query
+        assert info["auto_b10"]["query_share"] <= 0.10 + 1e-9  # within the budget
+        assert info["auto_b30"]["query_share"] >= info["auto_b10"]["query_share"]
+        assert info["seg_remove"]["summary"]["rounds"] == 1
+        assert 1 <= info["auto"]["summary"]["rounds"] <= 3
+    by = {(r["operator_index"], r["treatment"]): r for r in results.runs}
+    for op in range(config.n_operators):
+        flagged = results.operators[op]["auto"]["seg_remove"]["summary"]["frames_removed"]
+        assert by[(op, "seg_remove")]["frames_removed"] == flagged
+    assert [row["budget"] for row in auto["budget_sweep"]] == [0.0, 0.05, 0.10, 0.20, 0.30]
+    text = (root / "report" / "README.md").read_text()
+    assert "Expert budget sweep" in text and "vs. no expert" in text
