@@ -679,6 +679,8 @@ def test_bad_segments_are_named(tmp_path, scored, segments, match):
     from review_data import SEGMENT_DTYPE
 
     with h5py.File(scored.scores, "a") as f:
+        if "segments" in f["report"]:  # scores files carry their own segments now
+            del f["report"]["segments"]
         f["report"].create_dataset("segments", data=np.array(segments, dtype=SEGMENT_DTYPE))
     with pytest.raises(FormatError, match=match):
         ReviewSession.open(scored.scores)

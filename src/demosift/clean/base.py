@@ -267,7 +267,8 @@ class IssueReport:
             g.attrs["summary"] = json.dumps(to_jsonable(self.summary))
             g.create_dataset("scores", data=self.scores)
             g.create_dataset("is_issue", data=self.is_issue)
-            g.create_dataset("segments", data=self.segments)
+            if len(self.segments):
+                g.create_dataset("segments", data=self.segments)
             if self.ids is not None:
                 g.create_dataset("ids", data=self.ids)
             arrays = g.create_group("arrays")
