@@ -29,6 +29,9 @@ lcc_robot      Robot: flagged frames take the cross-validated policy's control
 cbf            coherence-based filtering (Remy et al.): train on the largest candidate set
 oracle         every frame relabelled by the expert (an upper bound on cleaning)
 jitter@<hz>    jitter correction at another cutoff (the cutoff sweep)
+jitter_targeted  only the frames with energy above the task's band, filtered without smearing
+               switches, refused when a held-out check finds it harmful
+               (:class:`~demosift.clean.jitter_targeted.TargetedJitterCorrection`)
 ============== ==============================================================================
 """
 
@@ -61,6 +64,7 @@ MAIN_TREATMENTS = (
     "lcc_robot",
     "cbf",
     "oracle",
+    "jitter_targeted",
 )
 TREATMENT_LABELS = {
     "baseline": "Baseline",
@@ -72,6 +76,7 @@ TREATMENT_LABELS = {
     "lcc_robot": "Robot",
     "cbf": "CBF",
     "oracle": "Oracle relabel",
+    "jitter_targeted": "JC targeted",
 }
 #: The paper's figure 1 and 6 numbers (absolute success, percent) for the report.
 PAPER_SUCCESS = {"baseline": 62.5, "jitter": 70.0, "lcc": 70.3, "combined": 73.7}
@@ -663,6 +668,9 @@ def build_treatments(
                 JitterCorrection(order=config.filter_order, cutoff_hz=cutoff).clean(op).demos
             )
 
+    if "jitter_targeted" in wanted:
+        treated["jitter_targeted"], info["jitter_targeted"] = _targeted_jitter(op, data_seed)
+
     if wanted & LCC_TREATMENTS:
         if report is None or lcc is None:
             raise ValueError("LCC treatments need the data seed's low-confidence report")
@@ -719,6 +727,33 @@ def build_treatments(
             expert.correct(op, rows), step={"step": "oracle_relabel", "expert": "scripted"}
         )
     return treated, info, curves
+
+
+def _targeted_jitter(op: Demonstrations, data_seed: int) -> tuple[Demonstrations, dict]:
+    """Targeted jitter repair of one operator, with its detection quality against the labels."""
+    from demosift.clean.jitter_targeted import TargetedJitterCorrection
+
+    result = TargetedJitterCorrection(seed=data_seed).clean(op)
+    report = result.report
+    mistake = np.asarray(op.annotations["mistake"])
+    jitter = mistake == MISTAKE_JITTER
+    clean = mistake != MISTAKE_OBSTRUCTIVE
+    scores = np.asarray(report.scores)
+    check = report.info["check"]
+    return result.demos, {
+        **precision_recall(report.is_issue, jitter),
+        "auroc_vs_jitter": auroc(scores, jitter),
+        "auroc_vs_jitter_without_obstructive": auroc(scores[clean], jitter[clean]),
+        "precision_vs_any_mistake": (
+            float((mistake[report.is_issue] != 0).mean()) if report.is_issue.any() else None
+        ),
+        "task_band_hz": report.info["task_band_hz"],
+        "segments": int(report.summary["segments"]),
+        "frames_in_segments": int(report.summary["frames_in_segments"]),
+        "refused": bool(check.get("refused", False)),
+        "check_difference": check.get("mean_episode_difference"),
+        "frames_changed": int(report.summary.get("frames_changed", 0)),
+    }
 
 
 def dataclasses_replace(method: Any, **changes: Any) -> Any:

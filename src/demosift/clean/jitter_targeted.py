@@ -1,0 +1,594 @@
+"""Targeted jitter repair: find the frames whose controls carry energy above the task's own band,
+filter only those, keep deliberate switches sharp, and refuse a repair that does harm.
+
+The paper's jitter correction (:mod:`demosift.clean.jitter`) low-passes every trajectory at a
+fixed 0.2 Hz. On our data that removes the task's own sharp switches too and costs success (see
+``docs/results/chuck2017-*``). This method changes only what is measured to be jitter.
+
+Steps
+-----
+1. **Task band** (:func:`task_band`): the spectrum of the dataset's *typical* episode -- the
+   per-frequency median over episodes of each episode's periodogram (mean removed, Hann window,
+   summed over the action dimensions after scaling each by :func:`action_scale`). The median
+   over episodes is what most demonstrations share; jitter, present in a minority of frames and
+   at varying frequencies, moves it little. The band edge ``f_task`` is the frequency below
+   which ``band_quantile`` (default 0.9) of that spectrum's energy lies.
+2. **Score** (:func:`high_band_energy`): each frame's normalised energy above the band, the
+   squared residual of a zero-phase Butterworth low-pass at ``f_task`` (order ``order``),
+   ``mean_j ((u - lowpass(u))_j / s_j) ** 2``, averaged over the frame and the next one (an
+   excursion is the frame that leaves and the one that comes back). Higher = more jitter.
+3. **Threshold from the scores** (:func:`null_threshold`): a frame is jittery when its score lies
+   above the ``1 - p`` quantile (default ``p = 0.01``) of a Gamma distribution fitted to the
+   lower half of the scores (their median and lower quartile), the null of a frame with no
+   jitter (a sum of squared residuals is Gamma-like). Fixed before any labels were looked at;
+   it means the same on any task.
+4. **Segments**: runs of jittery frames inside one episode (gaps of one frame bridged), each
+   widened by one frame on each side; contract 3's structured array (``episode``, ``start``,
+   ``stop``, ``score``), sorted by score descending, plus a per-frame ``segment`` index.
+5. **Repair** (:func:`repair_segments`): inside each segment the controls are replaced by a
+   zero-phase low-pass at ``repair_cutoff_hz`` (default: the band edge ``f_task``, so the task
+   band passes and what lies above it is removed). **Deliberate switches** are found first
+   (:func:`deliberate_switches`: the mean control over the next ``k`` frames differs from the
+   mean over the previous ``k`` by more than ``switch_step`` scale units, ``k`` = half a
+   period of the band edge, the shortest hold the task band can express); the filter never
+   runs across one: each episode is cut at its switches and each piece filtered on its own
+   (odd reflection at the cut), so a sharp change of direction stays sharp.
+   Frames outside segments are untouched (bit for bit).
+6. **Do no harm** (:func:`heldout_check`): before anything is returned changed, a held-out
+   check compares two policies per fold of episodes -- one fitted on the original controls of
+   the other folds, one on the repaired ones -- by their error on the held-out folds' frames
+   that the repair did *not* touch (the same targets for both). A repair whose held-out error is
+   higher than without it is refused: :meth:`TargetedJitterCorrection.clean` returns the data
+   unchanged and says so (``report.info["check"]``), unless ``force=True``. The check's policy
+   is a k-nearest-neighbour regressor on the standardised observations (a fast stand-in for the
+   behaviour-cloning policy; pass any scikit-learn regressor as ``check_model``).
+
+Glossary: ``f_task`` -> ``report.info["task_band_hz"]``; ``s`` -> :func:`action_scale`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import scipy.signal
+import scipy.stats
+
+from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.confidence import action_scale
+from demosift.clean.jitter import butterworth_sos, filter_episodes
+from demosift.data.demonstrations import Demonstrations, assign_folds
+from demosift.errors import ConfigError, DatasetError, did_you_mean
+
+SEGMENT_DTYPE = np.dtype([("episode", "i8"), ("start", "i8"), ("stop", "i8"), ("score", "f8")])
+"""Contract 3 (COORDINATION.md): one row per segment, flat rows, ``stop`` exclusive."""
+
+__all__ = [
+    "TargetedJitterCorrection",
+    "deliberate_switches",
+    "heldout_check",
+    "high_band_energy",
+    "jitter_segments",
+    "null_threshold",
+    "repair_segments",
+    "task_band",
+]
+
+
+def _starts(ends: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0], ends[:-1]]).astype(np.int64)
+
+
+# ------------------------------------------------------------------------------ detection
+def task_band(
+    actions: Any,
+    episode_ends: Any,
+    fs: float,
+    *,
+    scale: Any = None,
+    band_quantile: float = 0.9,
+    nfft: int = 256,
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """The band edge of the typical episode's control spectrum.
+
+    Parameters
+    ----------
+    actions, episode_ends
+        N x d controls and the episodes' exclusive end rows.
+    fs
+        Control rate in Hz.
+    scale
+        Per-dimension scale (default: each dimension's standard deviation).
+    band_quantile
+        Share of the typical spectrum's energy that lies below the band edge.
+    nfft
+        FFT length (episodes are zero-padded to it; a longer episode raises it to the next
+        power of two).
+
+    Returns
+    -------
+    f_task
+        The band edge in Hz (at least one frequency bin above 0).
+    freqs, spectrum
+        The typical (median) spectrum the edge was read from.
+    """
+    x = np.asarray(actions, dtype=np.float64)
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    starts = _starts(ends)
+    s = x.std(axis=0) if scale is None else np.asarray(scale, dtype=np.float64)
+    s = np.where(s > 0, s, 1.0)
+    if not 0 < band_quantile < 1:
+        raise ConfigError(f"band_quantile must lie in (0, 1), got {band_quantile}")
+    longest = int((ends - starts).max()) if len(ends) else 0
+    n = max(int(nfft), 1 << max(longest - 1, 1).bit_length())
+    spectra = []
+    for a, b in zip(starts, ends):
+        if b - a < 4:
+            continue
+        seg = (x[a:b] - x[a:b].mean(axis=0)) / s
+        freqs, p = scipy.signal.periodogram(seg, fs=fs, window="hann", nfft=n, axis=0)
+        spectra.append(p.sum(axis=1))
+    if not spectra:
+        raise DatasetError("no episode has 4 frames or more: no spectrum to read a band from")
+    spectrum = np.median(np.asarray(spectra), axis=0)
+    total = spectrum.sum()
+    if total <= 0:  # constant controls: no band to speak of; take the lowest bin
+        return float(freqs[1]), freqs, spectrum
+    cum = np.cumsum(spectrum) / total
+    k = int(np.searchsorted(cum, band_quantile))
+    k = min(max(k, 1), len(freqs) - 2)  # strictly inside (0, Nyquist)
+    return float(freqs[k]), freqs, spectrum
+
+
+def high_band_energy(
+    actions: Any, episode_ends: Any, fs: float, f_task: float, scale: Any, *, order: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame normalised energy above ``f_task``, averaged over the frame and the next.
+
+    Returns ``(score, residual)``: the N scores and the N x d high-band residual
+    ``u - lowpass(u)``.
+    """
+    x = np.asarray(actions, dtype=np.float64)
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    sos = butterworth_sos(order, f_task, fs)
+    residual = x - filter_episodes(x, ends, sos)
+    s = np.asarray(scale, dtype=np.float64)
+    energy = ((residual / np.where(s > 0, s, 1.0)) ** 2).mean(axis=1)
+    following = np.empty_like(energy)
+    following[:-1] = energy[1:]
+    last = ends - 1
+    following[last] = energy[last]  # an episode's last frame has no next frame: its own
+    return 0.5 * (energy + following), residual
+
+
+def null_threshold(scores: Any, p: float = 0.01) -> dict[str, float]:
+    """The ``1 - p`` quantile of a Gamma fitted to the lower half of the scores.
+
+    The Gamma's shape and scale are solved from the scores' lower quartile and median (the
+    quantile ratio fixes the shape), so the upper half, where the issues lie, does not move it.
+    """
+    v = np.asarray(scores, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if not 0 < p < 1:
+        raise ConfigError(f"p must lie in (0, 1), got {p}")
+    if v.size < 8:
+        raise DatasetError(f"{v.size} scores are too few to fit a null distribution")
+    q25, q50 = np.quantile(v, [0.25, 0.5])
+    if q50 <= 0:
+        return {"threshold": float(np.quantile(v, 1 - p)), "shape": float("nan"), "scale": 0.0}
+    target = max(q25, 1e-12 * q50) / q50
+    ratio = lambda k: scipy.stats.gamma.ppf(0.25, k) / scipy.stats.gamma.ppf(0.5, k)  # noqa: E731
+    lo, hi = 1e-3, 1e3
+    for _ in range(80):  # the ratio rises with the shape: bisect on a log scale
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if ratio(mid) < target else (lo, mid)
+    shape = float(np.sqrt(lo * hi))
+    scale = float(q50 / scipy.stats.gamma.ppf(0.5, shape))
+    value = float(scipy.stats.gamma.ppf(1 - p, shape, scale=scale))
+    return {"threshold": value, "shape": shape, "scale": scale, "p": float(p)}
+
+
+def jitter_segments(
+    flagged: Any, scores: Any, episode_ends: Any, *, bridge: int = 1, widen: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """Runs of flagged frames inside episodes as contract-3 segments.
+
+    Gaps of at most ``bridge`` frames are bridged; each run is widened by ``widen`` frames on
+    both sides (never past its episode). Returns ``(segments, segment_of_frame)``.
+    """
+    flag = np.asarray(flagged, dtype=bool).copy()
+    score = np.asarray(scores, dtype=np.float64)
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    starts = _starts(ends)
+    episode = np.repeat(np.arange(len(ends)), ends - starts)
+    rows: list[tuple[int, int, int, float]] = []
+    for e, (a, b) in enumerate(zip(starts, ends)):
+        f = flag[a:b]
+        if not f.any():
+            continue
+        idx = np.flatnonzero(f)
+        breaks = np.flatnonzero(np.diff(idx) > bridge + 1)
+        for lo, hi in zip(np.r_[0, breaks + 1], np.r_[breaks, len(idx) - 1]):
+            s0 = max(int(idx[lo]) - widen, 0)
+            s1 = min(int(idx[hi]) + 1 + widen, b - a)
+            if rows and rows[-1][0] == e and rows[-1][2] >= a + s0:  # widened runs touch
+                prev = rows.pop()
+                s0 = prev[1] - a
+            rows.append((e, a + s0, a + s1, 0.0))
+    segs = np.array(rows, dtype=SEGMENT_DTYPE)
+    for r in segs:
+        r["score"] = float(score[r["start"] : r["stop"]].mean())
+    segs = segs[np.argsort(-segs["score"], kind="stable")]
+    of_frame = np.full(len(flag), -1, dtype=np.int64)
+    for k, r in enumerate(segs):
+        of_frame[r["start"] : r["stop"]] = k
+    assert np.all(episode[segs["start"]] == episode[segs["stop"] - 1]) if len(segs) else True
+    return segs, of_frame
+
+
+# ------------------------------------------------------------------------------ repair
+def deliberate_switches(actions: Any, episode_ends: Any, scale: Any, window: int, step: float):
+    """Rows ``t`` where a deliberate switch happens between ``t - 1`` and ``t``.
+
+    A switch: the mean control over ``[t, t + window)`` differs from the mean over
+    ``[t - window, t)`` by more than ``step`` (Euclidean, in scale units), and that difference
+    is the largest within ``window`` rows on either side (one row per switch).
+    """
+    x = np.asarray(actions, dtype=np.float64) / np.where(np.asarray(scale) > 0, scale, 1.0)
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    out = np.zeros(len(x), dtype=bool)
+    w = int(window)
+    for a, b in zip(_starts(ends), ends):
+        n = b - a
+        if n < 2 * w:
+            continue
+        c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x[a:b], axis=0)])
+        t = np.arange(w, n - w + 1)
+        after = (c[t + w] - c[t]) / w
+        before = (c[t] - c[t - w]) / w
+        jump = np.linalg.norm(after - before, axis=1)
+        local = np.lib.stride_tricks.sliding_window_view(
+            np.r_[np.full(w, -np.inf), jump, np.full(w, -np.inf)], 2 * w + 1
+        ).max(axis=1)
+        is_switch = (jump > step) & (jump >= local)
+        out[a + t[is_switch]] = True
+    return out
+
+
+def repair_segments(
+    actions: Any,
+    episode_ends: Any,
+    segments: np.ndarray,
+    sos: np.ndarray,
+    switches: Any,
+) -> np.ndarray:
+    """Low-pass the segments' frames, never across a switch; other frames copied unchanged.
+
+    Each episode containing a segment is cut at its switches; each piece is filtered on its own
+    (zero-phase, odd reflection at its ends: :func:`filter_episodes`), and only the segments'
+    rows take the filtered values.
+    """
+    x = np.asarray(actions, dtype=np.float64)
+    out = x.copy()
+    if len(segments) == 0:
+        return out
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    cuts = np.zeros(len(x) + 1, dtype=bool)
+    cuts[ends] = True
+    cuts[np.flatnonzero(np.asarray(switches, dtype=bool))] = True
+    cuts[0] = False
+    piece_ends = np.flatnonzero(cuts)
+    filtered = filter_episodes(x, piece_ends, sos)
+    rows = np.concatenate([np.arange(s["start"], s["stop"]) for s in segments])
+    out[rows] = filtered[rows]
+    return out
+
+
+# ------------------------------------------------------------------------------ do no harm
+def _check_features(demos: Demonstrations, obs_key: str | None) -> np.ndarray:
+    keys = [obs_key] if obs_key else [k for k in demos.observations]
+    vector = [k for k in keys if demos.observations[k].ndim <= 2]
+    if vector:
+        key = vector[0]
+        x = np.asarray(demos.frames(key), dtype=np.float64).reshape(demos.n_frames, -1)
+    else:
+        from demosift.clean.coherence import downsample_images
+
+        key = keys[0]
+        x = downsample_images(demos.observations[key], 8).astype(np.float64)
+    sd = x.std(axis=0)
+    return (x - x.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
+
+
+def heldout_check(
+    demos: Demonstrations,
+    repaired: np.ndarray,
+    touched: np.ndarray,
+    scale: np.ndarray,
+    *,
+    n_folds: int = 5,
+    seed: int = 0,
+    model: Any = None,
+    obs_key: str | None = None,
+) -> dict[str, Any]:
+    """Held-out error on untouched frames of policies fitted with and without the repair.
+
+    Per fold of episodes, two clones of ``model`` (default: 10-nearest-neighbour regression on
+    the standardised observations) are fitted on the other folds' frames, one with the original
+    controls and one with ``repaired``; both predict the fold's frames outside ``touched``,
+    scored against their (unchanged) controls by ``mean_j ((pred - u)_j / s_j) ** 2``. The
+    per-episode mean differences (with - without) give the verdict: ``harmful`` when their mean
+    is above zero.
+    """
+    from sklearn.base import clone
+    from sklearn.neighbors import KNeighborsRegressor
+
+    if demos.n_episodes < 2:
+        return {"verdict": "skipped", "why": "fewer than 2 episodes: nothing to hold out"}
+    est = KNeighborsRegressor(n_neighbors=10) if model is None else model
+    x = _check_features(demos, obs_key)
+    original = np.asarray(demos.actions, dtype=np.float64)
+    repaired = np.asarray(repaired, dtype=np.float64)
+    k = min(int(n_folds), demos.n_episodes)
+    folds = assign_folds(demos.n_episodes, k, np.random.default_rng(seed))
+    fold_of_frame = np.repeat(folds, demos.episode_lengths)
+    episode = np.repeat(np.arange(demos.n_episodes), demos.episode_lengths)
+    s = np.where(scale > 0, scale, 1.0)
+    err_without = np.full(demos.n_frames, np.nan)
+    err_with = np.full(demos.n_frames, np.nan)
+    for f in range(k):
+        train = fold_of_frame != f
+        test = (fold_of_frame == f) & ~touched
+        if not test.any() or not train.any():
+            continue
+        for targets, err in ((original, err_without), (repaired, err_with)):
+            fitted = clone(est).fit(x[train], targets[train])
+            pred = np.asarray(fitted.predict(x[test]), dtype=np.float64).reshape(-1, s.size)
+            err[test] = (((pred - original[test]) / s) ** 2).mean(axis=1)
+    scored = np.isfinite(err_with)
+    per_ep_with = np.bincount(episode[scored], err_with[scored], demos.n_episodes)
+    per_ep_without = np.bincount(episode[scored], err_without[scored], demos.n_episodes)
+    counts = np.bincount(episode[scored], minlength=demos.n_episodes)
+    ok = counts > 0
+    diff = (per_ep_with[ok] - per_ep_without[ok]) / counts[ok]
+    mean_diff = float(diff.mean()) if diff.size else 0.0
+    se = float(diff.std(ddof=1) / np.sqrt(diff.size)) if diff.size > 1 else 0.0
+    return {
+        "verdict": "harmful" if mean_diff > 0 else "helps_or_neutral",
+        "error_without": float(np.nanmean(err_without)),
+        "error_with": float(np.nanmean(err_with)),
+        "mean_episode_difference": mean_diff,
+        "difference_se": se,
+        "episodes": int(ok.sum()),
+        "frames": int(scored.sum()),
+        "folds": k,
+        "model": type(est).__name__,
+    }
+
+
+# ------------------------------------------------------------------------------ the method
+class TargetedJitterCorrection(CleaningMethod):
+    """Detect jitter above the task's own band and repair only those frames (see the module).
+
+    Parameters
+    ----------
+    control_hz
+        Control rate in Hz when the dataset declares none (or to override it).
+    band_quantile
+        Share of the typical episode's spectral energy inside the task band (default 0.9).
+    order
+        Butterworth order of the detection and repair low-pass filters.
+    null_p
+        Null exceedance probability of the detection threshold (default 0.01).
+    repair_cutoff_hz
+        Cutoff of the repair filter; default the task band's edge (chosen from the data).
+    switch_step
+        Size (scale units) of a change of mean control that counts as a deliberate switch.
+    exclude
+        Action dimensions neither scored nor repaired (e.g. a binary gripper command).
+    check
+        Run the held-out do-no-harm check before returning repaired data (default True).
+    force
+        Return the repair even when the check finds it harmful.
+    check_folds, check_model, obs_key
+        Folds, scikit-learn regressor and observation key of the check.
+    seed
+        Seeds the check's fold assignment.
+    """
+
+    name = "jitter_targeted"
+
+    def __init__(
+        self,
+        control_hz: float | None = None,
+        band_quantile: float = 0.9,
+        order: int = 4,
+        null_p: float = 0.01,
+        repair_cutoff_hz: float | None = None,
+        switch_step: float = 1.0,
+        exclude: tuple[str, ...] | list[str] = (),
+        check: bool = True,
+        force: bool = False,
+        check_folds: int = 5,
+        check_model: Any = None,
+        obs_key: str | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.control_hz = control_hz
+        self.band_quantile = band_quantile
+        self.order = order
+        self.null_p = null_p
+        self.repair_cutoff_hz = repair_cutoff_hz
+        self.switch_step = switch_step
+        self.exclude = exclude
+        self.check = check
+        self.force = force
+        self.check_folds = check_folds
+        self.check_model = check_model
+        self.obs_key = obs_key
+        self.seed = seed
+
+    def _fs(self, demos: Demonstrations) -> float:
+        fs = self.control_hz if self.control_hz is not None else demos.control_hz
+        if fs is None:
+            raise DatasetError(
+                "the dataset declares no control rate, which the spectrum needs; "
+                "pass --control-hz HZ (TargetedJitterCorrection(control_hz=...))",
+                path=demos.source,
+            )
+        return float(fs)
+
+    def _columns(self, demos: Demonstrations) -> np.ndarray:
+        exclude = [self.exclude] if isinstance(self.exclude, str) else list(self.exclude)
+        for name in exclude:
+            if name not in demos.action_names:
+                raise ConfigError(
+                    f"exclude names action dimension {name!r}, but the dataset's are "
+                    f"{demos.action_names}." + did_you_mean(name, demos.action_names)
+                )
+        return np.array(
+            [j for j, n in enumerate(demos.action_names) if n not in exclude], dtype=np.int64
+        )
+
+    def _detect(self, demos: Demonstrations) -> tuple[IssueReport, dict[str, Any]]:
+        fs = self._fs(demos)
+        cols = self._columns(demos)
+        if cols.size == 0:
+            raise ConfigError("every action dimension is excluded: nothing to score")
+        x = np.asarray(demos.actions, dtype=np.float64)[:, cols]
+        scale_all = action_scale(
+            demos.actions, method="std", low=demos.action_low, high=demos.action_high
+        )
+        scale = scale_all[cols]
+        ends = demos.episode_ends
+        f_task, freqs, spectrum = task_band(
+            x, ends, fs, scale=scale, band_quantile=self.band_quantile
+        )
+        score, _ = high_band_energy(x, ends, fs, f_task, scale, order=self.order)
+        null = null_threshold(score, self.null_p)
+        flagged = score > null["threshold"]
+        segments, of_frame = jitter_segments(flagged, score, ends)
+        in_segment = of_frame >= 0
+        info = {
+            "control_hz": fs,
+            "task_band_hz": f_task,
+            "band_quantile": float(self.band_quantile),
+            "order": int(self.order),
+            "threshold": null["threshold"],
+            "null": null,
+            "scored_dimensions": [demos.action_names[j] for j in cols],
+            "score": (
+                "normalised energy above the task band (residual of a zero-phase low-pass at "
+                "the band edge), mean of the frame and the next"
+            ),
+        }
+        report = _report(
+            self.name,
+            score,
+            in_segment,
+            segments,
+            info,
+            arrays={"segment": of_frame, "above_threshold": flagged},
+            summary={
+                "frames": demos.n_frames,
+                "frames_above_threshold": int(flagged.sum()),
+                "frames_in_segments": int(in_segment.sum()),
+                "segments": int(len(segments)),
+                "task_band_hz": f_task,
+            },
+        )
+        return report, {"cols": cols, "scale": scale, "scale_all": scale_all, "fs": fs}
+
+    def score(self, demos: Demonstrations) -> IssueReport:
+        """Per-frame jitter scores and segments; nothing repaired."""
+        return self._detect(demos)[0]
+
+    def repair(self, demos: Demonstrations, report: IssueReport, state: dict[str, Any]):
+        """The repaired N x d controls (float64) and the switch rows (no check)."""
+        fs, cols, scale = state["fs"], state["cols"], state["scale"]
+        f_task = report.info["task_band_hz"]
+        cutoff = f_task if self.repair_cutoff_hz is None else float(self.repair_cutoff_hz)
+        sos = butterworth_sos(self.order, cutoff, fs, cutoff_meaning="zero_phase")
+        x = np.asarray(demos.actions, dtype=np.float64)
+        window = max(2, int(round(fs / (2 * f_task))))
+        switches = deliberate_switches(
+            x[:, cols], demos.episode_ends, scale, window, self.switch_step
+        )
+        out = x.copy()
+        out[:, cols] = repair_segments(
+            x[:, cols], demos.episode_ends, _segments_of(report), sos, switches
+        )
+        if demos.action_low is not None or demos.action_high is not None:
+            d = demos.action_dim
+            low = np.full(d, -np.inf) if demos.action_low is None else demos.action_low
+            high = np.full(d, np.inf) if demos.action_high is None else demos.action_high
+            out[:, cols] = np.clip(out[:, cols], np.asarray(low)[cols], np.asarray(high)[cols])
+        report.info.update(repair_cutoff_hz=cutoff, switch_window=window)
+        return out, switches
+
+    def clean(self, demos: Demonstrations) -> CleaningResult:
+        """Detect, repair the segments, check the repair on held-out frames, return the result.
+
+        A repair the check finds harmful is refused (the data come back unchanged, the report
+        says why) unless ``force``.
+        """
+        report, state = self._detect(demos)
+        repaired, switches = self.repair(demos, report, state)
+        touched = report.is_issue
+        report.arrays["switch"] = switches
+        check = {"verdict": "not_run"}
+        if self.check and touched.any():
+            check = heldout_check(
+                demos,
+                repaired,
+                touched,
+                state["scale_all"],
+                n_folds=self.check_folds,
+                seed=self.seed,
+                model=self.check_model,
+                obs_key=self.obs_key,
+            )
+        refused = check.get("verdict") == "harmful" and not self.force
+        check["refused"] = bool(refused)
+        check["forced"] = bool(self.force and check.get("verdict") == "harmful")
+        report.info["check"] = check
+        report.summary["repair_refused"] = bool(refused)
+        if refused or not touched.any():
+            return CleaningResult(demos, [report])
+        new = repaired.astype(np.float32)
+        changed = np.any(new != np.asarray(demos.actions, dtype=np.float32), axis=1)
+        report.summary["frames_changed"] = int(changed.sum())
+        step = {
+            "step": "jitter_targeted",
+            "task_band_hz": report.info["task_band_hz"],
+            "repair_cutoff_hz": report.info["repair_cutoff_hz"],
+            "segments": int(len(_segments_of(report))),
+            "frames_changed": int(changed.sum()),
+            "check": {k: v for k, v in check.items() if k != "model"},
+        }
+        return CleaningResult(demos.with_actions(new, step=step), [report])
+
+
+def _segments_of(report: IssueReport) -> np.ndarray:
+    segs = getattr(report, "segments", None)
+    return np.zeros(0, SEGMENT_DTYPE) if segs is None else segs
+
+
+def _report(method, scores, is_issue, segments, info, arrays, summary) -> IssueReport:
+    """An IssueReport carrying ``segments`` (contract 3), as a field once base.py has it."""
+    names = {f.name for f in dataclasses.fields(IssueReport)}
+    kwargs = {"segments": segments} if "segments" in names else {}
+    report = IssueReport(
+        method=method,
+        level="frame",
+        scores=scores,
+        is_issue=is_issue,
+        info=info,
+        arrays=arrays,
+        summary=summary,
+        **kwargs,
+    )
+    if "segments" not in names:
+        report.segments = segments  # type: ignore[attr-defined]
+    return report
