@@ -203,3 +203,31 @@ def test_keeps_exactly_the_good_set_over_seeds(threshold):
         report = CoherenceFilter(threshold=threshold).score(demos)
         exact += np.flatnonzero(report.is_issue).tolist() == bad.tolist()
     assert exact >= 9
+
+
+def test_majority_rule_keeps_out_a_demonstration_the_papers_rule_lets_in():
+    # seed 0, behaviour 1 of the simulated reach-to-grasp task: one bad demonstration joins the
+    # good set through a single close good one under the paper's rule; the majority rule (every
+    # member coherent with half its set) keeps it out and keeps all nine good ones
+    from demosift.experiments.remy2009 import paper_cbf_filter_params
+    from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
+
+    demos = simulate_reach_grasp_demos(9, 3, seed=0)
+    demos = demos.select(np.flatnonzero(demos.meta_column("behaviour") == 1))
+    bad = demos.meta_column("label") == "bad"
+    paper = CoherenceFilter(**paper_cbf_filter_params()).score(demos)
+    majority = CoherenceFilter(**paper_cbf_filter_params(), set_rule="majority").score(demos)
+    assert (~paper.is_issue & bad).sum() >= 1
+    assert (~majority.is_issue & bad).sum() == 0
+    assert (majority.is_issue & ~bad).sum() == 0
+    assert majority.info["set_rule"] == "majority"
+    # the episode-level scores other methods can use: robust z of the mean D, coherent share
+    z, share = majority.arrays["robust_z"], majority.arrays["coherent_share"]
+    assert z[bad].mean() > z[~bad].mean() and share[bad].mean() < share[~bad].mean()
+    assert np.all((share >= 0) & (share <= 1))
+
+
+def test_unknown_set_rule_is_a_clear_error():
+    demos, _ = _two_behaviours(n_good=3, n_bad=1)
+    with pytest.raises(ConfigError, match="majority"):
+        CoherenceFilter(set_rule="majorty").score(demos)

@@ -2,37 +2,40 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components as scipy_components
 
-from demosift.stats.graph import UnionFind, components_from_adjacency, connected_components
+from demosift.stats.graph import components_from_adjacency, connected_components, majority_sets
 
 
-def test_union_find_basics():
-    uf = UnionFind(6)
-    assert uf.n_sets == 6
-    assert uf.union(0, 1) and uf.union(1, 2)
-    assert not uf.union(0, 2)
-    uf.union(4, 5)
-    assert uf.connected(0, 2) and not uf.connected(2, 3)
-    assert uf.n_sets == 3
-    assert uf.sets() == [[0, 1, 2], [4, 5], [3]]
+def _bfs_components(n: int, edges: np.ndarray) -> list[list[int]]:
+    """A plain breadth-first reference for the components."""
+    neighbours: list[set[int]] = [set() for _ in range(n)]
+    for i, j in edges:
+        neighbours[i].add(j)
+        neighbours[j].add(i)
+    seen, out = set(), []
+    for start in range(n):
+        if start in seen:
+            continue
+        queue, comp = [start], []
+        seen.add(start)
+        while queue:
+            v = queue.pop()
+            comp.append(v)
+            for w in neighbours[v] - seen:
+                seen.add(w)
+                queue.append(w)
+        out.append(sorted(comp))
+    return sorted(out, key=lambda g: (-len(g), g[0]))
 
 
-def test_components_match_scipy_on_random_graphs():
+def test_components_match_a_breadth_first_search_on_random_graphs():
     rng = np.random.default_rng(0)
     for _ in range(100):
         n = int(rng.integers(1, 40))
         m = int(rng.integers(0, 2 * n))
         edges = rng.integers(0, n, size=(m, 2))
         ours = connected_components(n, edges)
-        graph = coo_matrix((np.ones(m), (edges[:, 0], edges[:, 1])), shape=(n, n))
-        k, labels = scipy_components(graph, directed=False)
-        theirs = sorted(
-            (sorted(np.flatnonzero(labels == c).tolist()) for c in range(k)),
-            key=lambda g: (-len(g), g[0]),
-        )
-        assert ours == theirs
+        assert ours == _bfs_components(n, edges)
         assert sorted(v for c in ours for v in c) == list(range(n))
 
 
@@ -50,3 +53,29 @@ def test_adjacency_and_errors():
     with pytest.raises(ValueError, match="square"):
         components_from_adjacency(np.zeros((2, 3)))
     assert connected_components(0, []) == []
+
+
+def test_one_close_neighbour_cannot_carry_an_outsider_into_the_majority_set():
+    adj = np.zeros((10, 10), bool)
+    adj[:9, :9] = True  # a clique of nine coherent episodes
+    adj[9, 0] = adj[0, 9] = True  # episode 9 is coherent with episode 0 only
+    np.fill_diagonal(adj, False)
+    assert components_from_adjacency(adj)[0] == list(range(10))  # the paper's rule keeps 9
+    assert majority_sets(adj) == [list(range(9)), [9]]
+
+
+def test_majority_sets_partition_and_every_member_sees_half_its_set():
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        n = int(rng.integers(1, 25))
+        upper = np.triu(rng.random((n, n)) < rng.uniform(0.1, 0.9), 1)
+        adj = upper | upper.T
+        sets = majority_sets(adj, rng.random((n, n)))
+        assert sorted(v for s in sets for v in s) == list(range(n))
+        for s in sets:
+            if len(s) > 1:
+                share = adj[np.ix_(s, s)].sum(axis=1) / (len(s) - 1)
+                assert share.min() >= 0.5
+        # never coarser than the components: each set lies inside one component
+        label = {v: k for k, c in enumerate(components_from_adjacency(adj)) for v in c}
+        assert all(len({label[v] for v in s}) == 1 for s in sets)

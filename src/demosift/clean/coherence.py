@@ -58,7 +58,7 @@ from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.frames import iter_batches
 from demosift.errors import ConfigError, DatasetError, did_you_mean
-from demosift.stats.graph import components_from_adjacency
+from demosift.stats.graph import components_from_adjacency, majority_sets
 from demosift.stats.ks2d import ks2d_pairwise
 
 __all__ = [
@@ -238,9 +238,43 @@ def coherence_graph(
     return (statistic <= value) & off, value
 
 
-def candidate_sets(adjacency: np.ndarray) -> list[list[int]]:
-    """The connected components of the graph: largest first, each sorted."""
-    return components_from_adjacency(adjacency)
+SET_RULES = ("components", "majority")
+"""How candidate sets are formed from the graph: the paper's union of sets (connected
+components), or :func:`demosift.stats.graph.majority_sets` (each member coherent with a majority
+of its set, so one close neighbour cannot carry an episode in)."""
+
+
+def candidate_sets(
+    adjacency: np.ndarray, rule: str = "components", statistic: np.ndarray | None = None
+) -> list[list[int]]:
+    """The candidate sets of the graph (largest first, each sorted) by ``rule``.
+
+    ``"components"``: connected components (the paper); ``"majority"``: every member coherent
+    with a majority of its set (ties broken by the mean ``statistic`` to the set).
+    """
+    if rule == "components":
+        return components_from_adjacency(adjacency)
+    if rule == "majority":
+        return majority_sets(adjacency, statistic)
+    raise ConfigError(
+        f"unknown set rule {rule!r}; use one of {SET_RULES}." + did_you_mean(str(rule), SET_RULES)
+    )
+
+
+def robust_z(values: Any) -> np.ndarray:
+    """``(v - median) / (1.4826 MAD)``: how far each value lies above the typical one.
+
+    Comparable across groups and tasks (about a standard normal for well-behaved values); a
+    zero MAD falls back to the standard deviation, then to 1.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 0:
+        return v.copy()
+    med = float(np.median(v))
+    spread = 1.4826 * float(np.median(np.abs(v - med)))
+    if spread <= 0:
+        spread = float(v.std()) or 1.0
+    return (v - med) / spread
 
 
 def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -> tuple[int, str]:
@@ -324,6 +358,10 @@ class CoherenceFilter(CleaningMethod):
         ``"median"`` (the paper), ``"alpha"`` or a D value (see :func:`coherence_graph`).
     alpha
         Significance level for ``threshold="alpha"``.
+    set_rule
+        How the graph becomes candidate sets: ``"components"`` (the paper: connected components,
+        "sets replaced by their union") or ``"majority"`` (every member coherent with a majority
+        of its set; see :func:`demosift.stats.graph.majority_sets`).
     group_by
         Episode-metadata key: run the filter separately within each group (e.g. per behaviour or
         per task) and keep the largest set of each. None = one group.
@@ -364,6 +402,7 @@ class CoherenceFilter(CleaningMethod):
         levels: tuple[int, int] | None = None,
         threshold: Literal["median", "alpha"] | float = "median",
         alpha: float = 0.05,
+        set_rule: Literal["components", "majority"] = "components",
         group_by: str | None = None,
         mode: Literal["drop", "mark"] = "drop",
         filter_key: str = "coherent",
@@ -380,6 +419,7 @@ class CoherenceFilter(CleaningMethod):
         self.levels = levels
         self.threshold = threshold
         self.alpha = alpha
+        self.set_rule = set_rule
         self.group_by = group_by
         self.mode = mode
         self.filter_key = filter_key
@@ -388,6 +428,11 @@ class CoherenceFilter(CleaningMethod):
 
     # ---------------------------------------------------------------- features
     def _check_params(self) -> None:
+        if self.set_rule not in SET_RULES:
+            raise ConfigError(
+                f"unknown set_rule {self.set_rule!r}; use one of {SET_RULES}."
+                + did_you_mean(str(self.set_rule), SET_RULES)
+            )
         if self.mode not in ("drop", "mark"):
             raise ConfigError(f"mode must be 'drop' or 'mark', got {self.mode!r}")
         if not 0 < float(self.alpha) < 1:
@@ -502,6 +547,8 @@ class CoherenceFilter(CleaningMethod):
         set_id = np.full(n, -1, np.int64)
         kept = np.zeros(n, bool)
         scores = np.zeros(n)
+        z = np.zeros(n)
+        share = np.zeros(n)
         all_points: list[np.ndarray | None] = [None] * n
         all_sets: list[list[int]] = []
         group_info = []
@@ -510,7 +557,7 @@ class CoherenceFilter(CleaningMethod):
             points, feat_info = self.point_sets(sub)
             pair = ks2d_pairwise(points, n_jobs=self.n_jobs)
             adj, thr = coherence_graph(pair.statistic, pair.pvalue, self.threshold, self.alpha)
-            sets = candidate_sets(adj)
+            sets = candidate_sets(adj, self.set_rule, pair.statistic)
             best, why = choose_candidate_set(sets, pair.statistic)
             ix = np.ix_(members, members)
             stat[ix], pval[ix], adjacency[ix] = pair.statistic, pair.pvalue, adj
@@ -521,6 +568,8 @@ class CoherenceFilter(CleaningMethod):
             kept[members[sets[best]]] = True
             m = len(members)
             scores[members] = pair.statistic.sum(axis=1) / max(m - 1, 1)
+            z[members] = robust_z(scores[members])
+            share[members] = adj.sum(axis=1) / max(m - 1, 1)
             for i, p in zip(members, points):
                 all_points[int(i)] = p
             group_info.append(
@@ -540,6 +589,7 @@ class CoherenceFilter(CleaningMethod):
         self.points_ = all_points
         info = {
             "threshold_rule": self.threshold if isinstance(self.threshold, str) else "value",
+            "set_rule": self.set_rule,
             "alpha": self.alpha if self.threshold == "alpha" else None,
             "levels": list(self.levels) if self.levels is not None else None,
             "group_by": self.group_by,
@@ -562,6 +612,8 @@ class CoherenceFilter(CleaningMethod):
                 "adjacency": adjacency,
                 "candidate_set": set_id,
                 "degree": adjacency.sum(axis=1).astype(np.int64),
+                "robust_z": z,
+                "coherent_share": share,
             },
             summary={
                 "episodes": n,

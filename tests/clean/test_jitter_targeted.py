@@ -1,0 +1,157 @@
+"""Targeted jitter repair: finds what lies above the task's band, repairs only that, keeps
+deliberate switches sharp, and refuses a repair that makes held-out frames worse."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.metrics import roc_auc_score
+
+from demosift.clean.jitter import JitterCorrection
+from demosift.clean.jitter_targeted import (
+    SEGMENT_DTYPE,
+    TargetedJitterCorrection,
+    null_threshold,
+    task_band,
+)
+from demosift.data.demonstrations import Demonstrations
+from demosift.errors import DatasetError
+
+FS = 10.0
+
+
+def _switching_task(n_episodes=40, length=100, seed=0):
+    """A slow task with one sharp deliberate switch at frame 50; every other episode carries a
+    burst of 8 jittery frames (a 5 Hz alternation plus noise) somewhere else."""
+    rng = np.random.default_rng(seed)
+    actions, labels, states = [], [], []
+    t = np.arange(length)
+    for e in range(n_episodes):
+        u = np.where(t < 50, 0.8, -0.8)[:, None] * np.array([1.0, 0.5])
+        u = u + 0.2 * np.sin(2 * np.pi * 0.05 * t + rng.uniform(0, 6))[:, None]
+        jitter = np.zeros(length, bool)
+        if e % 2 == 0:
+            start = int(rng.choice(np.r_[5:38, 58:85]))
+            jitter[start : start + 8] = True
+            alternation = np.where(np.arange(8) % 2 == 0, 1.0, -1.0)[:, None]
+            u[jitter] += 0.5 * alternation * np.array([1.0, -1.0])
+            u[jitter] += 0.3 * rng.standard_normal((8, 2))
+        actions.append(u)
+        labels.append(jitter)
+        states.append(np.c_[t / length, np.full(length, e % 3)])
+    demos = Demonstrations(
+        np.concatenate(actions).astype(np.float32),
+        np.cumsum([length] * n_episodes),
+        observations={"state": np.concatenate(states).astype(np.float32)},
+        control_hz=FS,
+        action_low=[-2, -2],
+        action_high=[2, 2],
+    )
+    return demos, np.concatenate(labels)
+
+
+def test_detects_the_bursts_and_reports_contract_segments():
+    demos, jitter = _switching_task()
+    report = TargetedJitterCorrection(check=False).score(demos)
+    assert report.method == "jitter_targeted" and report.level == "frame"
+    assert roc_auc_score(jitter, report.scores) > 0.9
+    assert report.is_issue[jitter].mean() > 0.8  # recall of the bursts
+    band = report.info["task_band_hz"]
+    assert 0 < band < FS / 2
+    segs = report.segments
+    assert segs.dtype == SEGMENT_DTYPE and len(segs) > 0
+    assert np.all(np.diff(segs["score"]) <= 0)  # sorted by score, descending
+    starts = demos.episode_ends - demos.episode_lengths
+    assert np.all(starts[segs["episode"]] <= segs["start"])
+    assert np.all(segs["stop"] <= demos.episode_ends[segs["episode"]])
+    seg_of = report.arrays["segment"]
+    for k, s in enumerate(segs):
+        assert np.all(seg_of[s["start"] : s["stop"]] == k)
+    assert np.array_equal(seg_of >= 0, report.is_issue)
+
+
+def test_repairs_only_segments_and_keeps_the_switch_sharp():
+    demos, jitter = _switching_task()
+    result = TargetedJitterCorrection(check=False).clean(demos)
+    report = result.report
+    old = np.asarray(demos.actions)
+    new = np.asarray(result.demos.actions)
+    outside = ~report.is_issue
+    assert np.array_equal(new[outside], old[outside])  # bit for bit
+    assert np.abs(new[jitter] - old[jitter]).max() > 0.2  # the bursts were filtered
+    # the jitter's alternation is gone: the repaired bursts are far smoother than before
+    before = np.abs(np.diff(old, axis=0))[jitter[1:] & jitter[:-1]].mean()
+    after = np.abs(np.diff(new, axis=0))[jitter[1:] & jitter[:-1]].mean()
+    assert after < 0.5 * before
+    # the deliberate switch at frame 50: found, and no smearing across it (unlike the paper's
+    # global filter, which spreads it over several frames)
+    starts = demos.episode_ends - demos.episode_lengths
+    assert report.arrays["switch"][starts + 50].all()
+    glob = np.asarray(JitterCorrection(cutoff_hz=0.5).clean(demos).demos.actions)
+    odd = starts[1::2]  # episodes without a burst
+    for rows in (odd + 49, odd + 50):
+        assert np.abs(new[rows] - old[rows]).max() < 0.1
+        assert np.abs(glob[rows] - old[rows]).max() > 0.3
+    assert result.demos.provenance[-1]["step"] == "jitter_targeted"
+    assert "original_actions" in result.demos.annotations
+
+
+def _informative_oscillation(seed=0):
+    """Fast episodes whose high-frequency actions follow the state (a = 0.8 s), beside slow
+    episodes with the same mapping: 'repairing' the fast ones teaches the wrong mapping."""
+    rng = np.random.default_rng(seed)
+    actions, states = [], []
+    t = np.arange(100)
+    for e in range(30):
+        f = 2.5 if e % 3 == 0 else 0.1
+        s = np.sin(2 * np.pi * f * t / FS + rng.uniform(0, 6))
+        actions.append(np.c_[0.8 * s, 0.4 * s])
+        states.append(s[:, None])
+    return Demonstrations(
+        np.concatenate(actions).astype(np.float32),
+        np.cumsum([100] * 30),
+        observations={"state": np.concatenate(states).astype(np.float32)},
+        control_hz=FS,
+    )
+
+
+def test_refuses_a_harmful_repair_unless_forced():
+    demos = _informative_oscillation()
+    result = TargetedJitterCorrection().clean(demos)
+    check = result.report.info["check"]
+    assert check["verdict"] == "harmful" and check["refused"]
+    assert check["error_with"] > check["error_without"]
+    assert result.report.summary["repair_refused"]
+    assert result.demos is demos  # nothing changed, nothing new written
+    forced = TargetedJitterCorrection(force=True).clean(demos)
+    assert forced.report.info["check"]["forced"]
+    assert not np.array_equal(np.asarray(forced.demos.actions), np.asarray(demos.actions))
+
+
+def test_a_helpful_repair_passes_the_check():
+    demos, _ = _switching_task()
+    result = TargetedJitterCorrection().clean(demos)
+    check = result.report.info["check"]
+    assert check["verdict"] == "helps_or_neutral" and not check["refused"]
+    assert result.demos is not demos
+
+
+def test_task_band_of_a_pure_tone_and_the_null_threshold():
+    t = np.arange(2000)
+    x = np.sin(2 * np.pi * 0.5 * t / FS)[:, None]
+    band, _, _ = task_band(x, [500, 1000, 1500, 2000], FS, band_quantile=0.5)
+    assert abs(band - 0.5) < 0.1
+    rng = np.random.default_rng(0)
+    null = rng.gamma(2.0, 1.0, 5000)
+    scores = np.r_[null, rng.gamma(2.0, 1.0, 500) + 30.0]
+    fit = null_threshold(scores, p=0.01)
+    assert abs(fit["shape"] - 2.0) < 0.5  # the upper tail did not move the fit
+    assert (null > fit["threshold"]).mean() < 0.03
+
+
+def test_a_dataset_without_a_control_rate_names_the_option():
+    demos, _ = _switching_task(n_episodes=4)
+    bare = Demonstrations(np.asarray(demos.actions), demos.episode_ends)
+    with pytest.raises(DatasetError, match="--control-hz"):
+        TargetedJitterCorrection().score(bare)
+    assert TargetedJitterCorrection(control_hz=FS, check=False).score(bare).n_issues >= 0
