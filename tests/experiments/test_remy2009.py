@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 
 from demosift.experiments.remy2009 import (
     PAPER_TABLE3,
+    SETS,
     Remy2009Config,
     run_remy2009,
     wilson_interval,
@@ -54,7 +55,16 @@ def test_small_run_structure(small_results):
 
 def test_tables_and_report(small_results, tmp_path):
     t3 = small_results.table3()
-    assert set(t3) == set(PAPER_TABLE3) | {"CBF1"}
+    assert set(t3) == set(PAPER_TABLE3) | {"CBF1", "CBF1-M", "E-M"}
+    t1 = small_results.table1()
+    for b in (1, 2):  # the majority rule's Table I entries say what its kept set says
+        cbf = small_results.runs[0]["cbf"][b]
+        labels = dict(zip(cbf["trajectories"], cbf["labels"]))
+        kept = set(cbf["majority"]["kept"])
+        assert t1[b]["majority"]["type_ii"] == [
+            sum(labels[t] == "bad" and t in kept for t in labels)
+        ]
+        assert small_results.runs[0]["sets"][SETS[b][3]]["trajectories"] == sorted(kept)
     out = write_remy2009_report(small_results, tmp_path / "report")
     names = sorted(p.name for p in (out / "figures").iterdir())
     for fig in ("fig05", "fig06", "fig12", "fig13", "fig14", "fig15"):
@@ -62,6 +72,7 @@ def test_tables_and_report(small_results, tmp_path):
     md = (out / "README.md").read_text()
     assert "Table I" in md and "Table II" in md and "Table III" in md
     assert "7/9 = 78%" in md  # the paper's number printed beside ours
+    assert "majority rule: Type II" in md
     html = (out / "index.html").read_text()
     assert "data:image/png;base64," in html and "<img src='figures" not in html
     data = json.loads((out / "results.json").read_text())
@@ -127,7 +138,7 @@ def _line_demos():
 
 
 def test_axis_nets_learn_and_report_table2(tmp_path):
-    from demosift.policies.axis_nets import AxisNets
+    from demosift.experiments.remy2009_nets import AxisNets
 
     demos = _line_demos()
     net = AxisNets(epochs=25, n_hidden=8, seed=1)
@@ -154,7 +165,7 @@ def test_axis_nets_learn_and_report_table2(tmp_path):
 
 
 def test_axis_nets_tolerance_zeroes_small_errors():
-    from demosift.policies.axis_nets import AxisNets
+    from demosift.experiments.remy2009_nets import AxisNets
 
     demos = _line_demos()
     loose = AxisNets(epochs=8, tolerances=(0.5,), seed=0)

@@ -3,12 +3,15 @@
 For every seed of data generation: the simulated expert gives 9 good and 3 bad demonstrations of
 each behaviour (:mod:`demosift.sim.reach_grasp_operator`); coherence-based filtering runs on each
 behaviour's 12 trajectories (as in the paper's figures 12 and 13); the paper's per-axis networks
-(:mod:`demosift.policies.axis_nets`) are trained on the expert's good set, on all demonstrations
-and on the set CBF keeps; each network is rolled out on the simulator from random targets.
+(:mod:`demosift.experiments.remy2009_nets`) are trained on the expert's good set, on all
+demonstrations and on the sets CBF keeps; each network is rolled out on the simulator from
+random targets.
 
 Sets (the paper's letters): behaviour 1: ``A`` = good (1-9), ``B`` = all (1-9, 19-21), ``CBF1`` =
 kept by CBF (in the paper this was exactly A); behaviour 2: ``C`` = good (10-18), ``D`` = all
-(10-18, 22-24), ``E`` = kept by CBF (the paper: 10-18 and 24).
+(10-18, 22-24), ``E`` = kept by CBF (the paper: 10-18 and 24). ``CBF1-M`` and ``E-M``: kept by
+CBF with the majority rule (``set_rule="majority"``: every member coherent with half its set)
+instead of the paper's union of sets, at the same median threshold.
 
 Measured per seed: Table I (Type I = good demonstrations CBF excluded, of 9; Type II = bad ones it
 kept, of 3), Table II (learn rate and MSE per axis and tolerance), Table III (grasp success from
@@ -70,9 +73,28 @@ PAPER_TABLE2 = {
 PAPER_TABLE3 = {"A": (7, 9), "B": (4, 9), "C": (12, 12), "D": (7, 12), "E": (11, 12)}
 """Table III of the paper: successes of on-robot tests."""
 
-SETS = {1: ("A", "B", "CBF1"), 2: ("C", "D", "E")}
-SET_ROLE = {"A": "good", "B": "all", "CBF1": "cbf", "C": "good", "D": "all", "E": "cbf"}
-PAPER_EQUIVALENT = {"A": "A", "B": "B", "CBF1": "A", "C": "C", "D": "D", "E": "E"}
+SETS = {1: ("A", "B", "CBF1", "CBF1-M"), 2: ("C", "D", "E", "E-M")}
+"""Per behaviour: good, all, kept by the paper's CBF rule, kept by the majority rule."""
+SET_ROLE = {
+    "A": "good",
+    "B": "all",
+    "CBF1": "cbf",
+    "CBF1-M": "cbf_majority",
+    "C": "good",
+    "D": "all",
+    "E": "cbf",
+    "E-M": "cbf_majority",
+}
+PAPER_EQUIVALENT = {
+    "A": "A",
+    "B": "B",
+    "CBF1": "A",
+    "CBF1-M": "A",
+    "C": "C",
+    "D": "D",
+    "E": "E",
+    "E-M": "E",
+}
 
 
 def paper_cbf_filter_params() -> dict[str, Any]:
@@ -107,8 +129,11 @@ class Remy2009Config:
         :class:`~demosift.clean.coherence.CoherenceFilter` arguments (default: the paper's).
     alpha_ablation
         Also run CBF with ``threshold="alpha"`` at this level for Table I (None: skip).
+    majority_rule
+        Also run CBF with the majority rule (Table I) and train on its kept set (``CBF1-M``,
+        ``E-M``).
     epochs, n_hidden, batch_size, learning_rate, tolerances
-        The per-axis networks (:class:`~demosift.policies.axis_nets.AxisNetsConfig`).
+        The per-axis networks (:class:`~demosift.experiments.remy2009_nets.AxisNetsConfig`).
     rollouts_paper
         Rollouts per set as in the paper (behaviour 1: 9, behaviour 2: 12).
     rollouts
@@ -125,6 +150,7 @@ class Remy2009Config:
     n_bad: int = 3
     cbf: dict[str, Any] = field(default_factory=paper_cbf_filter_params)
     alpha_ablation: float | None = 0.05
+    majority_rule: bool = True
     epochs: int = 200
     n_hidden: int = 5
     batch_size: int = 8
@@ -211,65 +237,78 @@ class Remy2009Results:
                     "type_i": a1.tolist(),
                     "type_ii": a2.tolist(),
                 }
+            if self.config.majority_rule:
+                m1 = np.array([r["cbf"][b]["majority"]["type_i"] for r in self.runs], dtype=float)
+                m2 = np.array([r["cbf"][b]["majority"]["type_ii"] for r in self.runs], dtype=float)
+                row["majority"] = {
+                    "type_i": m1.tolist(),
+                    "type_ii": m2.tolist(),
+                    "type_i_mean": float(m1.mean()),
+                    "type_i_std": float(m1.std(ddof=1)) if len(m1) > 1 else 0.0,
+                    "type_ii_mean": float(m2.mean()),
+                    "type_ii_std": float(m2.std(ddof=1)) if len(m2) > 1 else 0.0,
+                    "exact": int(sum((a == 0) and (c == 0) for a, c in zip(m1, m2))),
+                    "target_met": int(sum((a == 0) and (c <= 1) for a, c in zip(m1, m2))),
+                }
+            row["target_met"] = int(sum((a == 0) and (c <= 1) for a, c in zip(t1, t2)))
             out[b] = row
         return out
 
     def table2(self) -> dict[str, dict[float, dict[str, list[float]]]]:
         """Per set and tolerance: learn rate and MSE per axis, mean and std over seeds."""
         out: dict[str, dict[float, dict[str, list[float]]]] = {}
-        for names in SETS.values():
-            for name in names:
-                out[name] = {}
-                for k, tol in enumerate(self.config.tolerances):
-                    lr = np.array([r["sets"][name]["fit"]["learn_rate"][k] for r in self.runs])
-                    mse = np.array([r["sets"][name]["fit"]["mse"][k] for r in self.runs])
-                    sd = (lambda a: a.std(axis=0, ddof=1)) if len(self.runs) > 1 else np.zeros_like
-                    out[name][tol] = {
-                        "learn_rate_mean": lr.mean(axis=0).tolist(),
-                        "learn_rate_std": np.asarray(sd(lr)).reshape(-1).tolist(),
-                        "mse_mean": mse.mean(axis=0).tolist(),
-                        "mse_std": np.asarray(sd(mse)).reshape(-1).tolist(),
-                    }
+        for name in self.set_names():
+            out[name] = {}
+            for k, tol in enumerate(self.config.tolerances):
+                lr = np.array([r["sets"][name]["fit"]["learn_rate"][k] for r in self.runs])
+                mse = np.array([r["sets"][name]["fit"]["mse"][k] for r in self.runs])
+                sd = (lambda a: a.std(axis=0, ddof=1)) if len(self.runs) > 1 else np.zeros_like
+                out[name][tol] = {
+                    "learn_rate_mean": lr.mean(axis=0).tolist(),
+                    "learn_rate_std": np.asarray(sd(lr)).reshape(-1).tolist(),
+                    "mse_mean": mse.mean(axis=0).tolist(),
+                    "mse_std": np.asarray(sd(mse)).reshape(-1).tolist(),
+                }
         return out
 
     def table3(self) -> dict[str, dict[str, Any]]:
         """Per set: successes in the paper-size test and in the large test, pooled and per seed."""
         out = {}
-        for names in SETS.values():
-            for name in names:
-                small = np.array([r["sets"][name]["success_paper"] for r in self.runs])
-                large = np.array([r["sets"][name]["success_large"] for r in self.runs])
-                n_small = self.runs[0]["sets"][name]["n_paper"]
-                n_large = self.config.rollouts
-                pooled = int(large.sum())
-                total = n_large * len(self.runs)
-                low, high = wilson_interval(pooled, total)
-                out[name] = {
-                    "paper_size": {
-                        "successes": small.tolist(),
-                        "n": n_small,
-                        "rate_mean": float(small.mean() / n_small),
-                        "rate_std": float((small / n_small).std(ddof=1)) if len(small) > 1 else 0.0,
-                    },
-                    "large": {
-                        "successes": large.tolist(),
-                        "n": n_large,
-                        "rate_pooled": pooled / total,
-                        "ci95": [low, high],
-                        "rate_std": float((large / n_large).std(ddof=1)) if len(large) > 1 else 0.0,
-                    },
-                }
+        for name in self.set_names():
+            small = np.array([r["sets"][name]["success_paper"] for r in self.runs])
+            large = np.array([r["sets"][name]["success_large"] for r in self.runs])
+            n_small = self.runs[0]["sets"][name]["n_paper"]
+            n_large = self.config.rollouts
+            pooled = int(large.sum())
+            total = n_large * len(self.runs)
+            low, high = wilson_interval(pooled, total)
+            out[name] = {
+                "paper_size": {
+                    "successes": small.tolist(),
+                    "n": n_small,
+                    "rate_mean": float(small.mean() / n_small),
+                    "rate_std": float((small / n_small).std(ddof=1)) if len(small) > 1 else 0.0,
+                },
+                "large": {
+                    "successes": large.tolist(),
+                    "n": n_large,
+                    "rate_pooled": pooled / total,
+                    "ci95": [low, high],
+                    "rate_std": float((large / n_large).std(ddof=1)) if len(large) > 1 else 0.0,
+                },
+            }
         return out
 
     def paired_differences(self) -> dict[str, dict[str, float]]:
         """Large-test success differences on the same targets (good - all, cbf - all), pooled."""
         out = {}
-        for good, every, cbf in SETS.values():
-            for label, (x, y) in {
-                f"{good}-{every}": (good, every),
-                f"{cbf}-{every}": (cbf, every),
-                f"{good}-{cbf}": (good, cbf),
-            }.items():
+        for good, every, *filtered in SETS.values():
+            pairs = {f"{good}-{every}": (good, every)}
+            for cbf in filtered:
+                if cbf in self.runs[0]["sets"]:
+                    pairs[f"{cbf}-{every}"] = (cbf, every)
+                    pairs[f"{good}-{cbf}"] = (good, cbf)
+            for label, (x, y) in pairs.items():
                 diffs = np.concatenate(
                     [
                         np.asarray(r["sets"][x]["outcomes"], float)
@@ -280,6 +319,10 @@ class Remy2009Results:
                 se = float(diffs.std(ddof=1) / np.sqrt(len(diffs))) if len(diffs) > 1 else 0.0
                 out[label] = {"mean": float(diffs.mean()), "se": se, "n": int(len(diffs))}
         return out
+
+    def set_names(self) -> list[str]:
+        """The sets this run trained, in :data:`SETS` order (older runs lack the majority's)."""
+        return [n for names in SETS.values() for n in names if n in self.runs[0]["sets"]]
 
     def score_ranking(self) -> dict[int, dict[str, Any]]:
         """How well CBF's episode score (mean D to the others) ranks bad above good.
@@ -405,14 +448,14 @@ def run_remy2009(
         ``"rollouts"``).
     """
     from demosift.clean.coherence import CoherenceFilter
-    from demosift.policies.axis_nets import AxisNets, AxisNetsConfig, rollout
+    from demosift.experiments.remy2009_nets import AxisNets, AxisNetsConfig, rollout
     from demosift.sim.reach_grasp import sample_start, sample_target
     from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
 
     cfg = config or Remy2009Config()
     timings = {"simulate": 0.0, "cbf": 0.0, "training": 0.0, "rollouts": 0.0}
     runs = []
-    n_sets = 6
+    n_sets = sum(len(v) for v in SETS.values()) - (0 if cfg.majority_rule else 2)
     total_train = len(cfg.seeds) * n_sets
     total_roll = total_train * cfg.rollouts
     done_train = done_roll = 0
@@ -435,6 +478,10 @@ def run_remy2009(
                     params = {**cfg.cbf, "threshold": "alpha", "alpha": cfg.alpha_ablation}
                     alpha_report = CoherenceFilter(**params, n_jobs=cfg.n_jobs).score(sub)
                     alpha_kept = ~alpha_report.is_issue
+                majority_report = None
+                if cfg.majority_rule:
+                    params = {**cfg.cbf, "set_rule": "majority"}
+                    majority_report = CoherenceFilter(**params, n_jobs=cfg.n_jobs).score(sub)
                 timings["cbf"] += time.perf_counter() - t0
                 kept = ~report.is_issue
                 lab = labels[members]
@@ -467,12 +514,27 @@ def run_remy2009(
                         "type_i": int((~alpha_kept & (lab == "good")).sum()),
                         "type_ii": int((alpha_kept & (lab == "bad")).sum()),
                     }
-                run["cbf"][b] = entry
                 chosen = {
                     "good": members[lab == "good"],
                     "all": members,
                     "cbf": members[kept],
                 }
+                if majority_report is not None:
+                    m_kept = ~majority_report.is_issue
+                    entry["majority"] = {
+                        "kept": trajectories[members[m_kept]].tolist(),
+                        "candidate_sets": [
+                            trajectories[members[s]].tolist()
+                            for s in majority_report.info["candidate_sets"]
+                        ],
+                        "why": majority_report.info["groups"][0]["why"],
+                        "type_i": int((~m_kept & (lab == "good")).sum()),
+                        "type_ii": int((m_kept & (lab == "bad")).sum()),
+                        "robust_z": majority_report.arrays["robust_z"].tolist(),
+                        "coherent_share": majority_report.arrays["coherent_share"].tolist(),
+                    }
+                    chosen["cbf_majority"] = members[m_kept]
+                run["cbf"][b] = entry
                 # the same random targets (and starts) for every set of this behaviour
                 rng = np.random.default_rng([seed, b, 2009])
                 targets = [sample_target(rng) for _ in range(cfg.rollouts)]
@@ -480,6 +542,8 @@ def run_remy2009(
                 n_paper = cfg.rollouts_paper.get(b, cfg.rollouts)
                 cache: dict[tuple[int, ...], dict[str, Any]] = {}
                 for name in SETS[b]:
+                    if SET_ROLE[name] not in chosen:
+                        continue
                     episodes = chosen[SET_ROLE[name]]
                     key = tuple(int(i) for i in episodes)
                     if key not in cache:

@@ -28,7 +28,6 @@ from demosift.experiments.remy2009 import (
     PAPER_TABLE1,
     PAPER_TABLE2,
     PAPER_TABLE3,
-    SETS,
     Remy2009Results,
 )
 
@@ -53,6 +52,13 @@ def table1(results: Remy2009Results) -> Table:
     ]
     if results.config.alpha_ablation is not None:
         header += [f"ablation p < {results.config.alpha_ablation}: Type I / Type II"]
+    majority = "majority" in t[1]
+    if majority:
+        header += [
+            "majority rule: Type I",
+            "majority rule: Type II",
+            "seeds with Type I 0 and Type II <= 1: paper's rule / majority rule",
+        ]
     rows = []
     for b in (1, 2):
         r = t[b]
@@ -69,6 +75,15 @@ def table1(results: Remy2009Results) -> Table:
         ]
         if "alpha" in r:
             row.append(f"{r['alpha']['type_i_mean']:.2f} / {r['alpha']['type_ii_mean']:.2f}")
+        if majority:
+            m = r["majority"]
+            row += [
+                f"{_pm(m['type_i_mean'], m['type_i_std'], 2, n)} / {r['n_good']}"
+                f" (per seed {', '.join(str(int(v)) for v in m['type_i'])})",
+                f"{_pm(m['type_ii_mean'], m['type_ii_std'], 2, n)} / {r['n_bad']}"
+                f" (per seed {', '.join(str(int(v)) for v in m['type_ii'])})",
+                f"{r['target_met']} / {m['target_met']} of {n}",
+            ]
         rows.append(row)
     return header, rows
 
@@ -80,19 +95,18 @@ def table2(results: Remy2009Results) -> Table:
     header += [f"learn rate {a} % ours (paper)" for a in "XYZ"]
     header += [f"MSE {a} ours (paper)" for a in "XYZ"]
     rows = []
-    for names in SETS.values():
-        for name in names:
-            paper = PAPER_TABLE2.get(PAPER_EQUIVALENT[name], {})
-            for tol, v in t[name].items():
-                p = paper.get(tol)
-                row = [name, PAPER_EQUIVALENT[name], f"{tol:g}"]
-                for a in range(3):
-                    ours = _pm(v["learn_rate_mean"][a], v["learn_rate_std"][a], 1, n)
-                    row.append(f"{ours} ({p[a]:.1f})" if p else ours)
-                for a in range(3):
-                    ours = _pm(v["mse_mean"][a], v["mse_std"][a], 4, n)
-                    row.append(f"{ours} ({p[3 + a]:.3f})" if p else ours)
-                rows.append(row)
+    for name in results.set_names():
+        paper = PAPER_TABLE2.get(PAPER_EQUIVALENT[name], {})
+        for tol, v in t[name].items():
+            p = paper.get(tol)
+            row = [name, PAPER_EQUIVALENT[name], f"{tol:g}"]
+            for a in range(3):
+                ours = _pm(v["learn_rate_mean"][a], v["learn_rate_std"][a], 1, n)
+                row.append(f"{ours} ({p[a]:.1f})" if p else ours)
+            for a in range(3):
+                ours = _pm(v["mse_mean"][a], v["mse_std"][a], 4, n)
+                row.append(f"{ours} ({p[3 + a]:.3f})" if p else ours)
+            rows.append(row)
     return header, rows
 
 
@@ -108,25 +122,24 @@ def table3(results: Remy2009Results) -> Table:
         "spread over seeds (std)",
     ]
     rows = []
-    for names in SETS.values():
-        for name in names:
-            r = t[name]
-            ps, lg = r["paper_size"], r["large"]
-            traj = results.runs[0]["sets"][name]["trajectories"]
-            paper = PAPER_TABLE3[PAPER_EQUIVALENT[name]]
-            per_seed = ", ".join(f"{s}/{ps['n']}" for s in ps["successes"])
-            rows.append(
-                [
-                    name,
-                    f"{results.runs[0]['sets'][name]['role']} ({len(traj)} demos in seed "
-                    f"{results.runs[0]['seed']})",
-                    f"{100 * ps['rate_mean']:.0f}% ({per_seed})",
-                    f"{paper[0]}/{paper[1]} = {100 * paper[0] / paper[1]:.0f}%",
-                    f"{100 * lg['rate_pooled']:.1f}% [{100 * lg['ci95'][0]:.1f}, "
-                    f"{100 * lg['ci95'][1]:.1f}]",
-                    f"{100 * lg['rate_std']:.1f} pts",
-                ]
-            )
+    for name in results.set_names():
+        r = t[name]
+        ps, lg = r["paper_size"], r["large"]
+        traj = results.runs[0]["sets"][name]["trajectories"]
+        paper = PAPER_TABLE3[PAPER_EQUIVALENT[name]]
+        per_seed = ", ".join(f"{s}/{ps['n']}" for s in ps["successes"])
+        rows.append(
+            [
+                name,
+                f"{results.runs[0]['sets'][name]['role']} ({len(traj)} demos in seed "
+                f"{results.runs[0]['seed']})",
+                f"{100 * ps['rate_mean']:.0f}% ({per_seed})",
+                f"{paper[0]}/{paper[1]} = {100 * paper[0] / paper[1]:.0f}%",
+                f"{100 * lg['rate_pooled']:.1f}% [{100 * lg['ci95'][0]:.1f}, "
+                f"{100 * lg['ci95'][1]:.1f}]",
+                f"{100 * lg['rate_std']:.1f} pts",
+            ]
+        )
     return header, rows
 
 
@@ -134,20 +147,19 @@ def table_outcomes(results: Remy2009Results) -> Table:
     kinds = ("grasped", "missed", "out_of_view", "timeout")
     header = ["Set", *(f"{k} (%)" for k in kinds), "median steps of successes"]
     rows = []
-    for names in SETS.values():
-        for name in names:
-            seen = [k for r in results.runs for k in r["sets"][name]["outcome_kinds"]]
-            steps = [
-                s
-                for r in results.runs
-                for s, ok in zip(r["sets"][name]["steps"], r["sets"][name]["outcomes"])
-                if ok
-            ]
-            rows.append(
-                [name]
-                + [f"{100 * seen.count(k) / max(len(seen), 1):.1f}" for k in kinds]
-                + [f"{np.median(steps):.0f}" if steps else "-"]
-            )
+    for name in results.set_names():
+        seen = [k for r in results.runs for k in r["sets"][name]["outcome_kinds"]]
+        steps = [
+            s
+            for r in results.runs
+            for s, ok in zip(r["sets"][name]["steps"], r["sets"][name]["outcomes"])
+            if ok
+        ]
+        rows.append(
+            [name]
+            + [f"{100 * seen.count(k) / max(len(seen), 1):.1f}" for k in kinds]
+            + [f"{np.median(steps):.0f}" if steps else "-"]
+        )
     return header, rows
 
 
@@ -341,7 +353,7 @@ def figure_success(results: Remy2009Results, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     t = results.table3()
-    names = [n for names in SETS.values() for n in names]
+    names = results.set_names()
     ours = [100 * t[n]["large"]["rate_pooled"] for n in names]
     lo = [100 * (t[n]["large"]["rate_pooled"] - t[n]["large"]["ci95"][0]) for n in names]
     hi = [100 * (t[n]["large"]["ci95"][1] - t[n]["large"]["rate_pooled"]) for n in names]
