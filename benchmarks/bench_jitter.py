@@ -8,6 +8,13 @@ Times, side by side in one run (best of ``--repeats``):
   straightforward implementation the batched one is checked against (identical output).
 
 Target (issue 4): under 0.1 s for 30,000 frames. Run: ``python benchmarks/bench_jitter.py``.
+
+Targeted repair (issue 11), same dataset, same run:
+
+- ``TargetedJitterCorrection(check=False).clean``: detection (band, score, threshold, segments)
+  and repair (switches, piecewise filtering of the segments); target under 1 s;
+- the held-out do-no-harm check alone (``heldout_check``: 5 folds x 2 nearest-neighbour fits),
+  timed apart because it is a policy fit, not a filter.
 On a shared machine absolute times are contended; the ratios are measured in the same run.
 """
 
@@ -21,6 +28,7 @@ import scipy.signal
 
 from demosift.clean import JitterCorrection
 from demosift.clean.jitter import butterworth_sos, filter_episodes
+from demosift.clean.jitter_targeted import TargetedJitterCorrection, heldout_check
 from demosift.data import Demonstrations
 
 
@@ -34,9 +42,11 @@ def paper_sized(n_episodes: int = 480, seed: int = 0) -> Demonstrations:
         -1,
         1,
     )
+    state = np.c_[np.sin(0.07 * t), np.cos(0.05 * t), t % 97 / 97.0]
     return Demonstrations(
         actions,
         np.cumsum(lengths),
+        observations={"state": state.astype(np.float32)},
         control_hz=1 / 0.35,
         action_low=[-1, -1],
         action_high=[1, 1],
@@ -98,6 +108,27 @@ def main() -> None:
     target = 0.1
     verdict = "meets" if t_clean[0] < target else "MISSES"
     print(f"target: clean() under {target} s for ~30,000 frames: {verdict} ({t_clean[0]:.4f} s)")
+
+    targeted = TargetedJitterCorrection(check=False)
+    result = targeted.clean(demos)
+    report = result.report
+    t_targeted = best_of(lambda: targeted.clean(demos), args.repeats)
+    repaired = np.asarray(result.demos.actions)
+    scale = np.asarray(demos.actions).std(axis=0)
+    t_check = best_of(
+        lambda: heldout_check(demos, repaired, report.is_issue, scale), max(1, args.repeats // 3)
+    )
+    print(
+        f"targeted: band {report.info['task_band_hz']:.3f} Hz, {len(report.segments)} segments, "
+        f"{int(report.is_issue.sum())} frames repaired"
+    )
+    for name, (best, med) in (
+        ("TargetedJitterCorrection (no check)", t_targeted),
+        ("heldout_check (5 folds, kNN)", t_check),
+    ):
+        print(f"{name:<36}{best:>10.4f}{med:>10.4f}{best / t_clean[0]:>9.1f}x of JC")
+    verdict = "meets" if t_targeted[0] < 1.0 else "MISSES"
+    print(f"target: detection + repair under 1 s for ~30,000 frames: {verdict}")
 
 
 if __name__ == "__main__":

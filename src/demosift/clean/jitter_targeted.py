@@ -52,7 +52,8 @@ import dataclasses
 from typing import Any
 
 import numpy as np
-import scipy.signal
+import scipy.ndimage
+import scipy.optimize
 import scipy.stats
 
 from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
@@ -120,17 +121,28 @@ def task_band(
     s = np.where(s > 0, s, 1.0)
     if not 0 < band_quantile < 1:
         raise ConfigError(f"band_quantile must lie in (0, 1), got {band_quantile}")
-    longest = int((ends - starts).max()) if len(ends) else 0
-    n = max(int(nfft), 1 << max(longest - 1, 1).bit_length())
-    spectra = []
-    for a, b in zip(starts, ends):
-        if b - a < 4:
-            continue
-        seg = (x[a:b] - x[a:b].mean(axis=0)) / s
-        freqs, p = scipy.signal.periodogram(seg, fs=fs, window="hann", nfft=n, axis=0)
-        spectra.append(p.sum(axis=1))
-    if not spectra:
+    if x.ndim != 2 or len(ends) == 0:
+        raise DatasetError(f"need N x d controls in at least one episode, got shape {x.shape}")
+    lengths = ends - starts
+    use = np.flatnonzero(lengths >= 4)
+    if use.size == 0:
         raise DatasetError("no episode has 4 frames or more: no spectrum to read a band from")
+    longest = int(lengths[use].max())
+    n = max(int(nfft), 1 << max(longest - 1, 1).bit_length())
+    # every episode at once: scaled, mean removed, its own Hann window, zero-padded to n
+    # (scipy.signal.periodogram's density per episode, computed in one FFT call)
+    t = np.arange(longest)[None, :]
+    length = lengths[use][:, None]
+    valid = t < length
+    rows = np.where(valid, starts[use][:, None] + t, 0)
+    seg = x[rows] / s * valid[..., None]  # (E, longest, d)
+    seg = seg - seg.sum(axis=1, keepdims=True) / length[..., None]
+    window = np.where(valid, 0.5 - 0.5 * np.cos(2 * np.pi * t / length), 0.0)  # periodic Hann
+    spec = np.abs(np.fft.rfft(seg * valid[..., None] * window[..., None], n=n, axis=1)) ** 2
+    spec = spec.sum(axis=2) / (fs * (window**2).sum(axis=1, keepdims=True))
+    spec[:, 1 : (n + 1) // 2] *= 2  # one-sided: every bin but DC (and Nyquist for even n)
+    freqs = np.fft.rfftfreq(n, 1 / fs)
+    spectra = spec
     spectrum = np.median(np.asarray(spectra), axis=0)
     total = spectrum.sum()
     if total <= 0:  # constant controls: no band to speak of; take the lowest bin
@@ -178,12 +190,18 @@ def null_threshold(scores: Any, p: float = 0.01) -> dict[str, float]:
     if q50 <= 0:
         return {"threshold": float(np.quantile(v, 1 - p)), "shape": float("nan"), "scale": 0.0}
     target = max(q25, 1e-12 * q50) / q50
-    ratio = lambda k: scipy.stats.gamma.ppf(0.25, k) / scipy.stats.gamma.ppf(0.5, k)  # noqa: E731
-    lo, hi = 1e-3, 1e3
-    for _ in range(80):  # the ratio rises with the shape: bisect on a log scale
-        mid = np.sqrt(lo * hi)
-        lo, hi = (mid, hi) if ratio(mid) < target else (lo, mid)
-    shape = float(np.sqrt(lo * hi))
+
+    def gap(log_shape: float) -> float:  # the quartile ratio rises with the shape
+        k = np.exp(log_shape)
+        return scipy.stats.gamma.ppf(0.25, k) / scipy.stats.gamma.ppf(0.5, k) - target
+
+    lo, hi = np.log(1e-3), np.log(1e3)
+    if gap(lo) >= 0:
+        shape = 1e-3
+    elif gap(hi) <= 0:
+        shape = 1e3
+    else:
+        shape = float(np.exp(scipy.optimize.brentq(gap, lo, hi, xtol=1e-6)))
     scale = float(q50 / scipy.stats.gamma.ppf(0.5, shape))
     value = float(scipy.stats.gamma.ppf(1 - p, shape, scale=scale))
     return {"threshold": value, "shape": shape, "scale": scale, "p": float(p)}
@@ -194,36 +212,53 @@ def jitter_segments(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Runs of flagged frames inside episodes as contract-3 segments.
 
-    Gaps of at most ``bridge`` frames are bridged; each run is widened by ``widen`` frames on
-    both sides (never past its episode). Returns ``(segments, segment_of_frame)``.
+    Gaps of at most ``bridge`` frames between flagged frames are bridged, then every run is
+    widened by ``widen`` frames on both sides, never past its episode (runs that then touch
+    merge). Returns ``(segments, segment_of_frame)``.
     """
-    flag = np.asarray(flagged, dtype=bool).copy()
+    flag = np.asarray(flagged, dtype=bool)
     score = np.asarray(scores, dtype=np.float64)
     ends = np.asarray(episode_ends, dtype=np.int64)
     starts = _starts(ends)
+    n = len(flag)
     episode = np.repeat(np.arange(len(ends)), ends - starts)
-    rows: list[tuple[int, int, int, float]] = []
-    for e, (a, b) in enumerate(zip(starts, ends)):
-        f = flag[a:b]
-        if not f.any():
-            continue
-        idx = np.flatnonzero(f)
-        breaks = np.flatnonzero(np.diff(idx) > bridge + 1)
-        for lo, hi in zip(np.r_[0, breaks + 1], np.r_[breaks, len(idx) - 1]):
-            s0 = max(int(idx[lo]) - widen, 0)
-            s1 = min(int(idx[hi]) + 1 + widen, b - a)
-            if rows and rows[-1][0] == e and rows[-1][2] >= a + s0:  # widened runs touch
-                prev = rows.pop()
-                s0 = prev[1] - a
-            rows.append((e, a + s0, a + s1, 0.0))
-    segs = np.array(rows, dtype=SEGMENT_DTYPE)
-    for r in segs:
-        r["score"] = float(score[r["start"] : r["stop"]].mean())
+
+    def shifted(a: np.ndarray, k: int) -> np.ndarray:
+        """``a`` moved by ``k`` rows inside each episode (False where that leaves it)."""
+        out = np.zeros(n, dtype=bool)
+        if k > 0:
+            out[k:] = a[:-k] & (episode[k:] == episode[:-k])
+        elif k < 0:
+            out[:k] = a[-k:] & (episode[:k] == episode[-k:])
+        else:
+            out[:] = a
+        return out
+
+    filled = flag.copy()
+    for gap in range(1, int(bridge) + 1):  # a gap of ``gap`` frames between two flags
+        for lead in range(gap):
+            filled |= shifted(flag, lead + 1) & shifted(flag, -(gap - lead))
+    grown = filled.copy()
+    for k in range(1, int(widen) + 1):
+        grown |= shifted(filled, k) | shifted(filled, -k)
+    first = grown & ~shifted(grown, 1)  # a run starts where the row before is not in it
+    last = grown & ~shifted(grown, -1)
+    run_start, run_stop = np.flatnonzero(first), np.flatnonzero(last) + 1
+    segs = np.zeros(len(run_start), dtype=SEGMENT_DTYPE)
+    segs["episode"] = episode[run_start]
+    segs["start"], segs["stop"] = run_start, run_stop
+    if len(segs):
+        # each sum runs to the next run's start; rows outside runs weigh 0
+        sums = np.add.reduceat(np.where(grown, score, 0.0), run_start)
+        segs["score"] = sums / (run_stop - run_start)
     segs = segs[np.argsort(-segs["score"], kind="stable")]
-    of_frame = np.full(len(flag), -1, dtype=np.int64)
-    for k, r in enumerate(segs):
-        of_frame[r["start"] : r["stop"]] = k
-    assert np.all(episode[segs["start"]] == episode[segs["stop"] - 1]) if len(segs) else True
+    of_frame = np.full(n, -1, dtype=np.int64)
+    if len(segs):
+        lengths = segs["stop"] - segs["start"]
+        rows = np.repeat(segs["start"], lengths) + (
+            np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        )
+        of_frame[rows] = np.repeat(np.arange(len(segs)), lengths)
     return segs, of_frame
 
 
@@ -235,24 +270,27 @@ def deliberate_switches(actions: Any, episode_ends: Any, scale: Any, window: int
     ``[t - window, t)`` by more than ``step`` (Euclidean, in scale units), and that difference
     is the largest within ``window`` rows on either side (one row per switch).
     """
-    x = np.asarray(actions, dtype=np.float64) / np.where(np.asarray(scale) > 0, scale, 1.0)
+    scale = np.asarray(scale, dtype=np.float64)
+    x = np.asarray(actions, dtype=np.float64) / np.where(scale > 0, scale, 1.0)
     ends = np.asarray(episode_ends, dtype=np.int64)
-    out = np.zeros(len(x), dtype=bool)
+    starts = _starts(ends)
     w = int(window)
-    for a, b in zip(_starts(ends), ends):
-        n = b - a
-        if n < 2 * w:
-            continue
-        c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x[a:b], axis=0)])
-        t = np.arange(w, n - w + 1)
-        after = (c[t + w] - c[t]) / w
-        before = (c[t] - c[t - w]) / w
-        jump = np.linalg.norm(after - before, axis=1)
-        local = np.lib.stride_tricks.sliding_window_view(
-            np.r_[np.full(w, -np.inf), jump, np.full(w, -np.inf)], 2 * w + 1
-        ).max(axis=1)
-        is_switch = (jump > step) & (jump >= local)
-        out[a + t[is_switch]] = True
+    n = len(x)
+    out = np.zeros(n, dtype=bool)
+    if n == 0 or w < 1:
+        return out
+    c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+    episode = np.repeat(np.arange(len(ends)), ends - starts)
+    t = np.arange(n)
+    ok = (t - starts[episode] >= w) & (ends[episode] - t >= w)  # both windows in the episode
+    jump = np.full(n, -np.inf)
+    tt = t[ok]
+    after = (c[tt + w] - c[tt]) / w
+    before = (c[tt] - c[tt - w]) / w
+    jump[ok] = np.linalg.norm(after - before, axis=1)
+    # the largest within +-w: the window never leaves the episode, since valid rows are w away
+    local = scipy.ndimage.maximum_filter1d(jump, 2 * w + 1, mode="constant", cval=-np.inf)
+    out[ok] = (jump[ok] > step) & (jump[ok] >= local[ok])
     return out
 
 
