@@ -119,11 +119,6 @@ class AxisNets:
         self._grasp_high = np.full(3, -np.inf)
 
     # ------------------------------------------------------------------ training
-    def _forward(self, x: torch.Tensor) -> torch.Tensor:
-        """x: (n_nets, B, 6) -> (n_nets, B)."""
-        hidden = torch.sigmoid(torch.bmm(x, self._w1) + self._b1)
-        return (torch.bmm(hidden, self._w2) + self._b2)[..., 0]
-
     def fit(
         self, demos: Demonstrations, *, progress: Callable[[int, int], None] | None = None
     ) -> AxisNetsFit:
@@ -158,31 +153,39 @@ class AxisNets:
         self._b1 = (torch.rand(n_nets, 1, h, generator=gen, dtype=torch.float64) * 2 - 1) / 6**0.5
         self._w2 = (torch.rand(n_nets, h, 1, generator=gen, dtype=torch.float64) * 2 - 1) / h**0.5
         self._b2 = torch.zeros(n_nets, 1, 1, dtype=torch.float64)
-        params = [self._w1, self._b1, self._w2, self._b2]
-        for p in params:
-            p.requires_grad_(True)
+        # Plain back-propagation written out (numpy, float64): the same updates autograd would
+        # make, about 50x faster for these tiny networks, whose cost is per-step overhead.
+        w1, b1 = self._w1.numpy().copy(), self._b1.numpy().copy()
+        w2, b2 = self._w2.numpy().copy(), self._b2.numpy().copy()
+        x_np, y_np, tol_np = x_all.numpy(), y_all.numpy(), tol_of.numpy()
+        rate = cfg.learning_rate
+
+        def forward(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))  # (n_nets, B, h)
+            return hidden, (np.matmul(hidden, w2) + b2)[..., 0]
+
         curve: list[list[float]] = []
         for epoch in range(cfg.epochs):
-            order = torch.randperm(n, generator=gen)
+            order = torch.randperm(n, generator=gen).numpy()
             for start in range(0, n, cfg.batch_size):
                 idx = order[start : start + cfg.batch_size]
-                xb = x_all[idx].expand(n_nets, -1, -1)
-                err = self._forward(xb) - y_all[:, idx]
-                err = torch.where(err.abs() > tol_of, err, torch.zeros_like(err))
-                loss = 0.5 * (err * err).sum()
-                grads = torch.autograd.grad(loss, params)
-                with torch.no_grad():
-                    for p, g in zip(params, grads):
-                        p -= cfg.learning_rate * g
-            with torch.no_grad():
-                err = self._forward(x_all.expand(n_nets, -1, -1)) - y_all
-                curve.append((err * err).mean(dim=1).tolist())
+                xb = x_np[idx]
+                hidden, out = forward(xb)
+                err = out - y_np[:, idx]
+                err = np.where(np.abs(err) > tol_np, err, 0.0)  # within tolerance: no change
+                d_out = err[..., None]  # d(0.5 e^2)/d out, (n_nets, B, 1)
+                d_hidden = np.matmul(d_out, w2.transpose(0, 2, 1)) * hidden * (1.0 - hidden)
+                w2 -= rate * np.matmul(hidden.transpose(0, 2, 1), d_out)
+                b2 -= rate * d_out.sum(axis=1, keepdims=True)
+                w1 -= rate * np.einsum("bi,kbh->kih", xb, d_hidden)
+                b1 -= rate * d_hidden.sum(axis=1, keepdims=True)
+            err = forward(x_np)[1] - y_np
+            curve.append((err * err).mean(axis=1).tolist())
             if progress is not None:
                 progress(epoch + 1, cfg.epochs)
-        for p in params:
-            p.requires_grad_(False)
-        with torch.no_grad():
-            err = (self._forward(x_all.expand(n_nets, -1, -1)) - y_all).numpy()
+        self._w1, self._b1 = torch.from_numpy(w1), torch.from_numpy(b1)
+        self._w2, self._b2 = torch.from_numpy(w2), torch.from_numpy(b2)
+        err = forward(x_np)[1] - y_np
         mse = (err**2).mean(axis=1).reshape(3, n_tol)
         within = (np.abs(err) <= tol_of.numpy()).mean(axis=1).reshape(3, n_tol) * 100
         self._chosen = np.argmin(mse, axis=1)
@@ -212,7 +215,7 @@ class AxisNets:
     def predict(self, states: Any, tolerance: float | None = None) -> np.ndarray:
         """(N, 3) increments for (N, 6) states: each axis's chosen network (or one tolerance)."""
         s = np.atleast_2d(np.asarray(states, dtype=np.float64))
-        x = torch.from_numpy((s - self._mean) / self._std)
+        x = (s - self._mean) / self._std
         n_tol = len(self.config.tolerances)
         if tolerance is None:
             nets = [a * n_tol + int(self._chosen[a]) for a in range(3)]
@@ -221,10 +224,10 @@ class AxisNets:
                 raise ConfigError(f"no network for tolerance {tolerance}")
             k = self.config.tolerances.index(tolerance)
             nets = [a * n_tol + k for a in range(3)]
-        with torch.no_grad():
-            hidden = torch.sigmoid(torch.einsum("bi,kih->kbh", x, self._w1[nets]) + self._b1[nets])
-            out = torch.einsum("kbh,kho->kbo", hidden, self._w2[nets]) + self._b2[nets]
-        return out[..., 0].numpy().T
+        w1, b1 = self._w1.numpy()[nets], self._b1.numpy()[nets]
+        w2, b2 = self._w2.numpy()[nets], self._b2.numpy()[nets]
+        hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))  # (3, N, h)
+        return (np.matmul(hidden, w2) + b2)[..., 0].T
 
     def wants_grasp(self, state: np.ndarray) -> bool:
         """Whether the camera reading lies in the training grasps' box."""
