@@ -45,6 +45,7 @@ from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError
 
 AXES = ("x", "y", "z")
+GRASP_RULES = ("still", "box")
 PAPER_TOLERANCES = (0.01, 0.02, 0.05, 0.1)
 
 
@@ -59,6 +60,7 @@ class AxisNetsConfig:
     batch_size: int = 8
     seed: int = 0
     obs_key: str = "state"
+    grasp_rule: str = "still"
 
     def __post_init__(self) -> None:
         self.tolerances = tuple(float(t) for t in self.tolerances)
@@ -68,6 +70,8 @@ class AxisNetsConfig:
             raise ConfigError(f"tolerances must be non-negative, got {self.tolerances}")
         if not self.learning_rate > 0:
             raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if self.grasp_rule not in GRASP_RULES:
+            raise ConfigError(f"grasp_rule must be one of {GRASP_RULES}, got {self.grasp_rule!r}")
 
 
 @dataclass
@@ -117,6 +121,7 @@ class AxisNets:
         self._chosen = np.zeros(3, dtype=np.int64)
         self._grasp_low = np.full(3, np.inf)
         self._grasp_high = np.full(3, -np.inf)
+        self._still = 0.0
 
     # ------------------------------------------------------------------ training
     def fit(
@@ -207,6 +212,11 @@ class AxisNets:
         if len(grasp_rows) == 0:  # no grasp command recorded: the episodes' last frames
             grasp_rows = demos.episode_ends - 1
         xyw = states[grasp_rows, 3:6]
+        # the demonstrators' pace just before they closed: the step before each grasp
+        before = np.asarray(grasp_rows) - 1
+        before = before[before >= 0]
+        paces = np.linalg.norm(np.asarray(demos.actions[before, :3], dtype=np.float64), axis=1)
+        self._still = float(paces.max()) if paces.size else 0.0
         spread = 3.0 * xyw.std(axis=0, ddof=1) if len(xyw) > 1 else np.zeros(3)
         self._grasp_low = np.r_[xyw[:, :2].mean(axis=0) - spread[:2], xyw[:, 2].min()]
         self._grasp_high = np.r_[xyw[:, :2].mean(axis=0) + spread[:2], np.inf]
@@ -229,17 +239,31 @@ class AxisNets:
         hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))  # (3, N, h)
         return (np.matmul(hidden, w2) + b2)[..., 0].T
 
-    def wants_grasp(self, state: np.ndarray) -> bool:
-        """Whether the camera reading lies in the training grasps' box."""
-        xyw = np.asarray(state, dtype=np.float64)[3:6]
-        return bool(np.all(xyw >= self._grasp_low) and np.all(xyw <= self._grasp_high))
+    def wants_grasp(self, state: np.ndarray, increment: np.ndarray | None = None) -> bool:
+        """Whether to close the gripper at ``state`` (see the module docstring's Grasp).
+
+        ``"still"``: the marker is as close as at the closest demonstrated grasp (``W`` at least
+        the training grasps' smallest) and the arm has come to rest: the move it is about to
+        make (``increment``, after the workspace's limits) is no faster than the fastest step a
+        demonstrator took just before closing. ``"box"`` (the first version): ``W`` as above and
+        ``X``, ``Y`` within three standard deviations of the training grasps' mean.
+        """
+        state = np.asarray(state, dtype=np.float64)
+        xyw = state[3:6]
+        if self.config.grasp_rule == "box" or increment is None:
+            return bool(np.all(xyw >= self._grasp_low) and np.all(xyw <= self._grasp_high))
+        from demosift.sim.reach_grasp import EE_HIGH, EE_LOW, MAX_STEP_CM
+
+        ee = state[:3]
+        moved = np.clip(ee + np.asarray(increment) * MAX_STEP_CM, EE_LOW, EE_HIGH) - ee
+        return bool(xyw[2] >= self._grasp_low[2] and np.linalg.norm(moved) <= self._still)
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """The (dx, dy, dz, grasp) action for a ReachGrasp observation."""
         state = np.asarray(observation[self.config.obs_key], dtype=np.float64)
         action = np.empty(4, dtype=np.float32)
         action[:3] = np.clip(self.predict(state)[0], -1.0, 1.0)
-        action[3] = 1.0 if self.wants_grasp(state) else -1.0
+        action[3] = 1.0 if self.wants_grasp(state, action[:3]) else -1.0
         return action
 
     # ------------------------------------------------------------------ files
@@ -258,6 +282,7 @@ class AxisNets:
             "chosen": self._chosen,
             "grasp_low": self._grasp_low,
             "grasp_high": self._grasp_high,
+            "still": np.float64(self._still),
         }
         with atomic_file(path) as tmp:
             with open(tmp, "wb") as fh:
@@ -281,6 +306,7 @@ class AxisNets:
             net._w2, net._b2 = torch.from_numpy(f["w2"]), torch.from_numpy(f["b2"])
             net._mean, net._std, net._chosen = f["mean"], f["std"], f["chosen"]
             net._grasp_low, net._grasp_high = f["grasp_low"], f["grasp_high"]
+            net._still = float(f["still"]) if "still" in f.files else 0.0
         return net
 
 

@@ -19,9 +19,11 @@ figure 5):
 - the end effector ("fingertip centre") stays in x [10, 50], y [-20, 20], z [-27.5, 5].
 
 Outcomes: a grasp command (``action[3] > 0``) closes the gripper and ends the episode: success when
-the grasp point lies within ``grasp_tolerance`` (1 cm) of the fingertips horizontally and
-vertically. Failure: a missed grasp, the marker's centre leaving the image ("out_of_view"), or the
-time limit (``max_steps`` = 300 steps = 30 s, truncation).
+the grasp point lies within ``grasp_tolerance`` (1 cm) of the fingertips horizontally and the
+fingertips are at most ``grasp_tolerance`` above it, anywhere down to the floor (the fingers
+straddle the 4 cm object, so closing with the fingertips near the floor holds it too). Failure: a
+missed grasp, the marker's centre leaving the image ("out_of_view"), or the time limit
+(``max_steps`` = 300 steps = 30 s, truncation).
 
 Behaviours: 1 starts high and far, from the arm's home pose above the object area (``HOME`` =
 (31, 0, -2): the camera 33 cm above the floor over the area's centre), jittered by up to 1 cm per
@@ -207,7 +209,9 @@ class ReachGraspEnv(gym.Env):
         if act[3] > 0:
             rel = np.r_[self._target, GRASP_Z] - self._ee
             ok = bool(np.hypot(rel[0], rel[1]) <= self.grasp_tolerance)
-            ok = ok and abs(rel[2]) <= self.grasp_tolerance
+            # the fingers straddle the object: they hold it from grasp_tolerance above the
+            # grasp point down to the floor (their tips may touch the floor beside it)
+            ok = ok and -self.grasp_tolerance <= rel[2] <= GRASP_Z - FLOOR_Z
             outcome = "grasped" if ok else "missed"
             return self._observation(), float(ok), True, False, self._info(outcome)
         self._ee = np.clip(self._ee + act[:3] * MAX_STEP_CM, EE_LOW, EE_HIGH)
