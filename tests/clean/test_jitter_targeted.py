@@ -155,3 +155,61 @@ def test_a_dataset_without_a_control_rate_names_the_option():
     with pytest.raises(DatasetError, match="--control-hz"):
         TargetedJitterCorrection().score(bare)
     assert TargetedJitterCorrection(control_hz=FS, check=False).score(bare).n_issues >= 0
+
+
+def _run(args):
+    from demosift.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in args])
+    return exc.value.code
+
+
+def test_cli_jitter_targeted_repairs_and_refuses(tmp_path, capsys):
+    from demosift.data import load
+
+    demos, _ = _switching_task()
+    path = demos.save(tmp_path / "demos.npz")
+    out = tmp_path / "clean.npz"
+    assert _run(["clean", path, "-o", out, "--jitter-targeted"]) == 0
+    printed = capsys.readouterr().out
+    assert "targeted jitter repair" in printed and "held-out check" in printed
+    cleaned = load(out)
+    np.testing.assert_array_equal(cleaned.annotations["original_actions"], demos.actions)
+    assert cleaned.provenance[-1]["step"] == "jitter_targeted"
+    assert not np.array_equal(cleaned.actions, demos.actions)
+    # a harmful repair is refused: the output carries the input's controls unchanged
+    harmful = _informative_oscillation()
+    path = harmful.save(tmp_path / "informative.npz")
+    assert _run(["clean", path, "-o", tmp_path / "same.npz", "--jitter-targeted"]) == 0
+    captured = capsys.readouterr()
+    assert "REFUSED" in captured.out and "--jitter-force" in captured.err
+    np.testing.assert_array_equal(load(tmp_path / "same.npz").actions, harmful.actions)
+    forced = tmp_path / "forced.npz"
+    assert _run(["clean", path, "-o", forced, "--jitter-targeted", "--jitter-force"]) == 0
+    assert not np.array_equal(load(forced).actions, harmful.actions)
+    # a dataset without a control rate: one error line naming the option
+    bare = Demonstrations(np.asarray(demos.actions), demos.episode_ends)
+    path = bare.save(tmp_path / "bare.npz")
+    assert _run(["clean", path, "-o", tmp_path / "b.npz", "--jitter-targeted"]) != 0
+    assert "--control-hz" in capsys.readouterr().err
+    assert (
+        _run(["clean", path, "-o", tmp_path / "b.npz", "--jitter-targeted", "--control-hz", "10"])
+        == 0
+    )
+    assert _run(["clean", path, "-o", tmp_path / "c.npz", "--jitter", "--jitter-targeted"]) == 2
+
+
+def test_cli_cbf_rule_majority(tmp_path, capsys):
+    from demosift.data import load
+    from demosift.experiments.remy2009 import paper_cbf_filter_params  # noqa: F401 (sim data)
+    from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
+
+    demos = simulate_reach_grasp_demos(9, 3, seed=0)
+    demos = demos.select(np.flatnonzero(demos.meta_column("behaviour") == 1))
+    path = demos.save(tmp_path / "b1.npz")
+    assert _run(["clean", path, "-o", tmp_path / "m.npz", "--cbf", "--cbf-rule", "majority"]) == 0
+    kept = load(tmp_path / "m.npz")
+    assert kept.provenance[-1]["params"]["set_rule"] == "majority"
+    assert _run(["clean", path, "-o", tmp_path / "x.npz", "--cbf", "--cbf-rule", "majorty"]) == 2
+    assert "majority" in capsys.readouterr().err

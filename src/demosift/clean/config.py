@@ -9,6 +9,7 @@ configuration; add a setting by adding a field here and passing it on in ``metho
 :class:`ScoringConfig`        low-confidence scoring (``score``, ``clean --lcc``)
 :class:`TreatmentConfig`      what LCC does with flagged frames (``clean --lcc``)
 :class:`JitterConfig`         jitter correction (``clean --jitter``)
+:class:`TargetedJitterConfig` targeted jitter repair (``clean --jitter-targeted``)
 :class:`CoherenceConfig`      coherence-based filtering (``clean --cbf``)
 ============================ =======================================================
 """
@@ -267,6 +268,44 @@ class JitterConfig(Config):
 
 
 @dataclass(frozen=True)
+class TargetedJitterConfig(Config):
+    """Targeted jitter repair: only frames with energy above the task's own band, checked."""
+
+    control_hz: float | None = field(
+        default=None,
+        metadata=option(
+            "--control-hz",
+            help="Control rate in Hz, for a dataset that declares none (or to override it).",
+        ),
+    )
+    force: bool = field(
+        default=False,
+        metadata=option(
+            "--jitter-force",
+            help="With --jitter-targeted: write the repair even when the held-out check finds "
+            "it harmful.",
+        ),
+    )
+    seed: int = _seed_field()
+
+    def __post_init__(self) -> None:
+        if self.control_hz is not None and not self.control_hz > 0:
+            raise ConfigError(f"--control-hz must be a positive rate in Hz, got {self.control_hz}")
+
+    def method(self, **changes: Any) -> Any:
+        """A :class:`~demosift.clean.jitter_targeted.TargetedJitterCorrection`."""
+        from demosift.clean.jitter_targeted import TargetedJitterCorrection
+
+        params: dict[str, Any] = dict(control_hz=self.control_hz, force=self.force, seed=self.seed)
+        params.update(changes)
+        return TargetedJitterCorrection(**params)
+
+
+CBF_RULES = {"median": "components", "majority": "majority"}
+"""``--cbf-rule`` -> :class:`~demosift.clean.CoherenceFilter` ``set_rule``."""
+
+
+@dataclass(frozen=True)
 class CoherenceConfig(Config):
     """Coherence-based filtering (Remy et al.): keep the largest set of coherent episodes."""
 
@@ -276,12 +315,26 @@ class CoherenceConfig(Config):
             "--cbf-mark", help="With --cbf: keep every episode, write filter keys instead."
         ),
     )
+    rule: str = field(
+        default="median",
+        metadata=option(
+            "--cbf-rule",
+            help="median: the paper's rule (pairs at or below the median KS D are coherent; "
+            "sets are joined through any shared episode); majority: each episode must be "
+            "coherent with a majority of its set.",
+        ),
+    )
     seed: int = _seed_field()
+
+    def __post_init__(self) -> None:
+        _choose("--cbf-rule", self.rule, tuple(CBF_RULES))
 
     def method(self, **changes: Any) -> Any:
         """A :class:`~demosift.clean.CoherenceFilter` with these settings."""
         from demosift.clean.coherence import CoherenceFilter
 
-        params: dict[str, Any] = dict(mode="mark" if self.mark else "drop", seed=self.seed)
+        params: dict[str, Any] = dict(
+            mode="mark" if self.mark else "drop", set_rule=CBF_RULES[self.rule], seed=self.seed
+        )
         params.update(changes)
         return CoherenceFilter(**params)

@@ -327,7 +327,9 @@ def repair_segments(
 def _check_features(demos: Demonstrations, obs_key: str | None) -> np.ndarray:
     keys = [obs_key] if obs_key else [k for k in demos.observations]
     vector = [k for k in keys if demos.observations[k].ndim <= 2]
-    if vector:
+    if not keys:  # no observations at all: a policy of the time step within the episode
+        x = demos.frame_in_episode.astype(np.float64)[:, None]
+    elif vector:
         key = vector[0]
         x = np.asarray(demos.frames(key), dtype=np.float64).reshape(demos.n_frames, -1)
     else:
@@ -353,7 +355,8 @@ def heldout_check(
     """Held-out error on untouched frames of policies fitted with and without the repair.
 
     Per fold of episodes, two clones of ``model`` (default: 10-nearest-neighbour regression on
-    the standardised observations) are fitted on the other folds' frames, one with the original
+    the standardised observations, or the time step when there are none) are fitted on the
+    other folds' frames, one with the original
     controls and one with ``repaired``; both predict the fold's frames outside ``touched``,
     scored against their (unchanged) controls by ``mean_j ((pred - u)_j / s_j) ** 2``. The
     per-episode mean differences (with - without) give the verdict: ``harmful`` when their mean

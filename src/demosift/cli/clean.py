@@ -16,7 +16,13 @@ from typing import Any
 
 import typer
 
-from demosift.clean.config import CoherenceConfig, JitterConfig, ScoringConfig, TreatmentConfig
+from demosift.clean.config import (
+    CoherenceConfig,
+    JitterConfig,
+    ScoringConfig,
+    TargetedJitterConfig,
+    TreatmentConfig,
+)
 from demosift.cli.options import (
     check_output,
     data_argument,
@@ -104,6 +110,38 @@ def _print_jitter_summary(report: Any) -> None:
     console.print(table)
 
 
+def _print_targeted_summary(report: Any) -> None:
+    from rich.table import Table
+
+    from demosift.cli import console
+
+    s, info = report.summary, report.info
+    check = info.get("check", {})
+    table = Table(title="targeted jitter repair", show_header=False)
+    table.add_row(
+        "task band",
+        f"up to {info['task_band_hz']:.3g} Hz (fs {info['control_hz']:.4g} Hz); repair cutoff "
+        f"{info.get('repair_cutoff_hz', info['task_band_hz']):.3g} Hz",
+    )
+    table.add_row("jitter found", f"{s['segments']} segments, {s['frames_in_segments']} frames")
+    if "error_with" in check:
+        table.add_row(
+            "held-out check",
+            f"error on untouched frames {check['error_without']:.4g} without the repair, "
+            f"{check['error_with']:.4g} with it",
+        )
+    if check.get("refused"):
+        table.add_row("repair", "REFUSED: it made held-out frames worse; nothing changed")
+    else:
+        forced = " (forced past the check)" if check.get("forced") else ""
+        table.add_row("frames changed", f"{s.get('frames_changed', 0)} of {s['frames']}{forced}")
+    console.print(table)
+    if check.get("refused"):
+        from demosift.cli import warn
+
+        warn("the targeted jitter repair was refused; pass --jitter-force to write it anyway")
+
+
 def _print_cbf_summary(report: Any, marked: bool = False) -> None:
     from demosift.cli import console
 
@@ -118,6 +156,7 @@ def _print_cbf_summary(report: Any, marked: bool = False) -> None:
 SUMMARIES = {
     "low_confidence": _print_lcc_summary,
     "jitter": _print_jitter_summary,
+    "jitter_targeted": _print_targeted_summary,
     "coherence": _print_cbf_summary,
 }
 
@@ -128,7 +167,7 @@ def _print_and_plot(reports: list[Any], plots: Path | None, *, marked: bool = Fa
             _print_cbf_summary(report, marked)
         else:
             SUMMARIES[report.method](report)
-        if plots is not None:
+        if plots is not None and report.method in FIGURE_NAMES:
             from demosift.plots import plot_report
 
             plot_report(report, plots / FIGURE_NAMES[report.method])
@@ -159,7 +198,11 @@ def score(
 
 # ------------------------------------------------------------------------------ clean
 @with_configs(
-    scoring=ScoringConfig, treatment=TreatmentConfig, jitter=JitterConfig, coherence=CoherenceConfig
+    scoring=ScoringConfig,
+    treatment=TreatmentConfig,
+    jitter=JitterConfig,
+    targeted=TargetedJitterConfig,
+    coherence=CoherenceConfig,
 )
 def clean(
     data: Path = data_argument(),
@@ -177,6 +220,12 @@ def clean(
     jitter_first: bool = typer.Option(
         False, "--jitter-first", help="Run jitter correction before LCC (paper: LCC first)."
     ),
+    jitter_targeted: bool = typer.Option(
+        False,
+        "--jitter-targeted",
+        help="Repair only detected jitter (energy above the data's own band), keep deliberate "
+        "switches sharp, refuse a repair a held-out check finds harmful.",
+    ),
     scores: Path | None = typer.Option(
         None, "--scores", help="Reuse a scores file from `demosift score` (no retraining)."
     ),
@@ -189,6 +238,7 @@ def clean(
     scoring: ScoringConfig,
     treatment: TreatmentConfig,
     jitter: JitterConfig,
+    targeted: TargetedJitterConfig,
     coherence: CoherenceConfig,
 ) -> None:
     """Clean a dataset: coherence filtering, low-confidence and/or jitter correction."""
@@ -197,8 +247,12 @@ def clean(
     from demosift.cli import console
     from demosift.data.io import load
 
-    if not (jitter_correct or lcc or cbf):
-        raise ConfigError("nothing to do: pass --jitter, --lcc, --cbf or a combination")
+    if not (jitter_correct or jitter_targeted or lcc or cbf):
+        raise ConfigError(
+            "nothing to do: pass --jitter, --jitter-targeted, --lcc, --cbf or a combination"
+        )
+    if jitter_correct and jitter_targeted:
+        raise ConfigError("choose one of --jitter (the paper's filter) and --jitter-targeted")
     if coherence.mark and not cbf:
         raise ConfigError("--cbf-mark needs --cbf")
     check_output(data, output, overwrite)
@@ -219,6 +273,8 @@ def clean(
             )
         if jitter_correct:
             steps.insert(0 if jitter_first else len(steps), jitter.method())
+        if jitter_targeted:
+            steps.insert(0 if jitter_first else len(steps), targeted.method())
         if cbf:
             steps.insert(0, coherence.method())
 

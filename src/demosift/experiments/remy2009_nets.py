@@ -45,7 +45,7 @@ from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError
 
 AXES = ("x", "y", "z")
-GRASP_RULES = ("still", "box")
+GRASP_RULES = ("still", "box", "either")
 PAPER_TOLERANCES = (0.01, 0.02, 0.05, 0.1)
 
 
@@ -250,8 +250,11 @@ class AxisNets:
         """
         state = np.asarray(state, dtype=np.float64)
         xyw = state[3:6]
+        in_box = bool(np.all(xyw >= self._grasp_low) and np.all(xyw <= self._grasp_high))
         if self.config.grasp_rule == "box" or increment is None:
-            return bool(np.all(xyw >= self._grasp_low) and np.all(xyw <= self._grasp_high))
+            return in_box
+        if self.config.grasp_rule == "either" and in_box:
+            return True
         from demosift.sim.reach_grasp import EE_HIGH, EE_LOW, MAX_STEP_CM
 
         ee = state[:3]
