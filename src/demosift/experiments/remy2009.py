@@ -133,8 +133,9 @@ class Remy2009Config:
     majority_rule
         Also run CBF with the majority rule (Table I) and train on its kept set (``CBF1-M``,
         ``E-M``).
-    epochs, n_hidden, batch_size, learning_rate, tolerances
-        The per-axis networks (:class:`~demosift.experiments.remy2009_nets.AxisNetsConfig`).
+    epochs, n_hidden, batch_size, learning_rate, tolerances, grasp_rule
+        The per-axis networks and their grasp rule
+        (:class:`~demosift.experiments.remy2009_nets.AxisNetsConfig`).
     rollouts_paper
         Rollouts per set as in the paper (behaviour 1: 9, behaviour 2: 12).
     rollouts
@@ -157,6 +158,7 @@ class Remy2009Config:
     batch_size: int = 8
     learning_rate: float = 0.10
     tolerances: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1)
+    grasp_rule: str = "box"
     rollouts_paper: dict[int, int] = field(default_factory=lambda: {1: 9, 2: 12})
     rollouts: int = 200
     max_steps: int = 300
@@ -532,6 +534,7 @@ def run_remy2009(
                                 epochs=cfg.epochs,
                                 batch_size=cfg.batch_size,
                                 seed=seed,
+                                grasp_rule=cfg.grasp_rule,
                             )
                         )
                         fit = net.fit(demos.select(episodes))

@@ -21,13 +21,19 @@ What each term means here
   one the controller uses.
 - **Inputs** are standardised with the training set's mean and standard deviation (stored with the
   weights); hidden units are sigmoids (the classic three-layer network), the output is linear.
-- **Grasp**: the paper's networks output only the x, y, z increments. The controller closes the
-  gripper when the camera reading looks like the training demonstrations' own grasp frames: ``W``
-  at least their smallest (the marker as close as at any demonstrated grasp) and ``X``, ``Y``
-  within three standard deviations of their mean; a rule read from the same training set.
+- **Grasp**: the paper's networks output only the x, y, z increments, so the rule that closes
+  the gripper is ours, read from the same training set (``grasp_rule``): ``"box"`` closes when
+  the camera reading looks like the demonstrations' own grasp frames (``W`` at least their
+  smallest, the marker as close as at any demonstrated grasp, and ``X``, ``Y`` within three
+  standard deviations of their mean); ``"still"`` closes when ``W`` is that close and the arm has
+  come to rest (its next move, after the workspace limits, no faster than the fastest step a
+  demonstrator took just before closing); ``"either"`` closes on either.
 
-All 12 networks (3 axes x 4 tolerances) train together as one batched PyTorch model; they share no
-weights and no gradients.
+All 12 networks (3 axes x 4 tolerances) train together, as one batch of arrays with the
+back-propagation written out; they share no weights and no gradients.
+
+This module lives in ``experiments/``, not ``policies/``: it drives the ReachGrasp simulator
+(:func:`rollout`, the grasp rule's workspace limits), and the policies layer knows no simulator.
 """
 
 from __future__ import annotations
