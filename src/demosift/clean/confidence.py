@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.clean.corrections import dataset_fingerprint
 from demosift.clean.treatments import TREATMENTS
 from demosift.data.demonstrations import Demonstrations
@@ -281,6 +281,18 @@ class LowConfidenceCorrection(CleaningMethod):
     """
 
     name = "low_confidence"
+    _parameter_constraints = {  # threshold: any rule spelling, read by as_threshold_rule
+        "n_folds": [Interval(int, 2, None)],
+        "treatment": [Options(*TREATMENT_NAMES)],
+        "group_by": [str, None],
+        "make_policy": [Options("auto", "mlp", "conv"), callable, None],
+        "train_kwargs": [dict, None],
+        "normalisation": [Options(*NORMALISATIONS)],
+        "holdout_test_fold": ["boolean"],
+        "seed": [Interval(int, None, None)],
+        "n_jobs": [Interval(int, 1, None), None],
+        "progress": [callable, None],
+    }
 
     def __init__(
         self,
@@ -315,18 +327,7 @@ class LowConfidenceCorrection(CleaningMethod):
 
     # --------------------------------------------------------------- validation
     def _check(self) -> ThresholdRule:
-        if int(self.n_folds) != self.n_folds or self.n_folds < 2:
-            raise ConfigError(f"n_folds must be an integer >= 2, got {self.n_folds!r}")
-        if self.treatment not in TREATMENT_NAMES:
-            raise ConfigError(
-                f"treatment must be one of {TREATMENT_NAMES}, got {self.treatment!r}."
-                + did_you_mean(str(self.treatment), TREATMENT_NAMES)
-            )
-        if self.normalisation not in NORMALISATIONS:
-            raise ConfigError(
-                f"normalisation must be one of {NORMALISATIONS}, got {self.normalisation!r}."
-                + did_you_mean(str(self.normalisation), NORMALISATIONS)
-            )
+        self._validate_params()  # the _parameter_constraints above
         return as_threshold_rule(self.threshold)
 
     def _groups(self, demos: Demonstrations) -> dict[Any, np.ndarray]:
