@@ -278,6 +278,15 @@ class LowConfidenceCorrection(CleaningMethod):
         Worker processes for fold training (default 1: one batched ensemble in-process).
     progress
         Optional ``progress(done, total)`` callback for training.
+    gaps
+        How removed frames leave an episode (treatments that remove frames): ``"split"`` it at
+        them (default) or ``"mask"`` them with a ``sample_weight`` annotation; see
+        :mod:`demosift.data.gaps`.
+    backend
+        Where the fold tasks run: ``"local"`` (default), ``"ray"`` or a
+        :class:`~demosift.backends.Backend` (the same scores on every backend).
+    device
+        ``"cpu"`` (default), ``"cuda"`` or ``"auto"``: where fold models train and predict.
     """
 
     name = "low_confidence"
@@ -310,6 +319,9 @@ class LowConfidenceCorrection(CleaningMethod):
         seed: int = 0,
         n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,
+        gaps: str = "split",
+        backend: Any = "local",
+        device: str = "cpu",
     ) -> None:
         self.n_folds = n_folds
         self.threshold = threshold
@@ -324,6 +336,9 @@ class LowConfidenceCorrection(CleaningMethod):
         self.seed = seed
         self.n_jobs = n_jobs
         self.progress = progress
+        self.gaps = gaps
+        self.backend = backend
+        self.device = device
 
     # --------------------------------------------------------------- validation
     def _check(self) -> ThresholdRule:
@@ -339,6 +354,27 @@ class LowConfidenceCorrection(CleaningMethod):
                 f"no episode has metadata {self.group_by!r} to group by (keys: {keys}); "
                 "pass group_by=None to score the whole dataset at once."
                 + did_you_mean(self.group_by, keys)
+            )
+        unset = sum(m.get(self.group_by) is None for m in demos.episode_meta)
+        if unset:
+            import warnings
+
+            from demosift.data.validation import DatasetWarning
+
+            alone = unset == demos.n_episodes
+            warnings.warn(
+                f"{unset} of {demos.n_episodes} episodes have no {self.group_by!r} metadata; "
+                + (
+                    "the whole dataset is scored as one group"
+                    if alone
+                    else "they are scored together as one more group"
+                )
+                + f" instead of per {self.group_by}. (lerobot's dataset tools drop demosift's "
+                "episode metadata; demosift recovers the operator from the 'demosift.operator' "
+                "column where it was written.) Pass group_by=None to score "
+                "the dataset as one group on purpose.",
+                DatasetWarning,
+                stacklevel=3,
             )
         return demos.group_indices(self.group_by)
 
@@ -376,6 +412,8 @@ class LowConfidenceCorrection(CleaningMethod):
             holdout_test_fold=bool(self.holdout_test_fold),
             n_jobs=int(self.n_jobs),
             progress=self.progress,
+            backend=self.backend,
+            device=self.device,
         )
         report = self.report_from_predictions(
             demos,
@@ -505,6 +543,7 @@ class LowConfidenceCorrection(CleaningMethod):
             heldout_predictions=preds,
             expert=self.expert,
             reviewer=self.reviewer,
+            gaps=self.gaps,
             reason=f"low-confidence correction ({report.info.get('threshold_rule')} threshold "
             f"{report.info.get('threshold'):.4g})",
         )
