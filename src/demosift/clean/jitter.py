@@ -376,19 +376,8 @@ class JitterCorrection(CleaningMethod):
         filtered = filter_episodes(
             demos.actions, demos.episode_ends, sos, zero_phase=self.zero_phase, columns=columns
         )
-        clipped = np.zeros(demos.n_frames, dtype=bool)
-        if demos.action_low is not None or demos.action_high is not None:
-            d = demos.action_dim
-            low = np.full(d, -np.inf) if demos.action_low is None else demos.action_low
-            high = np.full(d, np.inf) if demos.action_high is None else demos.action_high
-            bounded = filtered.copy()  # only filtered columns are clipped: excluded stay as-is
-            bounded[:, columns] = np.clip(
-                filtered[:, columns],
-                np.asarray(low, np.float64)[columns],
-                np.asarray(high, np.float64)[columns],
-            )
-            clipped = np.any(bounded != filtered, axis=1)
-            filtered = bounded
+        # only filtered columns are clipped: excluded ones stay as they are
+        filtered, clipped = demos.clip_to_bounds(filtered, columns)
         new_actions = filtered.astype(np.float32)
         scale = action_scale(
             demos.actions,

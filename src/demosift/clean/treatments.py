@@ -100,13 +100,8 @@ def _replace(
             episode=demos.episode_label(int(ep)),
             frame=int(fr),
         )
-    clipped = 0
-    if demos.action_low is not None or demos.action_high is not None:
-        low = -np.inf if demos.action_low is None else demos.action_low.astype(np.float64)
-        high = np.inf if demos.action_high is None else demos.action_high.astype(np.float64)
-        bounded = np.clip(controls, low, high)
-        clipped = int(np.any(bounded != controls, axis=1).sum())
-        controls = bounded
+    controls, clipped_rows = demos.clip_to_bounds(controls)
+    clipped = int(clipped_rows.sum())
     new = np.array(demos.actions, dtype=np.float32, copy=True)
     new[rows] = controls.astype(np.float32)
     changed = int(np.any(new[rows] != demos.actions[rows], axis=1).sum())

@@ -453,6 +453,35 @@ class Demonstrations:
             **changes,
         )
 
+    def clip_to_bounds(self, controls: Any, columns: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """Controls clipped into the declared action bounds, and which rows changed.
+
+        Parameters
+        ----------
+        controls
+            M x d controls (float).
+        columns
+            Action dimensions to clip (default all); the others pass unchanged.
+
+        Returns
+        -------
+        (numpy.ndarray, numpy.ndarray)
+            The clipped M x d float64 controls and an M bool mask of the rows clipping changed
+            (all False when the dataset declares no bounds).
+        """
+        values = np.array(controls, dtype=np.float64)
+        if self.action_low is None and self.action_high is None:
+            return values, np.zeros(len(values), dtype=bool)
+        d = self.action_dim
+        low = np.full(d, -np.inf) if self.action_low is None else self.action_low
+        high = np.full(d, np.inf) if self.action_high is None else self.action_high
+        cols = np.arange(d) if columns is None else np.asarray(columns, dtype=np.int64)
+        bounded = values.copy()
+        bounded[:, cols] = np.clip(
+            values[:, cols], np.asarray(low, np.float64)[cols], np.asarray(high, np.float64)[cols]
+        )
+        return bounded, np.any(bounded != values, axis=1)
+
     def with_step(self, step: Mapping[str, Any]) -> Demonstrations:
         """A copy with one processing ``step`` (JSON-able) appended, time-stamped, to provenance."""
         return self._replace(provenance=[*self.provenance, _stamp(step)])
@@ -479,7 +508,7 @@ class Demonstrations:
                 "selection is empty: a dataset needs at least one episode", path=self.source
             )
         starts, lengths = self.episode_starts[idx], self.episode_lengths[idx]
-        rows = np.concatenate([np.arange(s, s + n) for s, n in zip(starts, lengths)])
+        rows = concat_ranges(starts, starts + lengths)
         out = self._take_frames(rows, np.cumsum(lengths), idx)
         if len(np.unique(idx)) < len(idx):  # an episode taken twice: its copies get fresh ids
             out = out._fresh_ids_for_repeats(idx, self)
@@ -866,6 +895,22 @@ class Demonstrations:
     def map_episodes(self, fn: Callable[[Episode], np.ndarray]) -> np.ndarray:
         """Apply ``fn`` to every episode and concatenate its per-frame outputs (N rows)."""
         return np.concatenate([np.asarray(fn(ep)) for ep in self])
+
+
+def concat_ranges(starts: Any, stops: Any) -> np.ndarray:
+    """``concatenate([arange(a, b) for a, b in zip(starts, stops)])``, vectorised (int64).
+
+    The flat rows of a list of row ranges, e.g. of some episodes:
+    ``concat_ranges(demos.episode_starts[e], demos.episode_ends[e])``; empty ranges add nothing.
+    """
+    a = np.asarray(starts, dtype=np.int64).reshape(-1)
+    b = np.asarray(stops, dtype=np.int64).reshape(-1)
+    lengths = np.maximum(b - a, 0)
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    before = np.cumsum(lengths) - lengths
+    return np.arange(total, dtype=np.int64) + np.repeat(a - before, lengths)
 
 
 def assign_folds(n_episodes: int, n_folds: int, rng: np.random.Generator | None) -> np.ndarray:

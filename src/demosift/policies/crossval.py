@@ -245,9 +245,10 @@ def _mean_error(pred: torch.Tensor, y: torch.Tensor, rows: np.ndarray) -> float:
 
 
 def _episode_rows(starts: np.ndarray, lengths: np.ndarray, episodes: np.ndarray) -> np.ndarray:
-    if len(episodes) == 0:
-        return np.zeros(0, dtype=np.int64)
-    return np.concatenate([np.arange(starts[e], starts[e] + lengths[e]) for e in episodes])
+    from demosift.data.demonstrations import concat_ranges
+
+    episodes = np.asarray(episodes, dtype=np.int64)
+    return concat_ranges(starts[episodes], starts[episodes] + lengths[episodes])
 
 
 def _groups_of(demos: Any, groups: str | Sequence[Any] | None) -> tuple[list[Any], np.ndarray]:

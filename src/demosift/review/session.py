@@ -45,7 +45,7 @@ from demosift.clean.corrections import (
     dataset_fingerprint,
     dataset_info,
 )
-from demosift.data.demonstrations import Demonstrations
+from demosift.data.demonstrations import Demonstrations, concat_ranges
 from demosift.errors import ConfigError, DatasetError, DemosiftError, FormatError
 
 DEFAULT_TOP_FRACTION = 0.05
@@ -373,7 +373,7 @@ class ReviewSession:
         lengths = self.item_stop - self.item_start
         self.item_offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
         self.order = (
-            np.concatenate([np.arange(a, b) for a, b in zip(self.item_start, self.item_stop)])
+            concat_ranges(self.item_start, self.item_stop)
             if len(by)
             else np.zeros(0, dtype=np.int64)
         ).astype(np.int64)
