@@ -15,6 +15,7 @@ import demosift
 from demosift.clean import LowConfidenceCorrection
 from demosift.data.synthetic import make_demos
 from demosift.data.validation import DatasetWarning
+from demosift.errors import FormatError
 
 FIXTURES = __import__("pathlib").Path("/work/shared/fixtures/lerobot")
 V3 = FIXTURES / "images_parquet"
@@ -101,7 +102,7 @@ def _strip_demosift_metadata(root):
     (root / "meta/demosift.json").unlink()
     path = next((root / "meta/episodes").rglob("*.parquet"))
     table = pq.read_table(path)
-    pq.write_table(table.drop_columns(["demosift/meta"]), path)
+    pq.write_table(table.drop_columns(["demosift/meta", "demosift/episode_id"]), path)
 
 
 def test_operator_survives_losing_demosift_metadata(tmp_path):
@@ -113,6 +114,13 @@ def test_operator_survives_losing_demosift_metadata(tmp_path):
     assert np.array_equal(back.frame_ids, demos.frame_ids)
     assert [m["operator"] for m in back.episode_meta] == [m["operator"] for m in demos.episode_meta]
     assert "demosift.operator" not in back.annotations
+
+
+def test_a_lost_metadata_file_alone_is_an_error(tmp_path):
+    out = make_demos(3, 10, seed=1, control_hz=10).save(tmp_path / "lr")
+    (out / "meta/demosift.json").unlink()  # meta/episodes still demosift's: a lost file
+    with pytest.raises(FormatError, match="lost its metadata"):
+        demosift.load(out)
 
 
 def test_missing_grouping_metadata_is_said(tmp_path):

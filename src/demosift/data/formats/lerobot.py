@@ -414,15 +414,26 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         )
 
     stored = _read_demosift_meta(root)
-    if stored is None and (frame_ids is not None or episode_ids is not None):
-        # lerobot's own tools (delete_episodes, split_dataset, merge_datasets) drop it: read on
-        # with what survives (frame ids, operators), and say what was lost
+    edited = str(info.get("codebase_version", "")).startswith("v3") and episode_ids is None
+    if stored is None and (frame_ids is not None or episode_ids is not None) and not edited:
+        # meta/episodes is still demosift's (its demosift/episode_id column is there; v2.x is
+        # never rewritten by lerobot's current tools): the file went missing
+        raise FormatError(
+            f"{DEMOSIFT_META} is missing, but the frames carry demosift's ids: the dataset was "
+            "written by demosift and has lost its metadata (bounds, provenance, filter keys)",
+            path=root,
+            key=DEMOSIFT_META,
+        )
+    if stored is None and frame_ids is not None and edited:
+        # meta/episodes rewritten without demosift's columns: lerobot's own tools
+        # (delete_episodes, split_dataset, merge_datasets) do that. Read on with what
+        # survives (frame ids, operators) and say what was lost.
         warnings.warn(
-            f"file {root}: {DEMOSIFT_META} is missing, but the frames carry demosift's ids: "
-            "the dataset was written by demosift and edited by another tool (lerobot's "
-            "delete_episodes or split_dataset drop it). Frame ids and operators are recovered "
-            "from the frame columns; action bounds, provenance, filter keys and exact "
-            "control_hz are lost",
+            f"file {root}: {DEMOSIFT_META} and demosift's episode columns are missing, but the "
+            "frames carry demosift's ids: the dataset was written by demosift and edited by "
+            "another tool (lerobot's delete_episodes or split_dataset drop them). Frame ids "
+            "and operators are recovered from the frame columns; episode ids, action bounds, "
+            "provenance, filter keys and the exact control_hz are lost",
             DatasetWarning,
             stacklevel=3,
         )
