@@ -133,7 +133,9 @@ def readback(work: Path) -> None:
         and not str(row[c]).startswith(("ok", "video already", "no images", "expected"))
     ]
     failed += [
-        (r["dataset"], "windows_across_gaps") for r in results if r.get("windows_across_gaps")
+        (r["dataset"], "windows_across_gaps")
+        for r in results
+        if bool(r.get("windows_across_gaps")) != made[r["dataset"]].get("windows_must_cross", False)
     ]
     print("failed:", failed or "none")
     (work / "failed.json").write_text(json.dumps(failed))
@@ -191,6 +193,14 @@ def main() -> None:
     remove = _inner_removal(simulated, seed=1)
     split = remove_frames(simulated.with_meta(control_hz=3), remove, gaps="split")
     write("removed_split", split, simulated, "4 runs of 3 frames removed: episodes split")
+    joined = remove_frames(simulated.with_meta(control_hz=3), remove, gaps="join")
+    write(
+        "removed_joined",
+        joined,
+        simulated,
+        "the same frames removed the old way (joined): the control, windows must cross",
+        extra={"windows_must_cross": True},
+    )
     masked = remove_frames(simulated.with_meta(control_hz=3), remove, gaps="mask")
     write("removed_masked", masked, simulated, "the same frames masked with sample_weight")
     # 3. NaN annotations (unscored frames), as clean --lcc writes them

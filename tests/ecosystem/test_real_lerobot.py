@@ -39,4 +39,5 @@ def test_real_lerobot_reads_what_demosift_writes(tmp_path):
     assert {"removed_split", "video_copied", "video_split", "nan_annotations"} <= set(rows)
     assert rows["video_copied"]["image_error"] == 0.0  # copied packets: lerobot's pixels exactly
     assert rows["video_copied"]["mp4_bytes_vs_source"] < 1.5
-    assert all(r["windows_across_gaps"] == 0 for r in rows.values())
+    assert rows["removed_joined"]["windows_across_gaps"] > 0  # the check can fail
+    assert all(r["windows_across_gaps"] == 0 for n, r in rows.items() if n != "removed_joined")
