@@ -362,6 +362,15 @@ def test_page_with_1500_flagged_frames(browser, tmp_path):
         server.stop()
 
 
+def wait_item(page, index: int, part: str, text: str) -> None:
+    """Wait until the review list's item ``index`` shows ``text`` in its ``part`` (.st, .where).
+
+    The list is drawn on the next animation frame, so a change shows a moment after the state.
+    """
+    item = f"document.querySelector('.item[data-item=\"{index}\"] {part}')"
+    wait_js(page, f"{item} !== null && {item}.textContent === {json.dumps(text)}")
+
+
 def wait_until(condition, timeout: float = 20.0, what: str = "condition") -> None:
     deadline = time.monotonic() + timeout
     while not condition():
@@ -421,7 +430,8 @@ def test_tabs_keep_their_decisions_while_the_server_is_killed_and_restarted(brow
             e, f = key[row]
             assert f"ep {e} · t {f}" in text and "server unreachable" in text, text
         assert "removed" in " ".join(listed) and "kept as is" in " ".join(listed)
-        assert "unsaved" in a.locator(f'.item[data-row="{r[1]}"]').get_attribute("class")
+        item = f"document.querySelector('.item[data-row=\"{r[1]}\"]')"
+        wait_js(a, f"{item} && {item}.classList.contains('unsaved')")  # the list is drawn per frame
         banner = a.locator("#banner")
         assert banner.is_visible() and "not answering" in banner.inner_text()
         assert "2 decisions not saved yet" in banner.inner_text()
@@ -486,8 +496,9 @@ def test_segments_are_reviewed_in_the_browser(browser, tmp_path):
         spans = [(int(e), int(a - 40 * e), int(b - 40 * e)) for e, a, b, _ in segments]
         first = page.locator(".item").first
         e0, a0, b0 = spans[0]
-        assert first.locator(".where").inner_text() == f"ep {e0} · t {a0}–{b0 - 1}"
-        assert first.locator(".st").inner_text() == f"0/{b0 - a0}"
+        wait_item(page, 0, ".where", f"ep {e0} · t {a0}–{b0 - 1}")
+        wait_item(page, 0, ".st", f"0/{b0 - a0}")
+        assert first.locator(".score").inner_text() == f"{segments['score'][0]:.3f}"
         assert page.evaluate("window.__review.currentRow()") == segments["start"][0]
         assert page.locator("#strip .thumb.in-item").count() == b0 - a0
         assert page.locator("#segment-buttons").is_visible()
@@ -518,7 +529,7 @@ def test_segments_are_reviewed_in_the_browser(browser, tmp_path):
         wait_js(page, f"window.__review.currentRow() === {segments['start'][1]}")
         wait_saved(page)
         assert [k for k in stored(db) if k[0] == e1 and a1 <= k[1] < b1] == [(e1, a1 + 1)]
-        assert page.locator(".item").nth(1).locator(".st").inner_text() == f"1/{b1 - a1}"
+        wait_item(page, 1, ".st", f"1/{b1 - a1}")
         page.keyboard.press("u")
         wait_saved(page)
         assert (e1, a1 + 1) not in stored(db)
@@ -529,7 +540,7 @@ def test_segments_are_reviewed_in_the_browser(browser, tmp_path):
         assert all(got[(e1, t)] == ("remove", None) for t in range(a1, b1))
         assert len(got) == (b0 - a0) + (b1 - a1)  # per frame, nothing else
         wait_js(page, "document.querySelector('#progress-text').textContent.includes('2 of')")
-        assert page.locator(".item").nth(1).locator(".st").inner_text() == f"{b1 - a1}/{b1 - a1}"
+        wait_item(page, 1, ".st", f"{b1 - a1}/{b1 - a1}")
         assert errors == []
         page.close()
     finally:
