@@ -70,3 +70,29 @@ def test_ray_equals_local_for_scoring_and_filtering(request, tmp_path):
         assert ray.is_initialized()
     finally:
         ray.shutdown()
+
+
+def test_execution_config_checks_its_options():
+    from demosift.backends.config import ExecutionConfig
+
+    assert ExecutionConfig().method_arguments()["device"] == "cpu"
+    with pytest.raises(ConfigError, match="--ray-address needs --backend ray"):
+        ExecutionConfig(ray_address="auto")
+    with pytest.raises(ConfigError, match="Did you mean 'ray'"):
+        ExecutionConfig(backend="rey")
+    with pytest.raises(ConfigError, match="--device"):
+        ExecutionConfig(device="tpu")
+    ray_backend = ExecutionConfig(backend="ray", ray_address="auto", device="cuda").make_backend()
+    assert ray_backend.describe()["num_gpus_per_task"] == 1  # connects only when used
+
+
+def test_cli_refuses_cuda_without_a_gpu(tmp_path, capsys):
+    if torch.cuda.is_available():
+        pytest.skip("a GPU is present")
+    from demosift.cli import main
+
+    path = make_demos(12, 10, seed=0).save(tmp_path / "d.h5")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["score", str(path), "-o", str(tmp_path / "s.h5"), "--device", "cuda", "--folds", "2"])
+    assert exit_info.value.code == 2
+    assert "no CUDA GPU" in capsys.readouterr().err
