@@ -9,7 +9,8 @@ Stages, each timed; the scoring stage runs in a fresh process that reports its o
 memory (``ru_maxrss``):
 
 1. **write**: ``make_demos(E, 60, state_dim=8, outlier_fraction=0.05)`` (state-only, labelled
-   obstructive segments), saved as robomimic-layout HDF5 (skipped when ``--data`` exists);
+   obstructive segments), saved as ``--format`` (robomimic-layout HDF5 by default, LeRobot v3
+   or NPZ; skipped when ``--data`` exists);
 2. **load**: ``demosift.data.load(path)`` (lazy: frames stay in the file until read);
 3. **score**: ``LowConfidenceCorrection(group_by=None).score(demos)``: K = 11 fold MLPs (one
    task, one batched ensemble, 500 steps x 64 frames each), then every frame's held-out
@@ -34,12 +35,12 @@ import time
 from pathlib import Path
 
 
-def write(path: Path, n_episodes: int) -> float:
+def write(path: Path, n_episodes: int, format: str) -> float:
     from demosift.data.synthetic import make_demos
 
     start = time.perf_counter()
     demos = make_demos(n_episodes, 60, state_dim=8, outlier_fraction=0.05, seed=0)
-    demos.save(path)
+    demos.save(path, format=format)
     return time.perf_counter() - start
 
 
@@ -86,6 +87,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=100_000)
     parser.add_argument("--data", default="/tmp/demosift_bench_scale.h5")
+    parser.add_argument(
+        "--format", default="hdf5", choices=["hdf5", "lerobot", "npz"],
+        help="file written: hdf5 (a group per episode), lerobot (parquet) or npz (one archive)",
+    )  # fmt: skip
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -95,11 +100,15 @@ def main() -> None:
     data = Path(args.data)
     if not data.exists():
         print(f"writing {args.episodes:,} episodes x 60 frames to {data} ...", flush=True)
-        print(f"  write {write(data, args.episodes):.1f} s, {data.stat().st_size / 1e6:.0f} MB")
+        seconds = write(data, args.episodes, args.format)
+        size = (
+            sum(f.stat().st_size for f in data.rglob("*")) if data.is_dir() else data.stat().st_size
+        )
+        print(f"  write {seconds:.1f} s, {size / 1e6:.0f} MB ({args.format})")
     results = []
     for backend in ["local"] + (["ray"] if args.backend == "ray" else []):
         cmd = [sys.executable, __file__, "--data", str(data), "--backend", backend]
-        cmd += ["--child", f"{data}.{backend}.scores.h5"]
+        cmd += ["--child", f"{str(data).rstrip('/')}.{backend}.scores.h5"]
         if backend == "ray":
             cmd = ["unshare", "-n", "bash", "-c", "ip link set lo up && exec " + " ".join(cmd)]
         out = subprocess.run(cmd, capture_output=True, text=True, env=os.environ)
