@@ -9,7 +9,8 @@ Public API::
     policy.act(observation) -> (d,) action;  policy.predict(frames or demos) -> N x d
     evaluate(policy, env, initial_states, *, seed=0) -> EvaluationResult
     cross_val_predict(demos, make_policy, *, n_folds=11, seed=0, train_kwargs=None,
-                      groups=None, holdout_test_fold=True, backend="auto", n_jobs=1,
+                      groups=None, holdout_test_fold=True, training="auto",
+                      backend="local" | "ray" | Backend, n_jobs=1, device="cpu",
                       progress=None) -> CrossValPrediction
     save_policy(policy, path) / load_policy(path)
 
