@@ -61,8 +61,19 @@ def measure(args: argparse.Namespace) -> dict:
         out["ks_local_s"] = time.perf_counter() - t
 
         t = time.perf_counter()
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        for attempt in range(3):  # Ray gives its raylet 30 s to register: too short under load
+            try:
+                ray.init(
+                    num_cpus=2, include_dashboard=False, log_to_driver=False,
+                    configure_logging=False,
+                )  # fmt: skip
+                break
+            except Exception:
+                ray.shutdown()
+                if attempt == 2:
+                    raise
         out["ray_init_s"] = time.perf_counter() - t
+        out["ray_init_attempts"] = attempt + 1
         backend = RayBackend()
         for run in ("cold", "warm"):
             t = time.perf_counter()

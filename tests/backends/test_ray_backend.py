@@ -50,7 +50,16 @@ def test_ray_equals_local_for_scoring_and_filtering(request, tmp_path):
     demos = load(path)
     kwargs = dict(n_folds=3, seed=4, groups="operator", train_kwargs={"iterations": 60})
     local = cross_val_predict(demos, "mlp", **kwargs)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    for attempt in range(3):  # Ray allows its raylet 30 s to register: short on a loaded machine
+        try:
+            ray.init(
+                num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False
+            )
+            break
+        except Exception:
+            ray.shutdown()
+            if attempt == 2:
+                raise
     try:
         with RayBackend() as backend:  # joins the session above, leaves it running
             remote = cross_val_predict(demos, "mlp", backend=backend, **kwargs)
