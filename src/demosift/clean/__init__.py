@@ -5,6 +5,7 @@
   threshold, treatment.
 - Treatments (:mod:`demosift.clean.treatments`): remove / select / robot / expert, the
   :class:`Expert` protocol and :class:`CorrectionsExpert`.
+- :class:`IdleTrim` (:mod:`demosift.clean.idle`): idle starts and ends of episodes trimmed.
 - :class:`Pipeline` (:mod:`demosift.clean.pipeline`): methods in order, one report list.
 - :func:`find_issues` (:mod:`demosift.clean.issues`): every registered detector on a dataset,
   joined on stable ids (cleanlab's ``Datalab.find_issues``).
@@ -33,6 +34,7 @@ _LAZY = {
     "replace_with_expert": "treatments",
     "replace_with_robot": "treatments",
     "CoherenceFilter": "coherence",
+    "IdleTrim": "idle",
     "find_issues": "issues",
     "Issues": "issues",
     "register_method": "issues",
@@ -59,6 +61,7 @@ __all__ = [
     "CoherenceFilter",
     "CorrectionsExpert",
     "Expert",
+    "IdleTrim",
     "IssueReport",
     "Issues",
     "JitterConfig",

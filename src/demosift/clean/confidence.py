@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.clean.corrections import dataset_fingerprint
 from demosift.clean.treatments import TREATMENTS
 from demosift.data.demonstrations import Demonstrations
@@ -278,9 +278,30 @@ class LowConfidenceCorrection(CleaningMethod):
         Worker processes for fold training (default 1: one batched ensemble in-process).
     progress
         Optional ``progress(done, total)`` callback for training.
+    gaps
+        How removed frames leave an episode (treatments that remove frames): ``"split"`` it at
+        them (default) or ``"mask"`` them with a ``sample_weight`` annotation; see
+        :mod:`demosift.data.gaps`.
+    backend
+        Where the fold tasks run: ``"local"`` (default), ``"ray"`` or a
+        :class:`~demosift.backends.Backend` (the same scores on every backend).
+    device
+        ``"cpu"`` (default), ``"cuda"`` or ``"auto"``: where fold models train and predict.
     """
 
     name = "low_confidence"
+    _parameter_constraints = {  # threshold: any rule spelling, read by as_threshold_rule
+        "n_folds": [Interval(int, 2, None)],
+        "treatment": [Options(*TREATMENT_NAMES)],
+        "group_by": [str, None],
+        "make_policy": [Options("auto", "mlp", "conv"), callable, None],
+        "train_kwargs": [dict, None],
+        "normalisation": [Options(*NORMALISATIONS)],
+        "holdout_test_fold": ["boolean"],
+        "seed": [Interval(int, None, None)],
+        "n_jobs": [Interval(int, 1, None), None],
+        "progress": [callable, None],
+    }
 
     def __init__(
         self,
@@ -298,6 +319,9 @@ class LowConfidenceCorrection(CleaningMethod):
         seed: int = 0,
         n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,
+        gaps: str = "split",
+        backend: Any = "local",
+        device: str = "cpu",
     ) -> None:
         self.n_folds = n_folds
         self.threshold = threshold
@@ -312,21 +336,13 @@ class LowConfidenceCorrection(CleaningMethod):
         self.seed = seed
         self.n_jobs = n_jobs
         self.progress = progress
+        self.gaps = gaps
+        self.backend = backend
+        self.device = device
 
     # --------------------------------------------------------------- validation
     def _check(self) -> ThresholdRule:
-        if int(self.n_folds) != self.n_folds or self.n_folds < 2:
-            raise ConfigError(f"n_folds must be an integer >= 2, got {self.n_folds!r}")
-        if self.treatment not in TREATMENT_NAMES:
-            raise ConfigError(
-                f"treatment must be one of {TREATMENT_NAMES}, got {self.treatment!r}."
-                + did_you_mean(str(self.treatment), TREATMENT_NAMES)
-            )
-        if self.normalisation not in NORMALISATIONS:
-            raise ConfigError(
-                f"normalisation must be one of {NORMALISATIONS}, got {self.normalisation!r}."
-                + did_you_mean(str(self.normalisation), NORMALISATIONS)
-            )
+        self._validate_params()  # the _parameter_constraints above
         return as_threshold_rule(self.threshold)
 
     def _groups(self, demos: Demonstrations) -> dict[Any, np.ndarray]:
@@ -338,6 +354,27 @@ class LowConfidenceCorrection(CleaningMethod):
                 f"no episode has metadata {self.group_by!r} to group by (keys: {keys}); "
                 "pass group_by=None to score the whole dataset at once."
                 + did_you_mean(self.group_by, keys)
+            )
+        unset = sum(m.get(self.group_by) is None for m in demos.episode_meta)
+        if unset:
+            import warnings
+
+            from demosift.data.validation import DatasetWarning
+
+            alone = unset == demos.n_episodes
+            warnings.warn(
+                f"{unset} of {demos.n_episodes} episodes have no {self.group_by!r} metadata; "
+                + (
+                    "the whole dataset is scored as one group"
+                    if alone
+                    else "they are scored together as one more group"
+                )
+                + f" instead of per {self.group_by}. (lerobot's dataset tools drop demosift's "
+                "episode metadata; demosift recovers the operator from the 'demosift.operator' "
+                "column where it was written.) Pass group_by=None to score "
+                "the dataset as one group on purpose.",
+                DatasetWarning,
+                stacklevel=3,
             )
         return demos.group_indices(self.group_by)
 
@@ -375,6 +412,8 @@ class LowConfidenceCorrection(CleaningMethod):
             holdout_test_fold=bool(self.holdout_test_fold),
             n_jobs=int(self.n_jobs),
             progress=self.progress,
+            backend=self.backend,
+            device=self.device,
         )
         report = self.report_from_predictions(
             demos,
@@ -504,6 +543,7 @@ class LowConfidenceCorrection(CleaningMethod):
             heldout_predictions=preds,
             expert=self.expert,
             reviewer=self.reviewer,
+            gaps=self.gaps,
             reason=f"low-confidence correction ({report.info.get('threshold_rule')} threshold "
             f"{report.info.get('threshold'):.4g})",
         )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from demosift.data.atomic import atomic_directory
-from demosift.data.formats import lerobot_stats
+from demosift.data.formats import lerobot_stats, lerobot_video
 from demosift.data.formats.lerobot import (
     DEMOSIFT_FORMAT_VERSION,
     DEMOSIFT_META,
@@ -26,6 +27,7 @@ from demosift.data.formats.lerobot import (
 from demosift.data.formats.lerobot_media import encode_png
 from demosift.data.frames import ConcatFrames
 from demosift.data.metadata import dataset_meta_to_json, to_jsonable
+from demosift.data.validation import DatasetWarning
 from demosift.errors import DatasetError, FormatError
 
 if TYPE_CHECKING:
@@ -34,6 +36,10 @@ if TYPE_CHECKING:
     from demosift.data.demonstrations import Demonstrations
 
 CODEBASE_VERSION = "v3.0"
+VALID_SUFFIX = ".valid"
+"""Feature ``<name>.valid`` (bool) marks the frames where annotation ``<name>`` has a value."""
+OPERATOR_COLUMN = "demosift.operator"
+"""Per-frame copy of each episode's operator, which survives lerobot's dataset tools."""
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
@@ -52,7 +58,7 @@ def _read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> p
         )
     check_parquet_footer(path, root)
     try:
-        table = pq.read_table(path, columns=columns)
+        table = pq.read_table(path, columns=columns, page_checksum_verification=True)
     except (pa.ArrowException, OSError, ValueError, UnicodeDecodeError) as exc:
         raise FormatError(
             f"cannot read parquet ({exc}); the file may be truncated or corrupt", path=path
@@ -222,6 +228,7 @@ def read(root: Path, info: dict[str, Any]) -> RawDataset:
     table = concat_data(data, root)
     if "task_index" in table.column_names:
         _check_task_index(table, tasks, root)
+        _tasks_from_frames(episodes, table, tasks)
     return RawDataset(root=root, info=info, episodes=episodes, table=table)
 
 
@@ -239,6 +246,24 @@ def _check_task_index(table: pa.Table, tasks: dict[int, str], root: Path) -> Non
             path=root,
             key="task_index",
         )
+
+
+def _tasks_from_frames(episodes: list[RawEpisode], table: pa.Table, tasks: dict[int, str]) -> None:
+    """Fill the tasks of episodes whose metadata lists none from their frames' ``task_index``.
+
+    ``meta/episodes`` written by some tools has no ``tasks`` column; the frames always carry
+    ``task_index`` into ``meta/tasks.parquet``.
+    """
+    missing = [e for e in episodes if not e.tasks]
+    if not missing or "task_index" not in table.column_names:
+        return
+    ep = np.asarray(table.column("episode_index").to_numpy(), dtype=np.int64)
+    task = np.asarray(table.column("task_index").to_numpy(), dtype=np.int64)
+    for e in missing:
+        found = [
+            tasks[t] for t in dict.fromkeys(task[ep == e.episode_index].tolist()) if t in tasks
+        ]
+        e.tasks = found
 
 
 # ---------------------------------------------------------------------------- writing
@@ -301,8 +326,9 @@ def _numpy_dtype_name(dtype: np.dtype, where: str) -> str:
     raise DatasetError(f"{where} has dtype {dtype}, which LeRobot cannot store")
 
 
-def _plan_features(demos: Demonstrations) -> list[_Feature]:
+def _plan_features(demos: Demonstrations, video: bool | None = None) -> list[_Feature]:
     lerobot = demos.attrs.get("lerobot") or {}
+    source_video = lerobot.get("video") or {}
     keys = lerobot.get("keys") or {}
     source_names = lerobot.get("names") or {}
     obs_names = keys.get("observations") or {}
@@ -330,12 +356,13 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
                     "LeRobot stores images as H x W x 3 uint8. Save it as .h5 instead",
                     key=key,
                 )
+            as_video = name in source_video if video is None else video
             features.append(
                 _Feature(
                     name,
                     "observation",
                     key,
-                    "image",
+                    "video" if as_video else "image",
                     shape,
                     ["height", "width", "channels"],
                     "image",
@@ -387,6 +414,15 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
                 None if dtype == "string" else "vector",
             )
         )
+        if np.dtype(arr.dtype).kind == "f" and np.isnan(arr).any():
+            # NaN (frames not scored) is written as 0 plus a mask: pandas-based tools turn NaN
+            # into nulls, which lerobot then cannot load
+            features.append(
+                _Feature(name + VALID_SUFFIX, "valid", key, "bool", shape or (1,), None, "vector")
+            )
+    if any(m.get("operator") is not None for m in demos.episode_meta):
+        # lerobot's dataset tools keep frame columns but drop demosift's episode metadata
+        features.append(_Feature(OPERATOR_COLUMN, "operator", None, "string", (1,), None, None))
     seen: set[str] = set()
     for f in features:
         if f.name in seen or (f.source != "action" and f.name in taken):
@@ -399,8 +435,8 @@ def _plan_features(demos: Demonstrations) -> list[_Feature]:
     if order:
         features.sort(key=lambda f: order.get(f.name, len(order)))
     else:  # LeRobot's habit: state, action, images, then the rest
-        rank = {"observation": 0, "action": 1, "annotation": 3}
-        features.sort(key=lambda f: rank[f.source] + (2 if f.dtype == "image" else 0))
+        rank = {"observation": 0, "action": 1, "annotation": 3, "valid": 3, "operator": 3}
+        features.sort(key=lambda f: rank[f.source] + (2 if f.stats == "image" else 0))
     # the stable frame ids: a declared feature (LeRobot's loader casts to the declared ones)
     features.append(_Feature(FRAME_ID_FEATURE, "frame_id", None, "int64", (1,), None, "vector"))
     for name, dtype in zip(STANDARD_COLUMNS, ("float32", "int64", "int64", "int64", "int64")):
@@ -432,14 +468,47 @@ def _refuse_source(demos: Demonstrations, target: Path) -> None:
             )
 
 
+def _video_settings(demos: Demonstrations, feature: _Feature) -> lerobot_video.VideoSettings:
+    """The source's codec, pixel format and keyframe interval; LeRobot's defaults otherwise."""
+    record = ((demos.attrs.get("lerobot") or {}).get("video") or {}).get(feature.name)
+    if not record:
+        return lerobot_video.VideoSettings()
+    return lerobot_video.VideoSettings(
+        codec=record.get("codec", "av1"),
+        pix_fmt=record.get("pix_fmt", "yuv420p"),
+        gop=record.get("gop", 2),
+    )
+
+
 def _fps(demos: Demonstrations) -> float | int:
+    """The ``fps`` to declare: the source's value (and type) when the rate is unchanged.
+
+    LeRobot types ``fps`` as an integer; a rate that is not one (the part-extraction
+    simulator's one step per 0.35 s) is written exactly, so that timestamps stay true, with a
+    warning that says what lerobot's own tools will do with it.
+    """
     if demos.control_hz is None:
         raise DatasetError(
-            "LeRobot needs the frame rate (fps); set it with demos.with_meta(control_hz=...)",
+            "LeRobot needs the frame rate (fps) and this dataset states no control rate; pass "
+            "--control-hz HZ on the command line, or demos.with_meta(control_hz=...) in Python",
             path=demos.source,
         )
     hz = float(demos.control_hz)
-    return int(hz) if hz.is_integer() else hz
+    source = (demos.attrs.get("lerobot") or {}).get("fps")
+    if isinstance(source, (int, float)) and float(source) == hz:
+        return source
+    if hz.is_integer():
+        return int(hz)
+    warnings.warn(
+        f"the control rate {hz:.6g} Hz is not a whole number of frames per second; it is "
+        "written exactly (timestamps stay frame_index / fps), but LeRobot types fps as an "
+        f"integer: its loader reads the dataset, while lerobot's video encoding rounds the rate "
+        f"down to {int(hz)} fps. Resample the data to an integer rate (demos.with_meta("
+        "control_hz=...) only relabels time) if you need lerobot's video tools",
+        DatasetWarning,
+        stacklevel=4,
+    )
+    return hz
 
 
 def _default_task(demos: Demonstrations, task: str | None) -> str:
@@ -516,6 +585,8 @@ def write(
     data_file_bytes: int,
     chunks_size: int,
     progress: Callable[[int, int], None] | None,
+    video: bool | None = None,
+    video_file_bytes: int = 200 * 1024**2,
 ) -> Path:
     """Write a v3.0 directory atomically (see :func:`demosift.data.formats.lerobot.save`)."""
     import pyarrow as pa
@@ -523,12 +594,14 @@ def write(
 
     _refuse_source(demos, path)
     fps = _fps(demos)
-    features = _plan_features(demos)
+    features = _plan_features(demos, video)
+    videos = [f for f in features if f.dtype == "video"]
+    columns = [f for f in features if f.dtype != "video"]
     schema = pa.schema(
-        [(f.name, f.arrow_type()) for f in features],
+        [(f.name, f.arrow_type()) for f in columns],
         metadata={
             "huggingface": json.dumps(
-                {"info": {"features": {f.name: f.hf_feature() for f in features}}}
+                {"info": {"features": {f.name: f.hf_feature() for f in columns}}}
             )
         },
     )
@@ -559,7 +632,20 @@ def write(
         ),
     }
 
+    derived: dict[str, np.ndarray] = {}  # columns demosift adds for lerobot's tools
+    filled: dict[str, np.ndarray] = {}  # annotations with NaN written as 0 (stats skip NaN)
+    for f in features:
+        if f.source == "valid":
+            values = np.asarray(demos.annotations[f.key])
+            derived[f.name] = ~np.isnan(values)
+            filled[f.name[: -len(VALID_SUFFIX)]] = np.where(np.isnan(values), 0, values)
+        elif f.source == "operator":
+            operators = [str(m.get("operator") or "") for m in demos.episode_meta]
+            derived[f.name] = np.repeat(np.asarray(operators, dtype=str), lengths)
+
     def flat_values(f: _Feature) -> Any:
+        if f.name in derived:
+            return derived[f.name]
         if f.source == "action":
             return demos.actions
         if f.source == "observation":
@@ -576,6 +662,17 @@ def write(
             all_stats[f.name] = lerobot_stats.episode_stats(np.asarray(flat_values(f)), lengths)
 
     with atomic_directory(path, overwrite=overwrite) as tmp:
+        video_writers = {
+            f.name: lerobot_video.VideoFeatureWriter(
+                tmp,
+                f.name,
+                fps,
+                _video_settings(demos, f),
+                file_bytes=video_file_bytes,
+                chunks_size=chunks_size,
+            )
+            for f in videos
+        }
         chunk, file_index = 0, 0
         writer: pq.ParquetWriter | None = None
         file_path: Path | None = None
@@ -584,9 +681,16 @@ def write(
             meta = demos.episode_meta[i]
             tasks = episode_tasks[i]
             arrays = []
+            video_columns: dict[str, Any] = {}
             for f in features:
                 values = np.asarray(flat_values(f)[sl])
-                arrays.append(f.to_arrow(values, start_frame=0))
+                if f.name in filled:
+                    arrays.append(f.to_arrow(filled[f.name][sl]))
+                elif f.dtype == "video":
+                    source = lerobot_video.source_run(flat_values(f), sl)
+                    video_columns.update(video_writers[f.name].write_episode(values, source))
+                else:
+                    arrays.append(f.to_arrow(values, start_frame=0))
                 if f.stats == "image":
                     all_stats[f.name].append(lerobot_stats.feature_stats(values, kind="image"))
             table = pa.Table.from_arrays(arrays, schema=schema)
@@ -613,6 +717,7 @@ def write(
                 "data/file_index": file_index,
                 "dataset_from_index": sl.start,
                 "dataset_to_index": sl.stop,
+                **video_columns,
             }
             for f in stats_features:
                 stats = lerobot_stats.to_json(all_stats[f.name][i])
@@ -628,6 +733,8 @@ def write(
                 progress(i + 1, demos.n_episodes)
         if writer is not None:
             writer.close()
+        for w in video_writers.values():
+            w.close()
 
         episode_schema = pa.schema(
             [
@@ -638,6 +745,16 @@ def write(
                 ("data/file_index", pa.int64()),
                 ("dataset_from_index", pa.int64()),
                 ("dataset_to_index", pa.int64()),
+                *[
+                    (f"videos/{f.name}/{k}", kind)
+                    for f in videos
+                    for k, kind in (
+                        ("chunk_index", pa.int64()),
+                        ("file_index", pa.int64()),
+                        ("from_timestamp", pa.float64()),
+                        ("to_timestamp", pa.float64()),
+                    )
+                ],
                 *[
                     (f"stats/{f.name}/{k}", _stats_type(f, k))
                     for f in stats_features
@@ -666,13 +783,15 @@ def write(
             "total_tasks": len(task_list),
             "chunks_size": chunks_size,
             "data_files_size_in_mb": max(1, round(data_file_bytes / 1024**2)),
-            "video_files_size_in_mb": 200,
+            "video_files_size_in_mb": max(1, round(video_file_bytes / 1024**2)),
             "fps": fps,
             "splits": {"train": f"0:{demos.n_episodes}"},
             "data_path": DATA_PATH,
-            "video_path": None,
+            "video_path": lerobot_video.VIDEO_PATH if videos else None,
             "features": {f.name: f.info() for f in features},
         }
+        for f in videos:
+            info["features"][f.name]["info"] = video_writers[f.name].info()
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4))
         meta = dataset_meta_to_json(demos, DEMOSIFT_FORMAT_VERSION)
         meta.pop("episode_meta")
