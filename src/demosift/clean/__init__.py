@@ -1,6 +1,8 @@
 """Cleaning methods, one module each, all with the face of :class:`CleaningMethod`.
 
 - :class:`JitterCorrection` (:mod:`demosift.clean.jitter`): Butterworth low-pass per trajectory.
+- :class:`TargetedJitterCorrection` (:mod:`demosift.clean.jitter_targeted`): only detected jitter
+  repaired, switches kept sharp, a held-out check refuses harmful repairs.
 - :class:`LowConfidenceCorrection` (:mod:`demosift.clean.confidence`): cross-validated error,
   threshold, treatment.
 - Treatments (:mod:`demosift.clean.treatments`): remove / select / robot / expert, the
@@ -23,6 +25,7 @@ _LAZY = {
     "low_confidence_frames": "confidence",
     "rethreshold": "confidence",
     "JitterCorrection": "jitter",
+    "TargetedJitterCorrection": "jitter_targeted",
     "butterworth_sos": "jitter",
     "filter_episodes": "jitter",
     "Pipeline": "pipeline",

@@ -26,6 +26,7 @@ from demosift.errors import ConfigError, did_you_mean
 METHODS: dict[str, str] = {
     "low_confidence": "demosift.clean.confidence:LowConfidenceCorrection",
     "jitter": "demosift.clean.jitter:JitterCorrection",
+    "jitter_targeted": "demosift.clean.jitter_targeted:TargetedJitterCorrection",
     "coherence": "demosift.clean.coherence:CoherenceFilter",
 }
 """Detector name -> ``"module:Class"`` (imported on first use)."""
