@@ -24,11 +24,13 @@ FAST = {
         "train_kwargs": {"iterations": 5, "batch_size": 16},
     },
     "jitter": {},
+    "jitter_targeted": {},
     "coherence": {"n_jobs": 1},
 }
 INVALID = {
     "low_confidence": {"treatment": "relabel"},
     "jitter": {"order": 0},
+    "jitter_targeted": {"null_p": 1.5},
     "coherence": {"alpha": 1.5},
 }
 

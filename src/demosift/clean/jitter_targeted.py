@@ -56,7 +56,7 @@ import scipy.ndimage
 import scipy.optimize
 import scipy.stats
 
-from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport
 from demosift.clean.confidence import action_scale
 from demosift.clean.jitter import butterworth_sos, filter_episodes
 from demosift.data.demonstrations import Demonstrations, assign_folds
@@ -439,6 +439,20 @@ class TargetedJitterCorrection(CleaningMethod):
     """
 
     name = "jitter_targeted"
+    _parameter_constraints = {
+        "control_hz": [Interval(float, 0, None, closed="neither"), None],
+        "band_quantile": [Interval(float, 0, 1, closed="neither")],
+        "order": [Interval(int, 1, None)],
+        "null_p": [Interval(float, 0, 1, closed="neither")],
+        "repair_cutoff_hz": [Interval(float, 0, None, closed="neither"), None],
+        "switch_step": [Interval(float, 0, None, closed="neither")],
+        "exclude": [tuple, list, str],
+        "check": ["boolean"],
+        "force": ["boolean"],
+        "check_folds": [Interval(int, 2, None)],
+        "obs_key": [str, None],
+        "seed": [Interval(int, None, None)],
+    }
 
     def __init__(
         self,
