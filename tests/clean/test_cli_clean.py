@@ -276,3 +276,16 @@ def test_dataset_warnings_print_as_one_warning_line(tmp_path, capsys):
     lines = [line for line in err.splitlines() if "outside the declared bounds" in line]
     assert lines and all(line.startswith("warning: ") for line in lines)
     assert "warnings.warn" not in err and "DatasetWarning" not in err
+
+
+def test_plots_name_each_methods_figure(tmp_path):
+    """`--cbf --jitter --plots`: the coherence figure is not saved as fig5_jitter.png."""
+    import os
+
+    path = mixed_demos().with_meta(control_hz=10.0).save(tmp_path / "mixed.npz")
+    plots = tmp_path / "plots"
+    assert run(["clean", path, "-o", tmp_path / "out.npz", "--cbf", "--plots", plots]) == 0
+    assert sorted(os.listdir(plots)) == ["cbf_coherence.png"]
+    args = ["clean", path, "-o", tmp_path / "o2.npz", "--cbf", "--jitter", "--plots", plots]
+    assert run([*args, "--overwrite"]) == 0
+    assert sorted(os.listdir(plots)) == ["cbf_coherence.png", "fig5_jitter.png"]
