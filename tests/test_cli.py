@@ -135,3 +135,23 @@ def test_real_process_exit_codes(tmp_path):
         text=True,
     )
     assert debug.returncode != 0 and "Traceback" in debug.stderr and "FormatError" in debug.stderr
+
+
+def test_reproduce_commands_share_the_protocol_options(tmp_path, capsys):
+    """`reproduce chuck2017` and `reproduce fetchpush` take one declaration of the options."""
+    from typer.testing import CliRunner
+
+    from demosift.cli import app
+
+    runner = CliRunner()
+    for name in ("chuck2017", "fetchpush"):
+        result = runner.invoke(app, ["reproduce", name, "--help"])
+        assert result.exit_code == 0
+        for flag in ("--operators", "--test-states", "--data-seeds", "--treatments", "--jobs"):
+            assert flag in result.output, (name, flag)
+    code, _, err = run(capsys, "reproduce", "chuck2017", "--data-seeds", "1,x", "-o", str(tmp_path))
+    assert code == 2 and "--data-seeds takes comma-separated int values" in err
+    code, _, err = run(
+        capsys, "reproduce", "chuck2017", "--scale", "tiny", "--episodes", "2", "-o", str(tmp_path)
+    )
+    assert code == 2 and "--episodes (2) must be at least --folds + 1" in err
