@@ -122,6 +122,10 @@ def test_ids_must_be_unique_and_one_per_row(small_demos):
     n = small_demos.n_frames
     with pytest.raises(DatasetError, match="not unique"):
         small_demos._replace(frame_ids=np.zeros(n, dtype=np.int64), validate=True)
+    with pytest.raises(DatasetError, match="not unique"):
+        small_demos.with_meta(episode_ids=np.zeros(small_demos.n_episodes, dtype=np.int64))
+    relabelled = small_demos.with_meta(episode_ids=np.arange(small_demos.n_episodes) * 10)
+    assert relabelled.episodes_of([30]).tolist() == [3]
     with pytest.raises(DatasetError, match="shape"):
         Demonstrations(np.zeros((3, 1)), [3], frame_ids=[0, 1])
     with pytest.raises(DatasetError, match="integers"):

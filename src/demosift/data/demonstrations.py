@@ -624,8 +624,15 @@ class Demonstrations:
         return self._replace(annotations=annotations)
 
     def with_meta(self, **dataset_fields: Any) -> Demonstrations:
-        """Return a copy with dataset-level fields replaced (``control_hz``, ``attrs``, ...)."""
-        return self._replace(**dataset_fields)
+        """Return a copy with dataset-level fields replaced (``control_hz``, ``attrs``, ...).
+
+        New ``frame_ids`` / ``episode_ids`` are checked (one per row, unique integers).
+        """
+        out = self._replace(**dataset_fields)
+        for name, n in (("frame_ids", self.n_frames), ("episode_ids", self.n_episodes)):
+            if name in dataset_fields:
+                _ids(getattr(out, name), n, name, self.source, check_unique=True)
+        return out
 
     def with_filter_key(self, name: str, episodes: Any) -> Demonstrations:
         """Return a copy with a named episode subset (a robomimic filter key) added."""
