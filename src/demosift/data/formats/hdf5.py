@@ -291,6 +291,32 @@ def _attr_str(value: Any) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
+CONTROL_RATE_ATTRS = ("control_hz", "control_freq", "fps", "frequency")
+"""Attributes of ``data`` that other tools use for the control rate in Hz."""
+
+
+def control_rate(attrs: Any, env_args: Any) -> float | None:
+    """The control rate a file states: a ``data`` attribute, else robosuite's ``control_freq``.
+
+    robomimic keeps the environment's constructor arguments as JSON in ``data.attrs
+    ["env_args"]``; for robosuite environments ``env_kwargs["control_freq"]`` is the rate.
+    """
+    for name in CONTROL_RATE_ATTRS:
+        if name in attrs:
+            try:
+                value = float(np.asarray(attrs[name]).reshape(-1)[0])
+            except (TypeError, ValueError, IndexError):
+                continue
+            if np.isfinite(value) and value > 0:
+                return value
+    if isinstance(env_args, Mapping):
+        kwargs = env_args.get("env_kwargs")
+        value = kwargs.get("control_freq") if isinstance(kwargs, Mapping) else None
+        if isinstance(value, (int, float)) and value > 0:
+            return float(value)
+    return None
+
+
 def _json_attr(attrs: Any, name: str, path: Path, where: str) -> Any:
     if name not in attrs:
         return None
@@ -300,16 +326,6 @@ def _json_attr(attrs: Any, name: str, path: Path, where: str) -> Any:
         raise FormatError(
             f"attribute {name!r} of {where} is not valid JSON ({exc})", path=path
         ) from None
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, bytes):
-        return value.decode(errors="replace")
-    if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 MAX_COMPRESSION_RATIO = {None: 1.0, "lzf": 100.0, "gzip": 1100.0}
@@ -516,6 +532,8 @@ def _load_open(f: h5py.File, path: Path, *, lazy: bool, filter_key: str | None) 
             env_args = _json_attr(data.attrs, "env_args", path, "group 'data'")
             if env_args is not None:
                 fields["attrs"] = {**fields["attrs"], "env_args": env_args}
+        if fields.get("control_hz") is None:
+            fields["control_hz"] = control_rate(data.attrs, fields["attrs"].get("env_args"))
 
         names = sorted(data.keys(), key=natural_key)
         _check_total(data, names, path)
@@ -791,7 +809,7 @@ def _read_episode(
         )
     for attr, value in attrs.items():  # another tool's attributes become episode metadata
         if attr not in _EPISODE_ATTRS and not ours:
-            meta.setdefault(attr, _plain(value))
+            meta.setdefault(attr, to_jsonable(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
     frame_ids, episode_id = _read_ids(group, members, attrs, len(actions), path, name)
