@@ -126,6 +126,12 @@ def write_base(fmt: str, base: int, directory: Path) -> Path:
     if fmt == "lerobot_real_v21":
         return Path(shutil.copytree(FIXTURES / "v21_state_only", directory / "real_v21"))
     demos = valid_demos(base, images=fmt != "npz" or base % 2 == 0)
+    with warnings.catch_warnings():  # e.g. LeRobot's integer-fps advice for 1/0.35 Hz
+        warnings.simplefilter("ignore")
+        return _write_demos(fmt, demos, directory)
+
+
+def _write_demos(fmt: str, demos: demosift.Demonstrations, directory: Path) -> Path:
     if fmt == "hdf5":
         return demos.save(directory / "d.h5")
     if fmt == "npz":

@@ -99,7 +99,7 @@ def _npz_huge_header(tmp_path: Path) -> Path:
 
 
 def _lerobot_huge_image(tmp_path: Path) -> Path:
-    root = make_demos(2, 5, image_size=8, seed=0).save(tmp_path / "lerobot")
+    root = make_demos(2, 5, image_size=8, control_hz=10.0, seed=0).save(tmp_path / "lerobot")
     info = json.loads((root / "meta/info.json").read_text())
     info["features"]["observation.image"]["shape"] = [20000, 20000, 3]  # 1.2 GB per frame
     (root / "meta/info.json").write_text(json.dumps(info))
@@ -107,7 +107,7 @@ def _lerobot_huge_image(tmp_path: Path) -> Path:
 
 
 def _lerobot_huge_totals(tmp_path: Path) -> Path:
-    root = make_demos(2, 5, seed=0).save(tmp_path / "totals")
+    root = make_demos(2, 5, control_hz=10.0, seed=0).save(tmp_path / "totals")
     info = json.loads((root / "meta/info.json").read_text())
     info["total_frames"] = 10**12
     (root / "meta/info.json").write_text(json.dumps(info))
