@@ -213,8 +213,20 @@ def main() -> None:
     jitter = JitterCorrection(cutoff_hz=2.0).clean(v21).demos
     write("jitter_corrected", jitter, v21, "v2.1 fixture, Butterworth 2 Hz")
     # 5. idle ends trimmed
-    trimmed = IdleTrim(relative_tolerance=0.05).clean(v21).demos
-    write("idle_trimmed", trimmed, v21, "v2.1 fixture, idle ends trimmed (5% tolerance)")
+    actions = np.array(v21.actions)  # the operator still for 4 frames at the start, 3 at the end
+    for sl in v21.episode_slices():
+        actions[sl.start : sl.start + 4] = 0.0
+        actions[sl.stop - 3 : sl.stop] = 0.0
+    idle = v21.with_actions(actions, step={"step": "planted idle ends"})
+    result = IdleTrim().clean(idle)
+    trimmed = result.demos
+    write(
+        "idle_trimmed",
+        trimmed,
+        v21,
+        f"v2.1 fixture with idle ends planted; trimmed {result.report.summary['frames_trimmed']}"
+        f" of {7 * v21.n_episodes} planted frames (default tolerance)",
+    )
     # 6. video: written as video by demosift, and lerobot's own video rewritten
     fixture = demosift.load(FIXTURES / "images_parquet")
     write("video_written", fixture, fixture, "v3 image fixture written as AV1 video", video=True)
