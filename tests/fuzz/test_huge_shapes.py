@@ -1,7 +1,9 @@
 """Small files declaring huge arrays are refused before anything is allocated (< 200 MB peak).
 
 Each load runs in a child process whose address space is capped (a regression fails with
-MemoryError instead of taking the machine) and which reports its peak resident memory.
+MemoryError instead of taking the machine) and which reports its peak resident memory
+(``VmHWM`` of ``/proc/self/status``: ``ru_maxrss`` would carry over the parent's peak across
+``exec``).
 """
 
 from __future__ import annotations
@@ -22,15 +24,15 @@ CHILD = textwrap.dedent(
     """
     import json, resource, sys
     resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
-    import demosift
-    from demosift.data.frames import as_numpy
-    from demosift.errors import DemosiftError
+
     def peak_kb():
-        # VmHWM belongs to this process's own address space (reset by exec); ru_maxrss is not:
-        # Linux carries the parent's peak across fork + exec, so a big pytest parent shows.
         for line in open("/proc/self/status"):
             if line.startswith("VmHWM:"):
                 return int(line.split()[1])
+
+    import demosift
+    from demosift.data.frames import as_numpy
+    from demosift.errors import DemosiftError
     base = peak_kb()
     try:
         demos = demosift.load(sys.argv[1])

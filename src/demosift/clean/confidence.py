@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.clean.corrections import dataset_fingerprint
 from demosift.clean.treatments import TREATMENTS
 from demosift.data.demonstrations import Demonstrations
@@ -282,9 +282,26 @@ class LowConfidenceCorrection(CleaningMethod):
         How removed frames leave an episode (treatments that remove frames): ``"split"`` it at
         them (default) or ``"mask"`` them with a ``sample_weight`` annotation; see
         :mod:`demosift.data.gaps`.
+    backend
+        Where the fold tasks run: ``"local"`` (default), ``"ray"`` or a
+        :class:`~demosift.backends.Backend` (the same scores on every backend).
+    device
+        ``"cpu"`` (default), ``"cuda"`` or ``"auto"``: where fold models train and predict.
     """
 
     name = "low_confidence"
+    _parameter_constraints = {  # threshold: any rule spelling, read by as_threshold_rule
+        "n_folds": [Interval(int, 2, None)],
+        "treatment": [Options(*TREATMENT_NAMES)],
+        "group_by": [str, None],
+        "make_policy": [Options("auto", "mlp", "conv"), callable, None],
+        "train_kwargs": [dict, None],
+        "normalisation": [Options(*NORMALISATIONS)],
+        "holdout_test_fold": ["boolean"],
+        "seed": [Interval(int, None, None)],
+        "n_jobs": [Interval(int, 1, None), None],
+        "progress": [callable, None],
+    }
 
     def __init__(
         self,
@@ -303,6 +320,8 @@ class LowConfidenceCorrection(CleaningMethod):
         n_jobs: int = 1,
         progress: Callable[[int, int], None] | None = None,
         gaps: str = "split",
+        backend: Any = "local",
+        device: str = "cpu",
     ) -> None:
         self.n_folds = n_folds
         self.threshold = threshold
@@ -318,21 +337,12 @@ class LowConfidenceCorrection(CleaningMethod):
         self.n_jobs = n_jobs
         self.progress = progress
         self.gaps = gaps
+        self.backend = backend
+        self.device = device
 
     # --------------------------------------------------------------- validation
     def _check(self) -> ThresholdRule:
-        if int(self.n_folds) != self.n_folds or self.n_folds < 2:
-            raise ConfigError(f"n_folds must be an integer >= 2, got {self.n_folds!r}")
-        if self.treatment not in TREATMENT_NAMES:
-            raise ConfigError(
-                f"treatment must be one of {TREATMENT_NAMES}, got {self.treatment!r}."
-                + did_you_mean(str(self.treatment), TREATMENT_NAMES)
-            )
-        if self.normalisation not in NORMALISATIONS:
-            raise ConfigError(
-                f"normalisation must be one of {NORMALISATIONS}, got {self.normalisation!r}."
-                + did_you_mean(str(self.normalisation), NORMALISATIONS)
-            )
+        self._validate_params()  # the _parameter_constraints above
         return as_threshold_rule(self.threshold)
 
     def _groups(self, demos: Demonstrations) -> dict[Any, np.ndarray]:
@@ -402,6 +412,8 @@ class LowConfidenceCorrection(CleaningMethod):
             holdout_test_fold=bool(self.holdout_test_fold),
             n_jobs=int(self.n_jobs),
             progress=self.progress,
+            backend=self.backend,
+            device=self.device,
         )
         report = self.report_from_predictions(
             demos,

@@ -231,13 +231,13 @@ def array_crc(values: np.ndarray, crc: int = 0) -> int:
     values = np.ascontiguousarray(values)
     if values.dtype.kind in "OS":
         text = "\0".join(_attr_str(v) for v in values.reshape(-1).tolist())
-        return zlib.crc32(text.encode(), crc)
+        return zlib.crc32(text.encode("utf-8", "surrogatepass"), crc)
     return zlib.crc32(values.view(np.uint8).reshape(-1) if values.size else b"", crc)
 
 
 def meta_crc(*parts: Any) -> int:
     """CRC-32 of metadata: the parts' text joined by NUL."""
-    return zlib.crc32("\0".join(str(p) for p in parts).encode())
+    return zlib.crc32("\0".join(str(p) for p in parts).encode("utf-8", "surrogatepass"))
 
 
 def _verify(dataset: h5py.Dataset, values: np.ndarray, path: Path, episode: Any, key: str) -> None:
@@ -326,16 +326,6 @@ def _json_attr(attrs: Any, name: str, path: Path, where: str) -> Any:
         raise FormatError(
             f"attribute {name!r} of {where} is not valid JSON ({exc})", path=path
         ) from None
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, bytes):
-        return value.decode(errors="replace")
-    if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 MAX_COMPRESSION_RATIO = {None: 1.0, "lzf": 100.0, "gzip": 1100.0}
@@ -819,7 +809,7 @@ def _read_episode(
         )
     for attr, value in attrs.items():  # another tool's attributes become episode metadata
         if attr not in _EPISODE_ATTRS and not ours:
-            meta.setdefault(attr, _plain(value))
+            meta.setdefault(attr, to_jsonable(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
     frame_ids, episode_id = _read_ids(group, members, attrs, len(actions), path, name)
