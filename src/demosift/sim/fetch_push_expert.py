@@ -4,15 +4,18 @@ The expert pushes the block along the straight line from the block to the goal. 
 recomputed from the ``state`` vector at every step (no memory, so it answers for any frame of
 anybody's demonstration):
 
-1. **lift**: when the gripper is low and the straight way to the push point would touch the
-   block, rise to the travel height first;
+1. **lift**: when the gripper is low and the straight way to the push point would cross the
+   block, rise toward the travel height, starting toward the push point as the fingers clear
+   the block's top;
 2. **approach**: move to the push point, :attr:`FetchPushExpert.standoff` behind the block on
-   the goal line, at the travel height (or low, when the way there is clear of the block);
-3. **descend**: over the push point, lower the gripper to the block's height;
+   the goal line, at the travel height while the straight way crosses the block, descending
+   toward the block's height once it does not;
+3. **descend**: the last centimetres of that way, down to the push point;
 4. **push**: with the gripper low and lined up behind the block, move it to where it will be
    when the block sits on the goal, correcting sideways drift on the way.
 
-Each phase heads for a waypoint; the expert's control is a proportional command toward it,
+Each phase heads for a waypoint, blended linearly into the next over a few millimetres; the
+expert's control is a proportional command toward it,
 ``gain`` times the remaining displacement in action units (1 unit = 1.5 cm per step), clipped
 to the unit ball (a 3-axis hand controller's travel): far from a waypoint it moves at the
 controller's full speed, near it it slows down proportionally. ``gain`` = 0.15 per 40 ms step is
@@ -44,6 +47,8 @@ if TYPE_CHECKING:
     from demosift.data.demonstrations import Demonstrations
 
 PHASES = ("lift", "approach", "descend", "push")
+BLEND = 0.005
+"""Width (metres) of the linear blends between phases."""
 LATERAL_WEIGHT = 3.0
 """How much faster the push corrects the gripper's sideways offset than it advances."""
 
@@ -124,34 +129,57 @@ class FetchPushExpert:
 
     # ------------------------------------------------------------ planning
     def plan(self, state: np.ndarray) -> PushPlan:
-        """The expert's phase and desired displacement in ``state`` (see the module docstring)."""
+        """The expert's phase and desired displacement in ``state`` (see the module docstring).
+
+        The waypoint is a continuous function of the state: each switch between phases is a
+        linear blend over a few millimetres (:data:`BLEND`), so a policy that imitates the
+        expert has no step in its targets to smear across a boundary into a state the expert
+        never visits.
+        """
         s = np.asarray(state, dtype=np.float64)
         grip, block, goal = s[GRIPPER], s[BLOCK_XY], s[GOAL_XY]
-        to_goal = goal[:2] - block[:2]
+        to_goal = goal - block
         distance = math.hypot(to_goal[0], to_goal[1])
         direction = to_goal / distance if distance > 1e-6 else np.array([1.0, 0.0])
         side = np.array([-direction[1], direction[0]])
-        rel = grip[:2] - block[:2]
+        rel = grip[:2] - block
         along, lateral = float(rel @ direction), float(rel @ side)
         low_z = TABLE_HEIGHT + self.push_height
         high_z = TABLE_HEIGHT + self.travel_height
-        push_xy = block[:2] - self.standoff * direction
-        lined_up = abs(lateral) <= self.line_tolerance and along < -0.5 * self.standoff
-        low = grip[2] <= TABLE_HEIGHT + 0.5 * BLOCK_HALF_SIZE
-        if lined_up and low:
-            # the gripper's place when the block sits on the goal, on the line through the block
-            # sideways drift is corrected LATERAL_WEIGHT times faster than the push advances
-            end = goal[:2] - self.contact * direction
-            target = np.array([*(end + (LATERAL_WEIGHT - 1.0) * -lateral * side), low_z])
-            return self._plan("push", grip, target)
-        if math.hypot(*(grip[:2] - push_xy)) <= self.line_tolerance:
-            return self._plan("descend", grip, np.array([*push_xy, low_z]))
-        clear = _segment_clearance(grip[:2], push_xy, block[:2]) > self.standoff * 0.75
-        if clear and low:
-            return self._plan("approach", grip, np.array([*push_xy, low_z]))
-        if grip[2] < TABLE_HEIGHT + 0.75 * self.travel_height:
-            return self._plan("lift", grip, np.array([grip[0], grip[1], high_z]))
-        return self._plan("approach", grip, np.array([*push_xy, high_z]))
+        push_xy = block - self.standoff * direction
+        remaining = math.hypot(*(grip[:2] - push_xy))
+
+        # the push: from behind the block to where the gripper is when the block sits on the
+        # goal, sideways drift corrected LATERAL_WEIGHT times faster than the push advances
+        end = goal - self.contact * direction
+        push_target = np.array([*(end + (LATERAL_WEIGHT - 1.0) * -lateral * side), low_z])
+        lined = _ramp(2 * self.line_tolerance - abs(lateral), self.line_tolerance)
+        behind = _ramp(-0.5 * self.standoff - along, BLEND)
+        low = _ramp(TABLE_HEIGHT + 0.5 * BLOCK_HALF_SIZE - grip[2], BLEND)
+        w_push = lined * behind * low
+
+        # the way to the push point: low where the straight way passes clear of the block, at
+        # the travel height where it would cross it; rising first when low and blocked
+        clearance = _segment_clearance(grip[:2], push_xy, block)
+        # within two tolerances of the push point the gripper goes down whatever the way's
+        # clearance (it is then beside the block, not over it)
+        near = _ramp(2 * self.line_tolerance - remaining, self.line_tolerance)
+        blocked = _ramp(0.8 * self.standoff + BLEND - clearance, 2 * BLEND) * (1.0 - near)
+        height = (grip[2] - TABLE_HEIGHT) / self.travel_height
+        # xy moves toward the push point as the fingers clear the block's top (or at once when
+        # the way is clear)
+        w_xy = 1.0 - blocked * (1.0 - _ramp(height - 0.5, 0.25))
+        way_target = np.array(
+            [*(grip[:2] + w_xy * (push_xy - grip[:2])), low_z + blocked * (high_z - low_z)]
+        )
+        target = w_push * push_target + (1.0 - w_push) * way_target
+        if w_push >= 0.5:
+            phase = "push"
+        elif blocked >= 0.5:
+            phase = "lift" if height < 0.75 else "approach"
+        else:
+            phase = "descend" if remaining <= self.line_tolerance else "approach"
+        return self._plan(phase, grip, target)
 
     def _plan(self, phase: str, grip: np.ndarray, target: np.ndarray) -> PushPlan:
         increment = (target - grip) / DISPLACEMENT_PER_UNIT
@@ -205,6 +233,11 @@ class FetchPushExpert:
         values = np.empty((len(rows), STATE_DIM), dtype=np.float64)
         values[order] = np.asarray(states[rows[order]], dtype=np.float64)
         return self.act_batch(values)
+
+
+def _ramp(x: float, width: float) -> float:
+    """0 for ``x <= 0``, 1 for ``x >= width``, linear between."""
+    return min(max(x / width, 0.0), 1.0)
 
 
 def _segment_clearance(start: np.ndarray, end: np.ndarray, point: np.ndarray) -> float:
