@@ -57,9 +57,10 @@ import numpy as np
 from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.frames import iter_batches
+from demosift.data.metadata import to_jsonable
 from demosift.errors import ConfigError, DatasetError, did_you_mean
 from demosift.stats.graph import components_from_adjacency
-from demosift.stats.ks2d import ks2d_pairwise
+from demosift.stats.ks_graph import ks2d_pairwise_on
 
 __all__ = [
     "CoherenceFilter",
@@ -281,21 +282,6 @@ def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -
     return best, why
 
 
-def _plain(value: Any) -> Any:
-    """A JSON-able form of a parameter (objects and callables by their repr)."""
-    if value is None or isinstance(value, (str, int, float, bool)):
-        return value
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return repr(value)
-
-
-def _stamp(step: dict[str, Any]) -> dict[str, Any]:
-    import datetime as dt
-
-    return {**step, "time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")}
-
-
 # ------------------------------------------------------------------------------ the method
 class CoherenceFilter(CleaningMethod):
     """Coherence-based filtering of whole episodes with the 2-D two-sample KS test.
@@ -336,7 +322,16 @@ class CoherenceFilter(CleaningMethod):
     n_jobs
         Threads for the pairwise tests (None = all cores).
     seed
-        Seeds randomised reducers.
+        Seeds randomised reducers (and the sparse graph's random pairs).
+    graph
+        ``"all"`` (the paper: every pair tested) or ``"knn"``: a sparse comparison graph, KS
+        only on each episode's ``n_neighbors`` nearest episodes and a random sample for the
+        median, close to linear in the episodes (:mod:`demosift.clean.coherence_knn`).
+    n_neighbors
+        Nearest episodes tested per episode with ``graph="knn"``.
+    backend
+        Where the tests run: ``"local"``, ``"ray"`` or a :class:`~demosift.backends.Backend`
+        (identical statistics on every backend).
 
     References
     ----------
@@ -357,6 +352,8 @@ class CoherenceFilter(CleaningMethod):
         "filter_key": [str],
         "n_jobs": [Interval(int, None, None), None],
         "seed": [Interval(int, None, None)],
+        "graph": [Options("all", "knn")],
+        "n_neighbors": [Interval(int, 1, None)],
     }
 
     def __init__(
@@ -376,6 +373,9 @@ class CoherenceFilter(CleaningMethod):
         filter_key: str = "coherent",
         n_jobs: int | None = None,
         seed: int = 0,
+        graph: Literal["all", "knn"] = "all",
+        n_neighbors: int = 10,
+        backend: Any = "local",
     ) -> None:
         self.sensing = sensing
         self.sensing_columns = sensing_columns
@@ -392,6 +392,9 @@ class CoherenceFilter(CleaningMethod):
         self.filter_key = filter_key
         self.n_jobs = n_jobs
         self.seed = seed
+        self.graph = graph
+        self.n_neighbors = n_neighbors
+        self.backend = backend
 
     # ---------------------------------------------------------------- features
     def _check_params(self) -> None:  # the rest is declared in _parameter_constraints
@@ -489,6 +492,10 @@ class CoherenceFilter(CleaningMethod):
     def score(self, demos: Demonstrations) -> IssueReport:
         """Test all pairs, build the graph and candidate sets; drop or repair nothing."""
         self._check_params()
+        if self.graph == "knn":
+            from demosift.clean.coherence_knn import score_knn
+
+            return score_knn(self, demos)
         n = demos.n_episodes
         if self.group_by is None:
             groups = {None: np.arange(n)}
@@ -505,7 +512,7 @@ class CoherenceFilter(CleaningMethod):
         for value, members in groups.items():
             sub = demos if self.group_by is None else demos.select(members)
             points, feat_info = self.point_sets(sub)
-            pair = ks2d_pairwise(points, n_jobs=self.n_jobs)
+            pair = ks2d_pairwise_on(points, backend=self.backend, n_jobs=self.n_jobs)
             adj, thr = coherence_graph(pair.statistic, pair.pvalue, self.threshold, self.alpha)
             sets = candidate_sets(adj)
             best, why = choose_candidate_set(sets, pair.statistic)
@@ -573,7 +580,7 @@ class CoherenceFilter(CleaningMethod):
         kept = np.flatnonzero(~report.is_issue)
         step = {
             "step": "coherence_filter",
-            "params": {k: _plain(v) for k, v in self.get_params().items()},
+            "params": to_jsonable(self.get_params(deep=False), default=repr),
             "kept_episodes": kept.tolist(),
             "removed_episodes": np.flatnonzero(report.is_issue).tolist(),
             "why": [g["why"] for g in report.info["groups"]],
@@ -584,7 +591,7 @@ class CoherenceFilter(CleaningMethod):
                 out = out.with_filter_key(f"{self.filter_key}_set{k}", members)
         else:
             out = demos.select(kept)
-        out = out.with_meta(provenance=[*demos.provenance, _stamp(step)])
+        out = out.with_step(step)
         return CleaningResult(out, [report])
 
     def split(
