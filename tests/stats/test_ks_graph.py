@@ -112,3 +112,10 @@ def test_knn_filter_equals_all_pairs_on_reach_to_grasp(seed):
         )
         assert [[int(members[i]) for i in s] for s in graph.sets] == g["candidate_sets"]
         assert graph.info["pairs_tested"] < len(members) * (len(members) - 1) // 2
+
+
+def test_median_needs_random_pairs(samples):
+    from demosift.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="threshold_pairs"):
+        knn_coherence_graph(samples, threshold="median", threshold_pairs=0)

@@ -455,6 +455,11 @@ def knn_coherence_graph(
         )
     if int(n_neighbors) < 1:
         raise ConfigError(f"n_neighbors must be >= 1, got {n_neighbors}")
+    if threshold == "median" and int(threshold_pairs) < 1:
+        raise ConfigError(
+            "threshold='median' estimates the median D from random pairs: threshold_pairs must "
+            "be >= 1 (or give a D value as threshold)"
+        )
     verify = 4 * int(n_neighbors) if verify_neighbors is None else int(verify_neighbors)
     clock = {}
     t0 = time.perf_counter()
