@@ -323,7 +323,9 @@ def _plan(
 
 
 def _local_rows(group_rows: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Positions of ``rows`` inside the sorted ``group_rows``."""
+    """Positions of ``rows`` inside the sorted ``group_rows`` (no copy when they are 0..n-1)."""
+    if len(group_rows) and group_rows[0] == 0 and group_rows[-1] == len(group_rows) - 1:
+        return rows  # the group is every frame (groups=None): positions are the rows
     return np.searchsorted(group_rows, rows).astype(np.int64)
 
 
