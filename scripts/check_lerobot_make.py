@@ -12,6 +12,7 @@ and with frames removed. Part two (``check_lerobot_verify.py``) runs in lerobot'
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -27,7 +28,8 @@ import demosift  # noqa: E402
 from demosift.clean import IdleTrim, JitterCorrection  # noqa: E402
 from demosift.data.gaps import remove_frames, window_rows  # noqa: E402
 
-FIXTURES = Path("/work/shared/fixtures/lerobot")
+SHARED = Path(os.environ.get("DEMOSIFT_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+FIXTURES = SHARED / "fixtures" / "lerobot"
 DELTAS = list(range(-3, 7))  # frames: 3 of history, 6 ahead (an ACT-like chunk)
 
 

@@ -5,17 +5,17 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.shared_paths import LEROBOT_FIXTURES
 
 import demosift
 from demosift.cli import main
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import DatasetError, FormatError
 
-LEROBOT_V3 = Path("/work/shared/fixtures/lerobot/images_parquet")
+LEROBOT_V3 = LEROBOT_FIXTURES / "images_parquet"
 
 
 def run(capsys, *args: str) -> tuple[int, str, str]:

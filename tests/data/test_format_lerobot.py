@@ -21,6 +21,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from tests.shared_paths import LEROBOT_FIXTURES
 
 import demosift
 from demosift.data.formats import lerobot_stats
@@ -28,7 +29,7 @@ from demosift.data.formats.lerobot import FRAME_ID_FEATURE
 from demosift.data.frames import ConcatFrames
 from demosift.errors import DatasetError, FormatError, MissingDependencyError
 
-FIXTURES = Path("/work/shared/fixtures/lerobot")
+FIXTURES = LEROBOT_FIXTURES
 pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason="LeRobot fixtures not present")
 MANIFEST = json.loads((FIXTURES / "manifest.json").read_text()) if FIXTURES.is_dir() else {}
 V3 = FIXTURES / "images_parquet"

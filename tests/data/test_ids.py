@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import h5py
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from tests.shared_paths import LEROBOT_FIXTURES
 
 import demosift
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.formats.lerobot import EPISODE_ID_COLUMN, FRAME_ID_FEATURE
 from demosift.errors import DatasetError
 
-V21 = Path("/work/shared/fixtures/lerobot/v21_state_only")
+V21 = LEROBOT_FIXTURES / "v21_state_only"
 
 
 def _derived(demos: Demonstrations) -> Demonstrations:

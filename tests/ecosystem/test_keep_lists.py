@@ -6,13 +6,14 @@ import json
 import shutil
 
 import numpy as np
+from tests.shared_paths import LEROBOT_FIXTURES
 
 import demosift
 from demosift.data.gaps import remove_frames
 from demosift.data.keep_lists import episode_decisions, write_keep_list
 from demosift.data.synthetic import make_demos
 
-V3 = __import__("pathlib").Path("/work/shared/fixtures/lerobot/images_parquet")
+V3 = LEROBOT_FIXTURES / "images_parquet"
 
 
 def test_decisions_by_episode_id():

@@ -10,6 +10,7 @@ import h5py
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from tests.shared_paths import LEROBOT_FIXTURES
 
 import demosift
 from demosift.clean import LowConfidenceCorrection
@@ -17,7 +18,7 @@ from demosift.data.synthetic import make_demos
 from demosift.data.validation import DatasetWarning
 from demosift.errors import FormatError
 
-FIXTURES = __import__("pathlib").Path("/work/shared/fixtures/lerobot")
+FIXTURES = LEROBOT_FIXTURES
 V3 = FIXTURES / "images_parquet"
 
 

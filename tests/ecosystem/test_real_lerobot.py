@@ -1,7 +1,7 @@
 """Every kind of dataset demosift writes, loaded and edited by the real lerobot 0.4.4 (slow).
 
 Runs ``scripts/check_lerobot.sh``: it builds (once) the venv of
-``/work/shared/checks/lerobot-venv``, has lerobot convert its image fixture to video, writes
+``../shared/checks/lerobot-venv``, has lerobot convert its image fixture to video, writes
 demosift's datasets and checks each with lerobot's ``LeRobotDataset`` (values, timestamps,
 episode bounds, ``delta_timestamps`` windows across gaps, DataLoader), ``delete_episodes``,
 ``convert_image_to_video_dataset`` and ``modify_tasks``, then reads lerobot's results back.
@@ -16,9 +16,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from tests.shared_paths import LEROBOT_VENV_BUILDER
 
 ROOT = Path(__file__).resolve().parents[2]
-BUILDER = Path("/work/shared/checks/lerobot-venv")
+BUILDER = LEROBOT_VENV_BUILDER
 
 
 @pytest.mark.slow

@@ -8,6 +8,7 @@ from pathlib import Path
 import av
 import numpy as np
 import pytest
+from tests.shared_paths import LEROBOT_FIXTURES
 
 import demosift
 from demosift.data.formats import lerobot_video
@@ -192,7 +193,7 @@ def test_v21_per_episode_videos_are_copied_into_one_v3_file(tmp_path):
     """LeRobot v2.1 keeps one mp4 per episode; their packets can share one v3 file."""
     import shutil
 
-    src = Path("/work/shared/fixtures/lerobot/v21_state_only")
+    src = LEROBOT_FIXTURES / "v21_state_only"
     root = shutil.copytree(src, tmp_path / "v21")
     for p in root.rglob("*"):
         p.chmod(0o755 if p.is_dir() else 0o644)

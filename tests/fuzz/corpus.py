@@ -1,7 +1,7 @@
 """Valid datasets in every format, mutations of them, and the outcome of reading a mutation.
 
 Every case is: a valid dataset of one format (written by demosift, or one of the datasets the
-real ``lerobot`` wrote under ``/work/shared/fixtures/lerobot``), one mutation of its files, and
+real ``lerobot`` wrote under ``../shared/fixtures/lerobot``), one mutation of its files, and
 a read with :func:`demosift.load` that also reads every lazy array (images). The outcome is
 
 ``error``         a :class:`~demosift.errors.DemosiftError` whose message is one line
@@ -33,13 +33,14 @@ import h5py
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from tests.shared_paths import LEROBOT_FIXTURES
 
 import demosift
 from demosift.data.frames import as_numpy
 from demosift.data.synthetic import make_demos
 from demosift.errors import DemosiftError
 
-FIXTURES = Path("/work/shared/fixtures/lerobot")
+FIXTURES = LEROBOT_FIXTURES
 FORMATS = ("hdf5", "npz", "lerobot_v3", "lerobot_v21", "lerobot_real_v3", "lerobot_real_v21")
 N_BASES = 4
 """Valid datasets per demosift-written format (drawn sizes, keys, metadata)."""
