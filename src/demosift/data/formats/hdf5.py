@@ -123,6 +123,7 @@ class DatasetPool:
     def __init__(self, file: h5py.File, size: int = 4) -> None:
         self.file = file
         self.size = size
+        self.file_size = int(file.id.get_filesize())
         self._open: OrderedDict[str, h5py.Dataset] = OrderedDict()
 
     def get(self, name: str) -> h5py.Dataset:
@@ -334,23 +335,30 @@ a dataset declaring more than this is refused before anything is allocated."""
 UNKNOWN_FILTER_RATIO = 1100.0
 
 
-def check_storage(ds: h5py.Dataset, path: Path, episode: str | None, key: str) -> None:
+def check_storage(
+    ds: h5py.Dataset, path: Path, episode: str | None, key: str, file_size: int | None = None
+) -> None:
     """Refuse a dataset whose declared size its stored bytes cannot hold, before reading it.
 
     A 10 KB file can declare an 8 GB array (chunks never written read as fill values); reading
     it would allocate the declared size. Every chunk must be written, and the declared bytes
-    must not exceed the stored bytes times the filter's largest possible expansion.
+    must not exceed the stored bytes times the filter's largest possible expansion. Uses
+    HDF5's low-level calls only (this runs for every array of every episode).
     """
-    shape = tuple(int(s) for s in ds.shape or ())
-    declared = int(np.prod(shape, dtype=object)) * ds.dtype.itemsize if shape else 0
-    if declared == 0 or ds.dtype.kind == "O" or h5py_string(ds):
+    h5py = _require_h5py()
+    dsid = ds.id
+    shape = dsid.shape
+    dtype = dsid.dtype
+    declared = int(np.prod(shape, dtype=object)) * dtype.itemsize if shape else 0
+    if declared == 0 or dtype.kind == "O" or h5py.check_string_dtype(dtype) is not None:
         return
     where = {"path": path, "episode": episode, "key": key}
-    dsid = ds.id
     stored = int(dsid.get_storage_size())
-    if ds.chunks is not None:
+    dcpl = dsid.get_create_plist()
+    ratio = 1.0
+    if dcpl.get_layout() == h5py.h5d.CHUNKED:
         expected = 1
-        for size, chunk in zip(shape, ds.chunks):
+        for size, chunk in zip(shape, dcpl.get_chunk()):
             expected *= -(-size // chunk)
         written = int(dsid.get_num_chunks())
         if written < expected:
@@ -359,14 +367,22 @@ def check_storage(ds: h5py.Dataset, path: Path, episode: str | None, key: str) -
                 "ever written; the file is truncated or was not finished",
                 **where,
             )
+        for i in range(dcpl.get_nfilters()):
+            name = _attr_str(dcpl.get_filter(i)[3])
+            ratio *= {
+                "lzf": MAX_COMPRESSION_RATIO["lzf"],
+                "deflate": MAX_COMPRESSION_RATIO["gzip"],
+                "shuffle": 1.0,
+                "fletcher32": 1.0,
+            }.get(name, UNKNOWN_FILTER_RATIO)
     elif stored < declared:
         raise FormatError(
             f"{key!r} declares shape {shape} ({declared} bytes) but stores {stored} bytes; the "
             "file is truncated or corrupt",
             **where,
         )
-    ratio = MAX_COMPRESSION_RATIO.get(ds.compression, UNKNOWN_FILTER_RATIO)
-    file_size = path.stat().st_size
+    if file_size is None:
+        file_size = path.stat().st_size
     if stored > file_size or declared > max(stored, 1) * ratio + 4096:
         raise FormatError(
             f"{key!r} declares shape {shape} ({declared} bytes), more than its {stored} stored "
@@ -378,8 +394,12 @@ def check_storage(ds: h5py.Dataset, path: Path, episode: str | None, key: str) -
 def _member(group: h5py.Group, name: str, path: Path, episode: str | None, key: str) -> Any:
     """``group[name]`` without following external or dangling links (one error line each)."""
     h5py = _require_h5py()
-    link = group.get(name, getlink=True)
-    if isinstance(link, h5py.ExternalLink):
+    try:
+        kind = group.id.links.get_info(name.encode()).type
+    except (KeyError, ValueError, RuntimeError):
+        kind = None
+    if kind == h5py.h5l.TYPE_EXTERNAL:
+        link = group.get(name, getlink=True)
         raise FormatError(
             f"{key!r} is a link to another file ({link.filename}); demosift reads only data "
             "stored in the file itself (copy it in with h5py or h5copy)",
@@ -387,19 +407,22 @@ def _member(group: h5py.Group, name: str, path: Path, episode: str | None, key: 
             episode=episode,
             key=key,
         )
-    item = group.get(name)
-    if item is None:
+    try:
+        return group[name]
+    except KeyError:
+        link = group.get(name, getlink=True)
         raise FormatError(
             f"{key!r} is a link to {getattr(link, 'path', '?')!r}, which does not exist",
             path=path,
             episode=episode,
             key=key,
-        )
-    return item
+        ) from None
 
 
-def _read_array(dataset: h5py.Dataset, path: Path, episode: str, key: str) -> np.ndarray:
-    check_storage(dataset, path, episode, key)
+def _read_array(
+    dataset: h5py.Dataset, path: Path, episode: str, key: str, file_size: int | None = None
+) -> np.ndarray:
+    check_storage(dataset, path, episode, key, file_size)
     try:
         if dataset.dtype.kind in "OS" and h5py_string(dataset):
             stored = dataset.attrs.get("numpy_dtype")
@@ -672,10 +695,12 @@ def _check_total(data: h5py.Group, names: list[str], path: Path) -> None:
             key="total",
         )
     frames = 0
-    for name in names:
-        item = data.get(name)
-        actions = item.get("actions") if isinstance(item, h5py.Group) else None
-        if isinstance(actions, h5py.Dataset) and actions.shape:
+    for name in names:  # low-level opens: this visits every episode before any is read
+        try:
+            actions = h5py.h5o.open(data.id, f"{name}/actions".encode())
+        except (KeyError, ValueError, RuntimeError):
+            continue  # the episode's own check names what is missing
+        if isinstance(actions, h5py.h5d.DatasetID) and actions.shape:
             frames += int(actions.shape[0])
     if frames != int(stored):
         raise DatasetError(
@@ -760,7 +785,7 @@ def _read_episode(
         raise FormatError(
             "'actions' is a group; it must be a T x d array", path=path, episode=name, key="actions"
         )
-    actions = _read_array(actions_item, path, name, "actions")
+    actions = _read_array(actions_item, path, name, "actions", pool.file_size)
     obs: dict[str, Any] = {}
     for kind in ("obs", "annotations"):
         if kind in members and not isinstance(_member(group, kind, path, name, kind), h5py.Group):
@@ -770,14 +795,14 @@ def _read_episode(
     if "obs" in members:
         for key, ds in _walk_arrays(group["obs"], path=path, episode=name).items():
             if is_frame_like(ds.shape):
-                check_storage(ds, path, name, f"obs/{key}")
+                check_storage(ds, path, name, f"obs/{key}", pool.file_size)
                 obs[key] = H5Frames(pool, ds.name, ds, path, name, key)
             else:
-                obs[key] = _read_array(ds, path, name, f"obs/{key}")
+                obs[key] = _read_array(ds, path, name, f"obs/{key}", pool.file_size)
     annotations: dict[str, np.ndarray] = {}
     if "annotations" in members:
         for key, ds in _walk_arrays(group["annotations"], path=path, episode=name).items():
-            annotations[key] = _read_array(ds, path, name, f"annotations/{key}")
+            annotations[key] = _read_array(ds, path, name, f"annotations/{key}", pool.file_size)
     for item_name in sorted(members, key=natural_key):  # robomimic: rewards, dones, next_obs
         if item_name in _RESERVED_DEMO_ITEMS:
             continue
@@ -788,7 +813,7 @@ def _read_episode(
             else _walk_arrays(item, item_name + "/", path=path, episode=name)
         )
         for key, ds in found.items():
-            annotations.setdefault(key, _read_array(ds, path, name, key))
+            annotations.setdefault(key, _read_array(ds, path, name, key, pool.file_size))
     attrs = dict(group.attrs.items())
     _verify_meta(
         attrs,
@@ -812,7 +837,9 @@ def _read_episode(
             meta.setdefault(attr, to_jsonable(value))
     meta["name"] = name
     check_episode_arrays(actions, obs, annotations, path=path, episode=name)
-    frame_ids, episode_id = _read_ids(group, members, attrs, len(actions), path, name)
+    frame_ids, episode_id = _read_ids(
+        group, members, attrs, len(actions), path, name, pool.file_size
+    )
     if "num_samples" in attrs:
         stored = np.asarray(attrs["num_samples"])
         if stored.shape != () or stored.dtype.kind not in "iu":
@@ -841,7 +868,13 @@ def _read_episode(
 
 
 def _read_ids(
-    group: h5py.Group, members: list[str], attrs: dict[str, Any], length: int, path: Path, name: str
+    group: h5py.Group,
+    members: list[str],
+    attrs: dict[str, Any],
+    length: int,
+    path: Path,
+    name: str,
+    file_size: int | None = None,
 ) -> tuple[np.ndarray | None, int | None]:
     """The episode's stored ``frame_ids`` and ``episode_id``, or None where absent."""
     h5py = _require_h5py()
@@ -862,7 +895,7 @@ def _read_ids(
                 episode=name,
                 key="frame_ids",
             )
-        frame_ids = _read_array(item, path, name, "frame_ids").astype(np.int64)
+        frame_ids = _read_array(item, path, name, "frame_ids", file_size).astype(np.int64)
     episode_id = None
     if "episode_id" in attrs:
         value = np.asarray(attrs["episode_id"])
@@ -1041,13 +1074,14 @@ def save(
         data = f.create_group("data")
         data.attrs["format_version"] = FORMAT_VERSION
         data.attrs["total"] = int(demos.n_frames)
-        data.attrs["demosift_meta"] = json.dumps(meta)
+        meta_text = json.dumps(meta)
+        data.attrs["demosift_meta"] = meta_text
         env_args = ""
         if isinstance(demos.attrs.get("env_args"), Mapping):
             env_args = json.dumps(to_jsonable(demos.attrs["env_args"]))
             data.attrs["env_args"] = env_args
         data.attrs[CRC_ATTR] = np.uint32(
-            meta_crc(FORMAT_VERSION, int(demos.n_frames), data.attrs["demosift_meta"], env_args)
+            meta_crc(FORMAT_VERSION, int(demos.n_frames), meta_text, env_args)
         )
         frame_like = {k for k, v in demos.observations.items() if is_frame_like(v.shape)}
         lazy_small = {
@@ -1060,10 +1094,11 @@ def save(
             length = sl.stop - sl.start
             g.attrs["num_samples"] = int(length)
             em = {k: v for k, v in episode_meta[i].items() if k != "name"}
-            g.attrs["meta"] = json.dumps(em)
+            meta_text = json.dumps(em)
+            g.attrs["meta"] = meta_text
             g.attrs["episode_id"] = np.int64(demos.episode_ids[i])
             g.attrs[CRC_ATTR] = np.uint32(
-                meta_crc(names[i], int(length), int(demos.episode_ids[i]), g.attrs["meta"])
+                meta_crc(names[i], int(length), int(demos.episode_ids[i]), meta_text)
             )
             _write_small(g, "actions", np.asarray(demos.actions[sl]), path)
             _write_small(g, "frame_ids", np.asarray(demos.frame_ids[sl]), path)
