@@ -59,12 +59,14 @@ def test_every_treatment_ran_on_the_fetch_task(tiny_report):
     expected = {(op, t) for op in ("op0", "op1") for t in fetchpush_config("tiny").all_treatments}
     assert {(r["operator"], r["treatment"]) for r in doc["runs"]} == expected
     by = {(r["operator"], r["treatment"]): r for r in doc["runs"]}
+    # one threshold over both operators' frames (the paper's), so one of them may get none
+    assert sum(o["lcc_detection"]["flagged"] for o in doc["operators"]) > 0
     for o in doc["operators"]:
         op, flagged = o["operator"], o["lcc_detection"]["flagged"]
         assert 0 < o["share_jitter"] + o["share_obstructive"] < 1
-        assert flagged > 0
         assert by[(op, "lcc_remove")]["frames_removed"] == flagged
-        assert 0 < by[(op, "lcc")]["frames_changed"] <= flagged
+        assert 0 <= by[(op, "lcc")]["frames_changed"] <= flagged
+        assert (by[(op, "lcc")]["frames_changed"] > 0) == (flagged > 0)
         # the oracle relabels (nearly) every frame with the FetchPush expert's control
         assert by[(op, "oracle")]["frames_changed"] > 0.9 * by[(op, "oracle")]["n_frames"]
         for r in (by[(op, t)] for t in ("baseline", "oracle")):
