@@ -21,13 +21,19 @@ What each term means here
   one the controller uses.
 - **Inputs** are standardised with the training set's mean and standard deviation (stored with the
   weights); hidden units are sigmoids (the classic three-layer network), the output is linear.
-- **Grasp**: the paper's networks output only the x, y, z increments. The controller closes the
-  gripper when the camera reading looks like the training demonstrations' own grasp frames: ``W``
-  at least their smallest (the marker as close as at any demonstrated grasp) and ``X``, ``Y``
-  within three standard deviations of their mean; a rule read from the same training set.
+- **Grasp**: the paper's networks output only the x, y, z increments, so the rule that closes
+  the gripper is ours, read from the same training set (``grasp_rule``): ``"box"`` closes when
+  the camera reading looks like the demonstrations' own grasp frames (``W`` at least their
+  smallest, the marker as close as at any demonstrated grasp, and ``X``, ``Y`` within three
+  standard deviations of their mean); ``"still"`` closes when ``W`` is that close and the arm has
+  come to rest (its next move, after the workspace limits, no faster than the fastest step a
+  demonstrator took just before closing); ``"either"`` closes on either.
 
-All 12 networks (3 axes x 4 tolerances) train together as one batched PyTorch model; they share no
-weights and no gradients.
+All 12 networks (3 axes x 4 tolerances) train together, as one batch of arrays with the
+back-propagation written out; they share no weights and no gradients.
+
+This module lives in ``experiments/``, not ``policies/``: it drives the ReachGrasp simulator
+(:func:`rollout`, the grasp rule's workspace limits), and the policies layer knows no simulator.
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError
 
 AXES = ("x", "y", "z")
+GRASP_RULES = ("still", "box", "either")
 PAPER_TOLERANCES = (0.01, 0.02, 0.05, 0.1)
 
 
@@ -59,6 +66,7 @@ class AxisNetsConfig:
     batch_size: int = 8
     seed: int = 0
     obs_key: str = "state"
+    grasp_rule: str = "still"
 
     def __post_init__(self) -> None:
         self.tolerances = tuple(float(t) for t in self.tolerances)
@@ -68,6 +76,8 @@ class AxisNetsConfig:
             raise ConfigError(f"tolerances must be non-negative, got {self.tolerances}")
         if not self.learning_rate > 0:
             raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if self.grasp_rule not in GRASP_RULES:
+            raise ConfigError(f"grasp_rule must be one of {GRASP_RULES}, got {self.grasp_rule!r}")
 
 
 @dataclass
@@ -117,13 +127,9 @@ class AxisNets:
         self._chosen = np.zeros(3, dtype=np.int64)
         self._grasp_low = np.full(3, np.inf)
         self._grasp_high = np.full(3, -np.inf)
+        self._still = 0.0
 
     # ------------------------------------------------------------------ training
-    def _forward(self, x: torch.Tensor) -> torch.Tensor:
-        """x: (n_nets, B, 6) -> (n_nets, B)."""
-        hidden = torch.sigmoid(torch.bmm(x, self._w1) + self._b1)
-        return (torch.bmm(hidden, self._w2) + self._b2)[..., 0]
-
     def fit(
         self, demos: Demonstrations, *, progress: Callable[[int, int], None] | None = None
     ) -> AxisNetsFit:
@@ -158,31 +164,39 @@ class AxisNets:
         self._b1 = (torch.rand(n_nets, 1, h, generator=gen, dtype=torch.float64) * 2 - 1) / 6**0.5
         self._w2 = (torch.rand(n_nets, h, 1, generator=gen, dtype=torch.float64) * 2 - 1) / h**0.5
         self._b2 = torch.zeros(n_nets, 1, 1, dtype=torch.float64)
-        params = [self._w1, self._b1, self._w2, self._b2]
-        for p in params:
-            p.requires_grad_(True)
+        # Plain back-propagation written out (numpy, float64): the same updates autograd would
+        # make, about 50x faster for these tiny networks, whose cost is per-step overhead.
+        w1, b1 = self._w1.numpy().copy(), self._b1.numpy().copy()
+        w2, b2 = self._w2.numpy().copy(), self._b2.numpy().copy()
+        x_np, y_np, tol_np = x_all.numpy(), y_all.numpy(), tol_of.numpy()
+        rate = cfg.learning_rate
+
+        def forward(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))  # (n_nets, B, h)
+            return hidden, (np.matmul(hidden, w2) + b2)[..., 0]
+
         curve: list[list[float]] = []
         for epoch in range(cfg.epochs):
-            order = torch.randperm(n, generator=gen)
+            order = torch.randperm(n, generator=gen).numpy()
             for start in range(0, n, cfg.batch_size):
                 idx = order[start : start + cfg.batch_size]
-                xb = x_all[idx].expand(n_nets, -1, -1)
-                err = self._forward(xb) - y_all[:, idx]
-                err = torch.where(err.abs() > tol_of, err, torch.zeros_like(err))
-                loss = 0.5 * (err * err).sum()
-                grads = torch.autograd.grad(loss, params)
-                with torch.no_grad():
-                    for p, g in zip(params, grads):
-                        p -= cfg.learning_rate * g
-            with torch.no_grad():
-                err = self._forward(x_all.expand(n_nets, -1, -1)) - y_all
-                curve.append((err * err).mean(dim=1).tolist())
+                xb = x_np[idx]
+                hidden, out = forward(xb)
+                err = out - y_np[:, idx]
+                err = np.where(np.abs(err) > tol_np, err, 0.0)  # within tolerance: no change
+                d_out = err[..., None]  # d(0.5 e^2)/d out, (n_nets, B, 1)
+                d_hidden = np.matmul(d_out, w2.transpose(0, 2, 1)) * hidden * (1.0 - hidden)
+                w2 -= rate * np.matmul(hidden.transpose(0, 2, 1), d_out)
+                b2 -= rate * d_out.sum(axis=1, keepdims=True)
+                w1 -= rate * np.einsum("bi,kbh->kih", xb, d_hidden)
+                b1 -= rate * d_hidden.sum(axis=1, keepdims=True)
+            err = forward(x_np)[1] - y_np
+            curve.append((err * err).mean(axis=1).tolist())
             if progress is not None:
                 progress(epoch + 1, cfg.epochs)
-        for p in params:
-            p.requires_grad_(False)
-        with torch.no_grad():
-            err = (self._forward(x_all.expand(n_nets, -1, -1)) - y_all).numpy()
+        self._w1, self._b1 = torch.from_numpy(w1), torch.from_numpy(b1)
+        self._w2, self._b2 = torch.from_numpy(w2), torch.from_numpy(b2)
+        err = forward(x_np)[1] - y_np
         mse = (err**2).mean(axis=1).reshape(3, n_tol)
         within = (np.abs(err) <= tol_of.numpy()).mean(axis=1).reshape(3, n_tol) * 100
         self._chosen = np.argmin(mse, axis=1)
@@ -204,6 +218,11 @@ class AxisNets:
         if len(grasp_rows) == 0:  # no grasp command recorded: the episodes' last frames
             grasp_rows = demos.episode_ends - 1
         xyw = states[grasp_rows, 3:6]
+        # the demonstrators' pace just before they closed: the step before each grasp
+        before = np.asarray(grasp_rows) - 1
+        before = before[before >= 0]
+        paces = np.linalg.norm(np.asarray(demos.actions[before, :3], dtype=np.float64), axis=1)
+        self._still = float(paces.max()) if paces.size else 0.0
         spread = 3.0 * xyw.std(axis=0, ddof=1) if len(xyw) > 1 else np.zeros(3)
         self._grasp_low = np.r_[xyw[:, :2].mean(axis=0) - spread[:2], xyw[:, 2].min()]
         self._grasp_high = np.r_[xyw[:, :2].mean(axis=0) + spread[:2], np.inf]
@@ -212,7 +231,7 @@ class AxisNets:
     def predict(self, states: Any, tolerance: float | None = None) -> np.ndarray:
         """(N, 3) increments for (N, 6) states: each axis's chosen network (or one tolerance)."""
         s = np.atleast_2d(np.asarray(states, dtype=np.float64))
-        x = torch.from_numpy((s - self._mean) / self._std)
+        x = (s - self._mean) / self._std
         n_tol = len(self.config.tolerances)
         if tolerance is None:
             nets = [a * n_tol + int(self._chosen[a]) for a in range(3)]
@@ -221,22 +240,39 @@ class AxisNets:
                 raise ConfigError(f"no network for tolerance {tolerance}")
             k = self.config.tolerances.index(tolerance)
             nets = [a * n_tol + k for a in range(3)]
-        with torch.no_grad():
-            hidden = torch.sigmoid(torch.einsum("bi,kih->kbh", x, self._w1[nets]) + self._b1[nets])
-            out = torch.einsum("kbh,kho->kbo", hidden, self._w2[nets]) + self._b2[nets]
-        return out[..., 0].numpy().T
+        w1, b1 = self._w1.numpy()[nets], self._b1.numpy()[nets]
+        w2, b2 = self._w2.numpy()[nets], self._b2.numpy()[nets]
+        hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))  # (3, N, h)
+        return (np.matmul(hidden, w2) + b2)[..., 0].T
 
-    def wants_grasp(self, state: np.ndarray) -> bool:
-        """Whether the camera reading lies in the training grasps' box."""
-        xyw = np.asarray(state, dtype=np.float64)[3:6]
-        return bool(np.all(xyw >= self._grasp_low) and np.all(xyw <= self._grasp_high))
+    def wants_grasp(self, state: np.ndarray, increment: np.ndarray | None = None) -> bool:
+        """Whether to close the gripper at ``state`` (see the module docstring's Grasp).
+
+        ``"still"``: the marker is as close as at the closest demonstrated grasp (``W`` at least
+        the training grasps' smallest) and the arm has come to rest: the move it is about to
+        make (``increment``, after the workspace's limits) is no faster than the fastest step a
+        demonstrator took just before closing. ``"box"`` (the first version): ``W`` as above and
+        ``X``, ``Y`` within three standard deviations of the training grasps' mean.
+        """
+        state = np.asarray(state, dtype=np.float64)
+        xyw = state[3:6]
+        in_box = bool(np.all(xyw >= self._grasp_low) and np.all(xyw <= self._grasp_high))
+        if self.config.grasp_rule == "box" or increment is None:
+            return in_box
+        if self.config.grasp_rule == "either" and in_box:
+            return True
+        from demosift.sim.reach_grasp import EE_HIGH, EE_LOW, MAX_STEP_CM
+
+        ee = state[:3]
+        moved = np.clip(ee + np.asarray(increment) * MAX_STEP_CM, EE_LOW, EE_HIGH) - ee
+        return bool(xyw[2] >= self._grasp_low[2] and np.linalg.norm(moved) <= self._still)
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """The (dx, dy, dz, grasp) action for a ReachGrasp observation."""
         state = np.asarray(observation[self.config.obs_key], dtype=np.float64)
         action = np.empty(4, dtype=np.float32)
         action[:3] = np.clip(self.predict(state)[0], -1.0, 1.0)
-        action[3] = 1.0 if self.wants_grasp(state) else -1.0
+        action[3] = 1.0 if self.wants_grasp(state, action[:3]) else -1.0
         return action
 
     # ------------------------------------------------------------------ files
@@ -255,6 +291,7 @@ class AxisNets:
             "chosen": self._chosen,
             "grasp_low": self._grasp_low,
             "grasp_high": self._grasp_high,
+            "still": np.float64(self._still),
         }
         with atomic_file(path) as tmp:
             with open(tmp, "wb") as fh:
@@ -278,6 +315,7 @@ class AxisNets:
             net._w2, net._b2 = torch.from_numpy(f["w2"]), torch.from_numpy(f["b2"])
             net._mean, net._std, net._chosen = f["mean"], f["std"], f["chosen"]
             net._grasp_low, net._grasp_high = f["grasp_low"], f["grasp_high"]
+            net._still = float(f["still"]) if "still" in f.files else 0.0
         return net
 
 
