@@ -26,11 +26,13 @@ FAST = {
     "jitter": {},
     "jitter_targeted": {},
     "coherence": {"n_jobs": 1},
+    "idle_trim": {},
 }
 INVALID = {
     "low_confidence": {"treatment": "relabel"},
     "jitter": {"order": 0},
     "jitter_targeted": {"null_p": 1.5},
+    "idle_trim": {"side": "middle"},
     "coherence": {"alpha": 1.5},
 }
 

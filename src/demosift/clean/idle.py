@@ -27,7 +27,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from demosift.clean.base import CleaningMethod, CleaningResult, IssueReport
+from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.config import Config, option
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, did_you_mean
@@ -122,6 +122,13 @@ class IdleTrim(CleaningMethod):
     """
 
     name = "idle_trim"
+    _parameter_constraints = {
+        "side": [Options("both", "start", "end")],
+        "relative_tolerance": [Interval(float, 0, 1, closed="neither")],
+        "tolerance": [Interval(float, 0, None), list, tuple, np.ndarray, None],
+        "gripper": [list, tuple, None],
+        "controls": [Options("delta", "absolute")],
+    }
 
     def __init__(
         self,

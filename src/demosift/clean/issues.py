@@ -28,6 +28,7 @@ METHODS: dict[str, str] = {
     "jitter": "demosift.clean.jitter:JitterCorrection",
     "jitter_targeted": "demosift.clean.jitter_targeted:TargetedJitterCorrection",
     "coherence": "demosift.clean.coherence:CoherenceFilter",
+    "idle_trim": "demosift.clean.idle:IdleTrim",
 }
 """Detector name -> ``"module:Class"`` (imported on first use)."""
 
