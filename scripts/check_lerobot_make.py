@@ -12,6 +12,7 @@ and with frames removed. Part two (``check_lerobot_verify.py``) runs in lerobot'
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -27,7 +28,8 @@ import demosift  # noqa: E402
 from demosift.clean import IdleTrim, JitterCorrection  # noqa: E402
 from demosift.data.gaps import remove_frames, window_rows  # noqa: E402
 
-FIXTURES = Path("/work/shared/fixtures/lerobot")
+SHARED = Path(os.environ.get("DEMOSIFT_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+FIXTURES = SHARED / "fixtures" / "lerobot"
 DELTAS = list(range(-3, 7))  # frames: 3 of history, 6 ahead (an ACT-like chunk)
 
 
@@ -133,7 +135,9 @@ def readback(work: Path) -> None:
         and not str(row[c]).startswith(("ok", "video already", "no images", "expected"))
     ]
     failed += [
-        (r["dataset"], "windows_across_gaps") for r in results if r.get("windows_across_gaps")
+        (r["dataset"], "windows_across_gaps")
+        for r in results
+        if bool(r.get("windows_across_gaps")) != made[r["dataset"]].get("windows_must_cross", False)
     ]
     print("failed:", failed or "none")
     (work / "failed.json").write_text(json.dumps(failed))
@@ -191,6 +195,14 @@ def main() -> None:
     remove = _inner_removal(simulated, seed=1)
     split = remove_frames(simulated.with_meta(control_hz=3), remove, gaps="split")
     write("removed_split", split, simulated, "4 runs of 3 frames removed: episodes split")
+    joined = remove_frames(simulated.with_meta(control_hz=3), remove, gaps="join")
+    write(
+        "removed_joined",
+        joined,
+        simulated,
+        "the same frames removed the old way (joined): the control, windows must cross",
+        extra={"windows_must_cross": True},
+    )
     masked = remove_frames(simulated.with_meta(control_hz=3), remove, gaps="mask")
     write("removed_masked", masked, simulated, "the same frames masked with sample_weight")
     # 3. NaN annotations (unscored frames), as clean --lcc writes them
@@ -203,8 +215,20 @@ def main() -> None:
     jitter = JitterCorrection(cutoff_hz=2.0).clean(v21).demos
     write("jitter_corrected", jitter, v21, "v2.1 fixture, Butterworth 2 Hz")
     # 5. idle ends trimmed
-    trimmed = IdleTrim(relative_tolerance=0.05).clean(v21).demos
-    write("idle_trimmed", trimmed, v21, "v2.1 fixture, idle ends trimmed (5% tolerance)")
+    actions = np.array(v21.actions)  # the operator still for 4 frames at the start, 3 at the end
+    for sl in v21.episode_slices():
+        actions[sl.start : sl.start + 4] = 0.0
+        actions[sl.stop - 3 : sl.stop] = 0.0
+    idle = v21.with_actions(actions, step={"step": "planted idle ends"})
+    result = IdleTrim().clean(idle)
+    trimmed = result.demos
+    write(
+        "idle_trimmed",
+        trimmed,
+        v21,
+        f"v2.1 fixture with idle ends planted; trimmed {result.report.summary['frames_trimmed']}"
+        f" of {7 * v21.n_episodes} planted frames (default tolerance)",
+    )
     # 6. video: written as video by demosift, and lerobot's own video rewritten
     fixture = demosift.load(FIXTURES / "images_parquet")
     write("video_written", fixture, fixture, "v3 image fixture written as AV1 video", video=True)

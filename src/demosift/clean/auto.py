@@ -474,14 +474,14 @@ class AutoClean(CleaningMethod):
             parts.frame_ids, current.frame_ids
         ):
             return current  # nothing removed inside an episode
-        # the same frames in the same order, episodes split at the gaps: the cleaned controls,
-        # annotations and the rounds' provenance come from the rounds
-        return current.with_meta(
-            episode_ends=parts.episode_ends,
-            episode_meta=parts.episode_meta,
-            episode_ids=parts.episode_ids,
-            filter_keys=parts.filter_keys,
-            provenance=[*current.provenance, parts.provenance[-1]],
+        # the same frames in the same order, episodes split at the gaps: the cleaned controls
+        # on the split frames (original_actions: the input's), the rounds' steps recorded
+        return parts.with_actions(
+            np.asarray(current.actions),
+            step={
+                "step": "auto_clean",
+                "rounds": current.provenance[len(demos.provenance) :],
+            },
         )
 
     def _budget_frames(self, n: int) -> int | None:

@@ -245,9 +245,10 @@ def _mean_error(pred: torch.Tensor, y: torch.Tensor, rows: np.ndarray) -> float:
 
 
 def _episode_rows(starts: np.ndarray, lengths: np.ndarray, episodes: np.ndarray) -> np.ndarray:
-    if len(episodes) == 0:
-        return np.zeros(0, dtype=np.int64)
-    return np.concatenate([np.arange(starts[e], starts[e] + lengths[e]) for e in episodes])
+    from demosift.data.demonstrations import concat_ranges
+
+    episodes = np.asarray(episodes, dtype=np.int64)
+    return concat_ranges(starts[episodes], starts[episodes] + lengths[episodes])
 
 
 def _groups_of(demos: Any, groups: str | Sequence[Any] | None) -> tuple[list[Any], np.ndarray]:
@@ -323,7 +324,9 @@ def _plan(
 
 
 def _local_rows(group_rows: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Positions of ``rows`` inside the sorted ``group_rows``."""
+    """Positions of ``rows`` inside the sorted ``group_rows`` (no copy when they are 0..n-1)."""
+    if len(group_rows) and group_rows[0] == 0 and group_rows[-1] == len(group_rows) - 1:
+        return rows  # the group is every frame (groups=None): positions are the rows
     return np.searchsorted(group_rows, rows).astype(np.int64)
 
 

@@ -82,6 +82,30 @@ def cbf_detection(op: Demonstrations, report: IssueReport) -> dict[str, Any]:
     }
 
 
+def targeted_jitter_detection(op: Demonstrations, report: IssueReport) -> dict[str, Any]:
+    """Targeted jitter repair: its detection against the jitter labels, and what it changed."""
+    mistake = np.asarray(op.annotations["mistake"])
+    jitter = mistake == MISTAKE_JITTER
+    clean = mistake != MISTAKE_OBSTRUCTIVE
+    scores = np.asarray(report.scores)
+    flagged = np.asarray(report.is_issue, dtype=bool)
+    check = report.info.get("check", {})
+    return {
+        **precision_recall(flagged, jitter),
+        "auroc_vs_jitter": auroc(scores, jitter),
+        "auroc_vs_jitter_without_obstructive": auroc(scores[clean], jitter[clean]),
+        "precision_vs_any_mistake": (
+            float((mistake[flagged] != 0).mean()) if flagged.any() else None
+        ),
+        "task_band_hz": report.info["task_band_hz"],
+        "segments": int(report.summary["segments"]),
+        "frames_in_segments": int(report.summary["frames_in_segments"]),
+        "refused": bool(check.get("refused", False)),
+        "check_difference": check.get("mean_episode_difference"),
+        "frames_changed": int(report.summary.get("frames_changed", 0)),
+    }
+
+
 def experience(op: Demonstrations, cv: np.ndarray, change: np.ndarray) -> dict[str, Any]:
     """Figure 7: per-demonstration mean CV error and jitter change against the demo's index."""
     index = op.meta_column("index").astype(float)
@@ -150,6 +174,8 @@ def operator_metrics(
         curves.update(example_paths(op, scores, jitter_change))
     if "cbf" in reports:
         info["cbf"] = cbf_detection(op, reports["cbf"])
+    if "jitter_targeted" in reports:
+        info["jitter_targeted"] = targeted_jitter_detection(op, reports["jitter_targeted"])
     return info, curves
 
 

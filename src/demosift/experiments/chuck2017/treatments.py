@@ -25,6 +25,9 @@ lcc_select     R-S: a simulated reviewer removes the flagged frames it judges wr
 lcc_robot      Robot: flagged frames take the cross-validated policy's control
 cbf            coherence-based filtering (Remy et al.): train on the largest candidate set
 oracle         every frame relabelled by the expert (an upper bound on cleaning)
+jitter_targeted  only the frames with energy above the task's band, filtered without smearing
+               deliberate switches, refused when a held-out check finds it harmful
+               (:class:`~demosift.clean.jitter_targeted.TargetedJitterCorrection`)
 jitter@<hz>    jitter correction at another cutoff (the cutoff sweep; not registered, derived)
 ============== ==============================================================================
 """
@@ -228,6 +231,15 @@ def _oracle(ctx: TreatmentContext) -> Demonstrations:
     return ctx.op.with_actions(
         ctx.expert.correct(ctx.op, rows), step={"step": "oracle_relabel", "expert": "scripted"}
     )
+
+
+@register_treatment("jitter_targeted", "JC targeted")
+def _jitter_targeted(ctx: TreatmentContext) -> Demonstrations:
+    from demosift.clean.jitter_targeted import TargetedJitterCorrection
+
+    result = TargetedJitterCorrection(seed=ctx.data_seed).clean(ctx.op)
+    ctx.reports["jitter_targeted"] = result.report
+    return result.demos
 
 
 def simulated_reviewer(expert: Any, tolerance: float) -> Callable[[Demonstrations, Any], Any]:
