@@ -48,7 +48,6 @@ Glossary: ``f_task`` -> ``report.info["task_band_hz"]``; ``s`` -> :func:`action_
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -56,13 +55,13 @@ import scipy.ndimage
 import scipy.optimize
 import scipy.stats
 
-from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport
-from demosift.clean.confidence import action_scale
+from demosift.clean.action_error import action_scale
+from demosift.clean.base import SEGMENT_DTYPE, CleaningMethod, CleaningResult, Interval, IssueReport
 from demosift.clean.jitter import butterworth_sos, filter_episodes
 from demosift.data.demonstrations import Demonstrations, assign_folds
 from demosift.errors import ConfigError, DatasetError, did_you_mean
+from demosift.stats.null import fit_gamma_null, null_quantile
 
-SEGMENT_DTYPE = np.dtype([("episode", "i8"), ("start", "i8"), ("stop", "i8"), ("score", "f8")])
 """Contract 3 (COORDINATION.md): one row per segment, flat rows, ``stop`` exclusive."""
 
 __all__ = [
@@ -175,10 +174,11 @@ def high_band_energy(
 
 
 def null_threshold(scores: Any, p: float = 0.01) -> dict[str, float]:
-    """The ``1 - p`` quantile of a Gamma fitted to the lower half of the scores.
+    """The ``1 - p`` quantile of the Gamma null fitted to the lower half of the scores.
 
-    The Gamma's shape and scale are solved from the scores' lower quartile and median (the
-    quantile ratio fixes the shape), so the upper half, where the issues lie, does not move it.
+    The fit is :func:`demosift.stats.null.fit_gamma_null` (shared with the low-confidence
+    threshold): the upper half, where the issues lie, does not move it. A degenerate null (median
+    0) falls back to the empirical ``1 - p`` quantile.
     """
     v = np.asarray(scores, dtype=np.float64)
     v = v[np.isfinite(v)]
@@ -186,25 +186,11 @@ def null_threshold(scores: Any, p: float = 0.01) -> dict[str, float]:
         raise ConfigError(f"p must lie in (0, 1), got {p}")
     if v.size < 8:
         raise DatasetError(f"{v.size} scores are too few to fit a null distribution")
-    q25, q50 = np.quantile(v, [0.25, 0.5])
-    if q50 <= 0:
+    null = fit_gamma_null(v)
+    if null["scale"] <= 0:
         return {"threshold": float(np.quantile(v, 1 - p)), "shape": float("nan"), "scale": 0.0}
-    target = max(q25, 1e-12 * q50) / q50
-
-    def gap(log_shape: float) -> float:  # the quartile ratio rises with the shape
-        k = np.exp(log_shape)
-        return scipy.stats.gamma.ppf(0.25, k) / scipy.stats.gamma.ppf(0.5, k) - target
-
-    lo, hi = np.log(1e-3), np.log(1e3)
-    if gap(lo) >= 0:
-        shape = 1e-3
-    elif gap(hi) <= 0:
-        shape = 1e3
-    else:
-        shape = float(np.exp(scipy.optimize.brentq(gap, lo, hi, xtol=1e-6)))
-    scale = float(q50 / scipy.stats.gamma.ppf(0.5, shape))
-    value = float(scipy.stats.gamma.ppf(1 - p, shape, scale=scale))
-    return {"threshold": value, "shape": shape, "scale": scale, "p": float(p)}
+    value = null_quantile(null, p)
+    return {"threshold": value, "shape": null["shape"], "scale": null["scale"], "p": float(p)}
 
 
 def jitter_segments(
@@ -631,10 +617,8 @@ def _segments_of(report: IssueReport) -> np.ndarray:
 
 
 def _report(method, scores, is_issue, segments, info, arrays, summary) -> IssueReport:
-    """An IssueReport carrying ``segments`` (contract 3), as a field once base.py has it."""
-    names = {f.name for f in dataclasses.fields(IssueReport)}
-    kwargs = {"segments": segments} if "segments" in names else {}
-    report = IssueReport(
+    """A frame-level IssueReport carrying its ``segments`` (contract 3)."""
+    return IssueReport(
         method=method,
         level="frame",
         scores=scores,
@@ -642,8 +626,5 @@ def _report(method, scores, is_issue, segments, info, arrays, summary) -> IssueR
         info=info,
         arrays=arrays,
         summary=summary,
-        **kwargs,
+        segments=segments,
     )
-    if "segments" not in names:
-        report.segments = segments  # type: ignore[attr-defined]
-    return report

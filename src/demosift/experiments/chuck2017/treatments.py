@@ -246,7 +246,7 @@ def simulated_reviewer(expert: Any, tolerance: float) -> Callable[[Demonstration
     """R-S's reviewer: looks at each flagged frame and removes it when the demonstrated control
     is clearly not what an expert would do there (squared distance > ``tolerance``).
     """
-    from demosift.clean.confidence import squared_error
+    from demosift.clean.action_error import squared_error
 
     def review(demos: Demonstrations, rows: Any) -> np.ndarray:
         rows = np.asarray(rows, dtype=np.int64)
