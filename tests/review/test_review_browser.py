@@ -337,10 +337,13 @@ def test_page_with_1500_flagged_frames(browser, tmp_path):
     server = ReviewServer(str(scored.scores))
     try:
         page, errors = open_page(browser, server.url)
-        n = page.evaluate(
-            "window.__review.ready && document.querySelector('#list-inner').style.height"
-        )
-        assert n == f"{1500 * 24}px"
+        # the list is sized in the next animation frame after the last queue page arrives
+        height = "document.querySelector('#list-inner').style.height"
+        want = f"{1500 * 24}px"
+        try:
+            wait_js(page, f"{height} === '{want}'")
+        except AssertionError:
+            assert page.evaluate(height) == want  # show what it was
         assert page.locator(".item").count() < 100  # the list draws only what is in view
         print(f"\npage ready after {page.evaluate('window.__review.readyMs'):.0f} ms")
         page.locator("#list-scroll").evaluate("el => el.scrollTop = el.scrollHeight")
@@ -424,6 +427,12 @@ def test_tabs_keep_their_decisions_while_the_server_is_killed_and_restarted(brow
         # shown as decided but not saved, each lost frame named, the server's absence said
         assert b.locator("#frame-decision").inner_text() == "corrected · not saved yet"
         assert a.locator("#frame-decision").inner_text() == "kept as is · not saved yet"
+        # each entry says why once the page's first retry has failed ("waiting" before it)
+        wait_js(
+            a,
+            "[...document.querySelectorAll('#unsaved-list li')]"
+            ".every(li => li.textContent.includes('server unreachable'))",
+        )
         listed = a.locator("#unsaved-list li").all_inner_texts()
         assert len(listed) == 2
         for text, row in zip(listed, sorted([r[0], r[1]])):
