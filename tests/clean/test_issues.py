@@ -6,6 +6,7 @@ import pytest
 
 import demosift
 from demosift.clean import IssueReport, JitterCorrection
+from demosift.clean.base import SEGMENT_DTYPE
 from demosift.clean.coherence import CoherenceFilter
 from demosift.clean.issues import METHODS, find_issues, method_class
 from demosift.data.synthetic import make_demos
@@ -84,3 +85,52 @@ def test_find_issues_refuses_unknown_names_before_any_work(demos):
         find_issues(demos, methods=["jiter"])
     for name in METHODS:
         assert method_class(name).name == name
+
+
+def _segmented_report(demos) -> IssueReport:
+    """A frame report with one segment in each of episodes 1, 2 and 4 (contract 3)."""
+    starts = demos.episode_starts
+    segments = np.zeros(3, dtype=SEGMENT_DTYPE)
+    planted = [(2, 3, 4, 9.0), (1, 0, 2, 5.0), (4, 5, 3, 2.0)]  # episode, offset, length, score
+    for i, (episode, offset, length, score) in enumerate(planted):
+        start = int(starts[episode]) + offset
+        segments[i] = (episode, start, start + length, score)
+    of_frame = np.full(demos.n_frames, -1, dtype=np.int64)
+    for i, seg in enumerate(segments):
+        of_frame[seg["start"] : seg["stop"]] = i
+    report = IssueReport(
+        method="low_confidence",
+        level="frame",
+        scores=np.linspace(0, 1, demos.n_frames),
+        is_issue=of_frame >= 0,
+        arrays={"segment": of_frame},
+        segments=segments,
+        ids=demos.frame_ids,
+    )
+    return report
+
+
+def test_segments_follow_their_frames_when_episodes_are_dropped(demos):
+    report = _segmented_report(demos)
+    kept = demos.select([0, 2, 3, 4])  # episode 1 dropped, as coherence filtering would
+    sliced = report.for_ids(kept.frame_ids, demos=kept)
+    # episode 1's segment is gone; the others moved to their frames' new rows and episodes
+    assert len(sliced.segments) == 2
+    assert sliced.segments["score"].tolist() == [9.0, 2.0]
+    assert sliced.segments["episode"].tolist() == [1, 3]
+    for i, seg in enumerate(sliced.segments):
+        rows = np.arange(seg["start"], seg["stop"])
+        assert (kept.episode_index[rows] == seg["episode"]).all()
+        assert (sliced.arrays["segment"][rows] == i).all()
+        # the same frames as before, found by id
+        old = report.segments[report.segments["score"] == seg["score"]][0]
+        was = demos.frame_ids[old["start"] : old["stop"]]
+        assert kept.frame_ids[rows].tolist() == was.tolist()
+    in_segments = (sliced.segments["stop"] - sliced.segments["start"]).sum()
+    assert (sliced.arrays["segment"] >= 0).sum() == in_segments
+    # without the dataset the episode numbers are unknown: no segment follows
+    assert len(report.for_ids(kept.frame_ids).segments) == 0
+    # written back against the full dataset (reindex), they land where they started
+    full = sliced.reindex(demos.frame_ids, demos)
+    back = report.segments[report.segments["score"] != 5.0]
+    assert full.segments.tolist() == back.tolist()

@@ -134,23 +134,63 @@ class IssueReport:
         self.ids = np.array(ids, dtype=np.int64)
         return self
 
-    def take(self, rows: Any) -> IssueReport:
-        """The report's rows ``rows`` (positions), in that order; per-row arrays follow."""
+    def take(self, rows: Any, demos: Demonstrations | None = None) -> IssueReport:
+        """The report's rows ``rows`` (positions), in that order; per-row arrays follow.
+
+        Segments follow when ``demos`` (the dataset the new rows belong to) is given and all of
+        a segment's frames are kept, consecutive and in order; the others are dropped (without
+        ``demos`` all are, since their episode numbers would be unknown).
+        """
         rows = np.asarray(rows, dtype=np.int64)
         n = len(self.scores)
+        new_position = np.full(n, -1, dtype=np.int64)
+        new_position[rows] = np.arange(len(rows))
+        arrays = {k: np.asarray(v)[rows] for k, v in self.arrays.items() if len(v) == n}
         return IssueReport(
             method=self.method,
             level=self.level,
             scores=self.scores[rows],
             is_issue=self.is_issue[rows],
             info=dict(self.info),
-            arrays={k: np.asarray(v)[rows] for k, v in self.arrays.items() if len(v) == n},
+            arrays=arrays,
             summary=dict(self.summary),
             ids=None if self.ids is None else self.ids[rows],
+            segments=self._moved_segments(new_position, demos, arrays),
         )
 
-    def for_ids(self, ids: Any, *, source: Any = None) -> IssueReport:
+    def _moved_segments(
+        self, new_position: np.ndarray, demos: Demonstrations | None, arrays: dict
+    ) -> np.ndarray:
+        """The segments at their rows' new positions (see :meth:`take`).
+
+        ``arrays["segment"]`` (already moved with the rows) is renumbered to match.
+        """
+        keep = np.zeros(len(self.segments), dtype=bool)
+        moved = self.segments.copy()
+        if self.level == "frame" and demos is not None:
+            for i, (start, stop) in enumerate(
+                zip(self.segments["start"].tolist(), self.segments["stop"].tolist())
+            ):
+                pos = new_position[start:stop]
+                if len(pos) and (pos >= 0).all() and (np.diff(pos) == 1).all():
+                    keep[i] = True
+                    moved["start"][i], moved["stop"][i] = pos[0], pos[-1] + 1
+            if keep.any():
+                moved["episode"][keep] = np.asarray(demos.episode_index)[moved["start"][keep]]
+        renumber = np.full(len(self.segments) + 1, -1, dtype=np.int64)
+        renumber[np.flatnonzero(keep)] = np.arange(int(keep.sum()))
+        if "segment" in arrays:
+            of_frame = np.asarray(arrays["segment"], dtype=np.int64)
+            known = (of_frame >= 0) & (of_frame < len(self.segments))  # -1: in no segment
+            arrays["segment"] = renumber[np.where(known, of_frame, -1)]
+        return moved[keep]
+
+    def for_ids(
+        self, ids: Any, *, source: Any = None, demos: Demonstrations | None = None
+    ) -> IssueReport:
         """The rows of these ids, in their order (e.g. the frames a filter kept).
+
+        ``demos``, the dataset of those ids, lets whole segments follow (see :meth:`take`).
 
         Raises :class:`~demosift.errors.DatasetError` naming the first id the report lacks.
         """
@@ -172,10 +212,12 @@ class IssueReport:
                 f"({missing.size} of {wanted.size} missing): it scored another dataset",
                 path=source,
             )
-        return self.take(order[pos])
+        return self.take(order[pos], demos)
 
-    def reindex(self, ids: Any) -> IssueReport:
+    def reindex(self, ids: Any, demos: Demonstrations | None = None) -> IssueReport:
         """The report over exactly these ids; an id it never scored gets no score.
+
+        ``demos``, the dataset of ``ids``, lets whole segments follow (see :meth:`take`).
 
         The rows of ``ids`` the report lacks get a NaN score, ``is_issue`` False and per-row
         arrays filled with NaN (floats), -1 (integers) or False (booleans); the report's ids
@@ -218,6 +260,7 @@ class IssueReport:
             arrays=arrays,
             summary=dict(self.summary),
             ids=ids.copy(),
+            segments=self._moved_segments(target, demos, arrays),
         )
 
     def to_table(self) -> Any:

@@ -171,6 +171,8 @@ def rethreshold(report: IssueReport, threshold: float | str | ThresholdRule) -> 
         info=info,
         arrays=dict(report.arrays),
         summary=summary,
+        segments=report.segments,  # the report's own mistake segments, beside the new threshold
+        ids=report.ids,
     )
 
 

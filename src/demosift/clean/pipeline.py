@@ -129,7 +129,7 @@ class TreatScores:
         check_scores_kind(self.report, self.source)
         if self.scored is not None and self.scored is not demos and self.report.ids is not None:
             check_scores_dataset(self.report, self.scored, self.source)
-            return self.report.for_ids(demos.frame_ids, source=self.source)
+            return self.report.for_ids(demos.frame_ids, source=self.source, demos=demos)
         check_scores_dataset(self.report, demos, self.source)
         return self.report
 

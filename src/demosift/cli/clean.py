@@ -427,7 +427,7 @@ def _scores_of_input(report: Any, seen: Any, demos: Any) -> Any:
         return report
     from demosift.clean.corrections import dataset_fingerprint
 
-    full = report.reindex(demos.frame_ids)
+    full = report.reindex(demos.frame_ids, demos)
     full.info["dataset_fingerprint"] = dataset_fingerprint(demos)
     full.info["dataset_path"] = None if demos.source is None else str(Path(demos.source).resolve())
     full.info["unscored_by_earlier_steps"] = int(demos.n_frames - seen.n_frames)

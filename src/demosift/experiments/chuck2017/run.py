@@ -153,7 +153,7 @@ def _operator_datasets(
 
 def operator_report(report: Any, operator: Demonstrations) -> Any:
     """The rows of the data seed's report for one operator's frames (joined on frame ids)."""
-    sliced = report.for_ids(operator.frame_ids, source=operator.source)
+    sliced = report.for_ids(operator.frame_ids, source=operator.source, demos=operator)
     sliced.summary = {}
     return sliced
 
