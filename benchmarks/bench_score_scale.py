@@ -6,7 +6,8 @@ look in a minute or two). Add ``--backend ray`` to score on Ray as well (a local
 a private network namespace: the script re-runs itself under ``unshare -n``) and compare.
 
 Stages, each timed; the scoring stage runs in a fresh process that reports its own peak resident
-memory (``ru_maxrss``):
+memory (``VmHWM``: its own address space's peak; ``ru_maxrss`` would carry the parent's
+across fork + exec):
 
 1. **write**: ``make_demos(E, 60, state_dim=8, outlier_fraction=0.05)`` (state-only, labelled
    obstructive segments), saved as ``--format`` (robomimic-layout HDF5 by default, LeRobot v3
@@ -33,6 +34,15 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+
+def _own_peak_kb() -> int:
+    """This process's peak resident memory (VmHWM, reset by exec, unlike ru_maxrss)."""
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 
 
 def write(path: Path, n_episodes: int, format: str) -> float:
@@ -73,7 +83,7 @@ def score(path: str, out: str, backend: str) -> dict:
         "score_s": t2 - t1,
         "save_s": t3 - t2,
         "frames_per_s": demos.n_frames / (t2 - t1),
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "peak_rss_mb": _own_peak_kb() / 1024,
         "cpu_s": resource.getrusage(resource.RUSAGE_SELF).ru_utime
         + resource.getrusage(resource.RUSAGE_SELF).ru_stime,
         "auroc": float(roc_auc_score(labels, report.scores[ok])),
