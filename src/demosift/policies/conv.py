@@ -33,8 +33,14 @@ def _conv_out(size: int, kernel: int, stride: int) -> int:
 
 
 def _scaled(images: torch.Tensor) -> torch.Tensor:
-    """``B x H x W x 3`` uint8 -> ``B x 3 x H x W`` float32 in [-0.5, 0.5], a channels-last view."""
-    return images.to(torch.float32).mul(1.0 / 255.0).sub(0.5).permute(0, 3, 1, 2)
+    """``B x H x W x 3`` uint8 -> ``B x 3 x H x W`` float32 in [-0.5, 0.5], a channels-last view.
+
+    Scaled in place on one fresh copy: the same arithmetic as ``x / 255 - 0.5`` in two steps,
+    bit for bit, with one allocation instead of three (the step is memory-bound here:
+    ``benchmarks/bench_conv_ensemble.py --profile``).
+    """
+    x = images.to(torch.float32, copy=True).mul_(1.0 / 255.0).sub_(0.5)
+    return x.permute(0, 3, 1, 2)
 
 
 class ConvPolicy(Policy):

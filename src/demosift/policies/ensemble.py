@@ -23,6 +23,7 @@ from torch.func import stack_module_state
 from demosift.errors import ConfigError
 from demosift.policies.base import Policy
 from demosift.policies.config import TrainConfig
+from demosift.policies.runtime import gather_rows
 
 
 def fit_ensemble(
@@ -54,7 +55,7 @@ def fit_ensemble(
     every = max(1, iterations // 100)
     for i in range(iterations):
         rows = stacked[i]
-        obs = x[rows]
+        obs = gather_rows(x, rows)
         if config.random_shift and generators is not None:
             obs = torch.stack(
                 [
@@ -63,7 +64,7 @@ def fit_ensemble(
                 ]
             )
         pred = batched(params, buffers, obs)
-        per_model = (pred - y[rows]).square().sum(dim=-1).mean(dim=-1)
+        per_model = (pred - gather_rows(y, rows)).square().sum(dim=-1).mean(dim=-1)
         optimizer.zero_grad(set_to_none=True)
         per_model.sum().backward()
         optimizer.step()

@@ -49,6 +49,17 @@ def torch_threads(n_threads: int | None) -> Iterator[None]:
         torch.set_num_threads(previous)
 
 
+def gather_rows(x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+    """``x[rows]`` for an integer tensor ``rows`` of any shape: rows copied, bit for bit.
+
+    ``index_select`` on the flattened rows, reshaped: on CPU it copies whole rows where
+    advanced indexing copies element by element (uint8 image minibatches of 64 x 64 x 64 x 3:
+    0.08 ms vs 1.05 ms on this project's CPU, a fifth of a conv model's step).
+    """
+    flat = x.index_select(0, rows.reshape(-1))
+    return flat.reshape(*rows.shape, *x.shape[1:])
+
+
 def as_tensor(values: np.ndarray) -> torch.Tensor:
     """A CPU tensor sharing memory with ``values`` where possible (float64 becomes float32).
 

@@ -29,7 +29,7 @@ import torch
 from demosift.errors import ConfigError, DatasetError
 from demosift.policies.base import Policy
 from demosift.policies.config import DEFAULT_NUM_THREADS, TrainConfig
-from demosift.policies.runtime import as_tensor, torch_threads
+from demosift.policies.runtime import as_tensor, gather_rows, torch_threads
 
 Backend = Literal["ensemble", "sequential"]
 BACKENDS = ("ensemble", "sequential")
@@ -134,10 +134,10 @@ def _fit_one(
     policy.train()
     for i in range(iterations):
         rows = schedule[i]
-        obs = x[rows]
+        obs = gather_rows(x, rows)
         if config.random_shift and generator is not None:
             obs = policy.augment(obs, config.random_shift, generator)
-        loss = squared_error(policy(obs), y[rows]).mean()
+        loss = squared_error(policy(obs), gather_rows(y, rows)).mean()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -253,7 +253,9 @@ def predict_rows(
     policy.eval()
     try:
         idx = torch.as_tensor(np.asarray(rows, dtype=np.int64), device=x.device)
-        parts = [policy(x[idx[i : i + batch_size]]) for i in range(0, len(idx), batch_size)]
+        parts = [
+            policy(gather_rows(x, idx[i : i + batch_size])) for i in range(0, len(idx), batch_size)
+        ]
     finally:
         policy.train(was_training)
     if not parts:
