@@ -119,3 +119,23 @@ def test_median_needs_random_pairs(samples):
 
     with pytest.raises(ConfigError, match="threshold_pairs"):
         knn_coherence_graph(samples, threshold="median", threshold_pairs=0)
+
+
+def test_knn_search_in_row_blocks_on_a_backend_equals_one_search():
+    from demosift.stats.ks_graph import knn_pairs
+
+    points, _ = planted_point_sets(300, seed=2)
+    emb = episode_embedding(points)
+    here = knn_pairs(emb, 10, seed=0)
+    assert len(here[0]) >= 300 * 10 // 2
+    two_workers = LocalBackend(n_jobs=2)  # tasks in worker processes, as on Ray
+    there = knn_pairs(emb, 10, seed=0, backend=two_workers, block_rows=37)  # 9 blocks
+    for a, b in zip(here, there):
+        np.testing.assert_array_equal(a, b)
+    rows = np.array([5, 17, 250, 251])
+    some = knn_pairs(emb, 30, seed=0, rows=rows)
+    some_there = knn_pairs(emb, 30, seed=0, rows=rows, backend=two_workers, block_rows=3)
+    for a, b in zip(some, some_there):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(Exception, match="block_rows"):
+        knn_pairs(emb, 10, backend=two_workers, block_rows=0)

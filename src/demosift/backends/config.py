@@ -1,7 +1,9 @@
-"""Where a command's heavy work runs, as a configuration: :class:`ExecutionConfig`.
+"""Where a command's heavy work runs, as configurations.
 
-The ``score`` and ``clean`` commands take it (``--backend``, ``--ray-address``, ``--device``);
-the library takes the same values as ``backend=`` / ``device=`` arguments.
+:class:`ClusterConfig` (``--backend``, ``--ray-address``): which machines run the tasks;
+``demosift reproduce chuck2017`` takes it. :class:`ExecutionConfig` adds ``--device`` (where fold
+models train and predict); the ``score`` and ``clean`` commands take it. The library takes the
+same values as ``backend=`` / ``device=`` arguments.
 """
 
 from __future__ import annotations
@@ -17,14 +19,14 @@ DEVICES = ("cpu", "cuda", "auto")
 
 
 @dataclass(frozen=True)
-class ExecutionConfig(Config):
-    """Where fold training, prediction and the KS tests run."""
+class ClusterConfig(Config):
+    """Which machines run the tasks: this one (joblib) or a Ray cluster."""
 
     backend: str = field(
         default="local",
         metadata=option(
             "--backend",
-            help="local (this machine) or ray (a Ray cluster; pip install 'demosift[ray]').",
+            help="local (this machine) or ray (a Ray cluster; pip install 'demosift\\[ray]').",
         ),
     )
     ray_address: str | None = field(
@@ -36,10 +38,6 @@ class ExecutionConfig(Config):
             type=str | None,
         ),
     )
-    device: str = field(
-        default="cpu",
-        metadata=option("--device", help="Where fold models train and predict: cpu, cuda or auto."),
-    )
 
     def __post_init__(self) -> None:
         if self.backend not in BACKEND_NAMES:
@@ -49,6 +47,25 @@ class ExecutionConfig(Config):
             )
         if self.ray_address is not None and self.backend != "ray":
             raise ConfigError("--ray-address needs --backend ray")
+
+    def make_backend(self) -> Backend:
+        """The backend (a :class:`~demosift.backends.RayBackend` connects on first use)."""
+        if self.backend == "ray":
+            return get_backend("ray", address=self.ray_address)
+        return get_backend("local")
+
+
+@dataclass(frozen=True)
+class ExecutionConfig(ClusterConfig):
+    """Where fold training, prediction and the KS tests run."""
+
+    device: str = field(
+        default="cpu",
+        metadata=option("--device", help="Where fold models train and predict: cpu, cuda or auto."),
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
         if self.device not in DEVICES and not str(self.device).startswith("cuda:"):
             raise ConfigError(
                 f"--device must be cpu, cuda, cuda:N or auto, got {self.device!r}."

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.table import Table
@@ -20,8 +21,11 @@ def register(app: typer.Typer) -> None:
     app.command("demo")(demo)
 
 
-def run_and_report(config, out: Path, cache: Path) -> dict:
-    """Run a Chuck et al. configuration with a progress bar, write the report, print tables."""
+def run_and_report(config, out: Path, cache: Path, backend: Any = "local") -> dict:
+    """Run a Chuck et al. configuration with a progress bar, write the report, print tables.
+
+    ``backend`` runs the experiment's jobs (:func:`~demosift.experiments.run_chuck2017`).
+    """
     from demosift.cli import console
     from demosift.experiments.chuck2017 import run_chuck2017
     from demosift.experiments.chuck2017_report import (
@@ -33,7 +37,7 @@ def run_and_report(config, out: Path, cache: Path) -> dict:
 
     start = time.perf_counter()
     with progress_bar("simulate, clean, train, evaluate") as progress:
-        results = run_chuck2017(config, cache_dir=cache, progress=progress)
+        results = run_chuck2017(config, cache_dir=cache, progress=progress, backend=backend)
     summary = write_report(results, out)
     table = Table(
         title=f"Success on {config.n_test_states} test states "

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from demosift.backends.config import ClusterConfig
 from demosift.cli.options import with_configs
 from demosift.cli.reproduce import ProtocolOptions, cache_option, out_option, reproduce_app
 
@@ -14,7 +15,7 @@ def register(app: typer.Typer) -> None:
     reproduce_app.command("chuck2017")(chuck2017)
 
 
-@with_configs(protocol=ProtocolOptions)
+@with_configs(protocol=ProtocolOptions, cluster=ClusterConfig)
 def chuck2017(
     out: Path = out_option("report/chuck2017"),
     scale: str = typer.Option("paper", help="Preset: paper (8 x 60), demo (small) or tiny."),
@@ -23,11 +24,20 @@ def chuck2017(
     cache: Path = cache_option(),
     *,
     protocol: ProtocolOptions,
+    cluster: ClusterConfig,
 ) -> None:
-    """Run the paper's treatments per operator, evaluate on the test states, write a report."""
+    """Run the paper's treatments per operator, evaluate on the test states, write a report.
+
+    With --backend ray the jobs (treat, train and evaluate one operator) run on a Ray cluster.
+    """
     from demosift.cli.demo import run_and_report
     from demosift.experiments.chuck2017 import Chuck2017Config
 
     changes = {"policy": policy, "image_size": image_size, **protocol.changes()}
     config = Chuck2017Config.preset(scale, **{k: v for k, v in changes.items() if v is not None})
-    run_and_report(config, out, cache if cache is not None else out / "cache")
+    backend = "local" if cluster.backend == "local" else cluster.make_backend()
+    try:
+        run_and_report(config, out, cache if cache is not None else out / "cache", backend=backend)
+    finally:
+        if backend != "local":
+            backend.close()  # a Ray instance this command started; a cluster it joined stays

@@ -66,6 +66,8 @@ DEFAULT_NEIGHBORS = 10
 DEFAULT_GRID = 8
 #: Pairs per task on a distributed backend.
 DEFAULT_BLOCK_PAIRS = 250_000
+#: Query rows per nearest-neighbour task on a distributed backend.
+DEFAULT_BLOCK_ROWS = 20_000
 
 
 # ------------------------------------------------------------------------------ packed samples
@@ -295,14 +297,18 @@ def knn_pairs(
     n_components: int = 16,
     seed: int = 0,
     rows: np.ndarray | None = None,
+    backend: str | Backend = "local",
+    block_rows: int = DEFAULT_BLOCK_ROWS,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Unique pairs ``(i, j)``, ``i < j``, joining each row to its ``n_neighbors`` nearest rows.
 
     Euclidean distance after a PCA to ``n_components`` (a k-d tree is fast at that size).
-    ``rows``: only these rows' neighbours (all rows are candidates).
+    ``rows``: only these rows' neighbours (all rows are candidates). On a backend that runs
+    tasks out of process the queries go in blocks of ``block_rows`` rows, each task building
+    the same k-d tree from the projected embedding (sent once) and querying its block: a row's
+    neighbours do not depend on the other rows queried, so the pairs are those of one query.
     """
     from sklearn.decomposition import PCA
-    from sklearn.neighbors import NearestNeighbors
 
     e = len(embedding)
     k = int(min(n_neighbors, e - 1))
@@ -312,15 +318,41 @@ def knn_pairs(
     dims = int(min(n_components, z.shape[1], e))
     if dims < z.shape[1]:
         z = PCA(n_components=dims, svd_solver="randomized", random_state=seed).fit_transform(z)
-    index = NearestNeighbors(n_neighbors=k + 1, algorithm="kd_tree").fit(z)
+    z = np.ascontiguousarray(z)
     query = np.arange(e) if rows is None else np.asarray(rows, dtype=np.int64)
     if len(query) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    _, nbr = index.kneighbors(z[query])
+    if int(block_rows) < 1:
+        raise ConfigError(f"block_rows must be >= 1, got {block_rows}")
+    runner = get_backend(backend)
+    if getattr(runner, "in_process", False):
+        nbr = _nearest(z, query, k)
+    else:
+        handle = runner.put(z)
+        cuts = range(0, len(query), int(block_rows))
+        memory = int(3 * z.nbytes + 16 * (k + 1) * int(block_rows) + (256 << 20))
+        parts = runner.map(
+            _knn_task, [(handle, query[c : c + block_rows], k) for c in cuts], memory=memory
+        )
+        nbr = np.concatenate(parts)
     first = np.repeat(query, nbr.shape[1])
     second = nbr.reshape(-1)
     keep = first != second
     return _unique_pairs(first[keep], second[keep], e)
+
+
+def _nearest(z: np.ndarray, query: np.ndarray, k: int) -> np.ndarray:
+    """The ``k + 1`` nearest rows of ``z`` (itself included) of each row in ``query``."""
+    from sklearn.neighbors import NearestNeighbors
+
+    index = NearestNeighbors(n_neighbors=k + 1, algorithm="kd_tree").fit(z)
+    return index.kneighbors(z[query], return_distance=False)
+
+
+def _knn_task(payload: tuple) -> np.ndarray:
+    """A backend task: the nearest rows of one block of query rows (payload: z handle, rows, k)."""
+    handle, rows, k = payload
+    return _nearest(Backend.get(handle), rows, k)
 
 
 def random_pairs(n: int, n_pairs: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -485,7 +517,7 @@ def knn_coherence_graph(
     clock["threshold"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     emb = episode_embedding(packed, grid)
-    kf, ks = knn_pairs(emb, n_neighbors, seed=seed)
+    kf, ks = knn_pairs(emb, n_neighbors, seed=seed, backend=runner)
     clock["neighbours"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     tested: dict[str, Any] = {"random": len(rf)}
@@ -504,7 +536,9 @@ def knn_coherence_graph(
     outside = np.concatenate([np.asarray(s) for s in sets[1:]]) if len(sets) > 1 else []
     if verify > 0 and len(outside):
         t1 = time.perf_counter()
-        vf, vs = knn_pairs(emb, n_neighbors + verify, seed=seed, rows=np.asarray(outside))
+        vf, vs = knn_pairs(
+            emb, n_neighbors + verify, seed=seed, rows=np.asarray(outside), backend=runner
+        )
         before = len(first)
         first, second, stat = _merge(first, second, stat, vf, vs, None, e, test)
         tested["verify"] = len(first) - before
