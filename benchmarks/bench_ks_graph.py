@@ -12,6 +12,11 @@ figure): :func:`~demosift.stats.ks_graph.knn_coherence_graph` (10 neighbours,
 and up to ``--exact-up-to`` episodes the all-pairs filter too (``ks2d_pairwise``, 1 thread):
 its time, the ratio, and the adjusted Rand index of the two partitions into candidate sets
 (1 = identical sets).
+
+``--knn-search``: only the graph's nearest-neighbour search (``knn_pairs``, 10 neighbours) at
+each size, on the driver and in ``--blocks`` row blocks on 2 worker processes
+(``LocalBackend(n_jobs=2)``, what a Ray cluster runs as tasks), two interleaved rounds: wall
+times, the driver's CPU, the ratio, and whether the pairs are identical.
 """
 
 from __future__ import annotations
@@ -72,13 +77,50 @@ def run(n: int, exact: bool, seed: int) -> dict:
     return row
 
 
+def knn_search(n: int, seed: int, blocks: int) -> None:
+    import numpy as np
+
+    from demosift.backends import LocalBackend
+    from demosift.data.synthetic import planted_point_sets
+    from demosift.stats.ks_graph import episode_embedding, knn_pairs
+
+    def cpu() -> float:
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        return usage.ru_utime + usage.ru_stime
+
+    points, _ = planted_point_sets(n, seed=seed)
+    emb = episode_embedding(points)
+    workers = LocalBackend(n_jobs=2)
+    knn_pairs(emb[:2000], 10, backend=workers, block_rows=1000)  # start the worker processes
+    for rnd in range(2):
+        wall, c = time.perf_counter(), cpu()
+        here = knn_pairs(emb, 10, seed=seed)
+        wall, c = time.perf_counter() - wall, cpu() - c
+        wall2 = time.perf_counter()
+        there = knn_pairs(emb, 10, seed=seed, backend=workers, block_rows=-(-n // blocks))
+        wall2 = time.perf_counter() - wall2
+        same = all(np.array_equal(a, b) for a, b in zip(here, there))
+        print(
+            f"E={n:,} round {rnd + 1}: driver {wall:.1f} s wall ({c:.1f} s CPU), "
+            f"{blocks} blocks on 2 workers {wall2:.1f} s wall: x{wall / wall2:.2f}; "
+            f"{len(here[0]):,} pairs, identical: {same}",
+            flush=True,
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="1000,10000,100000")
     parser.add_argument("--exact-up-to", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--knn-search", action="store_true")
+    parser.add_argument("--blocks", type=int, default=8)
     args = parser.parse_args()
+    if args.knn_search:
+        for n in (int(s) for s in args.sizes.split(",")):
+            knn_search(n, args.seed, args.blocks)
+        return
     if args.child:
         print(json.dumps(run(args.child, args.child <= args.exact_up_to, args.seed)))
         return

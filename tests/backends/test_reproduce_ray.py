@@ -3,7 +3,8 @@
 A tiny run locally, then the same configuration with its jobs on a Ray instance inside a
 private network namespace (see ``ray_netns.py``). The Ray run starts from the local run's
 simulated datasets and scores (the cache), so what it recomputes is exactly the jobs the backend
-runs: treat, train and evaluate each operator. About 1-3 minutes on 2 loaded cores.
+runs: treat, train and evaluate each operator. About 30 s on a quiet machine, 1-3 minutes on 2
+loaded cores.
 """
 
 from __future__ import annotations
@@ -24,9 +25,20 @@ def _run(argv: list[str]) -> None:
         assert exc.code in (0, None), exc
 
 
-def _results(out) -> dict:
+def _untimed(value):
+    """``value`` without its timings (``*_seconds``), which differ between any two runs."""
+    if isinstance(value, dict):
+        return {k: _untimed(v) for k, v in value.items() if not k.endswith("seconds")}
+    if isinstance(value, list):
+        return [_untimed(v) for v in value]
+    return value
+
+
+def _results(out) -> str:
+    """Every number of a report but its timings, as canonical JSON (NaN equals NaN there)."""
     results = json.loads((out / "results.json").read_text())
-    return {key: results[key] for key in ("runs", "operators", "expert", "config")}
+    kept = {key: results[key] for key in ("runs", "operators", "expert", "config")}
+    return json.dumps(_untimed(kept), sort_keys=True)
 
 
 def test_reproduce_chuck2017_on_ray_equals_local(request, tmp_path):
@@ -36,6 +48,7 @@ def test_reproduce_chuck2017_on_ray_equals_local(request, tmp_path):
     import ray
 
     common = ["reproduce", "chuck2017", "--scale", "tiny", "--jobs", "1"]
+    common += ["--treatments", "baseline,lcc", "--cutoff-sweep", ""]  # scored, then trained
     _run([*common, "-o", str(tmp_path / "local")])
     cache = tmp_path / "ray-cache"
     shutil.copytree(tmp_path / "local" / "cache", cache)
@@ -56,7 +69,9 @@ def test_reproduce_chuck2017_on_ray_equals_local(request, tmp_path):
         _run([*common, "-o", str(tmp_path / "ray"), "--cache", str(cache), "--backend", "ray"])
     finally:
         ray.shutdown()
-    assert _results(tmp_path / "ray") == _results(tmp_path / "local")
+    local, remote = _results(tmp_path / "local"), _results(tmp_path / "ray")
+    assert '"training_error"' in local and '"successes"' in local
+    assert remote == local
     assert len(sorted(cache.rglob("job_*.json"))) == 2
 
 
