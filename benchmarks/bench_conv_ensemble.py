@@ -201,7 +201,7 @@ def profile(steps: int) -> None:
         "convolution (forward + backward)": ("convolution", "mkldnn_convolution"),
         "fully connected (mm, addmm)": ("aten::mm", "aten::addmm"),
         "input: gather rows, uint8 -> float, scale": ("index", "to_copy", "copy_", "mul", "sub"),
-        "Adam": ("adam",),
+        "Adam (fused kernel, step and zero_grad)": ("adam",),
         "elementwise (relu, tanh, loss, grads)": (
             "threshold",
             "clamp",
