@@ -73,8 +73,10 @@ class ConvPolicy(Policy):
     obs_key = "image"
     # Convolution is compute- and cache-bound on CPU: training the K fold models one after
     # another measured faster than the batched ensemble (ensemble 0.72x and 0.92x of sequential
-    # speed in two runs of benchmarks/bench_crossval.py; 2 joblib workers 0.55-0.71x), unlike
-    # the small MLP, whose ensemble is 2.4-6.3x faster.
+    # speed in two runs of benchmarks/bench_crossval.py; 2 joblib workers 0.55-0.71x; in
+    # benchmarks/bench_conv_ensemble.py 1.10-1.13x the old step against sequential's 1.30-1.43x,
+    # and vmap's grouped convolution 0.43x), unlike the small MLP, whose ensemble is 2.4-6.3x
+    # faster.
     preferred_backend = "sequential"
 
     def __init__(
