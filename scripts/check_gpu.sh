@@ -43,10 +43,10 @@ export PYTHONPATH="$PWD/src${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
 "$PY" -c "import sys, torch; sys.exit(0 if torch.cuda.is_available() else 'torch sees no CUDA GPU here')" || exit 2
 {
     echo "== gpu tests"
-    timeout 240 "$PY" -m pytest -q -p no:cacheprovider -m gpu -rs tests/policies/test_policy_gpu.py
+    timeout 150 "$PY" -m pytest -q -p no:cacheprovider -m gpu -rs tests/policies/test_policy_gpu.py
     tests=$?
     echo "== CPU vs CUDA"
-    timeout 240 "$PY" scripts/check_gpu.py
+    timeout 150 "$PY" scripts/check_gpu.py
     table=$?
     echo "== gpu tests exit $tests, table exit $table"
     exit $((tests != 0 || table != 0))
