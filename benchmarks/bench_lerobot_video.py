@@ -7,7 +7,8 @@ Builds a 10,000-frame LeRobot v3 dataset of 96 x 96 x 3 video (100 episodes of 1
 10 fps, AV1 with LeRobot's encoder settings: ``libsvtav1``, ``yuv420p``, ``g=2``, ``crf=30``,
 preset 12, every episode starting on a keyframe, as LeRobot writes them). The frames are a
 rendered scene: a disc moving over a gradient, with mild sensor noise. Then, each in a fresh
-process reporting its own peak resident memory (``ru_maxrss``):
+process reporting its own peak resident memory (``VmHWM`` from ``/proc/self/status``; a child's
+``ru_maxrss`` can carry its parent's peak across fork + exec):
 
 * ``rewrite``   load lazily and write it back unchanged (every episode copied packet by packet);
 * ``remove``    load, remove 3 frames inside every 10th episode and join the rest (those
@@ -16,7 +17,10 @@ process reporting its own peak resident memory (``ru_maxrss``):
 * ``png``       load and write with ``video=False`` (PNG in parquet, demosift's old behaviour);
 * ``pass``      a lazy pass over every frame, episode by episode (what a scorer reads);
 * ``eager``     ``load(lazy=False)``: every frame decoded into memory, for contrast;
-* ``score``     (``--score``) ``LowConfidenceCorrection`` with the conv policy on the lazy data.
+* ``score``     (``--score``) ``LowConfidenceCorrection`` with the conv policy on the lazy data
+                (3 folds per operator, 4 operators: 12 fold models, 50 steps each);
+* ``score1``    (``--score``) the same with ``group_by=None``: one group, so the fold trainer
+                holds all 10,000 frames (276 MB as uint8) at once, the worst case.
 
 Printed: bytes of the mp4 files after / before, seconds, peak RSS in MB (a bare
 ``import demosift`` is printed as the floor). Absolute times depend on the machine's load.
@@ -83,7 +87,7 @@ def child(task: str, source: Path, work: Path) -> dict:
     """One measurement in this (fresh) process."""
     import demosift
 
-    floor = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    floor = _peak_mb()
     start = time.perf_counter()
     out: dict = {"task": task, "import_mb": floor}
     if task == "import":
@@ -126,16 +130,30 @@ def child(task: str, source: Path, work: Path) -> dict:
         out["checksum"] = total
     elif task == "eager":
         demosift.load(source, lazy=False)
-    elif task == "score":
+    elif task in ("score", "score1"):
         from demosift.clean import LowConfidenceCorrection
 
         demos = demosift.load(source)
-        LowConfidenceCorrection(
-            n_folds=3, make_policy="conv", train_kwargs={"iterations": 50}, seed=0
+        report = LowConfidenceCorrection(
+            n_folds=3,
+            make_policy="conv",
+            train_kwargs={"iterations": 50},
+            seed=0,
+            group_by="operator" if task == "score" else None,
         ).score(demos)
+        out["scores_sum"] = float(np.nansum(report.scores))
     out["seconds"] = time.perf_counter() - start
-    out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["peak_mb"] = _peak_mb()
     return out
+
+
+def _peak_mb() -> float:
+    """This process's peak resident memory (``VmHWM``), in MB."""
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # pragma: no cover
 
 
 def main() -> None:
@@ -154,7 +172,7 @@ def main() -> None:
         source = tmp / "source"
         start = time.perf_counter()
         env = {"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin", "SVT_LOG": "1"}
-        # every step in a fresh process: ru_maxrss survives exec, so the parent stays small
+        # every step in a fresh process, which reports its own VmHWM
         subprocess.run(
             [sys.executable, __file__, "--child", f"make:{n_episodes}:{length}", str(source), "-"],
             env=env,
@@ -170,7 +188,7 @@ def main() -> None:
         )
         tasks = ["import", "rewrite", "remove", "split", "png", "pass", "eager"]
         if args.score:
-            tasks.append("score")
+            tasks += ["score", "score1"]
         print(
             f"{'task':8} {'mp4 after/before':>17} {'dir after/before':>17} {'s':>7} {'peak MB':>8}"
         )

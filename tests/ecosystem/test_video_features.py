@@ -154,6 +154,30 @@ def test_video_is_decoded_one_episode_at_a_time(video_dataset, monkeypatch):
     assert calls == [sl.stop - sl.start]  # one episode, not the file
     demos.observations["image"][sl.start + 2 : sl.stop]
     assert len(calls) == 1  # served from the cache
+    # a whole episode read is decoded afresh and not kept: a pass over the dataset holds one
+    # episode at a time, not the cache's worth
+    other = demos.episode_slices()[1]
+    lerobot_video._CACHE._items.clear()
+    lerobot_video._CACHE._bytes = 0
+    whole = demos.observations["image"][other]
+    assert calls[-1] == len(whole) and lerobot_video._CACHE._bytes == 0
+    demos.observations["image"][other.start]  # a partial read: cached again
+    assert lerobot_video._CACHE._bytes == whole.nbytes
+
+
+def test_lazy_video_scores_equal_the_eager_path(video_dataset):
+    """Scoring decodes a group's frames from the lazy source: the same numbers as in memory."""
+    from demosift.clean import LowConfidenceCorrection
+
+    _, root = video_dataset
+    method = LowConfidenceCorrection(
+        n_folds=2, make_policy="conv", train_kwargs={"iterations": 15}, seed=3
+    )
+    lazy = method.score(demosift.load(root))
+    eager = method.score(demosift.load(root, lazy=False))
+    assert np.isfinite(lazy.scores).all()
+    assert np.array_equal(lazy.scores, eager.scores)
+    assert np.array_equal(lazy.arrays["heldout_predictions"], eager.arrays["heldout_predictions"])
 
 
 def test_lazy_false_decodes_everything(video_dataset):

@@ -33,8 +33,12 @@ def _conv_out(size: int, kernel: int, stride: int) -> int:
 
 
 def _scaled(images: torch.Tensor) -> torch.Tensor:
-    """``B x H x W x 3`` uint8 -> ``B x 3 x H x W`` float32 in [-0.5, 0.5], a channels-last view."""
-    return images.to(torch.float32).mul(1.0 / 255.0).sub(0.5).permute(0, 3, 1, 2)
+    """``B x H x W x 3`` uint8 -> ``B x 3 x H x W`` float32 in [-0.5, 0.5], a channels-last view.
+
+    Scaled in place on the one float copy: a 1,024-frame prediction batch of 96 x 96 images is
+    113 MB as float32, and out-of-place arithmetic held three such copies at once.
+    """
+    return images.to(torch.float32, copy=True).mul_(1.0 / 255.0).sub_(0.5).permute(0, 3, 1, 2)
 
 
 class ConvPolicy(Policy):

@@ -240,15 +240,31 @@ def training_frames(policy: Policy, demos: Any) -> tuple[torch.Tensor, torch.Ten
     return x, y
 
 
+#: A prediction batch's float32 input stays under this many bytes: 1,024 frames of 96 x 96 x 3
+#: images are 113 MB as float32, the largest allocation of scoring an image dataset.
+EVAL_BATCH_BYTES = 32 << 20
+
+
+def eval_batch_rows(batch_size: int, frame_shape: Sequence[int]) -> int:
+    """Rows per prediction batch: ``batch_size``, fewer where frames are large (images).
+
+    At most :data:`EVAL_BATCH_BYTES` of float32 input per batch, at least one frame.
+    """
+    per_frame = 4 * int(np.prod(frame_shape, dtype=np.int64))
+    return max(1, min(int(batch_size), EVAL_BATCH_BYTES // max(per_frame, 1)))
+
+
 @torch.no_grad()
 def predict_rows(
     policy: Policy, x: torch.Tensor, rows: np.ndarray, batch_size: int = 1024
 ) -> torch.Tensor:
     """The policy's controls for rows of ``x`` (eval mode, no gradients), as a tensor.
 
-    The policy's train/eval mode is restored afterwards. ``x``, the policy and the result share
-    one device.
+    ``batch_size`` rows per forward pass at most, fewer for large frames
+    (:func:`eval_batch_rows`). The policy's train/eval mode is restored afterwards. ``x``, the
+    policy and the result share one device.
     """
+    batch_size = eval_batch_rows(batch_size, x.shape[1:])
     was_training = policy.training
     policy.eval()
     try:

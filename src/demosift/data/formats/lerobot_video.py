@@ -311,20 +311,27 @@ class VideoEpisode:
         """Each frame's time in the file (seconds)."""
         return self.from_timestamp + self.timestamps
 
-    def _frames(self) -> np.ndarray:
+    def _frames(self, *, keep: bool = True) -> np.ndarray:
+        """The decoded episode, from the cache, or decoded (and cached when ``keep``)."""
         key = (self.path, self.video.stamp, self.from_timestamp, len(self))
         frames = _CACHE.get(key)
         if frames is None:
             frames = decode_range(self.path, self.times, self.tolerance_s, label=self._label)
             frames.flags.writeable = False
-            _CACHE.put(key, frames)
+            if keep:
+                _CACHE.put(key, frames)
         return frames
 
     def __getitem__(self, index: Any) -> np.ndarray:
-        return self._frames()[index]
+        # A read of the whole episode is not cached: whoever asked holds every frame already,
+        # and a pass over a dataset (gathering a group's frames for training, writing it out)
+        # then holds one episode at a time instead of CACHE_BYTES more. Partial reads (frame by
+        # frame, batches across episode ends) are cached.
+        whole = isinstance(index, slice) and range(*index.indices(len(self))) == range(len(self))
+        return self._frames(keep=not whole)[index]
 
     def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
-        frames = np.array(self._frames())
+        frames = np.array(self._frames(keep=False))
         return frames if dtype is None else frames.astype(dtype)
 
     def copyable_run(self, start: int, stop: int, fps: float) -> tuple[int, int, int] | None:
