@@ -25,7 +25,7 @@ from tests.shared_paths import LEROBOT_FIXTURES
 
 import demosift
 from demosift.data.formats import lerobot_stats
-from demosift.data.formats.lerobot import FRAME_ID_FEATURE
+from demosift.data.formats.lerobot import EPISODE_ID_FEATURE, FRAME_ID_FEATURE
 from demosift.data.frames import ConcatFrames
 from demosift.errors import DatasetError, FormatError, MissingDependencyError
 
@@ -149,8 +149,10 @@ def test_write_back_matches_lerobot_layout(tmp_path, name, assert_same):
     assert set(info) == set(reference_v3)  # the keys LeRobot v3.0 writes
     for key in ("robot_type", "total_episodes", "total_frames", "total_tasks", "fps", "splits"):
         assert info[key] == src_info[key], key
-    # demosift adds one declared int64 feature, the stable frame ids; the rest is LeRobot's
-    assert info["features"].pop(FRAME_ID_FEATURE) == {"dtype": "int64", "shape": [1], "names": None}
+    # demosift adds two declared int64 features, the stable frame ids and each frame's episode
+    # id (lerobot's tools keep frame columns, not meta/episodes'); the rest is LeRobot's
+    for feature in (FRAME_ID_FEATURE, EPISODE_ID_FEATURE):
+        assert info["features"].pop(feature) == {"dtype": "int64", "shape": [1], "names": None}
     assert info["features"] == src_info["features"]
     if name == "images_parquet":
         assert info == src_info
@@ -163,9 +165,10 @@ def test_write_back_matches_lerobot_layout(tmp_path, name, assert_same):
         assert written.get(f.name) == f.type, f.name
     data_schema = pq.read_schema(out / "data/chunk-000/file-000.parquet")
     ref_data = pq.read_schema(sorted((src / "data/chunk-000").glob("*.parquet"))[0])
-    ours = [(f.name, f.type) for f in data_schema if f.name != FRAME_ID_FEATURE]
+    ids = (FRAME_ID_FEATURE, EPISODE_ID_FEATURE)
+    ours = [(f.name, f.type) for f in data_schema if f.name not in ids]
     assert ours == [(f.name, f.type) for f in ref_data]
-    assert data_schema.field(FRAME_ID_FEATURE).type == pa.int64()
+    assert all(data_schema.field(f).type == pa.int64() for f in ids)
     back = demosift.load(out)
     attrs = json.loads(json.dumps(demos.attrs))
     attrs["lerobot"]["codebase_version"] = "v3.0"  # what was written (v2.1 is read only)
@@ -176,7 +179,7 @@ def test_stats_match_the_fixtures_statistics(tmp_path):
     out = demosift.load(V3).save(tmp_path / "out")
     ours = json.loads((out / "meta/stats.json").read_text())
     theirs = json.loads((V3 / "meta/stats.json").read_text())
-    assert set(ours) == set(theirs) | {FRAME_ID_FEATURE}
+    assert set(ours) == set(theirs) | {FRAME_ID_FEATURE, EPISODE_ID_FEATURE}
     for feature, stats in theirs.items():
         assert set(ours[feature]) == set(stats) == set(lerobot_stats.STAT_KEYS)
         for k, value in stats.items():

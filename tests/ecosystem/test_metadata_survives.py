@@ -8,6 +8,7 @@ import warnings
 
 import h5py
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from tests.shared_paths import LEROBOT_FIXTURES
@@ -115,6 +116,43 @@ def test_operator_survives_losing_demosift_metadata(tmp_path):
     assert np.array_equal(back.frame_ids, demos.frame_ids)
     assert [m["operator"] for m in back.episode_meta] == [m["operator"] for m in demos.episode_meta]
     assert "demosift.operator" not in back.annotations
+
+
+def test_episode_ids_and_split_parents_survive_losing_demosift_metadata(tmp_path):
+    from demosift.data.gaps import remove_frames
+
+    demos = make_demos(6, 12, n_operators=2, seed=1, control_hz=10).select([1, 3, 4, 5])
+    remove = np.zeros(demos.n_frames, dtype=bool)
+    remove[demos.episode_starts[1] + 5 : demos.episode_starts[1] + 7] = True  # split episode 3
+    split = remove_frames(demos, remove, gaps="split")
+    assert any("parent_episode_id" in m for m in split.episode_meta)
+    out = split.save(tmp_path / "lr")
+    _strip_demosift_metadata(out)
+    with pytest.warns(DatasetWarning, match="edited by another tool"):
+        back = demosift.load(out)
+    # the ids are the written ones, not positions (lerobot renumbers episodes 0..)
+    assert np.array_equal(back.episode_ids, split.episode_ids)
+    assert not np.array_equal(back.episode_ids, np.arange(back.n_episodes))
+    assert np.array_equal(back.frame_ids, split.frame_ids)
+    for ours, theirs in zip(back.episode_meta, split.episode_meta):
+        for key in ("parent_episode_id", "parent_frames", "operator"):
+            assert ours.get(key) == theirs.get(key), key
+    assert not {k for k in back.annotations if k.startswith("demosift.")}
+
+
+def test_ids_repeated_by_a_merge_are_replaced_and_said(tmp_path):
+    out = make_demos(3, 10, seed=1, control_hz=10).save(tmp_path / "lr")
+    _strip_demosift_metadata(out)
+    path = out / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    for name in ("demosift.frame_id", "demosift.episode_id"):
+        i = table.column_names.index(name)
+        table = table.set_column(i, name, pa.array(np.zeros(table.num_rows, dtype=np.int64)))
+    pq.write_table(table, path)  # what merging two datasets of separate origins gives
+    with pytest.warns(DatasetWarning, match="frame ids repeat"):
+        back = demosift.load(out)
+    assert np.array_equal(back.frame_ids, np.arange(back.n_frames))
+    assert np.array_equal(back.episode_ids, np.arange(3))
 
 
 def test_a_lost_metadata_file_alone_is_an_error(tmp_path):

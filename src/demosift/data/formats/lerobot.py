@@ -30,8 +30,13 @@ other features             -> ``annotations[<name>]`` (e.g. ``next.reward``)
                               (``episode_000007``) are added to each episode's metadata
 ``demosift.frame_id``       <-> ``frame_ids`` (an int64 feature; absent -> ``arange``)
 ``demosift/episode_id``    <-> ``episode_ids`` (a column of ``meta/episodes``; absent ->
-                              ``arange``). LeRobot's own ``index``, ``episode_index`` and
+                              the frames' ``demosift.episode_id``; absent -> ``arange``).
+                              LeRobot's own ``index``, ``episode_index`` and
                               ``frame_index`` stay contiguous ``0..`` as its loader needs.
+``demosift.parent_episode_id``, ``demosift.parent_frames``
+                           <-> a split part's ``parent_episode_id`` / ``parent_frames`` (per
+                              frame, so they survive lerobot's ``delete_episodes`` and
+                              ``split_dataset``, which drop the ``demosift/meta`` column)
 ``timestamp``, ``frame_index``, ``index``, ``task_index`` are rebuilt on writing; timestamps
 that do not equal ``frame_index / fps`` are kept as the annotation ``source_timestamp``.
 
@@ -85,6 +90,15 @@ DEMOSIFT_FORMAT_VERSION = 1
 STANDARD_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 FRAME_ID_FEATURE = "demosift.frame_id"
 """Data column (declared in ``info.json``'s features) holding each frame's stable id."""
+EPISODE_ID_FEATURE = "demosift.episode_id"
+"""Data column: each frame's episode's stable id (lerobot's tools keep frame columns but drop
+``meta/episodes``' demosift columns and renumber episodes)."""
+PARENT_EPISODE_FEATURE = "demosift.parent_episode_id"
+"""Data column: the episode a split part came from (``parent_episode_id``), -1 for none."""
+PARENT_FRAMES_FEATURE = "demosift.parent_frames"
+"""Data column: ``[start, stop)`` of the part's frames within its parent, ``[-1, -1]`` for none."""
+ID_FEATURES = (FRAME_ID_FEATURE, EPISODE_ID_FEATURE, PARENT_EPISODE_FEATURE, PARENT_FRAMES_FEATURE)
+"""demosift's id columns: read into ids and episode metadata, never into annotations."""
 EPISODE_ID_COLUMN = "demosift/episode_id"
 """Column of ``meta/episodes`` holding each episode's stable id."""
 OBSERVATION_PREFIX = "observation."
@@ -345,8 +359,17 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         )
     else:
         episode_ids = np.array(stored_episode_ids, dtype=np.int64)
+    edited = str(info.get("codebase_version", "")).startswith("v3") and episode_ids is None
+    per_episode = {
+        name: _per_episode_column(raw, name, ordered, slices, names)
+        for name in (EPISODE_ID_FEATURE, PARENT_EPISODE_FEATURE, PARENT_FRAMES_FEATURE)
+        if name in features and name in table.column_names
+    }
+    if episode_ids is None and EPISODE_ID_FEATURE in per_episode:
+        episode_ids = per_episode[EPISODE_ID_FEATURE]  # meta/episodes was rewritten
+    frame_ids, episode_ids = _unique_or_none(frame_ids, episode_ids, root)
     for name, spec in features.items():
-        if name == action_key or name in STANDARD_COLUMNS or name == FRAME_ID_FEATURE:
+        if name == action_key or name in STANDARD_COLUMNS or name in ID_FEATURES:
             continue
         dtype = spec.get("dtype")
         is_obs = name.startswith(OBSERVATION_PREFIX)
@@ -414,7 +437,6 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         )
 
     stored = _read_demosift_meta(root)
-    edited = str(info.get("codebase_version", "")).startswith("v3") and episode_ids is None
     if stored is None and (frame_ids is not None or episode_ids is not None) and not edited:
         # meta/episodes is still demosift's (its demosift/episode_id column is there; v2.x is
         # never rewritten by lerobot's current tools): the file went missing
@@ -431,9 +453,10 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         warnings.warn(
             f"file {root}: {DEMOSIFT_META} and demosift's episode columns are missing, but the "
             "frames carry demosift's ids: the dataset was written by demosift and edited by "
-            "another tool (lerobot's delete_episodes or split_dataset drop them). Frame ids "
-            "and operators are recovered from the frame columns; episode ids, action bounds, "
-            "provenance, filter keys and the exact control_hz are lost",
+            "another tool (lerobot's delete_episodes or split_dataset drop them). Frame and "
+            "episode ids, split parts' parents and operators are recovered from the frame "
+            "columns; other episode metadata, action bounds, provenance, filter keys and the "
+            "exact control_hz are lost",
             DatasetWarning,
             stacklevel=3,
         )
@@ -441,7 +464,7 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         "codebase_version": info.get("codebase_version"),
         "robot_type": info.get("robot_type"),
         "keys": keys,
-        "names": {n: spec.get("names") for n, spec in features.items() if n != FRAME_ID_FEATURE},
+        "names": {n: spec.get("names") for n, spec in features.items() if n not in ID_FEATURES},
         "fps": info["fps"],
         "video": video_settings,
     }
@@ -457,6 +480,11 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         meta = dict(e.meta or {})
         if operators is not None and meta.get("operator") is None and operators[slices[i].start]:
             meta["operator"] = str(operators[slices[i].start])
+        parent = per_episode.get(PARENT_EPISODE_FEATURE)
+        if e.meta is None and parent is not None and parent[i] >= 0:
+            meta["parent_episode_id"] = int(parent[i])
+            if PARENT_FRAMES_FEATURE in per_episode:
+                meta["parent_frames"] = [int(v) for v in per_episode[PARENT_FRAMES_FEATURE][i]]
         meta.update({"name": names[i], "episode_index": e.episode_index, "tasks": e.tasks})
         episode_meta.append(meta)
     if stored is not None:
@@ -505,6 +533,60 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         episode_ids=episode_ids,
         **fields,
     )
+
+
+def _per_episode_column(
+    raw: RawDataset,
+    name: str,
+    ordered: Callable[[np.ndarray], np.ndarray],
+    slices: list[slice],
+    names: list[str],
+) -> np.ndarray:
+    """A per-frame integer column that is constant within each episode, one value per episode.
+
+    ``E`` values (``E x k`` for a vector column); a :class:`FormatError` names the episode and
+    frame where the value changes inside an episode.
+    """
+    values = ordered(_column_array(raw.table.column(name), name, raw))
+    if values.ndim == 2 and values.shape[1] == 1:
+        values = values[:, 0]
+    if values.dtype.kind not in "iu" or values.ndim > 2:
+        raise FormatError(
+            f"feature {name!r} must hold integers, got {values.dtype} of shape {values.shape[1:]}",
+            path=raw.root,
+            key=name,
+        )
+    values = values.astype(np.int64, copy=False)
+    firsts = values[[sl.start for sl in slices]]
+    for i, sl in enumerate(slices):
+        differs = np.flatnonzero(np.any((values[sl] != firsts[i]).reshape(len(values[sl]), -1), 1))
+        if differs.size:
+            raise FormatError(
+                f"feature {name!r} changes inside an episode (it holds one value per episode)",
+                path=raw.root,
+                episode=names[i],
+                frame=int(differs[0]),
+                key=name,
+            )
+    return firsts
+
+
+def _unique_or_none(
+    frame_ids: np.ndarray | None, episode_ids: np.ndarray | None, root: Path
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Ids that repeat (datasets of separate origins merged by lerobot) -> fresh ones, warned."""
+    out = []
+    for ids, what in ((frame_ids, "frame"), (episode_ids, "episode")):
+        if ids is not None and len(np.unique(ids)) < len(ids):
+            warnings.warn(
+                f"file {root}: demosift's {what} ids repeat (datasets of separate origins "
+                f"merged, e.g. by lerobot's merge_datasets); fresh {what} ids 0.. are assigned",
+                DatasetWarning,
+                stacklevel=4,
+            )
+            ids = None
+        out.append(ids)
+    return out[0], out[1]
 
 
 def _written_columns(annotations: dict[str, np.ndarray], keys: dict[str, Any]) -> np.ndarray | None:

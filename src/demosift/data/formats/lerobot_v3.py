@@ -18,8 +18,12 @@ from demosift.data.formats.lerobot import (
     DEMOSIFT_FORMAT_VERSION,
     DEMOSIFT_META,
     EPISODE_ID_COLUMN,
+    EPISODE_ID_FEATURE,
     FRAME_ID_FEATURE,
+    ID_FEATURES,
     OBSERVATION_PREFIX,
+    PARENT_EPISODE_FEATURE,
+    PARENT_FRAMES_FEATURE,
     STANDARD_COLUMNS,
     RawDataset,
     RawEpisode,
@@ -318,6 +322,19 @@ class _Feature:
         return pa.FixedSizeListArray.from_arrays(flat, self.shape[0])
 
 
+def _int_or(value: Any, default: int) -> int:
+    return default if value is None else int(value)
+
+
+def _parent_frames(meta: dict[str, Any]) -> list[int]:
+    """A split part's ``parent_frames`` (``[start, stop)``), ``[-1, -1]`` when it has none."""
+    frames = meta.get("parent_frames")
+    if meta.get("parent_episode_id") is None or frames is None:
+        return [-1, -1]
+    start, stop = (int(v) for v in frames)
+    return [start, stop]
+
+
 def _numpy_dtype_name(dtype: np.dtype, where: str) -> str:
     if dtype.kind == "U":
         return "string"
@@ -334,7 +351,7 @@ def _plan_features(demos: Demonstrations, video: bool | None = None) -> list[_Fe
     obs_names = keys.get("observations") or {}
     ann_names = keys.get("annotations") or {}
     action_name = keys.get("action") or "action"
-    taken = {action_name, FRAME_ID_FEATURE, *STANDARD_COLUMNS}
+    taken = {action_name, *ID_FEATURES, *STANDARD_COLUMNS}
     features = [
         _Feature(
             action_name,
@@ -439,6 +456,12 @@ def _plan_features(demos: Demonstrations, video: bool | None = None) -> list[_Fe
         features.sort(key=lambda f: rank[f.source] + (2 if f.stats == "image" else 0))
     # the stable frame ids: a declared feature (LeRobot's loader casts to the declared ones)
     features.append(_Feature(FRAME_ID_FEATURE, "frame_id", None, "int64", (1,), None, "vector"))
+    # the episode's id and a split part's parent, per frame: lerobot's dataset tools renumber
+    # episodes and drop demosift's episode columns, but keep frame columns
+    features.append(_Feature(EPISODE_ID_FEATURE, "episode_id", None, "int64", (1,), None, "vector"))
+    if any(m.get("parent_episode_id") is not None for m in demos.episode_meta):
+        for name, shape in ((PARENT_EPISODE_FEATURE, (1,)), (PARENT_FRAMES_FEATURE, (2,))):
+            features.append(_Feature(name, "parent", None, "int64", shape, None, "vector"))
     for name, dtype in zip(STANDARD_COLUMNS, ("float32", "int64", "int64", "int64", "int64")):
         features.append(_Feature(name, "standard", None, dtype, (1,), None, "vector"))
     return features
@@ -642,6 +665,14 @@ def write(
         elif f.source == "operator":
             operators = [str(m.get("operator") or "") for m in demos.episode_meta]
             derived[f.name] = np.repeat(np.asarray(operators, dtype=str), lengths)
+        elif f.source == "episode_id":
+            derived[f.name] = np.repeat(demos.episode_ids, lengths)
+        elif f.name == PARENT_EPISODE_FEATURE:
+            parents = [_int_or(m.get("parent_episode_id"), -1) for m in demos.episode_meta]
+            derived[f.name] = np.repeat(np.asarray(parents, dtype=np.int64), lengths)
+        elif f.name == PARENT_FRAMES_FEATURE:
+            ranges = [_parent_frames(m) for m in demos.episode_meta]
+            derived[f.name] = np.repeat(np.asarray(ranges, dtype=np.int64), lengths, axis=0)
 
     def flat_values(f: _Feature) -> Any:
         if f.name in derived:
