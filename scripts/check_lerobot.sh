@@ -5,8 +5,8 @@
 #   1. lerobot converts the image fixture to video (a video dataset lerobot itself wrote);
 #   2. demosift writes simulated, split, masked, NaN, jitter-corrected, idle-trimmed and video
 #      datasets (check_lerobot_make.py), each with the arrays lerobot must give back;
-#   3. lerobot loads each one and runs delete_episodes, convert_image_to_video_dataset and
-#      modify_tasks on it (check_lerobot_verify.py);
+#   3. lerobot loads each one and runs delete_episodes, split_dataset, merge_datasets,
+#      convert_image_to_video_dataset and modify_tasks on it (check_lerobot_verify.py);
 #   4. demosift reads lerobot's edited datasets back (check_lerobot_make.py --readback).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)

@@ -66,7 +66,43 @@ def _expected(demos, original, path: Path) -> None:
             arrays[key] = demos.annotations[key]
     if demos.control_hz is not None:
         arrays["fps"] = np.array(demos.control_hz)
+    arrays["episode_ids"] = demos.episode_ids
+    arrays["parent_episode_id"] = np.array(
+        [m.get("parent_episode_id", -1) for m in demos.episode_meta], dtype=np.int64
+    )
+    arrays["parent_frames"] = np.array(
+        [m.get("parent_frames", [-1, -1]) for m in demos.episode_meta], dtype=np.int64
+    ).reshape(-1, 2)
     np.savez(path, **arrays)
+
+
+def _same_as_written(back, exp: dict, operators: list, a: int, b: int) -> bool | str:
+    """Whether ``back`` (lerobot's edit) holds episodes ``a..b-1`` as demosift wrote them.
+
+    Values, frame ids, episode ids (not lerobot's renumbered positions), operators, split
+    parts' parents and NaN annotations; what differs is named.
+    """
+    ends = exp["episode_ends"]
+    rows = slice(int(ends[a - 1]) if a else 0, int(ends[b - 1]))
+    parents = [(m.get("parent_episode_id", -1), m.get("parent_frames", [-1, -1])) for m in
+               back.episode_meta]  # fmt: skip
+    checks = {
+        "actions": np.array_equal(back.actions, exp["actions"][rows]),
+        "frame ids": np.array_equal(back.frame_ids, exp["frame_ids"][rows]),
+        "episode ids": np.array_equal(back.episode_ids, exp["episode_ids"][a:b]),
+        "operators": [m.get("operator") for m in back.episode_meta] == operators[a:b],
+        "parents": [(int(p), [int(v) for v in f]) for p, f in parents]
+        == [
+            (int(p), [int(v) for v in f])
+            for p, f in zip(exp["parent_episode_id"][a:b], exp["parent_frames"][a:b])
+        ],
+    }
+    if "cv_error" in exp:
+        checks["NaN"] = np.array_equal(
+            back.annotations["cv_error"], exp["cv_error"][rows], equal_nan=True
+        )
+    wrong = [k for k, ok in checks.items() if not ok]
+    return True if not wrong else "differ: " + ", ".join(wrong)
 
 
 def readback(work: Path) -> None:
@@ -84,20 +120,22 @@ def readback(work: Path) -> None:
         for column, why in made[name].get("expected_failures", {}).items():
             if row.get(column) is not True:
                 row[column] = f"expected: {why}"
-        first = int(exp["episode_ends"][0])
-        try:
-            deleted = demosift.load(work / "edited" / f"{name}-deleted")
-            operators = [m.get("operator") for m in deleted.episode_meta]
-            ok = np.array_equal(deleted.frame_ids, exp["frame_ids"][first:])
-            ok &= np.array_equal(deleted.actions, exp["actions"][first:])
-            ok &= operators == made[name]["operators"][1:]
-            if "cv_error" in exp:
-                ok &= np.array_equal(
-                    deleted.annotations["cv_error"], exp["cv_error"][first:], equal_nan=True
+        ends = exp["episode_ends"]
+        half = max(1, len(ends) // 2)
+        # what each of lerobot's edits keeps: episodes [a, b) of the written dataset
+        edits = {"deleted": (1, len(ends)), "split": (half, len(ends)), "merged": (0, len(ends))}
+        for edit, (a, b) in edits.items():
+            path = work / "edited" / f"{name}-{edit}"
+            if edit == "split":
+                path = path / "second"
+            if not path.exists():
+                continue
+            try:
+                row[f"demosift_reads_{edit}"] = _same_as_written(
+                    demosift.load(path), exp, made[name]["operators"], a, b
                 )
-            row["demosift_reads_deleted"] = bool(ok)
-        except Exception as exc:
-            row["demosift_reads_deleted"] = f"{type(exc).__name__}: {exc}"[:160]
+            except Exception as exc:
+                row[f"demosift_reads_{edit}"] = f"{type(exc).__name__}: {exc}"[:160]
         for suffix in ("tasks", "video"):
             path = work / "edited" / f"{name}-{suffix}"
             if not path.exists():
@@ -117,9 +155,9 @@ def readback(work: Path) -> None:
         "dataset", "fps", "loads", "values", "image_error", "mp4_bytes_vs_source", "timestamps",
         "episode_bounds",
         "windows", "windows_across_gaps", "dataloader", "nan_masked", "delete_episodes",
-        "video_conversion", "modify_tasks", "keep_list_command", "demosift_reads_deleted",
-        "demosift_reads_tasks",
-        "demosift_reads_video",
+        "split_dataset", "merge_datasets", "video_conversion", "modify_tasks",
+        "keep_list_command", "demosift_reads_deleted", "demosift_reads_split",
+        "demosift_reads_merged", "demosift_reads_tasks", "demosift_reads_video",
     ]  # fmt: skip
     print("| " + " | ".join(columns) + " |")
     print("|" + "---|" * len(columns))

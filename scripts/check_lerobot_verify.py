@@ -10,8 +10,10 @@ For each dataset: ``LeRobotDataset`` loads it; every item's action, state, times
 episode index equal demosift's arrays (images: equal for copied video, close otherwise); the
 episode bounds are demosift's; ``delta_timestamps`` windows equal demosift's windows, pads
 included, and never show frames that were not consecutive in the original; the DataLoader
-batches; ``delete_episodes`` (episode 0) and ``convert_image_to_video_dataset`` (image datasets)
-run and their results load; ``modify_tasks`` runs in place on a copy. Writes WORK/results.json.
+batches; ``delete_episodes`` (episode 0), ``split_dataset`` (two halves by episode),
+``merge_datasets`` (the halves merged back) and ``convert_image_to_video_dataset`` (image
+datasets) run and their results load with the right values; ``modify_tasks`` runs in place on a
+copy. Writes WORK/results.json.
 """
 
 from __future__ import annotations
@@ -139,6 +141,34 @@ def check(work: Path, name: str) -> dict:
         row["delete_episodes"] = bool(np.array_equal(got, exp["actions"][keep]))
     except Exception as exc:  # report, do not stop: the table says what failed
         row["delete_episodes"] = f"{type(exc).__name__}: {exc}"[:160]
+    try:  # split in two halves by episode, then merged back: the original, in order
+        from lerobot.datasets.dataset_tools import merge_datasets, split_dataset
+
+        half = max(1, len(ends) // 2)
+        splits = {"first": list(range(half)), "second": list(range(half, len(ends)))}
+        out = edited / f"{name}-split"
+        shutil.rmtree(out, ignore_errors=True)
+        parts = split_dataset(ds, splits, output_dir=out)
+        cut = int(ends[half - 1])
+        ok = True
+        for part, rows in (("first", slice(0, cut)), ("second", slice(cut, None))):
+            got = _item_arrays(parts[part], "action")
+            ok &= bool(np.array_equal(got, exp["actions"][rows]))
+        row["split_dataset"] = ok
+        merged_dir = edited / f"{name}-merged"
+        shutil.rmtree(merged_dir, ignore_errors=True)
+        merged = merge_datasets(
+            [parts["first"], parts["second"]], f"local/{name}-merged", output_dir=merged_dir
+        )
+        merged = _dataset(merged_dir)
+        got_ep = np.array([int(merged[i]["episode_index"]) for i in range(len(merged))])
+        row["merge_datasets"] = bool(
+            np.array_equal(_item_arrays(merged, "action"), exp["actions"])
+            and np.array_equal(got_ep, episode)
+        )
+    except Exception as exc:
+        row.setdefault("split_dataset", f"{type(exc).__name__}: {exc}"[:160])
+        row["merge_datasets"] = f"{type(exc).__name__}: {exc}"[:160]
     if ds.meta.image_keys:
         try:
             out = edited / f"{name}-video"

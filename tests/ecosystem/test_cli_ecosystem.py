@@ -53,6 +53,23 @@ def test_clean_keeps_video_and_trims_idle_starts(tmp_path, capsys):
     assert not (tmp_path / "out.keep.json").exists()  # no episode dropped: no keep list
 
 
+def test_idle_relative_tolerance_option(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    parts = []
+    for _ in range(3):  # 4 frames drifting at ~3% of the range, then moving
+        parts.append(np.r_[np.full((4, 2), 0.03), rng.uniform(-1, 1, (16, 2))])
+    demos = Demonstrations(np.concatenate(parts), [20, 40, 60], control_hz=10)
+    path = demos.save(tmp_path / "drift.npz")
+    assert run(["clean", path, "-o", tmp_path / "a.npz", "--trim-idle"]) == 0
+    assert demosift.load(tmp_path / "a.npz").n_frames == 60  # 1% of the range: not idle
+    args = ["clean", path, "-o", tmp_path / "b.npz", "--trim-idle"]
+    assert run([*args, "--idle-relative-tolerance", "0.05"]) == 0
+    assert demosift.load(tmp_path / "b.npz").episode_lengths.tolist() == [16, 16, 16]
+    capsys.readouterr()
+    assert run([*args, "--idle-relative-tolerance", "1.5"]) == 2
+    assert "--idle-relative-tolerance must lie in [0, 1)" in capsys.readouterr().err
+
+
 def test_control_hz_option_and_the_error_that_names_it(tmp_path, capsys):
     demos = make_demos(4, 30, seed=0).with_meta(control_hz=None)
     path = demos.save(tmp_path / "norate.npz")

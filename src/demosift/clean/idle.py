@@ -237,8 +237,16 @@ class IdleConfig(Config):
         default=None,
         metadata=option(
             "--idle-tolerance",
-            help="Idle when every action is within this of zero (action units; default 1% of "
-            "each dimension's 1-99% range).",
+            help="Idle when every action is within this of zero (action units; default "
+            "--idle-relative-tolerance of each dimension's 1-99% range).",
+        ),
+    )
+    relative_tolerance: float = field(
+        default=0.01,
+        metadata=option(
+            "--idle-relative-tolerance",
+            help="Without --idle-tolerance: idle when every action is within this fraction of "
+            "its dimension's 1-99% range of zero (default 0.01).",
         ),
     )
     controls: str = field(
@@ -260,12 +268,17 @@ class IdleConfig(Config):
             raise ConfigError(f"--idle-controls must be delta or absolute, got {self.controls!r}")
         if self.tolerance is not None and not self.tolerance >= 0:
             raise ConfigError(f"--idle-tolerance must be >= 0, got {self.tolerance}")
+        if not 0 <= self.relative_tolerance < 1:
+            raise ConfigError(
+                f"--idle-relative-tolerance must lie in [0, 1), got {self.relative_tolerance}"
+            )
 
     def method(self, **changes: Any) -> IdleTrim:
         """An :class:`IdleTrim` with these settings."""
         params: dict[str, Any] = dict(
             side=self.side,
             tolerance=self.tolerance,
+            relative_tolerance=self.relative_tolerance,
             controls=self.controls,  # type: ignore[arg-type]
         )
         params.update(changes)
