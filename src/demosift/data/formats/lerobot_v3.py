@@ -738,7 +738,7 @@ def write(
             if writer is None:
                 file_path = tmp / DATA_PATH.format(chunk_index=chunk, file_index=file_index)
                 file_path.parent.mkdir(parents=True, exist_ok=True)
-                writer = pq.ParquetWriter(file_path, schema)
+                writer = pq.ParquetWriter(file_path, schema, write_page_checksum=True)
             writer.write_table(table)
             row: dict[str, Any] = {
                 "episode_index": i,
@@ -799,8 +799,14 @@ def write(
         )
         episodes_path = tmp / EPISODES_PATH.format(chunk_index=0, file_index=0)
         episodes_path.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(pa.Table.from_pylist(episode_rows, schema=episode_schema), episodes_path)
-        pq.write_table(_tasks_table(task_list), tmp / "meta" / "tasks.parquet")
+        pq.write_table(
+            pa.Table.from_pylist(episode_rows, schema=episode_schema),
+            episodes_path,
+            write_page_checksum=True,
+        )
+        pq.write_table(
+            _tasks_table(task_list), tmp / "meta" / "tasks.parquet", write_page_checksum=True
+        )
         stats = {
             f.name: lerobot_stats.to_json(lerobot_stats.aggregate(all_stats[f.name]))
             for f in stats_features
