@@ -14,7 +14,20 @@ repo=$(dirname "$here")
 work=${1:-$(mktemp -d /tmp/demosift-lerobot-check.XXXXXX)}
 mkdir -p "$work"
 demosift_py=${DEMOSIFT_PYTHON:-$repo/.venv/bin/python}
-shared=${DEMOSIFT_SHARED:-$(dirname "$repo")/shared}
+# shared/ beside the checkout or beside one of its parents (a git worktree lies one level deeper)
+shared=${DEMOSIFT_SHARED:-}
+if [[ -z $shared ]]; then
+  dir=$repo
+  while [[ $dir != / ]]; do
+    dir=$(dirname "$dir")
+    if [[ -d $dir/shared/checks ]]; then shared=$dir/shared; break; fi
+  done
+fi
+if [[ ! -x $shared/checks/lerobot-venv ]]; then
+  echo "error: $shared/checks/lerobot-venv not found; set DEMOSIFT_SHARED to the shared folder" >&2
+  exit 2
+fi
+export DEMOSIFT_SHARED=$shared
 lerobot_py=$("$shared/checks/lerobot-venv" 2>/dev/null | tail -1)
 export HF_HUB_OFFLINE=1 SVT_LOG=1 HF_DATASETS_CACHE="$work/.hf-cache"
 "$lerobot_py" "$here/check_lerobot_verify.py" convert "$work" \

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from tests.shared_paths import LEROBOT_VENV_BUILDER
+from tests.shared_paths import LEROBOT_VENV_BUILDER, SHARED
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILDER = LEROBOT_VENV_BUILDER
@@ -26,7 +26,7 @@ BUILDER = LEROBOT_VENV_BUILDER
 def test_real_lerobot_reads_what_demosift_writes(tmp_path):
     if not BUILDER.exists():
         pytest.skip("the lerobot venv builder is not on this machine")
-    env = {**os.environ, "DEMOSIFT_PYTHON": sys.executable}
+    env = {**os.environ, "DEMOSIFT_PYTHON": sys.executable, "DEMOSIFT_SHARED": str(SHARED)}
     result = subprocess.run(
         [str(ROOT / "scripts/check_lerobot.sh"), str(tmp_path)],
         capture_output=True,

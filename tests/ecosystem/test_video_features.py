@@ -43,6 +43,21 @@ def _stream(path: Path):
         return s.codec.canonical_name, s.pix_fmt, keys
 
 
+def _first_packet_crf(path: Path):
+    with av.open(str(path)) as c:
+        packet = next(p for p in c.demux(c.streams.video[0]) if p.size)
+        return lerobot_video.encoder_crf(bytes(packet))
+
+
+def test_crf_is_read_where_the_encoder_states_it(video_dataset):
+    text = b"\x05x264 - core 165 - H.264/MPEG-4 AVC codec - options: cabac=1 ref=3 rc=%s%s\x00"
+    assert lerobot_video.encoder_crf(text % (b"crf mbtree=1 ", b"crf=27.5 qcomp=0.60")) == 27.5
+    assert lerobot_video.encoder_crf(text % (b"abr mbtree=1 ", b"bitrate=900")) is None
+    assert lerobot_video.encoder_crf(b"no encoder text crf=20") is None
+    _, root = video_dataset  # SVT-AV1 (LeRobot's encoder) writes no settings into the stream
+    assert demosift.load(root).attrs["lerobot"]["video"]["observation.image"]["crf"] is None
+
+
 @pytest.fixture
 def video_dataset(tmp_path):
     demos = _smooth_demos()
@@ -122,6 +137,7 @@ def test_reencoding_keeps_the_sources_codec_pixel_format_and_keyframes(tmp_path)
         "codec": "h264",
         "pix_fmt": "yuv444p",
         "gop": 5,
+        "crf": 18.0,  # x264 states its options in the first packet
     }
     keep = np.ones(source.n_frames, dtype=bool)
     keep[2] = False  # episode 0 changes; episodes 1 and 2 start at frames 20, 40: keyframes
@@ -130,6 +146,7 @@ def test_reencoding_keeps_the_sources_codec_pixel_format_and_keyframes(tmp_path)
     codec, pix_fmt, keys = _stream(files[0])  # the re-encoded episode 0
     assert (codec, pix_fmt) == ("h264", "yuv444p")
     assert np.flatnonzero(keys).tolist() == [0, 5, 10, 15]
+    assert _first_packet_crf(files[0]) == 18.0  # the source's quality, not x264's default 23
     assert len(files) == 2  # episodes 1 and 2 copied into one file
     assert _stream(files[1])[:2] == ("h264", "yuv444p")
     back = np.asarray(demosift.load(out).observations["image"])

@@ -659,7 +659,12 @@ def _video_frames(
             out[start : start + len(part)] = part[:]
             start += len(part)
         frames = out
-    record = {"codec": settings.codec, "pix_fmt": settings.pix_fmt, "gop": settings.gop}
+    record = {
+        "codec": settings.codec,
+        "pix_fmt": settings.pix_fmt,
+        "gop": settings.gop,
+        "crf": settings.crf,  # None where the stream does not state it (AV1)
+    }
     return frames, record
 
 

@@ -492,7 +492,7 @@ def _refuse_source(demos: Demonstrations, target: Path) -> None:
 
 
 def _video_settings(demos: Demonstrations, feature: _Feature) -> lerobot_video.VideoSettings:
-    """The source's codec, pixel format and keyframe interval; LeRobot's defaults otherwise."""
+    """The source's video settings (codec, pixel format, keyframes, stated crf) or LeRobot's."""
     record = ((demos.attrs.get("lerobot") or {}).get("video") or {}).get(feature.name)
     if not record:
         return lerobot_video.VideoSettings()
@@ -500,6 +500,7 @@ def _video_settings(demos: Demonstrations, feature: _Feature) -> lerobot_video.V
         codec=record.get("codec", "av1"),
         pix_fmt=record.get("pix_fmt", "yuv420p"),
         gop=record.get("gop", 2),
+        crf=record.get("crf"),
     )
 
 

@@ -19,8 +19,10 @@ one source episode that starts on a keyframe and ends where a group of pictures 
 episode, as LeRobot encodes each episode from a keyframe) is **copied packet by packet**, not
 re-encoded: the bytes on disk and the decoded pixels stay exactly the source's. Other episodes
 (frames removed inside them, images that never were video) are encoded with the source's codec,
-pixel format and keyframe interval (:class:`VideoSettings`, read from the source stream; the
-constant rate factor is not stored in a file, so LeRobot's default for the codec is used). Each
+pixel format and keyframe interval (:class:`VideoSettings`, read from the source stream) and its
+constant rate factor where the bitstream states it (:func:`encoder_crf`: x264 and x265 write
+their options, ``crf=`` included, into the first packet; SVT-AV1 and libaom write none, so
+LeRobot's default for the codec is used, AV1 crf 30). Each
 output file holds episodes of one kind only (copied from one source file, or encoded), so a file
 never mixes two encoders' parameter sets; a new file starts when the kind changes.
 """
@@ -28,6 +30,7 @@ never mixes two encoders' parameter sets; a new file starts when the kind change
 from __future__ import annotations
 
 import os
+import re
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -84,7 +87,8 @@ class VideoSettings:
     codec: str = "av1"
     pix_fmt: str = "yuv420p"
     gop: int | None = 2
-    crf: int | None = None
+    crf: float | None = None
+    """The constant rate factor; None: the encoder's default in :data:`DEFAULT_CRF`."""
 
     @property
     def encoder(self) -> str:
@@ -104,10 +108,30 @@ class VideoSettings:
             options["g"] = str(self.gop)
         crf = self.crf if self.crf is not None else DEFAULT_CRF.get(encoder)
         if crf is not None:
-            options["crf"] = str(crf)
+            options["crf"] = f"{float(crf):g}"
         if encoder == "libsvtav1":
             options["preset"] = "12"  # LeRobot's
         return options
+
+
+_ENCODER_OPTIONS = re.compile(rb"(?:x264 - core|x265 \(build)[^\x00]*?options: ([^\x00]*)")
+_CRF_OPTION = re.compile(rb"(?:^| )crf=([0-9]+(?:\.[0-9]+)?)(?: |$)")
+
+
+def encoder_crf(packet: bytes) -> float | None:
+    """The constant rate factor an x264 or x265 stream was encoded with, from its first packet.
+
+    Both encoders write their settings as text (``... options: cabac=1 ... rc=crf ...
+    crf=23.0 ...``) in an SEI user-data message of the first access unit. None when the
+    packet holds no such text (SVT-AV1, libaom and most hardware encoders write none) or the
+    stream was not rate-controlled by a constant rate factor (``rc=abr``, ``cbr``: no
+    ``crf=``).
+    """
+    found = _ENCODER_OPTIONS.search(packet)
+    if found is None:
+        return None
+    crf = _CRF_OPTION.search(found.group(1))
+    return None if crf is None else float(crf.group(1))
 
 
 def _stream_times(stream: Any) -> tuple[Fraction, int]:
@@ -162,6 +186,7 @@ class VideoFile:
                 demuxed = [p for p in container.demux(stream) if p.pts is not None and p.size]
                 packets = [_Packet(int(p.pts), bool(p.is_keyframe)) for p in demuxed]
                 reorders = any(p.dts is None or p.dts != p.pts for p in demuxed)
+                crf = encoder_crf(bytes(demuxed[0])) if demuxed else None
                 extradata = bytes(ctx.extradata or b"")
                 codec = stream.codec.canonical_name or codec_hint or ctx.name
                 width, height, pix_fmt = ctx.width, ctx.height, ctx.pix_fmt or "yuv420p"
@@ -172,7 +197,7 @@ class VideoFile:
         gaps = np.diff(keys)
         gop = int(np.median(gaps)) if gaps.size else max(len(packets), 1)
         codec = ENCODERS_CANONICAL.get(codec, codec)
-        settings = VideoSettings(codec=codec, pix_fmt=pix_fmt, gop=gop)
+        settings = VideoSettings(codec=codec, pix_fmt=pix_fmt, gop=gop, crf=crf)
         stat = path.stat()
         stamp = (stat.st_size, stat.st_mtime_ns)
         return cls(path, settings, width, height, tb, packets, stamp, reorders, extradata)
