@@ -126,7 +126,8 @@ def _lerobot_huge_totals(tmp_path: Path) -> Path:
 )
 def test_huge_declared_shapes_are_refused_before_allocating(tmp_path, build):
     path = build(tmp_path)
-    size = sum(p.stat().st_size for p in path.rglob("*")) if path.is_dir() else path.stat().st_size
+    files = [p for p in path.rglob("*") if p.is_file()] if path.is_dir() else [path]
+    size = sum(p.stat().st_size for p in files)  # the files' bytes (a folder's inode is not)
     assert size < 100_000  # a small file ...
     result = _load_in_child(path)
     assert result["outcome"].startswith("error: "), result  # ... refused with one clean line
