@@ -260,16 +260,23 @@ def predict_rows(
 ) -> torch.Tensor:
     """The policy's controls for rows of ``x`` (eval mode, no gradients), as a tensor.
 
-    ``batch_size`` rows per forward pass at most, fewer for large frames
-    (:func:`eval_batch_rows`). The policy's train/eval mode is restored afterwards. ``x``, the
-    policy and the result share one device.
+    ``batch_size`` rows per forward pass at most. Large frames (images) go in fewer rows
+    (:func:`eval_batch_rows`), split into equal batches: no small last batch, which CPU kernels
+    may compute along another path (bits differ from a large batch's). The policy's train/eval
+    mode is restored afterwards. ``x``, the policy and the result share one device.
     """
-    batch_size = eval_batch_rows(batch_size, x.shape[1:])
+    n = len(rows)
+    capped = eval_batch_rows(batch_size, x.shape[1:])
+    if capped < batch_size:  # equal batches of at most `capped` rows
+        k = -(-n // capped)
+        bounds = (np.arange(k + 1) * n) // max(k, 1)
+    else:
+        bounds = np.r_[np.arange(0, n, batch_size), n]
     was_training = policy.training
     policy.eval()
     try:
         idx = torch.as_tensor(np.asarray(rows, dtype=np.int64), device=x.device)
-        parts = [policy(x[idx[i : i + batch_size]]) for i in range(0, len(idx), batch_size)]
+        parts = [policy(x[idx[int(a) : int(b)]]) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     finally:
         policy.train(was_training)
     if not parts:
