@@ -35,8 +35,10 @@ def _conv_out(size: int, kernel: int, stride: int) -> int:
 def _scaled(images: torch.Tensor) -> torch.Tensor:
     """``B x H x W x 3`` uint8 -> ``B x 3 x H x W`` float32 in [-0.5, 0.5], a channels-last view.
 
-    Scaled in place on the one float copy: a 1,024-frame prediction batch of 96 x 96 images is
-    113 MB as float32, and out-of-place arithmetic held three such copies at once.
+    Scaled in place on one fresh copy: the same arithmetic as ``x * (1 / 255) - 0.5`` out of place,
+    bit for bit, with one allocation instead of three (the step is memory-bound:
+    ``benchmarks/bench_conv_ensemble.py --profile``; a 1,024-frame prediction batch of 96 x 96
+    images is 113 MB as float32, and out-of-place arithmetic held three such copies at once).
     """
     return images.to(torch.float32, copy=True).mul_(1.0 / 255.0).sub_(0.5).permute(0, 3, 1, 2)
 
@@ -71,8 +73,10 @@ class ConvPolicy(Policy):
     obs_key = "image"
     # Convolution is compute- and cache-bound on CPU: training the K fold models one after
     # another measured faster than the batched ensemble (ensemble 0.72x and 0.92x of sequential
-    # speed in two runs of benchmarks/bench_crossval.py; 2 joblib workers 0.55-0.71x), unlike
-    # the small MLP, whose ensemble is 2.4-6.3x faster.
+    # speed in two runs of benchmarks/bench_crossval.py; 2 joblib workers 0.55-0.71x; in
+    # benchmarks/bench_conv_ensemble.py 1.10-1.13x the old step against sequential's 1.30-1.43x,
+    # and vmap's grouped convolution 0.43x), unlike the small MLP, whose ensemble is 2.4-6.3x
+    # faster.
     preferred_backend = "sequential"
 
     def __init__(
