@@ -43,6 +43,29 @@ def _stream(path: Path):
         return s.codec.canonical_name, s.pix_fmt, keys
 
 
+def _encode_mp4(path: Path, frames, encoder: str, options: dict, pix_fmt: str) -> None:
+    """Write ``frames`` (``T x H x W x 3`` uint8) as one mp4 at 10 fps, as an outside tool would."""
+    with av.open(str(path), "w") as c:
+        s = c.add_stream(encoder, rate=10, options=options)
+        s.height, s.width = frames.shape[1:3]
+        s.pix_fmt = pix_fmt
+        for i, image in enumerate(frames):
+            f = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
+            f.pts = i
+            for p in s.encode(f):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+
+
+def _h264_source(tmp_path: Path):
+    """A 3 x 20-frame video dataset re-encoded as H.264 4:4:4 at crf 18, a keyframe every 5."""
+    root = _smooth_demos(3, 20).save(tmp_path / "h264", video=True)
+    frames = np.asarray(demosift.load(root).observations["image"])
+    _encode_mp4(_mp4s(root)[0], frames, "libx264", {"g": "5", "crf": "18"}, "yuv444p")
+    return root
+
+
 def _first_packet_crf(path: Path):
     with av.open(str(path)) as c:
         packet = next(p for p in c.demux(c.streams.video[0]) if p.size)
@@ -115,24 +138,7 @@ def test_frames_removed_reencode_only_that_episode(video_dataset, tmp_path):
 
 
 def test_reencoding_keeps_the_sources_codec_pixel_format_and_keyframes(tmp_path):
-    demos = _smooth_demos(3, 20)
-    root = tmp_path / "h264"
-    root = demos.save(root, video=True)
-    # re-encode the source as H.264 4:4:4, a keyframe every 5 frames
-    path = _mp4s(root)[0]
-    frames = np.asarray(demosift.load(root).observations["image"])
-    with av.open(str(path), "w") as c:
-        s = c.add_stream("libx264", rate=10, options={"g": "5", "crf": "18"})
-        s.width = s.height = 32
-        s.pix_fmt = "yuv444p"
-        for i, image in enumerate(frames):
-            f = av.VideoFrame.from_ndarray(image, format="rgb24")
-            f.pts = i
-            for p in s.encode(f):
-                c.mux(p)
-        for p in s.encode():
-            c.mux(p)
-    source = demosift.load(root)
+    source = demosift.load(_h264_source(tmp_path))
     assert source.attrs["lerobot"]["video"]["observation.image"] == {
         "codec": "h264",
         "pix_fmt": "yuv444p",
@@ -151,6 +157,21 @@ def test_reencoding_keeps_the_sources_codec_pixel_format_and_keyframes(tmp_path)
     assert _stream(files[1])[:2] == ("h264", "yuv444p")
     back = np.asarray(demosift.load(out).observations["image"])
     assert np.array_equal(back[19:], np.asarray(source.observations["image"])[20:])
+
+
+def test_crf_survives_a_copy_that_starts_mid_stream(tmp_path):
+    """x264 states its crf in the stream's first packet only; a copy from a later keyframe
+    holds none, so the written dataset records it (else a second rewrite drops to crf 23)."""
+    source = demosift.load(_h264_source(tmp_path))
+    dropped = source.select([1, 2]).save(tmp_path / "dropped")  # copied from frame 20 on
+    (copied,) = _mp4s(dropped)
+    assert _first_packet_crf(copied) is None  # the encoder's text is not in the copy
+    again = demosift.load(dropped)
+    assert again.attrs["lerobot"]["video"]["observation.image"]["crf"] == 18.0
+    keep = np.ones(again.n_frames, dtype=bool)
+    keep[3] = False  # re-encode the first episode
+    files = _mp4s(again.keep_frames(keep).save(tmp_path / "twice"))
+    assert _first_packet_crf(files[0]) == 18.0
 
 
 def test_video_is_decoded_one_episode_at_a_time(video_dataset, monkeypatch):
@@ -254,19 +275,11 @@ def test_v21_per_episode_videos_are_copied_into_one_v3_file(tmp_path):
         path = root / f"videos/chunk-000/observation.image/episode_{e:06d}.mp4"
         path.parent.mkdir(parents=True, exist_ok=True)
         base = rng.integers(0, 255, 3)
-        with av.open(str(path), "w") as c:
-            s = c.add_stream("libsvtav1", rate=10, options={"g": "2", "crf": "30", "preset": "12"})
-            s.width = s.height = 32
-            s.pix_fmt = "yuv420p"
-            for i in range(n):
-                image = np.full((32, 32, 3), base, dtype=np.uint8)
-                image[:, : (i % 32)] = 255 - base
-                f = av.VideoFrame.from_ndarray(image, format="rgb24")
-                f.pts = i
-                for p in s.encode(f):
-                    c.mux(p)
-            for p in s.encode():
-                c.mux(p)
+        frames = np.repeat(np.full((1, 32, 32, 3), base, dtype=np.uint8), n, axis=0)
+        for i in range(n):
+            frames[i, :, : (i % 32)] = 255 - base
+        options = {"g": "2", "crf": "30", "preset": "12"}
+        _encode_mp4(path, frames, "libsvtav1", options, "yuv420p")
     source = demosift.load(root)
     out = source.save(tmp_path / "v3")
     assert len(_mp4s(out)) == 1  # compatible parameter sets: one file

@@ -437,6 +437,8 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         )
 
     stored = _read_demosift_meta(root)
+    if stored is not None:
+        _crf_from_meta(video_settings, stored)
     if stored is None and (frame_ids is not None or episode_ids is not None) and not edited:
         # meta/episodes is still demosift's (its demosift/episode_id column is there; v2.x is
         # never rewritten by lerobot's current tools): the file went missing
@@ -533,6 +535,21 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         episode_ids=episode_ids,
         **fields,
     )
+
+
+def _crf_from_meta(video_settings: dict[str, dict[str, Any]], stored: dict[str, Any]) -> None:
+    """Fill a video feature's ``crf`` from :data:`DEMOSIFT_META` where its stream states none.
+
+    x264 and x265 state their options in a stream's first packet only: a file demosift copied
+    from a later keyframe holds none, so the writer records the crf it kept (same codec only).
+    """
+    written = ((stored.get("attrs") or {}).get("lerobot") or {}).get("video") or {}
+    for name, record in video_settings.items():
+        kept = written.get(name)
+        if record.get("crf") is not None or not isinstance(kept, dict):
+            continue
+        if kept.get("codec") == record.get("codec") and isinstance(kept.get("crf"), (int, float)):
+            record["crf"] = float(kept["crf"])
 
 
 def _per_episode_column(

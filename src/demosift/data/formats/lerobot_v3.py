@@ -834,5 +834,12 @@ def write(
         meta = dataset_meta_to_json(demos, DEMOSIFT_FORMAT_VERSION)
         meta.pop("episode_meta")
         meta["attrs"] = {k: v for k, v in meta["attrs"].items() if k != "lerobot"}
+        stated = {
+            name: {"codec": w.settings.codec, "crf": w.settings.crf}
+            for name, w in video_writers.items()
+            if w.settings.crf is not None
+        }
+        if stated:  # the source's crf: a copy from a later keyframe holds no encoder text
+            meta["attrs"]["lerobot"] = {"video": stated}
         (tmp / DEMOSIFT_META).write_text(json.dumps(meta, indent=2))
     return path
