@@ -59,3 +59,22 @@ def test_robomimic_filter_key_command(tmp_path):
     text = commands.read_text()
     assert "create_hdf5_filter_key" in text and "['demo_1', 'demo_3']" in text
     assert "hdf5_filter_key = 'demosift_keep'" in text
+
+
+def test_decisions_on_a_dataset_an_earlier_clean_split():
+    """Parts split by an earlier run carry parent_episode_id: kept as themselves, not dropped."""
+    demos = make_demos(4, 12, seed=1, control_hz=10)
+    remove = np.zeros(demos.n_frames, dtype=bool)
+    remove[demos.episode_starts[1] + 5 : demos.episode_starts[1] + 7] = True
+    source = remove_frames(demos, remove, gaps="split")  # ids 0, 4, 5 (parts of 1), 2, 3
+    assert [m.get("parent_episode_id") for m in source.episode_meta] == [None, 1, 1, None, None]
+    d = episode_decisions(source, source.select([0, 1, 2, 4]))  # drops id 2 only
+    assert d.kept.tolist() == [0, 1, 2, 4]
+    assert d.dropped.tolist() == [3]
+    assert d.changed.tolist() == []
+    # a part split again: changed, and its new parts do not count for the other part
+    again = np.zeros(source.n_frames, dtype=bool)
+    again[source.episode_starts[2] + 2] = True
+    d = episode_decisions(source, remove_frames(source, again, gaps="split"))
+    assert d.kept.tolist() == [0, 1, 2, 3, 4]
+    assert d.changed.tolist() == [2]

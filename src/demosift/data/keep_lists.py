@@ -72,16 +72,27 @@ def _source_index(meta: dict[str, Any], position: int) -> tuple[int, str]:
     return index, str(name) if name else str(index)
 
 
+def _parent_link(meta: dict[str, Any]) -> tuple[int, tuple[int, ...]] | None:
+    """A split part's ``(parent_episode_id, parent_frames)``; None for an unsplit episode."""
+    parent = meta.get("parent_episode_id")
+    if parent is None:
+        return None
+    return int(parent), tuple(int(v) for v in meta.get("parent_frames") or ())
+
+
 def episode_decisions(source: Demonstrations, cleaned: Demonstrations) -> EpisodeDecisions:
     """Compare ``cleaned`` with the ``source`` it came from, episode by episode (by id)."""
-    # a split part has a fresh id (which may equal the id of an episode dropped earlier): it
-    # counts only through its parent_episode_id
-    survivors = {
-        int(e)
-        for e, m in zip(cleaned.episode_ids, cleaned.episode_meta)
-        if m.get("parent_episode_id") is None
-    }
-    parents = {m.get("parent_episode_id") for m in cleaned.episode_meta} - {None}
+    # an episode of the source survives when `cleaned` holds its id with the same parent link
+    # (None, or the link an earlier split gave it); a part split now has a fresh id (which may
+    # equal the id of an episode dropped earlier) and a new link: it counts through its parent
+    links = {int(e): _parent_link(m) for e, m in zip(source.episode_ids, source.episode_meta)}
+    survivors: set[int] = set()
+    parents: set[int] = set()
+    for e, m in zip(cleaned.episode_ids.tolist(), cleaned.episode_meta):
+        if e in links and links[e] == _parent_link(m):
+            survivors.add(e)
+        elif m.get("parent_episode_id") is not None:
+            parents.add(int(m["parent_episode_id"]))
     ids = source.episode_ids.tolist()
     kept_mask = np.array([i in survivors or i in parents for i in ids], dtype=bool)
     changed = np.zeros(source.n_episodes, dtype=bool)
