@@ -185,3 +185,25 @@ def test_task_from_frames_when_episodes_have_no_tasks_column(tmp_path):
     pq.write_table(pq.read_table(path).drop_columns(["tasks"]), path)
     demos = demosift.load(root)
     assert {t for m in demos.episode_meta for t in m["tasks"]} == {"push the part out"}
+
+
+def test_split_parents_are_dropped_with_the_ids_they_name(tmp_path):
+    """Repeated episode ids are replaced: a part's parent id named the old ids, so it goes too."""
+    from demosift.data.gaps import remove_frames
+
+    demos = make_demos(4, 12, seed=1, control_hz=10)
+    remove = np.zeros(demos.n_frames, dtype=bool)
+    remove[demos.episode_starts[1] + 5 : demos.episode_starts[1] + 7] = True
+    out = remove_frames(demos, remove, gaps="split").save(tmp_path / "lr")
+    _strip_demosift_metadata(out)
+    path = out / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    i = table.column_names.index("demosift.episode_id")
+    episode = table.column("episode_index").to_numpy()
+    ids = np.array([0, 1, 0, 1, 2])[episode]  # two origins' ids, merged
+    table = table.set_column(i, "demosift.episode_id", pa.array(ids.astype(np.int64)))
+    pq.write_table(table, path)
+    with pytest.warns(DatasetWarning, match="episode ids repeat.*parent links are dropped"):
+        back = demosift.load(out)
+    assert np.array_equal(back.episode_ids, np.arange(back.n_episodes))
+    assert not any("parent_episode_id" in m or "parent_frames" in m for m in back.episode_meta)

@@ -367,7 +367,10 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
     }
     if episode_ids is None and EPISODE_ID_FEATURE in per_episode:
         episode_ids = per_episode[EPISODE_ID_FEATURE]  # meta/episodes was rewritten
-    frame_ids, episode_ids = _unique_or_none(frame_ids, episode_ids, root)
+    links = PARENT_EPISODE_FEATURE in per_episode
+    frame_ids, episode_ids = _unique_or_none(frame_ids, episode_ids, root, links)
+    if episode_ids is None:  # replaced (or never stored): parent ids name no episode here
+        per_episode.pop(PARENT_EPISODE_FEATURE, None)
     for name, spec in features.items():
         if name == action_key or name in STANDARD_COLUMNS or name in ID_FEATURES:
             continue
@@ -589,15 +592,28 @@ def _per_episode_column(
 
 
 def _unique_or_none(
-    frame_ids: np.ndarray | None, episode_ids: np.ndarray | None, root: Path
+    frame_ids: np.ndarray | None,
+    episode_ids: np.ndarray | None,
+    root: Path,
+    parent_links: bool = False,
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Ids that repeat (datasets of separate origins merged by lerobot) -> fresh ones, warned."""
+    """Ids that repeat (datasets of separate origins merged by lerobot) -> fresh ones, warned.
+
+    ``parent_links``: the frames carry split parts' parent ids, which name the replaced episode
+    ids and are dropped with them (the warning says so).
+    """
     out = []
     for ids, what in ((frame_ids, "frame"), (episode_ids, "episode")):
         if ids is not None and len(np.unique(ids)) < len(ids):
+            dropped = (
+                "; split parts' parent links are dropped (they name the old ids)"
+                if what == "episode" and parent_links
+                else ""
+            )
             warnings.warn(
                 f"file {root}: demosift's {what} ids repeat (datasets of separate origins "
-                f"merged, e.g. by lerobot's merge_datasets); fresh {what} ids 0.. are assigned",
+                f"merged, e.g. by lerobot's merge_datasets); fresh {what} ids 0.. are "
+                f"assigned{dropped}",
                 DatasetWarning,
                 stacklevel=4,
             )
