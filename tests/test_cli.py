@@ -100,6 +100,21 @@ def test_bad_input_exits_2_without_traceback(tmp_path, capsys, make):
     assert "--debug" in err
 
 
+@pytest.mark.parametrize(
+    "args, said",
+    [
+        (["score", "data.h5", "-o", "s.h5", "--lcc"], "No such option: --lcc"),
+        (["info"], "Missing"),
+        (["nosuchcommand"], "No such command"),
+        (["score", "data.h5", "-o", "s.h5", "--folds", "many"], "Invalid value for '--folds'"),
+    ],
+)
+def test_usage_errors_are_said_without_traceback(capsys, args, said):
+    code, out, err = run(capsys, *args)
+    assert code == 2
+    assert said in err and "Traceback" not in err + out
+
+
 def test_debug_shows_the_exception(tmp_path):
     with pytest.raises(FormatError):
         main(["--debug", "info", str(tmp_path / "missing.h5")])

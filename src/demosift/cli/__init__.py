@@ -27,6 +27,19 @@ app = typer.Typer(
 console = Console()
 err_console = Console(stderr=True)
 
+# Usage errors (unknown option, bad value, missing argument): click's classes, and those of the
+# copy of click that typer >= 0.2x parses with (typer._click, no public name); Exit and Abort
+# are typer's own there
+_USAGE_ERRORS: tuple[type[Exception], ...] = (click.ClickException,)
+_EXITS: tuple[type[Exception], ...] = (click.exceptions.Exit, typer.Exit)
+_ABORTS: tuple[type[BaseException], ...] = (click.exceptions.Abort, typer.Abort)
+try:
+    from typer._click.exceptions import ClickException as _TyperClickException
+except ImportError:  # typer < 0.2x: click's classes are the ones raised
+    pass
+else:
+    _USAGE_ERRORS += (_TyperClickException,)
+
 COMMAND_MODULES = (
     "info",
     "simulate",
@@ -89,12 +102,12 @@ def main(argv: list[str] | None = None) -> None:
     warnings.showwarning = _show_warning
     try:
         result = app(args=args, prog_name="demosift", standalone_mode=False)
-    except click.exceptions.Exit as exc:
+    except _EXITS as exc:
         sys.exit(exc.exit_code)
-    except click.ClickException as exc:
+    except _USAGE_ERRORS as exc:
         exc.show()
         sys.exit(exc.exit_code)
-    except click.exceptions.Abort:
+    except _ABORTS:
         err_console.print("aborted")
         sys.exit(130)
     except (
