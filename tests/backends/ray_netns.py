@@ -55,3 +55,22 @@ def rerun_in_private_netns(nodeid: str, timeout: float = 600) -> None:
             + result.stdout[-6000:]
             + result.stderr[-3000:]
         )
+
+
+def init_local_ray(attempts: int = 3, **kwargs) -> None:
+    """``ray.init(num_cpus=2, ...)`` of a fresh local instance, tried ``attempts`` times.
+
+    Ray allows its raylet 30 s to register, which is short on a loaded machine.
+    """
+    import ray
+
+    options = dict(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    options.update(kwargs)
+    for attempt in range(attempts):
+        try:
+            ray.init(**options)
+            return
+        except Exception:
+            ray.shutdown()
+            if attempt == attempts - 1:
+                raise

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from ray_netns import inside_private_netns, rerun_in_private_netns
+from ray_netns import init_local_ray, inside_private_netns, rerun_in_private_netns
 
 from demosift.backends import LocalBackend, get_backend
 from demosift.clean.coherence import CoherenceFilter
@@ -50,16 +50,7 @@ def test_ray_equals_local_for_scoring_and_filtering(request, tmp_path):
     demos = load(path)
     kwargs = dict(n_folds=3, seed=4, groups="operator", train_kwargs={"iterations": 60})
     local = cross_val_predict(demos, "mlp", **kwargs)
-    for attempt in range(3):  # Ray allows its raylet 30 s to register: short on a loaded machine
-        try:
-            ray.init(
-                num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False
-            )
-            break
-        except Exception:
-            ray.shutdown()
-            if attempt == 2:
-                raise
+    init_local_ray(configure_logging=False)
     try:
         with RayBackend() as backend:  # joins the session above, leaves it running
             remote = cross_val_predict(demos, "mlp", backend=backend, **kwargs)

@@ -13,7 +13,7 @@ import json
 import shutil
 
 import pytest
-from ray_netns import inside_private_netns, rerun_in_private_netns
+from ray_netns import init_local_ray, inside_private_netns, rerun_in_private_netns
 
 from demosift.cli import main
 
@@ -56,14 +56,7 @@ def test_reproduce_chuck2017_on_ray_equals_local(request, tmp_path):
     assert len(jobs) == 2  # one per (data seed, operator)
     for job in jobs:
         job.unlink()  # the Ray run recomputes every job
-    for attempt in range(3):  # Ray allows its raylet 30 s to register: short on a loaded machine
-        try:
-            ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-            break
-        except Exception:
-            ray.shutdown()
-            if attempt == 2:
-                raise
+    init_local_ray()
     try:
         # joins the instance above (a command with no --ray-address would start its own)
         _run([*common, "-o", str(tmp_path / "ray"), "--cache", str(cache), "--backend", "ray"])

@@ -32,3 +32,15 @@ def test_scaling_never_writes_into_its_input():
     out = _scaled(images)
     assert torch.equal(images, torch.full((2, 8, 8, 3), 255.0))
     assert float(out.max()) == 0.5 and out.shape == (2, 3, 8, 8)
+
+
+def test_the_eval_batch_size_changes_predictions_by_rounding_only():
+    """What TrainConfig.eval_batch_size's docstring says: within float32 rounding, not bits."""
+    from demosift.policies.mlp import MLPPolicy
+
+    x = torch.from_numpy(np.random.default_rng(0).normal(size=(3000, 10)).astype(np.float32))
+    policy, rows = MLPPolicy(10, 3, seed=0), np.arange(3000)
+    large = predict_rows(policy, x, rows, 1024)
+    assert torch.equal(large, predict_rows(policy, x, rows, 1024))  # deterministic
+    small = predict_rows(policy, x, rows, 7)
+    assert torch.allclose(small, large, rtol=0, atol=1e-6)

@@ -52,7 +52,9 @@ class TrainConfig:
     weight_decay
         Adam's L2 weight decay (default 0: plain squared L2 loss, as in the paper).
     eval_batch_size
-        Frames per forward pass when predicting (memory only; no effect on results).
+        Frames per forward pass when predicting (memory and speed; predictions agree to
+        float32 rounding, ~1e-7, but their last bits can change with it: CPU kernels sum
+        in a different order for another batch size).
     random_shift
         Image policies: shift each training image by up to this many pixels in x and y
         (independently per image and step, edges replicated), the random-shift augmentation of
