@@ -87,3 +87,15 @@ def test_absolute_controls_idle_while_the_target_holds():
 def test_bad_side_names_the_choices():
     with pytest.raises(ConfigError, match="both"):
         IdleTrim(side="middle").score(_episodes([1], [1]))
+
+
+def test_a_relative_tolerance_of_zero_trims_exact_zeros_only():
+    """[0, 1) as --idle-relative-tolerance and IdleTrim's own check say (0 = exactly idle)."""
+    actions = np.r_[
+        np.zeros((3, 2)), np.full((2, 2), 1e-6), np.random.default_rng(0).normal(size=(15, 2))
+    ]
+    demos = Demonstrations(actions, [20], control_hz=10)
+    info = IdleTrim(relative_tolerance=0.0, side="start").score(demos).info
+    assert info["trimmed_start"] == [3]
+    with pytest.raises(ConfigError, match=r"\[0(\.0)?, 1(\.0)?\)"):
+        IdleTrim(relative_tolerance=1.0).score(demos)

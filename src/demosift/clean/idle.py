@@ -124,7 +124,7 @@ class IdleTrim(CleaningMethod):
     name = "idle_trim"
     _parameter_constraints = {
         "side": [Options("both", "start", "end")],
-        "relative_tolerance": [Interval(float, 0, 1, closed="neither")],
+        "relative_tolerance": [Interval(float, 0, 1, closed="left")],
         "tolerance": [Interval(float, 0, None), list, tuple, np.ndarray, None],
         "gripper": [list, tuple, None],
         "controls": [Options("delta", "absolute")],
