@@ -207,3 +207,21 @@ def test_split_parents_are_dropped_with_the_ids_they_name(tmp_path):
         back = demosift.load(out)
     assert np.array_equal(back.episode_ids, np.arange(back.n_episodes))
     assert not any("parent_episode_id" in m or "parent_frames" in m for m in back.episode_meta)
+
+
+def test_the_edit_warning_says_what_an_older_dataset_lost(tmp_path):
+    """Written before the per-frame episode ids: lerobot's edit loses them, and the warning says
+    so rather than claiming they were recovered."""
+    out = make_demos(3, 10, n_operators=3, seed=1, control_hz=10).save(tmp_path / "lr")
+    _strip_demosift_metadata(out)
+    path = out / "data/chunk-000/file-000.parquet"
+    pq.write_table(pq.read_table(path).drop_columns(["demosift.episode_id"]), path)
+    info = json.loads((out / "meta/info.json").read_text())
+    del info["features"]["demosift.episode_id"]
+    (out / "meta/info.json").write_text(json.dumps(info))
+    with pytest.warns(DatasetWarning, match="edited by another tool") as caught:
+        back = demosift.load(out)
+    message = next(str(w.message) for w in caught if "edited" in str(w.message))
+    assert "Frame ids and operators are recovered" in message
+    assert "episode ids (fresh ones 0.. are assigned)" in message
+    assert np.array_equal(back.episode_ids, np.arange(3))

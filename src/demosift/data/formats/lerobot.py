@@ -455,13 +455,23 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         # meta/episodes rewritten without demosift's columns: lerobot's own tools
         # (delete_episodes, split_dataset, merge_datasets) do that. Read on with what
         # survives (frame ids, operators) and say what was lost.
+        recovered = ["frame ids"]
+        lost = ["other episode metadata", "action bounds", "provenance", "filter keys"]
+        if episode_ids is not None:
+            recovered.append("episode ids")
+        else:  # written before the per-frame episode ids, or they repeated
+            lost.insert(0, "episode ids (fresh ones 0.. are assigned)")
+        if PARENT_EPISODE_FEATURE in per_episode:
+            recovered.append("split parts' parents")
+        if operators is not None:
+            recovered.append("operators")
+        said = _listed(recovered)
         warnings.warn(
             f"file {root}: {DEMOSIFT_META} and demosift's episode columns are missing, but the "
             "frames carry demosift's ids: the dataset was written by demosift and edited by "
-            "another tool (lerobot's delete_episodes or split_dataset drop them). Frame and "
-            "episode ids, split parts' parents and operators are recovered from the frame "
-            "columns; other episode metadata, action bounds, provenance, filter keys and the "
-            "exact control_hz are lost",
+            "another tool (lerobot's delete_episodes or split_dataset drop them). "
+            f"{said[0].upper()}{said[1:]} are recovered from the frame columns; "
+            f"{_listed([*lost, 'the exact control_hz'])} are lost",
             DatasetWarning,
             stacklevel=3,
         )
@@ -538,6 +548,11 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         episode_ids=episode_ids,
         **fields,
     )
+
+
+def _listed(items: list[str]) -> str:
+    """``a, b and c``."""
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
 def _crf_from_meta(video_settings: dict[str, dict[str, Any]], stored: dict[str, Any]) -> None:
