@@ -225,3 +225,19 @@ def test_the_edit_warning_says_what_an_older_dataset_lost(tmp_path):
     assert "Frame ids and operators are recovered" in message
     assert "episode ids (fresh ones 0.. are assigned)" in message
     assert np.array_equal(back.episode_ids, np.arange(3))
+
+
+def test_an_episode_id_that_changes_inside_an_episode_is_one_error(tmp_path):
+    out = make_demos(3, 10, seed=1, control_hz=10).save(tmp_path / "lr")
+    _strip_demosift_metadata(out)
+    path = out / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    ids = table.column("demosift.episode_id").to_numpy().copy()
+    ids[13] = 99  # episode 1, frame 3
+    i = table.column_names.index("demosift.episode_id")
+    pq.write_table(table.set_column(i, "demosift.episode_id", pa.array(ids)), path)
+    with pytest.raises(FormatError) as caught:
+        demosift.load(out)
+    message = str(caught.value)
+    assert "episode episode_000001, frame 3" in message and "changes inside an episode" in message
+    assert "\n" not in message

@@ -592,17 +592,21 @@ def _per_episode_column(
             key=name,
         )
     values = values.astype(np.int64, copy=False)
-    firsts = values[[sl.start for sl in slices]]
-    for i, sl in enumerate(slices):
-        differs = np.flatnonzero(np.any((values[sl] != firsts[i]).reshape(len(values[sl]), -1), 1))
-        if differs.size:
-            raise FormatError(
-                f"feature {name!r} changes inside an episode (it holds one value per episode)",
-                path=raw.root,
-                episode=names[i],
-                frame=int(differs[0]),
-                key=name,
-            )
+    starts = np.array([sl.start for sl in slices], dtype=np.int64)
+    lengths = np.array([sl.stop - sl.start for sl in slices], dtype=np.int64)
+    firsts = values[starts]
+    # one comparison over every frame (a loop over 10^5 episodes took seconds)
+    differs = np.any((values != np.repeat(firsts, lengths, axis=0)).reshape(len(values), -1), 1)
+    if differs.any():
+        row = int(np.flatnonzero(differs)[0])
+        i = int(np.searchsorted(starts, row, side="right")) - 1
+        raise FormatError(
+            f"feature {name!r} changes inside an episode (it holds one value per episode)",
+            path=raw.root,
+            episode=names[i],
+            frame=row - int(starts[i]),
+            key=name,
+        )
     return firsts
 
 
