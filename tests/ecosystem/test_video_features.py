@@ -288,3 +288,47 @@ def test_v21_per_episode_videos_are_copied_into_one_v3_file(tmp_path):
         np.asarray(back.observations["image"]), np.asarray(source.observations["image"])
     )
     assert _bytes(out) / _bytes(root) < 1.1
+
+
+def test_probing_a_video_holds_one_packet_at_a_time(video_dataset, monkeypatch):
+    """Probing lists every packet's time and keyframe flag, not the packets: a list of demuxed
+    packets held the whole compressed file (+196 MB probing a 182 MB mp4)."""
+    _, root = video_dataset
+    alive = {"now": 0, "most": 0}
+
+    class Held:
+        def __init__(self, packet):
+            self._packet = packet
+            alive["now"] += 1
+            alive["most"] = max(alive["most"], alive["now"])
+
+        def __del__(self):
+            alive["now"] -= 1
+
+        def __getattr__(self, name):
+            return getattr(self._packet, name)
+
+        def __bytes__(self):
+            return bytes(self._packet)
+
+    real_open = av.open
+
+    class Container:
+        def __init__(self, *args, **kwargs):
+            self._container = real_open(*args, **kwargs)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self._container.close()
+
+        def __getattr__(self, name):
+            return getattr(self._container, name)
+
+        def demux(self, *streams):
+            return (Held(p) for p in self._container.demux(*streams))
+
+    monkeypatch.setattr(av, "open", Container)
+    video = lerobot_video.VideoFile.probe(_mp4s(root)[0])
+    assert len(video.packets) > 20 and alive["most"] <= 2

@@ -183,10 +183,17 @@ class VideoFile:
                 stream = container.streams.video[0]
                 ctx = stream.codec_context
                 tb, _ = _stream_times(stream)
-                demuxed = [p for p in container.demux(stream) if p.pts is not None and p.size]
-                packets = [_Packet(int(p.pts), bool(p.is_keyframe)) for p in demuxed]
-                reorders = any(p.dts is None or p.dts != p.pts for p in demuxed)
-                crf = encoder_crf(bytes(demuxed[0])) if demuxed else None
+                # packet by packet: only the first one's bytes are kept (a list of the demuxed
+                # packets held the whole compressed file in memory)
+                packets, reorders, first = [], False, None
+                for p in container.demux(stream):
+                    if p.pts is None or not p.size:
+                        continue
+                    if first is None:
+                        first = bytes(p)
+                    packets.append(_Packet(int(p.pts), bool(p.is_keyframe)))
+                    reorders = reorders or p.dts is None or p.dts != p.pts
+                crf = encoder_crf(first) if first is not None else None
                 extradata = bytes(ctx.extradata or b"")
                 codec = stream.codec.canonical_name or codec_hint or ctx.name
                 width, height, pix_fmt = ctx.width, ctx.height, ctx.pix_fmt or "yuv420p"
