@@ -22,7 +22,8 @@ re-encoded: the bytes on disk and the decoded pixels stay exactly the source's. 
 pixel format and keyframe interval (:class:`VideoSettings`, read from the source stream) and its
 constant rate factor where the bitstream states it (:func:`encoder_crf`: x264 and x265 write
 their options, ``crf=`` included, into the first packet; SVT-AV1 and libaom write none, so
-LeRobot's default for the codec is used, AV1 crf 30). Each
+LeRobot's default for the codec is used, AV1 crf 30; a file copied from a later keyframe
+holds no such text, so the writer also records the crf in ``meta/demosift.json``). Each
 output file holds episodes of one kind only (copied from one source file, or encoded), so a file
 never mixes two encoders' parameter sets; a new file starts when the kind changes.
 """
