@@ -115,6 +115,11 @@ def test_usage_errors_are_said_without_traceback(capsys, args, said):
     assert said in err and "Traceback" not in err + out
 
 
+def test_no_arguments_show_the_help_without_traceback(capsys):
+    code, out, err = run(capsys)
+    assert code != 0 and "Usage: demosift" in out + err and "Traceback" not in out + err
+
+
 def test_debug_shows_the_exception(tmp_path):
     with pytest.raises(FormatError):
         main(["--debug", "info", str(tmp_path / "missing.h5")])
