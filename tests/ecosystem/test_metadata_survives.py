@@ -241,3 +241,15 @@ def test_an_episode_id_that_changes_inside_an_episode_is_one_error(tmp_path):
     message = str(caught.value)
     assert "episode episode_000001, frame 3" in message and "changes inside an episode" in message
     assert "\n" not in message
+
+
+@pytest.mark.parametrize("attrs", [3, {"lerobot": 3}, {"lerobot": {"video": []}}])
+def test_malformed_attrs_in_the_metadata_file_are_one_error_or_ignored(tmp_path, attrs):
+    out = make_demos(3, 10, seed=1, control_hz=10).save(tmp_path / "lr")
+    meta = json.loads((out / "meta/demosift.json").read_text())
+    meta["attrs"] = attrs
+    (out / "meta/demosift.json").write_text(json.dumps(meta))
+    try:
+        demosift.load(out)
+    except FormatError as exc:  # the metadata reader's error, not an AttributeError
+        assert "attrs" in str(exc)

@@ -561,7 +561,11 @@ def _crf_from_meta(video_settings: dict[str, dict[str, Any]], stored: dict[str, 
     x264 and x265 state their options in a stream's first packet only: a file demosift copied
     from a later keyframe holds none, so the writer records the crf it kept (same codec only).
     """
-    written = ((stored.get("attrs") or {}).get("lerobot") or {}).get("video") or {}
+    written: Any = stored
+    for key in ("attrs", "lerobot", "video"):  # a malformed file is the metadata reader's error
+        written = written.get(key) if isinstance(written, dict) else None
+    if not isinstance(written, dict):
+        return
     for name, record in video_settings.items():
         kept = written.get(name)
         if record.get("crf") is not None or not isinstance(kept, dict):
