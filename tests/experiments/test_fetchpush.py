@@ -17,6 +17,8 @@ from demosift.errors import ConfigError  # noqa: E402
 from demosift.experiments.fetchpush import (  # noqa: E402
     CUTOFF_SWEEP_HZ,
     JITTER_CUTOFF_HZ,
+    POLICY_HIDDEN_SIZES,
+    POLICY_ITERATIONS,
     fetchpush_config,
 )
 
@@ -52,10 +54,26 @@ def test_presets_carry_the_task_settings():
         fetchpush_config("tiny", cutoff_hz=13.0)
 
 
+def test_presets_carry_the_policy_recipe_but_score_with_the_library_defaults():
+    from demosift.policies.config import DEFAULT_ITERATIONS
+
+    paper = fetchpush_config("paper")
+    assert (paper.hidden_sizes, paper.iterations) == (POLICY_HIDDEN_SIZES, POLICY_ITERATIONS)
+    # the detector's fold models are not tuned to the task: default steps, rate and batch
+    assert paper.scoring_iterations == DEFAULT_ITERATIONS
+    assert paper.lr is None and paper.batch_size is None
+    assert fetchpush_config("tiny").hidden_sizes == POLICY_HIDDEN_SIZES
+    with pytest.raises(ConfigError, match="hidden_sizes"):
+        fetchpush_config("tiny", policy="conv")
+    with pytest.raises(ConfigError, match="hidden_sizes"):
+        fetchpush_config("tiny", hidden_sizes=(0,))
+
+
 def test_every_treatment_ran_on_the_fetch_task(tiny_report):
     _, doc, _ = tiny_report
     config = doc["config"]
     assert config["task"] == "fetch_push"
+    assert tuple(config["hidden_sizes"]) == POLICY_HIDDEN_SIZES
     expected = {(op, t) for op in ("op0", "op1") for t in fetchpush_config("tiny").all_treatments}
     assert {(r["operator"], r["treatment"]) for r in doc["runs"]} == expected
     by = {(r["operator"], r["treatment"]): r for r in doc["runs"]}

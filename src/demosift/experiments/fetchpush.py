@@ -11,6 +11,11 @@ What differs from part extraction, each chosen before any result was seen:
 
 - **policy**: the state MLP only (the task has no image observation here);
 - **time limit**: 200 steps of 40 ms (see :data:`demosift.sim.fetch_push.MAX_STEPS`);
+- **policy recipe** (:data:`POLICY_HIDDEN_SIZES`, :data:`POLICY_ITERATIONS`): chosen on the
+  scripted expert's own demonstrations of the 60 training starts, judged on training starts and
+  on validation starts drawn with another seed (``initial_states("test", seed=1)``), never on
+  the 30 test starts (see :data:`POLICY_ITERATIONS`); the low-confidence fold models keep the
+  library's default network and iterations (the detector is not tuned to the task);
 - **jitter correction's cutoff**: the paper's 0.2 Hz at part extraction's 2.86 Hz control rate is
   0.07 of the sampling rate; the same share of FetchPush's 25 Hz is :data:`JITTER_CUTOFF_HZ`
   = 1.75 Hz (a 0.2 Hz filter would flatten a whole 4-8 s demonstration), and the cutoff sweep is
@@ -38,6 +43,17 @@ CUTOFF_SWEEP_HZ = tuple(
 )
 """Part extraction's cutoff sweep (0.1-1.4 Hz) scaled the same way (0.875-12.25 Hz)."""
 MAX_STEPS = 200
+POLICY_HIDDEN_SIZES = (256, 256)
+POLICY_ITERATIONS = 4000
+"""The evaluated state policy's recipe (Adam 3e-3, batch 64, as the library's defaults).
+
+Chosen before any operator data was used: a policy trained on the scripted expert's 60
+demonstrations (4,266 frames) and rolled out from 15 training starts and from 30 validation
+starts (``initial_states("test", seed=1)``, not the test starts). The library's default MLP
+(64 x 64, 500 steps) succeeded on 7-13% of the training starts and 27-33% of the validation
+starts; more steps alone did not help (64 x 64, 4,000 steps: 13% / 37%, training loss 0.0054),
+a wider network did (see ``docs/results/fetchpush/README.md`` for every candidate measured).
+"""
 
 
 def simulate(
@@ -119,5 +135,12 @@ def fetchpush_config(scale: str = "paper", **changes: Any) -> Any:
     )
     if scale == "tiny":
         values["max_steps"] = 60
+    else:
+        from demosift.policies.config import DEFAULT_ITERATIONS
+
+        # the policy recipe; the scoring fold models keep the preset's (the library's) steps
+        values["iterations"] = POLICY_ITERATIONS
+        values["scoring_iterations"] = 600 if scale == "demo" else DEFAULT_ITERATIONS
+    values["hidden_sizes"] = POLICY_HIDDEN_SIZES
     values.update(changes)
     return Chuck2017Config.preset(scale, **values)

@@ -77,6 +77,10 @@ class Chuck2017Config:
         the demonstrated and the expert's control exceeds this (in normalised action units).
     n_jobs
         Parallel worker processes (each trains with one torch thread).
+    hidden_sizes
+        Hidden layer widths of the evaluated MLP policies (``policy="mlp"`` only; None:
+        :data:`demosift.policies.mlp.MLP_HIDDEN_SIZES`). The scoring fold models keep the
+        library's default network: this is the task's policy recipe, not the detector's.
     """
 
     n_operators: int = 8
@@ -100,6 +104,7 @@ class Chuck2017Config:
     reviewer_tolerance: float = 0.25
     n_jobs: int = 2
     task: str = "part_extraction"
+    hidden_sizes: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         for name in ("n_operators", "n_episodes", "n_test_states", "max_steps", "image_size"):
@@ -117,6 +122,13 @@ class Chuck2017Config:
         if "baseline" not in self.treatments:
             object.__setattr__(self, "treatments", ("baseline", *self.treatments))
         object.__setattr__(self, "treatments", tuple(self.treatments))
+        if self.hidden_sizes is not None:
+            if self.policy != "mlp" or any(int(h) < 1 for h in self.hidden_sizes):
+                raise ConfigError(
+                    "hidden_sizes needs policy='mlp' and positive widths, got "
+                    f"{self.hidden_sizes!r} with policy={self.policy!r}"
+                )
+            object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
         object.__setattr__(self, "cutoff_sweep", tuple(float(c) for c in self.cutoff_sweep))
         object.__setattr__(self, "data_seeds", tuple(int(s) for s in self.data_seeds))
         object.__setattr__(self, "train_seeds", tuple(int(s) for s in self.train_seeds))

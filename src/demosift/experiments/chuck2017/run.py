@@ -327,11 +327,12 @@ def train_and_evaluate(
     x = x_op[torch.from_numpy(np.concatenate(source_rows))]
     y = torch.from_numpy(np.concatenate(targets))
     policies, row_sets, batch_seeds, keys = [], [], [], []
+    architecture = {} if config.hidden_sizes is None else {"hidden_sizes": config.hidden_sizes}
     for ti, name in enumerate(names):
         rows = np.arange(offsets[ti], offsets[ti + 1])
         for s in config.train_seeds:
             init_seed, batch_seed = derive_seeds(s, data_seed)
-            policies.append(build_policy(config.policy, op, seed=init_seed))
+            policies.append(build_policy(config.policy, op, seed=init_seed, **architecture))
             row_sets.append(rows)
             batch_seeds.append(batch_seed)
             keys.append((name, s))
