@@ -113,3 +113,59 @@ def test_demo_scale_expert_and_operators(tmp_path):
     success = {o["operator"]: o["demo_success"] for o in results.operators}
     assert np.mean(list(success.values())) >= 0.8
     assert {r["treatment"] for r in results.runs} == set(config.all_treatments)
+
+
+def test_targets_are_checked_against_the_run_and_the_reference(tiny_report):
+    from demosift.experiments.fetchpush import TARGET_SHARES, target_rows, targets_section
+
+    _, doc, _ = tiny_report
+    summary = doc["summary"]
+    rows = {r["target"]: r for r in target_rows(summary, summary)}
+    diffs = summary["difference_to_baseline"]
+    variants = summary["auto"]["variants"]
+    auto_ci = rows["auto, no expert: gain with its 95% CI above 0"]
+    assert auto_ci["holds"] == (diffs["auto"]["ci_low"] > 0)
+    assert auto_ci["fetchpush"] == auto_ci["part_extraction"]  # the run is its own reference
+    share = rows["auto + expert 10%: at least 70% of the oracle's gain"]
+    expected = variants["auto_b10"]["share_of_oracle_gain"]
+    assert share["holds"] == (None if expected is None else expected >= TARGET_SHARES["auto_b10"])
+    budget = rows["expert 10%: queries within the budget (share of frames asked)"]
+    assert budget["holds"] == (variants["auto_b10"]["query_share"] <= 0.10 + 1e-9)
+    # without a reference the part-extraction column is empty, the checks stay
+    bare = {r["target"]: r for r in target_rows(summary)}
+    assert bare[auto_ci["target"]]["part_extraction"] == "-"
+    assert bare[auto_ci["target"]]["holds"] == auto_ci["holds"]
+    section = targets_section(summary, None, ["why"])
+    assert section.blocks[-1].items == ["why"]
+
+
+def test_report_takes_a_task_s_own_sections(tiny_report, tmp_path):
+    from demosift.experiments.chuck2017 import Chuck2017Results
+    from demosift.experiments.chuck2017_report import write_report
+    from demosift.experiments.document import Section
+    from demosift.experiments.fetchpush import recipe_section
+
+    out, _, _ = tiny_report
+    results = Chuck2017Results.load(out)
+    candidate = dict(
+        hidden_sizes=[8, 8],
+        iterations=10,
+        lr=3e-3,
+        batch_size=64,
+        train_seed=0,
+        train_success=0.5,
+        validation_success=0.25,
+        final_loss=0.01,
+    )
+    seen = []
+
+    def extra(summary):
+        seen.append(summary["n_units"])
+        return [Section("Task section", ["text"]), recipe_section([candidate])]
+
+    write_report(results, tmp_path, sections=extra)
+    text = (tmp_path / "README.md").read_text()
+    titles = [line for line in text.splitlines() if line.startswith("## ")]
+    assert titles[1:3] == ["## What the numbers say", "## Task section"]
+    assert "| 8x8 | 10 |" in text and "50%" in text and "25%" in text
+    assert seen == [2] and "Task section" in (tmp_path / "index.html").read_text()

@@ -128,3 +128,48 @@ def test_cli_oracle_answers_with_the_fetch_expert(tmp_path):
     np.testing.assert_allclose(
         cleaned.actions[changed], FetchPushExpert().correct(demos, changed), atol=1e-6
     )
+
+
+def _digest(demos) -> str:
+    import hashlib
+    import json
+
+    h = hashlib.sha256()
+    arrays = [demos.actions, demos.episode_ends, demos.observations["state"]]
+    arrays += [demos.annotations[k] for k in sorted(demos.annotations)]
+    for a in arrays:
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(json.dumps(demos.episode_meta, sort_keys=True, default=str).encode())
+    h.update(json.dumps(demos.attrs, sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+def test_the_default_operators_data_are_bit_identical_to_before_the_bad_episode_mode():
+    # recorded with the code before p_wrong_goal existed (main at 634cc1d): the off-by-default
+    # mode draws nothing and writes nothing, so every existing dataset stays as it was
+    demos = simulate_push_demonstrations(n_operators=8, n_episodes=1, seed=3)
+    assert _digest(demos) == "f9ad26b3b0084f64971e2c335c7c7d337e7e38811e191a82a3e67c7fac1a1775"
+    assert all("p_wrong_goal" not in p for p in demos.attrs["operators"].values())
+
+
+def test_a_misread_goal_makes_the_whole_episode_wrong():
+    from demosift.sim.fetch_push_operators import with_wrong_goal
+
+    profiles = [PUSH_OPERATOR_PROFILES[1]]
+    states = initial_states("test")[:2]
+    bad = simulate_push_demonstrations(
+        n_operators=1, seed=4, states=states, profiles=with_wrong_goal(profiles, 1.0)
+    )
+    good = simulate_push_demonstrations(n_operators=1, seed=4, states=states, profiles=profiles)
+    mistake = np.asarray(bad.annotations["mistake"])
+    for i, meta in enumerate(bad.episode_meta):
+        goal = [e for e in meta["events"] if e["mode"] == "wrong_goal"]
+        assert len(goal) == 1 and goal[0]["start"] == 0 and 90 <= goal[0]["turn_deg"] <= 270
+        frames = slice(bad.episode_starts[i], bad.episode_ends[i])
+        assert (mistake[frames] == MISTAKE_OBSTRUCTIVE).mean() > 0.5  # wrong start to end
+        assert not meta["success"]  # the block went elsewhere
+    assert all(m["success"] for m in good.episode_meta)
+    assert (np.asarray(good.annotations["mistake"]) == MISTAKE_OBSTRUCTIVE).mean() < 0.3
+    assert bad.attrs["operators"]["op1"]["p_wrong_goal"] == 1.0
+    with pytest.raises(ConfigError, match="p_wrong_goal"):
+        with_wrong_goal(profiles, 1.5)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -707,8 +708,17 @@ def report_document(
     return Document(title, sections, intro)
 
 
-def write_report(results: Chuck2017Results, out: str | Path) -> dict[str, Any]:
-    """Write results.json, curves.npz, figures, README.md and index.html into ``out``."""
+def write_report(
+    results: Chuck2017Results,
+    out: str | Path,
+    *,
+    sections: Callable[[dict[str, Any]], list[Section]] | None = None,
+) -> dict[str, Any]:
+    """Write results.json, curves.npz, figures, README.md and index.html into ``out``.
+
+    ``sections(summary)``: extra report sections (a task's own), placed after the headline's
+    findings.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(results)
@@ -718,5 +728,8 @@ def write_report(results: Chuck2017Results, out: str | Path) -> dict[str, Any]:
     with atomic_file(out / "results.json") as tmp:
         tmp.write_text(json.dumps(doc, indent=1, default=float))
     figures = make_figures(results, summary, out)
-    report_document(results, summary, figures).write(out)
+    doc = report_document(results, summary, figures)
+    if sections is not None:
+        doc.sections[2:2] = sections(summary)
+    doc.write(out)
     return summary

@@ -51,8 +51,10 @@ Chosen before any operator data was used: a policy trained on the scripted exper
 demonstrations (4,266 frames) and rolled out from 15 training starts and from 30 validation
 starts (``initial_states("test", seed=1)``, not the test starts). The library's default MLP
 (64 x 64, 500 steps) succeeded on 7-13% of the training starts and 27-33% of the validation
-starts; more steps alone did not help (64 x 64, 4,000 steps: 13% / 37%, training loss 0.0054),
-a wider network did (see ``docs/results/fetchpush/README.md`` for every candidate measured).
+starts; more steps alone helped little (64 x 64, 4,000 steps: 13-33% / 33-37%, training loss
+0.005), a wider network more (256 x 256, 4,000 steps: 40% / 53%, loss 0.003; 8,000 steps: 60% /
+50% at twice the training cost; 512 x 512 fitted worse at this rate). Every candidate is in
+``docs/results/fetchpush/recipe.json``. None reached a clear majority of the starts.
 """
 
 
@@ -144,3 +146,184 @@ def fetchpush_config(scale: str = "paper", **changes: Any) -> Any:
     values["hidden_sizes"] = POLICY_HIDDEN_SIZES
     values.update(changes)
     return Chuck2017Config.preset(scale, **values)
+
+
+# ============================================================================ report
+#: Issue 10's targets, set on part extraction (state MLP, 3 data seeds): the share of the oracle's
+#: gain each treatment must recover (+16 and +19 points there), and the CI above 0 on any task.
+TARGET_SHARES = {"auto": 0.6, "auto_b10": 0.7}
+
+
+def _points(d: dict[str, Any] | None) -> str:
+    if not d:
+        return "-"
+    return (
+        f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f} "
+        f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}]"
+    )
+
+
+def _share(v: Any) -> str:
+    return "-" if v is None else f"{100 * v:.0f}%"
+
+
+def _detection(variant: dict[str, Any] | None) -> str:
+    if not variant or variant.get("precision") is None:
+        return "-"
+    return f"P {variant['precision']:.2f}, R {variant['recall']:.2f}"
+
+
+def target_rows(
+    summary: dict[str, Any], reference: dict[str, Any] | None = None
+) -> list[dict[str, Any]]:
+    """Issue 10's part-extraction targets checked on this task's summary.
+
+    Parameters
+    ----------
+    summary
+        :func:`~demosift.experiments.chuck2017_report.summarize` of a FetchPush run.
+    reference
+        The same summary of the part-extraction run the targets were set on (optional; its
+        values are set beside this task's).
+
+    Returns
+    -------
+    list of dict
+        One row per target: ``target``, ``fetchpush`` and ``part_extraction`` (formatted) and
+        ``holds`` (bool, or None when the treatment did not run).
+    """
+    diffs = summary.get("difference_to_baseline", {})
+    variants = summary.get("auto", {}).get("variants", {})
+    ref_diffs = (reference or {}).get("difference_to_baseline", {})
+    ref_variants = (reference or {}).get("auto", {}).get("variants", {})
+    rows: list[dict[str, Any]] = []
+
+    def add(target: str, here: str, there: str, holds: bool | None) -> None:
+        rows.append({"target": target, "fetchpush": here, "part_extraction": there, "holds": holds})
+
+    for name, what in (("lcc", "paper LCC (5%)"), ("oracle", "oracle relabel")):
+        d = diffs.get(name)
+        add(
+            f"{what}: gain with its 95% CI above 0",
+            _points(d),
+            _points(ref_diffs.get(name)),
+            None if d is None else d["ci_low"] > 0,
+        )
+    for name, label in (("auto", "auto, no expert"), ("auto_b10", "auto + expert 10%")):
+        v, d = variants.get(name), diffs.get(name)
+        share = TARGET_SHARES[name]
+        ref = ref_variants.get(name, {})
+        add(
+            f"{label}: gain with its 95% CI above 0",
+            _points(d),
+            _points(ref_diffs.get(name)),
+            None if d is None else d["ci_low"] > 0,
+        )
+        add(
+            f"{label}: at least {100 * share:.0f}% of the oracle's gain",
+            _share(None if v is None else v["share_of_oracle_gain"]),
+            _share(ref.get("share_of_oracle_gain")),
+            None
+            if v is None or v["share_of_oracle_gain"] is None
+            else v["share_of_oracle_gain"] >= share,
+        )
+        add(
+            f"{label}: flagged frames vs obstructive labels",
+            _detection(v),
+            _detection(ref),
+            None,
+        )
+    v = variants.get("auto_b10")
+    if v is not None and v.get("versus_auto") is not None:
+        ref = ref_variants.get("auto_b10", {})
+        add(
+            "expert 10%: each query worth more than a deletion (gain over auto, CI above 0)",
+            _points(v["versus_auto"]),
+            _points(ref.get("versus_auto")),
+            v["versus_auto"]["ci_low"] > 0,
+        )
+        add(
+            "expert 10%: queries within the budget (share of frames asked)",
+            _share(v["query_share"]),
+            _share(ref.get("query_share")),
+            v["query_share"] is not None and v["query_share"] <= 0.10 + 1e-9,
+        )
+    auroc = summary.get("auto", {}).get("auroc_all_frames")
+    ref_auroc = (reference or {}).get("auto", {}).get("auroc_all_frames")
+    add(
+        "every-frame scores rank obstructive frames (AUROC)",
+        "-" if auroc is None else f"{auroc:.3f}",
+        "-" if ref_auroc is None else f"{ref_auroc:.3f}",
+        None,
+    )
+    return rows
+
+
+def targets_section(
+    summary: dict[str, Any], reference: dict[str, Any] | None = None, notes: Sequence[str] = ()
+) -> Any:
+    """The report section that checks issue 10's targets on this task (and says why)."""
+    from demosift.experiments.document import Bullets, Section, Table
+
+    rows = target_rows(summary, reference)
+    mark = {True: "holds", False: "**does not hold**", None: "-"}
+    blocks: list[Any] = [
+        "Points: paired difference to the baseline ± SE [95% bootstrap CI]. The targets were "
+        "set on part extraction (state MLP, 3 data seeds); the share of the oracle's gain is "
+        "the part that carries over between tasks, the points do not. P/R: precision and "
+        "recall of the flagged frames against the obstructive labels.",
+        Table(
+            ["target", "FetchPush", "part extraction", "on FetchPush"],
+            [[r["target"], r["fetchpush"], r["part_extraction"], mark[r["holds"]]] for r in rows],
+        ),
+    ]
+    if notes:
+        blocks.append(Bullets(list(notes)))
+    return Section("Issue 10's part-extraction targets on FetchPush", blocks)
+
+
+def recipe_section(candidates: Sequence[dict[str, Any]]) -> Any:
+    """The report section on how the policy recipe was chosen (before any operator data)."""
+    from demosift.experiments.document import Section, Table
+
+    rows = [
+        [
+            "x".join(str(h) for h in c["hidden_sizes"]),
+            str(c["iterations"]),
+            f"{c['lr']:g}",
+            str(c["batch_size"]),
+            str(c["train_seed"]),
+            f"{100 * c['train_success']:.0f}%",
+            f"{100 * c['validation_success']:.0f}%",
+            f"{c['final_loss']:.4f}",
+        ]
+        for c in candidates
+    ]
+    return Section(
+        "Policy recipe (chosen on the expert's demonstrations, not on test starts)",
+        [
+            "A state MLP trained on the scripted expert's own demonstrations of the 60 training "
+            "starts (4,266 frames), rolled out from the first 15 training starts and from 30 "
+            'validation starts (`initial_states("test", seed=1)`, a different draw from the 30 '
+            "test starts). Candidates measured one or two at a time at `nice -n 6` on the shared "
+            "2-core machine (load 8-18). The low-confidence fold models keep the library's "
+            "default network (64 x 64, 500 steps, Adam 3e-3, batch 64): the recipe is the "
+            "evaluated policy's, the detector is not tuned to the task.",
+            Table(
+                [
+                    "hidden",
+                    "steps",
+                    "lr",
+                    "batch",
+                    "seed",
+                    "train starts (15)",
+                    "validation starts (30)",
+                    "final loss",
+                ],
+                rows,
+            ),
+            f"Chosen: {'x'.join(str(h) for h in POLICY_HIDDEN_SIZES)}, {POLICY_ITERATIONS} "
+            "steps at the library's learning rate and batch (so the detector's training "
+            "settings stay the defaults).",
+        ],
+    )

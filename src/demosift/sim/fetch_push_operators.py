@@ -52,6 +52,14 @@ model). They are this task's versions of part extraction's four:
 Durations are in steps of 40 ms: a mistake of 6-15 steps lasts 0.24-0.6 s, one or two reaction
 times.
 
+Bad episodes (off by default)
+-----------------------------
+``p_wrong_goal`` (0 for every profile of :data:`PUSH_OPERATOR_PROFILES`, so their data do not
+change) is the probability per episode that the operator **misreads the goal** and pushes the
+block toward another place for the whole episode (:func:`with_wrong_goal`), as part
+extraction's operators may misread which part to extract: a demonstration wrong from start to
+end, the planted bad episode of the episode rule.
+
 Labels
 ------
 A frame's ``mistake`` is ``none`` when its demonstrated control is within
@@ -82,7 +90,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -93,8 +101,11 @@ from demosift.errors import ConfigError
 from demosift.sim.fetch_push import (
     ACTION_NAMES,
     BLOCK_HALF_SIZE,
+    BLOCK_XY,
     DISPLACEMENT_PER_UNIT,
     ENV_ID,
+    GOAL_REL_XY,
+    GOAL_XY,
     GRIPPER,
     MAX_STEPS,
     STATE_NAMES,
@@ -144,6 +155,10 @@ class PushOperatorProfile:
     mistake_steps
         Range (inclusive integers) of steps of an early descent, a misdirected push and a
         backtrack's wrong move.
+    p_wrong_goal
+        Probability per episode that the operator misreads the goal and pushes the block toward
+        another place for the whole episode (a bad episode; default 0, see
+        :func:`with_wrong_goal`).
     """
 
     name: str
@@ -162,6 +177,7 @@ class PushOperatorProfile:
     early_descend_cm: tuple[float, float] = (3.0, 8.0)
     misdirection_deg: tuple[float, float] = (20.0, 40.0)
     mistake_steps: tuple[int, int] = (6, 15)
+    p_wrong_goal: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 < self.gain < 3:
@@ -178,12 +194,17 @@ class PushOperatorProfile:
         lo, hi = self.mistake_steps
         if not 1 <= lo <= hi:
             raise ConfigError(f"{self.name}: mistake_steps must be 1 <= low <= high")
+        if not 0 <= self.p_wrong_goal <= 1:
+            raise ConfigError(f"{self.name}: p_wrong_goal must be a probability")
 
     def mode_probability(self, mode: str) -> float:
         return float(getattr(self, f"p_{mode}"))
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        out = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        if not self.p_wrong_goal:  # off: the datasets' metadata stay as they were before it
+            del out["p_wrong_goal"]
+        return out
 
 
 PUSH_OPERATOR_PROFILES: tuple[PushOperatorProfile, ...] = (
@@ -240,6 +261,35 @@ PUSH_OPERATOR_PROFILES: tuple[PushOperatorProfile, ...] = (
 probabilities are part extraction's operators' (``overshoot_extension`` -> ``overshoot_approach``,
 ``overshoot_rotation`` -> ``early_descend``, ``early_sweep`` -> ``misdirected_push``,
 ``backtrack`` -> ``backtrack``), set a priori."""
+
+
+WRONG_GOAL_TURN_DEG = (90.0, 270.0)
+"""A misread goal: the true goal turned about the block by an angle uniform in this range (at
+least a quarter turn off the true push direction, at the same push distance)."""
+
+
+def with_wrong_goal(
+    profiles: Sequence[PushOperatorProfile], p_wrong_goal: float
+) -> tuple[PushOperatorProfile, ...]:
+    """``profiles`` whose operators misread the goal in a share ``p_wrong_goal`` of episodes.
+
+    Such an episode is wrong from start to end: the operator approaches, lines up behind and
+    pushes the block toward a goal :data:`WRONG_GOAL_TURN_DEG` off the true one, still through
+    the steering model and still making the error modes; its frames are labelled against the
+    true goal like every other frame (``obstructive`` where they deviate), and the episode's
+    ``events`` record ``{"mode": "wrong_goal", "start": 0, "turn_deg": angle}``. The planted
+    bad episode the episode rule (:mod:`demosift.clean.episodes`) is measured on; off (0) for
+    every profile of :data:`PUSH_OPERATOR_PROFILES`, so their data do not change.
+    """
+    return tuple(replace(p, p_wrong_goal=float(p_wrong_goal)) for p in profiles)
+
+
+def wrong_goal_state(state: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
+    """``state`` with the goal at ``goal_xy``: the scene as the misreading person plans it."""
+    out = np.array(state, dtype=np.float64, copy=True)
+    out[GOAL_XY] = goal_xy
+    out[GOAL_REL_XY] = np.asarray(goal_xy) - out[BLOCK_XY]
+    return out
 
 
 def apply_dead_zone(command: np.ndarray, dead_zone: float) -> np.ndarray:
@@ -304,6 +354,12 @@ class PushOperator:
         self._last_phase: str | None = None
         self._approach_direction = np.zeros(2)
         self.events = []
+        self._wrong_goal: np.ndarray | None = None
+        if p.p_wrong_goal > 0 and rng.random() < p.p_wrong_goal:  # no draw when off
+            turn = math.radians(rng.uniform(*WRONG_GOAL_TURN_DEG))
+            s = np.asarray(state, dtype=np.float64)
+            self._wrong_goal = s[BLOCK_XY] + _rotate_xy(s[GOAL_XY] - s[BLOCK_XY], turn)
+            self.events.append({"mode": "wrong_goal", "start": 0, "turn_deg": math.degrees(turn)})
 
     # ------------------------------------------------------------ perception
     def _perceived(self) -> np.ndarray:
@@ -410,6 +466,8 @@ class PushOperator:
         p, rng, expert = self.profile, self._rng, self.expert
         intended = expert.act(state)
         perceived = self._perceived()
+        if self._wrong_goal is not None:  # the whole episode heads for the misread goal
+            perceived = wrong_goal_state(perceived, self._wrong_goal)
         plan = expert.plan(perceived)
         if plan.phase == "approach":
             heading = np.asarray(plan.increment[:2], dtype=np.float64)
@@ -434,7 +492,8 @@ class PushOperator:
         if float(np.linalg.norm(demonstrated - intended)) <= LABEL_TOLERANCE:
             label = MISTAKE_NONE
         else:
-            label = MISTAKE_OBSTRUCTIVE if in_mode else MISTAKE_JITTER
+            wrong = in_mode or self._wrong_goal is not None
+            label = MISTAKE_OBSTRUCTIVE if wrong else MISTAKE_JITTER
         return demonstrated, intended, label
 
 
