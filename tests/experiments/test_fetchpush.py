@@ -128,6 +128,8 @@ def test_targets_are_checked_against_the_run_and_the_reference(tiny_report):
     assert auto_ci["fetchpush"] == auto_ci["part_extraction"]  # the run is its own reference
     share = rows["auto + expert 10%: at least 70% of the oracle's gain"]
     expected = variants["auto_b10"]["share_of_oracle_gain"]
+    if diffs["oracle"]["mean"] <= 0:
+        expected = None  # no share of a gain the oracle does not make
     assert share["holds"] == (None if expected is None else expected >= TARGET_SHARES["auto_b10"])
     budget = rows["expert 10%: queries within the budget (share of frames asked)"]
     assert budget["holds"] == (variants["auto_b10"]["query_share"] <= 0.10 + 1e-9)
@@ -169,3 +171,49 @@ def test_report_takes_a_task_s_own_sections(tiny_report, tmp_path):
     assert titles[1:3] == ["## What the numbers say", "## Task section"]
     assert "| 8x8 | 10 |" in text and "50%" in text and "25%" in text
     assert seen == [2] and "Task section" in (tmp_path / "index.html").read_text()
+
+
+def _difference(mean, low, high):
+    return {"mean": mean, "se": 0.01, "ci_low": low, "ci_high": high}
+
+
+def _summary(oracle):
+    auto = {"share_of_oracle_gain": 0.10 / oracle, "precision": 0.4, "recall": 0.9}
+    b10 = {
+        "share_of_oracle_gain": 0.05 / oracle,
+        "precision": 0.2,
+        "recall": 0.95,
+        "query_share": 0.098,
+        "versus_auto": _difference(-0.05, -0.09, -0.01),
+    }
+    return {
+        "difference_to_baseline": {
+            "oracle": _difference(oracle, oracle - 0.05, oracle + 0.05),
+            "lcc": _difference(0.01, -0.02, 0.04),
+            "auto": _difference(0.10, 0.05, 0.15),
+            "auto_b10": _difference(0.05, -0.01, 0.11),
+        },
+        "auto": {"variants": {"auto": auto, "auto_b10": b10}, "auroc_all_frames": 0.81},
+    }
+
+
+def test_targets_on_a_made_up_summary():
+    from demosift.experiments.fetchpush import target_rows
+
+    rows = {r["target"]: r for r in target_rows(_summary(0.25))}
+    assert rows["auto, no expert: gain with its 95% CI above 0"]["holds"] is True
+    assert rows["auto, no expert: at least 60% of the oracle's gain"]["holds"] is False  # 40%
+    assert rows["auto, no expert: at least 60% of the oracle's gain"]["fetchpush"] == "40%"
+    assert rows["auto + expert 10%: gain with its 95% CI above 0"]["holds"] is False
+    assert rows["paper LCC (5%): gain with its 95% CI above 0"]["holds"] is False
+    worth = "expert 10%: each query worth more than a deletion (gain over auto, CI above 0)"
+    assert rows[worth]["holds"] is False
+    assert rows["expert 10%: queries within the budget (share of frames asked)"]["holds"] is True
+    assert rows["auto + expert 10%: flagged frames vs obstructive labels"]["fetchpush"] == (
+        "P 0.20, R 0.95"
+    )
+    # where relabelling every frame loses, a share of the oracle's gain is undefined
+    worse = {r["target"]: r for r in target_rows(_summary(-0.2))}
+    share = worse["auto, no expert: at least 60% of the oracle's gain"]
+    assert share["holds"] is None and "does not gain" in share["fetchpush"]
+    assert worse["oracle relabel: gain with its 95% CI above 0"]["holds"] is False

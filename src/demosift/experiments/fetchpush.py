@@ -209,10 +209,14 @@ def target_rows(
             _points(ref_diffs.get(name)),
             None if d is None else d["ci_low"] > 0,
         )
+    oracle = diffs.get("oracle")
+    # a share of the oracle's gain means something only where relabelling gains
+    oracle_gains = oracle is not None and oracle["mean"] > 0
     for name, label in (("auto", "auto, no expert"), ("auto_b10", "auto + expert 10%")):
         v, d = variants.get(name), diffs.get(name)
         share = TARGET_SHARES[name]
         ref = ref_variants.get(name, {})
+        own_share = None if v is None or not oracle_gains else v["share_of_oracle_gain"]
         add(
             f"{label}: gain with its 95% CI above 0",
             _points(d),
@@ -221,11 +225,9 @@ def target_rows(
         )
         add(
             f"{label}: at least {100 * share:.0f}% of the oracle's gain",
-            _share(None if v is None else v["share_of_oracle_gain"]),
+            _share(own_share) if oracle_gains or v is None else "- (the oracle does not gain)",
             _share(ref.get("share_of_oracle_gain")),
-            None
-            if v is None or v["share_of_oracle_gain"] is None
-            else v["share_of_oracle_gain"] >= share,
+            None if own_share is None else own_share >= share,
         )
         add(
             f"{label}: flagged frames vs obstructive labels",
