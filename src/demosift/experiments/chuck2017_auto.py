@@ -193,7 +193,8 @@ def auto_summary(results: Any, summary: dict[str, Any]) -> dict[str, Any]:
             "label": AUTO_LABELS[name],
             "budget": BUDGETS[name],
             "difference": d,
-            "share_of_oracle_gain": (d["mean"] / oracle) if oracle else None,
+            # a share of the oracle's gain only where relabelling gains (FetchPush: it loses)
+            "share_of_oracle_gain": (d["mean"] / oracle) if oracle and oracle > 0 else None,
             "query_share": mean_of(name, "query_share"),
             "flagged_share": mean_of(name, "summary", "flagged_share"),
             "removed_share": mean_of(name, "removed_share"),
