@@ -132,8 +132,63 @@ def test_a_helpful_repair_passes_the_check():
     demos, _ = _switching_task()
     result = TargetedJitterCorrection().clean(demos)
     check = result.report.info["check"]
-    assert check["verdict"] == "helps_or_neutral" and not check["refused"]
+    assert check["verdict"] in ("helps", "neutral") and not check["refused"]
+    assert check["test"].startswith("one-sided paired t-test")
     assert result.demos is not demos
+
+
+def _noisy_mapping(seed):
+    """u = sin(3 x) + noise; half the episodes' frames 'touched'. A neutral repair redraws
+    the touched frames' noise from the same distribution: no better and no worse."""
+    rng = np.random.default_rng(seed)
+    n_ep, length = 30, 40
+    x = rng.uniform(-1, 1, (n_ep * length, 1))
+    clean = np.c_[np.sin(3 * x[:, 0]), np.cos(2 * x[:, 0])]
+    actions = clean + 0.3 * rng.standard_normal(clean.shape)
+    touched = rng.random(len(x)) < 0.2
+    neutral = actions.copy()
+    neutral[touched] = clean[touched] + 0.3 * rng.standard_normal((touched.sum(), 2))
+    harmful = actions.copy()
+    harmful[touched] = -clean[touched]  # the wrong mapping
+    demos = Demonstrations(
+        actions.astype(np.float32),
+        np.cumsum([length] * n_ep),
+        observations={"state": x.astype(np.float32)},
+        control_hz=FS,
+    )
+    return demos, neutral, harmful, touched
+
+
+def test_the_check_refuses_a_neutral_repair_only_at_its_level():
+    """20 datasets, each with a repair that is neutral by construction: the one-sided test at
+    alpha 0.05 refuses few (P(>= 5 of 20) < 0.3% when calibrated), where refusing at any
+    positive mean difference refuses about half; a harmful repair is refused every time."""
+    from demosift.clean.jitter_targeted import heldout_check
+
+    refused = positive = harmful_refused = 0
+    for seed in range(20):
+        demos, neutral, harmful, touched = _noisy_mapping(seed)
+        scale = np.ones(2)
+        check = heldout_check(demos, neutral, touched, scale, seed=seed)
+        refused += check["verdict"] == "harmful"
+        positive += check["mean_episode_difference"] > 0
+        assert 0 <= check["p_worse"] <= 1 and check["alpha"] == 0.05
+        if seed < 5:
+            bad = heldout_check(demos, harmful, touched, scale, seed=seed)
+            harmful_refused += bad["verdict"] == "harmful"
+    assert refused <= 4
+    assert positive >= 5  # the old rule (any positive mean) would have refused these
+    assert harmful_refused == 5
+
+
+def test_the_check_without_evidence_passes():
+    from demosift.clean.jitter_targeted import heldout_check
+
+    demos, _, _, touched = _noisy_mapping(0)
+    same = np.asarray(demos.actions, dtype=np.float64)
+    check = heldout_check(demos, same, touched, np.ones(2))
+    assert check["mean_episode_difference"] == 0 and check["verdict"] == "neutral"
+    assert check["p_worse"] == 1.0
 
 
 def test_task_band_of_a_pure_tone_and_the_null_threshold():

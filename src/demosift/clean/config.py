@@ -314,7 +314,19 @@ class TargetedJitterConfig(Config):
             "it harmful.",
         ),
     )
+    check_alpha: float = field(
+        default=0.05,
+        metadata=option(
+            "--jitter-check-alpha",
+            help="With --jitter-targeted: the held-out check refuses the repair when a "
+            "one-sided paired test over episodes finds it worse at this level (default 0.05).",
+        ),
+    )
     seed: int = _seed_field()
+
+    def __post_init__(self) -> None:
+        if not 0 < self.check_alpha < 1:
+            raise ConfigError(f"--jitter-check-alpha must lie in (0, 1), got {self.check_alpha}")
 
     def method(self, **changes: Any) -> Any:
         """A :class:`~demosift.clean.jitter_targeted.TargetedJitterCorrection`; the control rate
@@ -322,7 +334,9 @@ class TargetedJitterConfig(Config):
         """
         from demosift.clean.jitter_targeted import TargetedJitterCorrection
 
-        params: dict[str, Any] = dict(force=self.force, seed=self.seed)
+        params: dict[str, Any] = dict(
+            force=self.force, check_alpha=self.check_alpha, seed=self.seed
+        )
         params.update(changes)
         return TargetedJitterCorrection(**params)
 

@@ -38,10 +38,12 @@ Steps
    check compares two policies per fold of episodes -- one fitted on the original controls of
    the other folds, one on the repaired ones -- by their error on the held-out folds' frames
    that the repair did *not* touch (the same targets for both). A repair whose held-out error is
-   higher than without it is refused: :meth:`TargetedJitterCorrection.clean` returns the data
-   unchanged and says so (``report.info["check"]``), unless ``force=True``. The check's policy
-   is a k-nearest-neighbour regressor on the standardised observations (a fast stand-in for the
-   behaviour-cloning policy; pass any scikit-learn regressor as ``check_model``).
+   higher than without it beyond its noise (a one-sided paired t-test over episodes at level
+   ``check_alpha``, default 0.05) is refused: :meth:`TargetedJitterCorrection.clean` returns
+   the data unchanged and says so (``report.info["check"]``), unless ``force=True``. The
+   check's policy is a k-nearest-neighbour regressor on the standardised observations (a fast
+   stand-in for the behaviour-cloning policy; pass any scikit-learn regressor as
+   ``check_model``).
 
 Glossary: ``f_task`` -> ``report.info["task_band_hz"]``; ``s`` -> :func:`action_scale`.
 """
@@ -337,6 +339,7 @@ def heldout_check(
     seed: int = 0,
     model: Any = None,
     obs_key: str | None = None,
+    alpha: float = 0.05,
 ) -> dict[str, Any]:
     """Held-out error on untouched frames of policies fitted with and without the repair.
 
@@ -345,8 +348,15 @@ def heldout_check(
     other folds' frames, one with the original
     controls and one with ``repaired``; both predict the fold's frames outside ``touched``,
     scored against their (unchanged) controls by ``mean_j ((pred - u)_j / s_j) ** 2``. The
-    per-episode mean differences (with - without) give the verdict: ``harmful`` when their mean
-    is above zero.
+    per-episode mean differences (with - without) give the verdict: ``harmful`` when a
+    one-sided paired t-test over the episodes rejects "the repair is no worse" at level
+    ``alpha`` (the mean difference lies above zero beyond its noise; episodes are the independent
+    units, the frames inside one are not). A repair whose difference is within its noise is
+    ``neutral`` and passes; a significantly lower error is ``helps``.
+
+    ``alpha`` (default 0.05, the conventional level) was fixed before any rollout was run with
+    this rule: a neutral repair is then refused about ``alpha`` of the time, where the earlier
+    rule (refuse at any positive mean) refused it about half the time.
     """
     from sklearn.base import clone
     from sklearn.neighbors import KNeighborsRegressor
@@ -381,8 +391,19 @@ def heldout_check(
     diff = (per_ep_with[ok] - per_ep_without[ok]) / counts[ok]
     mean_diff = float(diff.mean()) if diff.size else 0.0
     se = float(diff.std(ddof=1) / np.sqrt(diff.size)) if diff.size > 1 else 0.0
+    p_worse, p_better = _one_sided_p(diff)
+    if p_worse < alpha:
+        verdict = "harmful"
+    elif p_better < alpha:
+        verdict = "helps"
+    else:
+        verdict = "neutral"
     return {
-        "verdict": "harmful" if mean_diff > 0 else "helps_or_neutral",
+        "verdict": verdict,
+        "test": "one-sided paired t-test over episodes",
+        "alpha": float(alpha),
+        "p_worse": p_worse,
+        "p_better": p_better,
         "error_without": float(np.nanmean(err_without)),
         "error_with": float(np.nanmean(err_with)),
         "mean_episode_difference": mean_diff,
@@ -392,6 +413,22 @@ def heldout_check(
         "folds": k,
         "model": type(est).__name__,
     }
+
+
+def _one_sided_p(diff: np.ndarray) -> tuple[float, float]:
+    """One-sided t-test p-values of ``mean(diff) > 0`` and ``mean(diff) < 0``.
+
+    Fewer than two differences, or differences without spread, give no evidence either way
+    (p = 1) unless every difference has the same nonzero sign and value (then p = 0 that way).
+    """
+    if diff.size < 2:
+        return 1.0, 1.0
+    if not np.ptp(diff) > 0:
+        value = float(diff[0])
+        return (0.0 if value > 0 else 1.0), (0.0 if value < 0 else 1.0)
+    worse = scipy.stats.ttest_1samp(diff, 0.0, alternative="greater").pvalue
+    better = scipy.stats.ttest_1samp(diff, 0.0, alternative="less").pvalue
+    return float(worse), float(better)
 
 
 # ------------------------------------------------------------------------------ the method
@@ -418,6 +455,9 @@ class TargetedJitterCorrection(CleaningMethod):
         Run the held-out do-no-harm check before returning repaired data (default True).
     force
         Return the repair even when the check finds it harmful.
+    check_alpha
+        Level of the check's one-sided paired test (default 0.05): the repair is refused only
+        when it is worse on held-out frames beyond its noise.
     check_folds, check_model, obs_key
         Folds, scikit-learn regressor and observation key of the check.
     seed
@@ -436,6 +476,7 @@ class TargetedJitterCorrection(CleaningMethod):
         "check": ["boolean"],
         "force": ["boolean"],
         "check_folds": [Interval(int, 2, None)],
+        "check_alpha": [Interval(float, 0, 1, closed="neither")],
         "obs_key": [str, None],
         "seed": [Interval(int, None, None)],
     }
@@ -452,6 +493,7 @@ class TargetedJitterCorrection(CleaningMethod):
         check: bool = True,
         force: bool = False,
         check_folds: int = 5,
+        check_alpha: float = 0.05,
         check_model: Any = None,
         obs_key: str | None = None,
         seed: int = 0,
@@ -466,6 +508,7 @@ class TargetedJitterCorrection(CleaningMethod):
         self.check = check
         self.force = force
         self.check_folds = check_folds
+        self.check_alpha = check_alpha
         self.check_model = check_model
         self.obs_key = obs_key
         self.seed = seed
@@ -586,6 +629,7 @@ class TargetedJitterCorrection(CleaningMethod):
                 touched,
                 state["scale_all"],
                 n_folds=self.check_folds,
+                alpha=self.check_alpha,
                 seed=self.seed,
                 model=self.check_model,
                 obs_key=self.obs_key,

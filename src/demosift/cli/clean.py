@@ -136,10 +136,13 @@ def _print_targeted_summary(report: Any) -> None:
         table.add_row(
             "held-out check",
             f"error on untouched frames {check['error_without']:.4g} without the repair, "
-            f"{check['error_with']:.4g} with it",
+            f"{check['error_with']:.4g} with it ({check['verdict']}, one-sided p "
+            f"{check['p_worse']:.3g} that it is worse; refused below {check['alpha']:.3g})",
         )
     if check.get("refused"):
-        table.add_row("repair", "REFUSED: it made held-out frames worse; nothing changed")
+        table.add_row(
+            "repair", "REFUSED: it made held-out frames worse beyond noise; nothing changed"
+        )
     else:
         forced = " (forced past the check)" if check.get("forced") else ""
         table.add_row("frames changed", f"{s.get('frames_changed', 0)} of {s['frames']}{forced}")
