@@ -268,3 +268,62 @@ def test_cli_cbf_rule_majority(tmp_path, capsys):
     assert kept.provenance[-1]["params"]["set_rule"] == "majority"
     assert _run(["clean", path, "-o", tmp_path / "x.npz", "--cbf", "--cbf-rule", "majorty"]) == 2
     assert "majority" in capsys.readouterr().err
+
+
+def _late_operator(n_episodes=30, length=60, seed=0):
+    """An operator who gives each intended control one frame late (0.1 s at 10 Hz), with a
+    little remnant noise: the late frames are the ones whose control is wrong."""
+    rng = np.random.default_rng(seed)
+    actions, late, states = [], [], []
+    for _ in range(n_episodes):
+        intended = np.zeros((length, 2))
+        t = 0
+        while t < length:  # piecewise-constant intent with switches every 4-12 frames
+            hold = int(rng.integers(4, 13))
+            intended[t : t + hold] = rng.uniform(-1, 1, 2)
+            t += hold
+        shown = np.vstack([intended[:1], intended[:-1]])  # one frame late
+        shown = shown + 0.03 * rng.standard_normal(shown.shape)
+        actions.append(shown)
+        late.append(np.linalg.norm(shown - intended, axis=1) > 0.25)
+        states.append(np.arange(length)[:, None] / length)
+    demos = Demonstrations(
+        np.concatenate(actions).astype(np.float32),
+        np.cumsum([length] * n_episodes),
+        observations={"state": np.concatenate(states).astype(np.float32)},
+        control_hz=FS,
+    )
+    return demos, np.concatenate(late)
+
+
+def test_lead_detector_finds_late_controls_the_band_score_misses():
+    demos, late = _late_operator()
+    lead = TargetedJitterCorrection(detector="lead", reaction_delay=0.1, check=False)
+    report = lead.score(demos)
+    band = TargetedJitterCorrection(check=False).score(demos)
+    assert report.info["detector"] == "lead" and report.info["reaction_delay_s"] == 0.1
+    assert roc_auc_score(late, report.scores) > 0.95
+    assert roc_auc_score(late, report.scores) > roc_auc_score(late, band.scores) + 0.1
+    assert report.is_issue[late].mean() > 0.8
+    with pytest.raises(Exception, match="band, lead"):
+        TargetedJitterCorrection(detector="leed").score(demos)
+
+
+def test_lead_deviation_interpolates_and_stops_at_episode_ends():
+    from demosift.clean.jitter_targeted import lead_deviation
+
+    x = np.array([[0.0], [1.0], [3.0], [10.0], [20.0]])
+    ends = [3, 5]
+    # lead 1.5 frames: u_hat(0) = (u1 + u2) / 2 = 2; u_hat(1) = u2 (held at the episode's end)
+    score = lead_deviation(x, ends, 10.0, 0.15, [1.0])
+    np.testing.assert_allclose(score, [4.0, 4.0, 0.0, 100.0, 0.0])
+
+
+def test_cli_jitter_detector_lead(tmp_path, capsys):
+    demos, _ = _late_operator(n_episodes=12)
+    path = demos.save(tmp_path / "late.npz")
+    args = ["clean", path, "-o", tmp_path / "o.npz", "--jitter-targeted"]
+    assert _run([*args, "--jitter-detector", "lead", "--reaction-delay", "0.1"]) == 0
+    assert "targeted jitter repair" in capsys.readouterr().out
+    assert _run([*args, "--jitter-detector", "leed"]) == 2
+    assert "lead" in capsys.readouterr().err

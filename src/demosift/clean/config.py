@@ -314,6 +314,22 @@ class TargetedJitterConfig(Config):
             "it harmful.",
         ),
     )
+    detector: str = field(
+        default="band",
+        metadata=option(
+            "--jitter-detector",
+            help="With --jitter-targeted: band (default: energy above the task's band) or lead "
+            "(deviation from the control given --reaction-delay seconds later).",
+        ),
+    )
+    reaction_delay: float = field(
+        default=0.3,
+        metadata=option(
+            "--reaction-delay",
+            help="With --jitter-detector lead: the operators' reaction delay in seconds "
+            "(default 0.3).",
+        ),
+    )
     check_alpha: float = field(
         default=0.05,
         metadata=option(
@@ -325,6 +341,11 @@ class TargetedJitterConfig(Config):
     seed: int = _seed_field()
 
     def __post_init__(self) -> None:
+        from demosift.clean.jitter_targeted import DETECTORS
+
+        _choose("--jitter-detector", self.detector, DETECTORS)
+        if not self.reaction_delay > 0:
+            raise ConfigError(f"--reaction-delay must be positive, got {self.reaction_delay}")
         if not 0 < self.check_alpha < 1:
             raise ConfigError(f"--jitter-check-alpha must lie in (0, 1), got {self.check_alpha}")
 
@@ -335,7 +356,11 @@ class TargetedJitterConfig(Config):
         from demosift.clean.jitter_targeted import TargetedJitterCorrection
 
         params: dict[str, Any] = dict(
-            force=self.force, check_alpha=self.check_alpha, seed=self.seed
+            force=self.force,
+            detector=self.detector,
+            reaction_delay=self.reaction_delay,
+            check_alpha=self.check_alpha,
+            seed=self.seed,
         )
         params.update(changes)
         return TargetedJitterCorrection(**params)

@@ -17,6 +17,12 @@ Steps
    squared residual of a zero-phase Butterworth low-pass at ``f_task`` (order ``order``),
    ``mean_j ((u - lowpass(u))_j / s_j) ** 2``, averaged over the frame and the next one (an
    excursion is the frame that leaves and the one that comes back). Higher = more jitter.
+   ``detector="lead"`` (:func:`lead_deviation`) scores instead each frame's deviation from the
+   control the operator gave ``reaction_delay`` seconds later: a person sees the scene late, so
+   their later control is the better estimate of what they meant now, and a frame held too long
+   (a late switch) or overshot shows as a large deviation. On the simulators' labels it finds
+   jitter far better than the band score (``benchmarks/bench_jitter_detection.py``); it is not
+   the default because the repair and its rollout results were measured with the band score.
 3. **Threshold from the scores** (:func:`null_threshold`): a frame is jittery when its score lies
    above the ``1 - p`` quantile (default ``p = 0.01``) of a Gamma distribution fitted to the
    lower half of the scores (their median and lower quartile), the null of a frame with no
@@ -72,10 +78,15 @@ __all__ = [
     "heldout_check",
     "high_band_energy",
     "jitter_segments",
+    "lead_deviation",
     "null_threshold",
     "repair_segments",
     "task_band",
 ]
+
+
+DETECTORS = ("band", "lead")
+"""The per-frame jitter scores :class:`TargetedJitterCorrection` offers."""
 
 
 def _starts(ends: np.ndarray) -> np.ndarray:
@@ -173,6 +184,44 @@ def high_band_energy(
     last = ends - 1
     following[last] = energy[last]  # an episode's last frame has no next frame: its own
     return 0.5 * (energy + following), residual
+
+
+def lead_deviation(
+    actions: Any, episode_ends: Any, fs: float, delay_s: float, scale: Any
+) -> np.ndarray:
+    """Per-frame normalised deviation from the control given ``delay_s`` seconds later.
+
+    ``u_hat(t) = u(t + delay_s * fs)``, linearly interpolated between frames and held at the
+    episode's last frame; the score is ``mean_j ((u(t) - u_hat(t))_j / s_j) ** 2`` (the band
+    score's units, so the same Gamma null threshold applies). An operator with a reaction delay
+    of about ``delay_s`` gives at ``t + delay_s`` the control meant at ``t``: a large score marks
+    a frame whose control the operator was about to change (held too long, overshot, or noise).
+
+    Parameters
+    ----------
+    actions, episode_ends
+        N x d controls and the episodes' exclusive end rows.
+    fs
+        Control rate in Hz.
+    delay_s
+        The operator's effective reaction delay in seconds.
+    scale
+        Per-dimension scale ``s``.
+    """
+    x = np.asarray(actions, dtype=np.float64)
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    starts = _starts(ends)
+    if not delay_s > 0:
+        raise ConfigError(f"reaction_delay must be positive, got {delay_s}")
+    lead = float(delay_s) * float(fs)
+    whole, frac = int(np.floor(lead)), lead - np.floor(lead)
+    rows = np.arange(len(x))
+    last = np.repeat(ends - 1, ends - starts)
+    at = np.minimum(rows + whole, last)
+    after = np.minimum(rows + whole + 1, last)
+    later = (1.0 - frac) * x[at] + frac * x[after]
+    s = np.asarray(scale, dtype=np.float64)
+    return (((x - later) / np.where(s > 0, s, 1.0)) ** 2).mean(axis=1)
 
 
 def null_threshold(scores: Any, p: float = 0.01) -> dict[str, float]:
@@ -441,6 +490,12 @@ class TargetedJitterCorrection(CleaningMethod):
         Control rate in Hz when the dataset declares none (or to override it).
     band_quantile
         Share of the typical episode's spectral energy inside the task band (default 0.9).
+    detector
+        ``"band"`` (default): energy above the task band; ``"lead"``: deviation from the
+        control given ``reaction_delay`` seconds later (:func:`lead_deviation`).
+    reaction_delay
+        The operators' effective reaction delay in seconds for ``detector="lead"`` (default 0.3 s,
+        a human visuomotor delay; see :func:`lead_deviation`).
     order
         Butterworth order of the detection and repair low-pass filters.
     null_p
@@ -468,6 +523,8 @@ class TargetedJitterCorrection(CleaningMethod):
     _parameter_constraints = {
         "control_hz": [Interval(float, 0, None, closed="neither"), None],
         "band_quantile": [Interval(float, 0, 1, closed="neither")],
+        "detector": [str],
+        "reaction_delay": [Interval(float, 0, None, closed="neither")],
         "order": [Interval(int, 1, None)],
         "null_p": [Interval(float, 0, 1, closed="neither")],
         "repair_cutoff_hz": [Interval(float, 0, None, closed="neither"), None],
@@ -485,6 +542,8 @@ class TargetedJitterCorrection(CleaningMethod):
         self,
         control_hz: float | None = None,
         band_quantile: float = 0.9,
+        detector: str = "band",
+        reaction_delay: float = 0.3,
         order: int = 4,
         null_p: float = 0.01,
         repair_cutoff_hz: float | None = None,
@@ -500,6 +559,8 @@ class TargetedJitterCorrection(CleaningMethod):
     ) -> None:
         self.control_hz = control_hz
         self.band_quantile = band_quantile
+        self.detector = detector
+        self.reaction_delay = reaction_delay
         self.order = order
         self.null_p = null_p
         self.repair_cutoff_hz = repair_cutoff_hz
@@ -549,7 +610,15 @@ class TargetedJitterCorrection(CleaningMethod):
         f_task, freqs, spectrum = task_band(
             x, ends, fs, scale=scale, band_quantile=self.band_quantile
         )
-        score, _ = high_band_energy(x, ends, fs, f_task, scale, order=self.order)
+        if self.detector not in DETECTORS:
+            raise ConfigError(
+                f"detector must be one of {', '.join(DETECTORS)}, got {self.detector!r}."
+                + did_you_mean(str(self.detector), DETECTORS)
+            )
+        if self.detector == "lead":
+            score = lead_deviation(x, ends, fs, self.reaction_delay, scale)
+        else:
+            score, _ = high_band_energy(x, ends, fs, f_task, scale, order=self.order)
         null = null_threshold(score, self.null_p)
         flagged = score > null["threshold"]
         segments, of_frame = jitter_segments(flagged, score, ends)
@@ -562,9 +631,13 @@ class TargetedJitterCorrection(CleaningMethod):
             "threshold": null["threshold"],
             "null": null,
             "scored_dimensions": [demos.action_names[j] for j in cols],
+            "detector": self.detector,
+            "reaction_delay_s": float(self.reaction_delay),
             "score": (
-                "normalised energy above the task band (residual of a zero-phase low-pass at "
-                "the band edge), mean of the frame and the next"
+                f"normalised deviation from the control {self.reaction_delay:g} s later"
+                if self.detector == "lead"
+                else "normalised energy above the task band (residual of a zero-phase "
+                "low-pass at the band edge), mean of the frame and the next"
             ),
         }
         report = _report(

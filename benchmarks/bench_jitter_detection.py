@@ -1,0 +1,200 @@
+"""Jitter detection against the simulators' labels (issue 11): what the detectors find, and what
+the labels allow.
+
+For each data seed, every operator's demonstrations (one unit, as the Chuck experiment treats
+them) are scored by
+
+- ``targeted``: :class:`~demosift.clean.jitter_targeted.TargetedJitterCorrection`'s per-frame
+  score (energy above the typical episode's band), with its flags (precision / recall);
+- ``targeted lead``: the same method with ``detector="lead"`` (each frame's deviation from the
+  control given 0.3 s later, :func:`~demosift.clean.jitter_targeted.lead_deviation`);
+- ``paper JC change``: the paper's 0.2 Hz filter's per-frame control change;
+- ``oracle deviation``: ``|u - u*|`` against the simulator's intended control ``u*`` (no
+  detector can see ``u*``; it is the label's own variable);
+
+and the AUROC against the ``jitter`` label is printed per unit (mean, min-max) and pooled, with
+and without the obstructive frames among the negatives. Then the label's anatomy: the share of
+jitter frames within two steps of an intended switch (``|u*_t - u*_(t-1)| > 0.5``), the share
+whose deviation is within 0.1 of the label's 0.25 tolerance, and the mean deviation of jitter
+and obstructive frames.
+
+``--bound`` adds what the controls themselves say about the label: a gradient-boosted
+classifier fitted to the *labels* of the dev seed (``--dev-seed``, default 100) on each frame's
+controls at offsets -3..+3 (no state, no intent), scored per unit on the report seeds. It is
+not a method (it learns this simulator's labels); it bounds what a rule reading only the
+controls around a frame could reach.
+
+Run: ``python benchmarks/bench_jitter_detection.py --seeds 0 1 2 --bound`` (part extraction,
+8 operators x 60 episodes, state only; about a minute per seed on an idle core);
+``--task fetch`` runs FetchPush's simulated operators instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from demosift.clean.jitter import JitterCorrection
+from demosift.clean.jitter_targeted import TargetedJitterCorrection
+from demosift.data import Demonstrations
+from demosift.data.labels import MISTAKE_JITTER, MISTAKE_OBSTRUCTIVE
+from demosift.experiments.stats import auroc, precision_recall
+
+
+def simulate(task: str, seed: int, n_operators: int, n_episodes: int) -> Demonstrations:
+    """One data seed of the task's simulated operators (state observations only)."""
+    if task == "part":
+        from demosift.sim.operators import simulate_demonstrations
+
+        return simulate_demonstrations(n_operators, n_episodes, seed=seed, obs_mode="state")
+    from demosift.sim.fetch_push_operators import simulate_push_demonstrations
+
+    return simulate_push_demonstrations(n_operators, n_episodes, seed=seed)
+
+
+def units(demos: Demonstrations):
+    """``(operator, demonstrations)`` per operator, in order."""
+    ops = demos.meta_column("operator")
+    for name in dict.fromkeys(ops.tolist()):
+        yield name, demos.select(np.flatnonzero(ops == name))
+
+
+def shifted(values: np.ndarray, k: int, episode: np.ndarray) -> np.ndarray:
+    """``values`` at row ``t + k`` of the same episode (the row's own value where that leaves)."""
+    out = values.copy()
+    n = len(values)
+    src = np.arange(n) + k
+    ok = (src >= 0) & (src < n)
+    ok[ok] = episode[src[ok]] == episode[ok]
+    out[ok] = values[src[ok]]
+    return out
+
+
+def window_features(op: Demonstrations, reach: int = 3) -> np.ndarray:
+    """Each frame's controls at offsets ``-reach..reach`` (the information bound's input)."""
+    u = np.asarray(op.actions, dtype=np.float64)
+    ep = op.episode_index
+    return np.hstack([shifted(u, k, ep) for k in range(-reach, reach + 1)])
+
+
+def score_unit(op: Demonstrations) -> dict[str, np.ndarray]:
+    """The detectors' per-frame scores of one operator's data, and the label's variables."""
+    u = np.asarray(op.actions, dtype=np.float64)
+    report = TargetedJitterCorrection(check=False).score(op)
+    lead = TargetedJitterCorrection(check=False, detector="lead").score(op)
+    smooth = np.asarray(JitterCorrection(cutoff_hz=0.2).clean(op).demos.actions, np.float64)
+    out = {
+        "targeted": np.asarray(report.scores),
+        "targeted_flag": np.asarray(report.is_issue, dtype=bool),
+        "targeted lead": np.asarray(lead.scores),
+        "lead_flag": np.asarray(lead.is_issue, dtype=bool),
+        "paper JC change": np.linalg.norm(u - smooth, axis=1),
+    }
+    if "intended_actions" in op.annotations:
+        intended = np.asarray(op.annotations["intended_actions"], dtype=np.float64)
+        out["oracle deviation"] = np.linalg.norm(u - intended, axis=1)
+        step = np.linalg.norm(intended - shifted(intended, -1, op.episode_index), axis=1)
+        switch = step > 0.5
+        near = switch.copy()
+        for k in (-2, -1, 1, 2):
+            near |= shifted(switch, k, op.episode_index)
+        out["near_switch"] = near
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", choices=("part", "fetch"), default="part")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--dev-seed", type=int, default=100)
+    parser.add_argument("--operators", type=int, default=8)
+    parser.add_argument("--episodes", type=int, default=60)
+    parser.add_argument("--bound", action="store_true", help="fit the label-trained bound")
+    args = parser.parse_args()
+    started = time.perf_counter()
+
+    bound_model = None
+    if args.bound:
+        from sklearn.ensemble import HistGradientBoostingClassifier
+
+        dev = simulate(args.task, args.dev_seed, args.operators, args.episodes)
+        x = np.vstack([window_features(op) for _, op in units(dev)])
+        y = np.concatenate(
+            [np.asarray(op.annotations["mistake"]) == MISTAKE_JITTER for _, op in units(dev)]
+        )
+        bound_model = HistGradientBoostingClassifier(max_iter=300, random_state=0).fit(x, y)
+
+    detectors = ["targeted", "targeted lead", "paper JC change", "oracle deviation"]
+    if bound_model is not None:
+        detectors.append("bound: label-trained on controls -3..+3")
+    per_unit: dict[str, list[float]] = {d: [] for d in detectors}
+    per_unit_clean: dict[str, list[float]] = {d: [] for d in detectors}
+    pooled: dict[str, list[np.ndarray]] = {d: [] for d in detectors}
+    labels, obstructive_all, flags, lead_flags, near_all, deviation_all = [], [], [], [], [], []
+    for seed in args.seeds:
+        demos = simulate(args.task, seed, args.operators, args.episodes)
+        for _, op in units(demos):
+            mistake = np.asarray(op.annotations["mistake"])
+            jitter = mistake == MISTAKE_JITTER
+            obstructive = mistake == MISTAKE_OBSTRUCTIVE
+            scores = score_unit(op)
+            if bound_model is not None:
+                scores[detectors[-1]] = bound_model.predict_proba(window_features(op))[:, 1]
+            for d in detectors:
+                if d not in scores:
+                    continue
+                per_unit[d].append(auroc(scores[d], jitter))
+                per_unit_clean[d].append(auroc(scores[d][~obstructive], jitter[~obstructive]))
+                # pooled: each unit's scores as ranks within the unit (units scale differently)
+                ranks = np.argsort(np.argsort(scores[d])) / max(len(jitter) - 1, 1)
+                pooled[d].append(ranks)
+            labels.append(jitter)
+            obstructive_all.append(obstructive)
+            flags.append(scores["targeted_flag"])
+            lead_flags.append(scores["lead_flag"])
+            if "near_switch" in scores:
+                near_all.append(scores["near_switch"])
+                deviation_all.append(scores["oracle deviation"])
+    jitter = np.concatenate(labels)
+    obstructive = np.concatenate(obstructive_all)
+    n_units = len(labels)
+    print(
+        f"{args.task}: seeds {args.seeds}, {n_units} units (operator x seed), "
+        f"{len(jitter):,} frames; jitter {jitter.mean():.1%}, obstructive {obstructive.mean():.1%}"
+    )
+    head = f"{'AUROC/unit':>11s} {'min-max':>11s} {'pooled':>7s} {'no obstr.':>10s}"
+    print(f"{'detector':44s} {head}")
+    for d in detectors:
+        if not per_unit[d]:
+            continue
+        v = np.asarray(per_unit[d])
+        c = np.asarray(per_unit_clean[d])
+        p = auroc(np.concatenate(pooled[d]), jitter)
+        print(
+            f"{d:44s} {np.nanmean(v):11.3f} {np.nanmin(v):5.2f}-{np.nanmax(v):.2f} {p:7.3f} "
+            f"{np.nanmean(c):10.3f}"
+        )
+    for name, flagged in (("targeted", flags), ("targeted lead", lead_flags)):
+        flagged = np.concatenate(flagged)
+        pr = precision_recall(flagged, jitter)
+        print(
+            f"{name} flags: {flagged.mean():.1%} of frames; "
+            + ", ".join(f"{k} {v:.3f}" for k, v in pr.items() if isinstance(v, float))
+        )
+    if near_all:
+        near = np.concatenate(near_all)
+        deviation = np.concatenate(deviation_all)
+        print(
+            f"label anatomy: {near[jitter].mean():.1%} of jitter frames within 2 steps of an "
+            f"intended switch; {(deviation[jitter] <= 0.35).mean():.1%} deviate <= 0.35 "
+            f"(tolerance 0.25); mean deviation jitter {deviation[jitter].mean():.2f}, "
+            f"obstructive {deviation[obstructive].mean():.2f}, none "
+            f"{deviation[~jitter & ~obstructive].mean():.2f}"
+        )
+    print(f"wall time {time.perf_counter() - started:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
