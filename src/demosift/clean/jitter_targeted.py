@@ -17,6 +17,12 @@ Steps
    squared residual of a zero-phase Butterworth low-pass at ``f_task`` (order ``order``),
    ``mean_j ((u - lowpass(u))_j / s_j) ** 2``, averaged over the frame and the next one (an
    excursion is the frame that leaves and the one that comes back). Higher = more jitter.
+   ``detector="lead"`` (:func:`lead_deviation`) scores instead each frame's deviation from the
+   control the operator gave ``reaction_delay`` seconds later: a person sees the scene late, so
+   their later control is the better estimate of what they meant now, and a frame held too long
+   (a late switch) or overshot shows as a large deviation. On the simulators' labels it finds
+   jitter far better than the band score (``benchmarks/bench_jitter_detection.py``); it is not
+   the default because the repair and its rollout results were measured with the band score.
 3. **Threshold from the scores** (:func:`null_threshold`): a frame is jittery when its score lies
    above the ``1 - p`` quantile (default ``p = 0.01``) of a Gamma distribution fitted to the
    lower half of the scores (their median and lower quartile), the null of a frame with no
@@ -38,10 +44,12 @@ Steps
    check compares two policies per fold of episodes -- one fitted on the original controls of
    the other folds, one on the repaired ones -- by their error on the held-out folds' frames
    that the repair did *not* touch (the same targets for both). A repair whose held-out error is
-   higher than without it is refused: :meth:`TargetedJitterCorrection.clean` returns the data
-   unchanged and says so (``report.info["check"]``), unless ``force=True``. The check's policy
-   is a k-nearest-neighbour regressor on the standardised observations (a fast stand-in for the
-   behaviour-cloning policy; pass any scikit-learn regressor as ``check_model``).
+   higher than without it beyond its noise (a one-sided paired t-test over episodes at level
+   ``check_alpha``, default 0.05) is refused: :meth:`TargetedJitterCorrection.clean` returns
+   the data unchanged and says so (``report.info["check"]``), unless ``force=True``. The
+   check's policy is a k-nearest-neighbour regressor on the standardised observations (a fast
+   stand-in for the behaviour-cloning policy; pass any scikit-learn regressor as
+   ``check_model``).
 
 Glossary: ``f_task`` -> ``report.info["task_band_hz"]``; ``s`` -> :func:`action_scale`.
 """
@@ -70,10 +78,15 @@ __all__ = [
     "heldout_check",
     "high_band_energy",
     "jitter_segments",
+    "lead_deviation",
     "null_threshold",
     "repair_segments",
     "task_band",
 ]
+
+
+DETECTORS = ("band", "lead")
+"""The per-frame jitter scores :class:`TargetedJitterCorrection` offers."""
 
 
 def _starts(ends: np.ndarray) -> np.ndarray:
@@ -171,6 +184,44 @@ def high_band_energy(
     last = ends - 1
     following[last] = energy[last]  # an episode's last frame has no next frame: its own
     return 0.5 * (energy + following), residual
+
+
+def lead_deviation(
+    actions: Any, episode_ends: Any, fs: float, delay_s: float, scale: Any
+) -> np.ndarray:
+    """Per-frame normalised deviation from the control given ``delay_s`` seconds later.
+
+    ``u_hat(t) = u(t + delay_s * fs)``, linearly interpolated between frames and held at the
+    episode's last frame; the score is ``mean_j ((u(t) - u_hat(t))_j / s_j) ** 2`` (the band
+    score's units, so the same Gamma null threshold applies). An operator with a reaction delay
+    of about ``delay_s`` gives at ``t + delay_s`` the control meant at ``t``: a large score marks
+    a frame whose control the operator was about to change (held too long, overshot, or noise).
+
+    Parameters
+    ----------
+    actions, episode_ends
+        N x d controls and the episodes' exclusive end rows.
+    fs
+        Control rate in Hz.
+    delay_s
+        The operator's effective reaction delay in seconds.
+    scale
+        Per-dimension scale ``s``.
+    """
+    x = np.asarray(actions, dtype=np.float64)
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    starts = _starts(ends)
+    if not delay_s > 0:
+        raise ConfigError(f"reaction_delay must be positive, got {delay_s}")
+    lead = float(delay_s) * float(fs)
+    whole, frac = int(np.floor(lead)), lead - np.floor(lead)
+    rows = np.arange(len(x))
+    last = np.repeat(ends - 1, ends - starts)
+    at = np.minimum(rows + whole, last)
+    after = np.minimum(rows + whole + 1, last)
+    later = (1.0 - frac) * x[at] + frac * x[after]
+    s = np.asarray(scale, dtype=np.float64)
+    return (((x - later) / np.where(s > 0, s, 1.0)) ** 2).mean(axis=1)
 
 
 def null_threshold(scores: Any, p: float = 0.01) -> dict[str, float]:
@@ -337,6 +388,7 @@ def heldout_check(
     seed: int = 0,
     model: Any = None,
     obs_key: str | None = None,
+    alpha: float = 0.05,
 ) -> dict[str, Any]:
     """Held-out error on untouched frames of policies fitted with and without the repair.
 
@@ -345,8 +397,15 @@ def heldout_check(
     other folds' frames, one with the original
     controls and one with ``repaired``; both predict the fold's frames outside ``touched``,
     scored against their (unchanged) controls by ``mean_j ((pred - u)_j / s_j) ** 2``. The
-    per-episode mean differences (with - without) give the verdict: ``harmful`` when their mean
-    is above zero.
+    per-episode mean differences (with - without) give the verdict: ``harmful`` when a
+    one-sided paired t-test over the episodes rejects "the repair is no worse" at level
+    ``alpha`` (the mean difference lies above zero beyond its noise; episodes are the independent
+    units, the frames inside one are not). A repair whose difference is within its noise is
+    ``neutral`` and passes; a significantly lower error is ``helps``.
+
+    ``alpha`` (default 0.05, the conventional level) was fixed before any rollout was run with
+    this rule: a neutral repair is then refused about ``alpha`` of the time, where the earlier
+    rule (refuse at any positive mean) refused it about half the time.
     """
     from sklearn.base import clone
     from sklearn.neighbors import KNeighborsRegressor
@@ -381,8 +440,19 @@ def heldout_check(
     diff = (per_ep_with[ok] - per_ep_without[ok]) / counts[ok]
     mean_diff = float(diff.mean()) if diff.size else 0.0
     se = float(diff.std(ddof=1) / np.sqrt(diff.size)) if diff.size > 1 else 0.0
+    p_worse, p_better = _one_sided_p(diff)
+    if p_worse < alpha:
+        verdict = "harmful"
+    elif p_better < alpha:
+        verdict = "helps"
+    else:
+        verdict = "neutral"
     return {
-        "verdict": "harmful" if mean_diff > 0 else "helps_or_neutral",
+        "verdict": verdict,
+        "test": "one-sided paired t-test over episodes",
+        "alpha": float(alpha),
+        "p_worse": p_worse,
+        "p_better": p_better,
         "error_without": float(np.nanmean(err_without)),
         "error_with": float(np.nanmean(err_with)),
         "mean_episode_difference": mean_diff,
@@ -392,6 +462,22 @@ def heldout_check(
         "folds": k,
         "model": type(est).__name__,
     }
+
+
+def _one_sided_p(diff: np.ndarray) -> tuple[float, float]:
+    """One-sided t-test p-values of ``mean(diff) > 0`` and ``mean(diff) < 0``.
+
+    Fewer than two differences, or differences without spread, give no evidence either way
+    (p = 1) unless every difference has the same nonzero sign and value (then p = 0 that way).
+    """
+    if diff.size < 2:
+        return 1.0, 1.0
+    if not np.ptp(diff) > 0:
+        value = float(diff[0])
+        return (0.0 if value > 0 else 1.0), (0.0 if value < 0 else 1.0)
+    worse = scipy.stats.ttest_1samp(diff, 0.0, alternative="greater").pvalue
+    better = scipy.stats.ttest_1samp(diff, 0.0, alternative="less").pvalue
+    return float(worse), float(better)
 
 
 # ------------------------------------------------------------------------------ the method
@@ -404,6 +490,12 @@ class TargetedJitterCorrection(CleaningMethod):
         Control rate in Hz when the dataset declares none (or to override it).
     band_quantile
         Share of the typical episode's spectral energy inside the task band (default 0.9).
+    detector
+        ``"band"`` (default): energy above the task band; ``"lead"``: deviation from the
+        control given ``reaction_delay`` seconds later (:func:`lead_deviation`).
+    reaction_delay
+        The operators' effective reaction delay in seconds for ``detector="lead"`` (default 0.3 s,
+        a human visuomotor delay; see :func:`lead_deviation`).
     order
         Butterworth order of the detection and repair low-pass filters.
     null_p
@@ -418,6 +510,9 @@ class TargetedJitterCorrection(CleaningMethod):
         Run the held-out do-no-harm check before returning repaired data (default True).
     force
         Return the repair even when the check finds it harmful.
+    check_alpha
+        Level of the check's one-sided paired test (default 0.05): the repair is refused only
+        when it is worse on held-out frames beyond its noise.
     check_folds, check_model, obs_key
         Folds, scikit-learn regressor and observation key of the check.
     seed
@@ -428,6 +523,8 @@ class TargetedJitterCorrection(CleaningMethod):
     _parameter_constraints = {
         "control_hz": [Interval(float, 0, None, closed="neither"), None],
         "band_quantile": [Interval(float, 0, 1, closed="neither")],
+        "detector": [str],
+        "reaction_delay": [Interval(float, 0, None, closed="neither")],
         "order": [Interval(int, 1, None)],
         "null_p": [Interval(float, 0, 1, closed="neither")],
         "repair_cutoff_hz": [Interval(float, 0, None, closed="neither"), None],
@@ -436,6 +533,7 @@ class TargetedJitterCorrection(CleaningMethod):
         "check": ["boolean"],
         "force": ["boolean"],
         "check_folds": [Interval(int, 2, None)],
+        "check_alpha": [Interval(float, 0, 1, closed="neither")],
         "obs_key": [str, None],
         "seed": [Interval(int, None, None)],
     }
@@ -444,6 +542,8 @@ class TargetedJitterCorrection(CleaningMethod):
         self,
         control_hz: float | None = None,
         band_quantile: float = 0.9,
+        detector: str = "band",
+        reaction_delay: float = 0.3,
         order: int = 4,
         null_p: float = 0.01,
         repair_cutoff_hz: float | None = None,
@@ -452,12 +552,15 @@ class TargetedJitterCorrection(CleaningMethod):
         check: bool = True,
         force: bool = False,
         check_folds: int = 5,
+        check_alpha: float = 0.05,
         check_model: Any = None,
         obs_key: str | None = None,
         seed: int = 0,
     ) -> None:
         self.control_hz = control_hz
         self.band_quantile = band_quantile
+        self.detector = detector
+        self.reaction_delay = reaction_delay
         self.order = order
         self.null_p = null_p
         self.repair_cutoff_hz = repair_cutoff_hz
@@ -466,6 +569,7 @@ class TargetedJitterCorrection(CleaningMethod):
         self.check = check
         self.force = force
         self.check_folds = check_folds
+        self.check_alpha = check_alpha
         self.check_model = check_model
         self.obs_key = obs_key
         self.seed = seed
@@ -506,7 +610,15 @@ class TargetedJitterCorrection(CleaningMethod):
         f_task, freqs, spectrum = task_band(
             x, ends, fs, scale=scale, band_quantile=self.band_quantile
         )
-        score, _ = high_band_energy(x, ends, fs, f_task, scale, order=self.order)
+        if self.detector not in DETECTORS:
+            raise ConfigError(
+                f"detector must be one of {', '.join(DETECTORS)}, got {self.detector!r}."
+                + did_you_mean(str(self.detector), DETECTORS)
+            )
+        if self.detector == "lead":
+            score = lead_deviation(x, ends, fs, self.reaction_delay, scale)
+        else:
+            score, _ = high_band_energy(x, ends, fs, f_task, scale, order=self.order)
         null = null_threshold(score, self.null_p)
         flagged = score > null["threshold"]
         segments, of_frame = jitter_segments(flagged, score, ends)
@@ -519,9 +631,13 @@ class TargetedJitterCorrection(CleaningMethod):
             "threshold": null["threshold"],
             "null": null,
             "scored_dimensions": [demos.action_names[j] for j in cols],
+            "detector": self.detector,
+            "reaction_delay_s": float(self.reaction_delay),
             "score": (
-                "normalised energy above the task band (residual of a zero-phase low-pass at "
-                "the band edge), mean of the frame and the next"
+                f"normalised deviation from the control {self.reaction_delay:g} s later"
+                if self.detector == "lead"
+                else "normalised energy above the task band (residual of a zero-phase "
+                "low-pass at the band edge), mean of the frame and the next"
             ),
         }
         report = _report(
@@ -586,6 +702,7 @@ class TargetedJitterCorrection(CleaningMethod):
                 touched,
                 state["scale_all"],
                 n_folds=self.check_folds,
+                alpha=self.check_alpha,
                 seed=self.seed,
                 model=self.check_model,
                 obs_key=self.obs_key,
