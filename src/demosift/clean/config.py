@@ -314,7 +314,40 @@ class TargetedJitterConfig(Config):
             "it harmful.",
         ),
     )
+    detector: str = field(
+        default="band",
+        metadata=option(
+            "--jitter-detector",
+            help="With --jitter-targeted: band (default: energy above the task's band) or lead "
+            "(deviation from the control given --reaction-delay seconds later).",
+        ),
+    )
+    reaction_delay: float = field(
+        default=0.3,
+        metadata=option(
+            "--reaction-delay",
+            help="With --jitter-detector lead: the operators' reaction delay in seconds "
+            "(default 0.3).",
+        ),
+    )
+    check_alpha: float = field(
+        default=0.05,
+        metadata=option(
+            "--jitter-check-alpha",
+            help="With --jitter-targeted: the held-out check refuses the repair when a "
+            "one-sided paired test over episodes finds it worse at this level (default 0.05).",
+        ),
+    )
     seed: int = _seed_field()
+
+    def __post_init__(self) -> None:
+        from demosift.clean.jitter_targeted import DETECTORS
+
+        _choose("--jitter-detector", self.detector, DETECTORS)
+        if not self.reaction_delay > 0:
+            raise ConfigError(f"--reaction-delay must be positive, got {self.reaction_delay}")
+        if not 0 < self.check_alpha < 1:
+            raise ConfigError(f"--jitter-check-alpha must lie in (0, 1), got {self.check_alpha}")
 
     def method(self, **changes: Any) -> Any:
         """A :class:`~demosift.clean.jitter_targeted.TargetedJitterCorrection`; the control rate
@@ -322,7 +355,13 @@ class TargetedJitterConfig(Config):
         """
         from demosift.clean.jitter_targeted import TargetedJitterCorrection
 
-        params: dict[str, Any] = dict(force=self.force, seed=self.seed)
+        params: dict[str, Any] = dict(
+            force=self.force,
+            detector=self.detector,
+            reaction_delay=self.reaction_delay,
+            check_alpha=self.check_alpha,
+            seed=self.seed,
+        )
         params.update(changes)
         return TargetedJitterCorrection(**params)
 
