@@ -459,7 +459,9 @@ def test_tabs_keep_their_decisions_while_the_server_is_killed_and_restarted(brow
         for page in (a, b):
             wait_js(page, "window.__review.unsavedRows().length === 0", timeout=30)
         t_saved = time.monotonic()
-        wait_until(lambda: len(stored(db)) == 4, what="the closed tab's decision")
+        # Another tab adopts the closed tab's record on its next retry (backoff up to 8 s x 1.2),
+        # which a loaded machine's browser may run late: wait past two retries.
+        wait_until(lambda: len(stored(db)) == 4, timeout=45, what="the closed tab's decision")
         print(
             f"\nrestart {t_up - t_restart:.1f} s, open tabs' decisions saved {t_saved - t_up:.1f} s"
             f" later, the closed tab's {time.monotonic() - t_up:.1f} s later"
