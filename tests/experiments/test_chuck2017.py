@@ -160,3 +160,30 @@ def test_auto_treatments_report_their_queries_rounds_and_budget_sweep(tiny_run):
     assert [row["budget"] for row in auto["budget_sweep"]] == [0.0, 0.05, 0.10, 0.20, 0.30]
     text = (root / "report" / "README.md").read_text()
     assert "Expert budget sweep" in text and "vs. no expert" in text
+
+
+def test_training_options_reach_every_model_the_run_trains():
+    """random_shift / weight_decay go to the fold models, the auto rounds and the rollout policy."""
+    from demosift.experiments.chuck2017.run import (
+        low_confidence_method,
+        simulate_dataset,
+        train_and_evaluate,
+    )
+    from demosift.experiments.chuck2017_auto import auto_method
+
+    config = Chuck2017Config.tiny(policy="conv", random_shift=2, weight_decay=1e-3)
+    options = {"iterations": 30, "batch_size": 32, "random_shift": 2, "weight_decay": 1e-3}
+    assert config.train_options() == options
+    assert Chuck2017Config.tiny(scoring_iterations=7).train_options(scoring=True)["iterations"] == 7
+    assert "random_shift" not in Chuck2017Config.tiny().train_options()  # unset: TrainConfig's
+    assert low_confidence_method(config, 0, None).train_kwargs == options
+    assert auto_method(config, "auto", 0, {}).train_kwargs == options
+    demos = simulate_dataset(config, 0)
+    op = demos.select(demos.group_indices("operator")["op0"])
+    op = op.with_annotations(source_row=np.arange(op.n_frames, dtype=np.int64))
+    errors = {}
+    for shift in (0, 2):
+        cfg = Chuck2017Config.tiny(policy="conv", random_shift=shift, n_test_states=1)
+        (run,) = train_and_evaluate(cfg, op, {"baseline": op}, 0)
+        errors[shift] = run["training_error"]
+    assert errors[0] != errors[2]  # the rollout policy trained on shifted images

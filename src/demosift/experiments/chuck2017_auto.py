@@ -80,15 +80,7 @@ def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, fl
     from demosift.experiments.tasks import get_task
 
     budget = BUDGETS[name]
-    train_kwargs = {
-        k: v
-        for k, v in dict(
-            iterations=config.scoring_iterations or config.iterations,
-            batch_size=config.batch_size,
-            lr=config.lr,
-        ).items()
-        if v is not None
-    }
+    train_kwargs = config.train_options(scoring=True)
     return AutoClean(
         budget=budget,
         expert=None if budget is None else get_task(config.task).make_expert(),

@@ -72,6 +72,10 @@ class Chuck2017Config:
         ``None`` keeps :class:`demosift.policies.TrainConfig`'s defaults.
     scoring_iterations
         Iterations of the LCC fold models (default: ``iterations``).
+    random_shift, weight_decay
+        Image policies' DrQ random shift in pixels and Adam's weight decay, for every model the
+        run trains (fold models, the auto treatments' rounds, the rollout policies); ``None``
+        keeps :class:`demosift.policies.TrainConfig`'s defaults.
     reviewer_tolerance
         The simulated R-S reviewer removes a flagged frame when the squared distance between
         the demonstrated and the expert's control exceeds this (in normalised action units).
@@ -97,6 +101,8 @@ class Chuck2017Config:
     batch_size: int | None = None
     lr: float | None = None
     scoring_iterations: int | None = None
+    random_shift: int | None = None
+    weight_decay: float | None = None
     reviewer_tolerance: float = 0.25
     n_jobs: int = 2
     task: str = "part_extraction"
@@ -131,6 +137,18 @@ class Chuck2017Config:
                 f"n_episodes ({self.n_episodes}) must be at least n_folds + 1 "
                 f"({self.n_folds + 1}): every fold needs an episode"
             )
+
+    def train_options(self, *, scoring: bool = False) -> dict[str, Any]:
+        """The training settings that were set (``scoring``: the fold models' iterations)."""
+        iterations = (self.scoring_iterations or self.iterations) if scoring else self.iterations
+        values = dict(
+            iterations=iterations,
+            batch_size=self.batch_size,
+            lr=self.lr,
+            random_shift=self.random_shift,
+            weight_decay=self.weight_decay,
+        )
+        return {k: v for k, v in values.items() if v is not None}
 
     @property
     def all_treatments(self) -> tuple[str, ...]:

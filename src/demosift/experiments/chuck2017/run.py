@@ -169,13 +169,11 @@ def low_confidence_method(
         threshold=config.threshold,
         group_by="operator",
         policy=config.policy,
-        iterations=config.scoring_iterations or config.iterations,
-        batch_size=config.batch_size,
-        lr=config.lr,
         holdout_test_fold=True,  # the paper's protocol: the (K + 1)-th fold is never treated
         seed=data_seed,
     )
     params: dict[str, Any] = dict(
+        train_kwargs=config.train_options(scoring=True),
         treatment="expert",
         expert=expert,
         reviewer=simulated_reviewer(expert, config.reviewer_tolerance),
@@ -312,9 +310,7 @@ def train_and_evaluate(
     from demosift.policies.runtime import derive_seeds
     from demosift.policies.training import fit_policies, predict_rows, squared_error
 
-    cfg = TrainConfig().replace(
-        iterations=config.iterations, batch_size=config.batch_size, lr=config.lr
-    )
+    cfg = TrainConfig.from_kwargs(config.train_options())
     names = [n for n in config.all_treatments if n in treated]
     obs_key = "image" if config.policy == "conv" else "state"
     x_op = torch.from_numpy(np.array(op.frames(obs_key)))  # a writable copy
