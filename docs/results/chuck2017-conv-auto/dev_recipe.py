@@ -38,10 +38,10 @@ from demosift.sim.part_extraction import PartExtractionEnv, initial_states
 
 DATA_SEED = 100
 SETTINGS = {
-    "baseline": {},
+    "baseline": {"random_shift": 0},
     "shift4": {"random_shift": 4},
-    "wd1e-2": {"weight_decay": 1e-2},
-    "steps250": {"iterations": 250},
+    "wd1e-2": {"random_shift": 0, "weight_decay": 1e-2},
+    "steps250": {"random_shift": 0, "iterations": 250},
     "shift4+wd1e-2": {"random_shift": 4, "weight_decay": 1e-2},
     "shift2": {"random_shift": 2},
     "shift8": {"random_shift": 8},
@@ -109,19 +109,20 @@ def main() -> None:
         for op_name, idx in groups.items():
             op = demos.select(idx)
             oracle = expert.correct(op, np.arange(op.n_frames))
-            x = torch.from_numpy(np.array(op.frames("image")))
+            x = torch.from_numpy(np.array(op.frames("image")))  # a writable copy
             for s in [int(v) for v in args.train_seeds.split(",")]:
                 if (name, "rollout", op_name, s) in done:
                     continue
                 t = time.perf_counter()
                 init_seed, batch_seed = derive_seeds(s, DATA_SEED)
-                ys = [torch.from_numpy(np.asarray(op.actions, np.float32)),
-                      torch.from_numpy(np.asarray(oracle, np.float32))]  # fmt: skip
+                ys = [torch.from_numpy(np.array(op.actions, np.float32)),
+                      torch.from_numpy(np.array(oracle, np.float32))]  # fmt: skip
                 row = dict(setting=name, kind="rollout", operator=op_name, train_seed=s)
                 for label, y in zip(("baseline", "oracle"), ys):
                     policy = build_policy("conv", op, seed=init_seed)
                     all_rows = np.arange(op.n_frames)
-                    fit_policies([policy], x, y, [all_rows], [batch_seed], cfg)
+                    seq = "sequential"
+                    fit_policies([policy], x, y, [all_rows], [batch_seed], cfg, backend=seq)
                     pred = predict_rows(policy, x, all_rows, cfg.eval_batch_size)
                     env = PartExtractionEnv(image_size=64, obs_mode="image", max_steps=100)
                     try:
