@@ -13,8 +13,9 @@ held-out error (the fold they did not see: what low-confidence scoring uses) and
 error, and the held-out / training ratio (1 = no overfitting); plus the AUROC of the raw
 held-out error against the ``obstructive`` labels (does the score still find the mistakes?).
 
-Settings: ``baseline`` (the defaults), ``shift4`` (DrQ random shift of 4 pixels,
-``random_shift=4``), ``wd1e-3`` (Adam weight decay 1e-3), ``shift4+wd1e-3``.
+Settings: ``baseline`` (no augmentation, ``random_shift=0``), ``shift4`` (DrQ random shift of
+4 pixels, ``random_shift=4``: the conv default since issue 10), ``wd1e-3`` (Adam weight decay
+1e-3), ``shift4+wd1e-3``.
 """
 
 from __future__ import annotations
@@ -30,9 +31,9 @@ from demosift.data.labels import MISTAKE_OBSTRUCTIVE
 from demosift.policies import cross_val_predict
 
 SETTINGS = {
-    "baseline": {},
+    "baseline": {"random_shift": 0},
     "shift4": {"random_shift": 4},
-    "wd1e-3": {"weight_decay": 1e-3},
+    "wd1e-3": {"random_shift": 0, "weight_decay": 1e-3},
     "shift4+wd1e-3": {"random_shift": 4, "weight_decay": 1e-3},
 }
 

@@ -48,3 +48,30 @@ def test_augmented_ensemble_equals_augmented_sequential():
     )
     np.testing.assert_allclose(ens.heldout_predictions, seq.heldout_predictions, atol=1e-4)
     assert not np.allclose(plain.heldout_predictions, seq.heldout_predictions, atol=1e-4)
+
+
+def test_default_shift_is_the_policys_own():
+    """random_shift=None: conv shifts by the image side / 16, a state policy never shifts."""
+    from demosift.policies import MLPPolicy
+
+    cfg = TrainConfig()
+    assert cfg.random_shift is None
+    assert cfg.shift_for(ConvPolicy(64, 2)) == 4
+    assert cfg.shift_for(ConvPolicy(16, 2)) == 1
+    assert cfg.shift_for(ConvPolicy((32, 84), 2)) == 2
+    assert cfg.shift_for(MLPPolicy(5, 2)) == 0
+    assert TrainConfig(random_shift=0).shift_for(ConvPolicy(64, 2)) == 0
+
+
+def test_conv_trains_with_its_default_shift_unless_told_otherwise():
+    demos = make_demos(4, 10, image_size=16, seed=2)
+    kwargs = dict(n_folds=2, seed=0, holdout_test_fold=False, training="sequential")
+    torch.set_num_threads(1)
+
+    def run(**train):
+        cv = cross_val_predict(demos, "conv", train_kwargs={"iterations": 15, **train}, **kwargs)
+        return cv.heldout_predictions
+
+    default = run()
+    np.testing.assert_array_equal(default, run(random_shift=1))  # 16 px -> 1 pixel
+    assert not np.allclose(default, run(random_shift=0), atol=1e-5)

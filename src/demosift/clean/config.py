@@ -101,8 +101,8 @@ class ScoringConfig(Config):
         metadata=option(
             "--random-shift",
             help="Image policies: DrQ random-shift augmentation of up to this many pixels "
-            "(default 0: none; 4 measured to cut conv overfitting, benchmarks/"
-            "bench_conv_generalise.py).",
+            "(default: the image side / 16, 4 at 64 x 64, measured to cut conv overfitting; "
+            "0: none).",
         ),
     )
     holdout_test_fold: bool = field(

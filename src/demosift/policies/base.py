@@ -146,6 +146,11 @@ class Policy(nn.Module):
         """A training minibatch, augmented (default: unchanged; images: random shifts)."""
         return obs
 
+    @property
+    def default_random_shift(self) -> int:
+        """The augmentation a :class:`TrainConfig` with ``random_shift=None`` uses (0: none)."""
+        return 0
+
     def architecture(self) -> dict[str, Any]:
         """The constructor arguments beyond the action box and seed (JSON-able)."""
         return {}

@@ -56,8 +56,10 @@ class TrainConfig:
     random_shift
         Image policies: shift each training image by up to this many pixels in x and y
         (independently per image and step, edges replicated), the random-shift augmentation of
-        DrQ (Kostrikov et al. 2020, 4 pixels at 84 x 84). 0 (default): no augmentation; state
-        policies ignore it. Seeded with the minibatch order.
+        DrQ (Kostrikov et al. 2020, 4 pixels at 84 x 84); 0: no augmentation. None (default):
+        the policy's own :attr:`~demosift.policies.Policy.default_random_shift` (ConvPolicy:
+        the image side / 16, 4 pixels at 64 x 64; state policies: 0). Seeded with the
+        minibatch order.
     """
 
     iterations: int = DEFAULT_ITERATIONS
@@ -65,7 +67,7 @@ class TrainConfig:
     lr: float = DEFAULT_LR
     weight_decay: float = 0.0
     eval_batch_size: int = 1024
-    random_shift: int = 0
+    random_shift: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("iterations", "batch_size", "eval_batch_size"):
@@ -78,9 +80,10 @@ class TrainConfig:
         if not float(self.weight_decay) >= 0:
             raise ConfigError(f"weight_decay must be non-negative, got {self.weight_decay!r}")
         shift = self.random_shift
-        if isinstance(shift, bool) or int(shift) != shift or shift < 0:
-            raise ConfigError(f"random_shift must be a non-negative integer, got {shift!r}")
-        object.__setattr__(self, "random_shift", int(shift))
+        if shift is not None:
+            if isinstance(shift, bool) or int(shift) != shift or shift < 0:
+                raise ConfigError(f"random_shift must be a non-negative integer, got {shift!r}")
+            object.__setattr__(self, "random_shift", int(shift))
         object.__setattr__(self, "lr", float(self.lr))
         object.__setattr__(self, "weight_decay", float(self.weight_decay))
 
@@ -103,6 +106,12 @@ class TrainConfig:
             if value is not None:
                 values[key] = value
         return cls(**values)
+
+    def shift_for(self, policy: Any) -> int:
+        """The shift ``policy`` trains with (its own default when ``random_shift`` is None)."""
+        if self.random_shift is None:
+            return int(getattr(policy, "default_random_shift", 0))
+        return self.random_shift
 
     def replace(self, **changes: Any) -> TrainConfig:
         """A copy with some fields changed (None values keep the current value)."""

@@ -26,6 +26,9 @@ CONV_CHANNELS = 8
 CONV_KERNEL_SIZE = 5
 CONV_STRIDE = 3
 CONV_HIDDEN_SIZE = 64
+#: The default DrQ random shift is the image side over this (4 pixels at 64 x 64; DrQ used 4 at
+#: 84 x 84): see :attr:`ConvPolicy.default_random_shift`.
+RANDOM_SHIFT_DIVISOR = 16
 
 
 def _conv_out(size: int, kernel: int, stride: int) -> int:
@@ -135,6 +138,16 @@ class ConvPolicy(Policy):
         cols = (torch.arange(w, device=obs.device)[None] + offsets[1][:, None]).clamp_(0, w - 1)
         batch = torch.arange(b, device=obs.device)[:, None, None]
         return obs[batch, rows[:, :, None], cols[:, None, :]]
+
+    @property
+    def default_random_shift(self) -> int:
+        """DrQ's shift scaled to the image: ``round(side / 16)`` pixels (4 at 64 x 64).
+
+        Measured at 64 x 64 only (``docs/results/chuck2017-conv-auto/``, development data seed
+        100): without it the policy overfits its few thousand frames (held-out error several
+        times the training error).
+        """
+        return max(1, round(min(self.image_size) / RANDOM_SHIFT_DIVISOR))
 
     def ensemble_function(self) -> EnsembleFunction:
         """:meth:`forward` for K stacked models on ``K x B x H x W x 3`` images.

@@ -52,15 +52,13 @@ def fit_ensemble(
     )
     curves = torch.empty(iterations, len(policies), device=x.device)
     every = max(1, iterations // 100)
+    shift = config.shift_for(policies[0])
     for i in range(iterations):
         rows = stacked[i]
         obs = x[rows]
-        if config.random_shift and generators is not None:
+        if shift and generators is not None:
             obs = torch.stack(
-                [
-                    policies[0].augment(o, config.random_shift, g)
-                    for o, g in zip(obs.unbind(0), generators)
-                ]
+                [policies[0].augment(o, shift, g) for o, g in zip(obs.unbind(0), generators)]
             )
         pred = batched(params, buffers, obs)
         per_model = (pred - y[rows]).square().sum(dim=-1).mean(dim=-1)

@@ -131,12 +131,13 @@ def _fit_one(
     iterations = len(schedule)
     curve = torch.empty(iterations, device=x.device)
     every = _report_every(iterations)
+    shift = config.shift_for(policy)
     policy.train()
     for i in range(iterations):
         rows = schedule[i]
         obs = x[rows]
-        if config.random_shift and generator is not None:
-            obs = policy.augment(obs, config.random_shift, generator)
+        if shift and generator is not None:
+            obs = policy.augment(obs, shift, generator)
         loss = squared_error(policy(obs), y[rows]).mean()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
