@@ -132,8 +132,63 @@ def test_a_helpful_repair_passes_the_check():
     demos, _ = _switching_task()
     result = TargetedJitterCorrection().clean(demos)
     check = result.report.info["check"]
-    assert check["verdict"] == "helps_or_neutral" and not check["refused"]
+    assert check["verdict"] in ("helps", "neutral") and not check["refused"]
+    assert check["test"].startswith("one-sided paired t-test")
     assert result.demos is not demos
+
+
+def _noisy_mapping(seed):
+    """u = sin(3 x) + noise; half the episodes' frames 'touched'. A neutral repair redraws
+    the touched frames' noise from the same distribution: no better and no worse."""
+    rng = np.random.default_rng(seed)
+    n_ep, length = 30, 40
+    x = rng.uniform(-1, 1, (n_ep * length, 1))
+    clean = np.c_[np.sin(3 * x[:, 0]), np.cos(2 * x[:, 0])]
+    actions = clean + 0.3 * rng.standard_normal(clean.shape)
+    touched = rng.random(len(x)) < 0.2
+    neutral = actions.copy()
+    neutral[touched] = clean[touched] + 0.3 * rng.standard_normal((touched.sum(), 2))
+    harmful = actions.copy()
+    harmful[touched] = -clean[touched]  # the wrong mapping
+    demos = Demonstrations(
+        actions.astype(np.float32),
+        np.cumsum([length] * n_ep),
+        observations={"state": x.astype(np.float32)},
+        control_hz=FS,
+    )
+    return demos, neutral, harmful, touched
+
+
+def test_the_check_refuses_a_neutral_repair_only_at_its_level():
+    """20 datasets, each with a repair that is neutral by construction: the one-sided test at
+    alpha 0.05 refuses few (P(>= 5 of 20) < 0.3% when calibrated), where refusing at any
+    positive mean difference refuses about half; a harmful repair is refused every time."""
+    from demosift.clean.jitter_targeted import heldout_check
+
+    refused = positive = harmful_refused = 0
+    for seed in range(20):
+        demos, neutral, harmful, touched = _noisy_mapping(seed)
+        scale = np.ones(2)
+        check = heldout_check(demos, neutral, touched, scale, seed=seed)
+        refused += check["verdict"] == "harmful"
+        positive += check["mean_episode_difference"] > 0
+        assert 0 <= check["p_worse"] <= 1 and check["alpha"] == 0.05
+        if seed < 5:
+            bad = heldout_check(demos, harmful, touched, scale, seed=seed)
+            harmful_refused += bad["verdict"] == "harmful"
+    assert refused <= 4
+    assert positive >= 5  # the old rule (any positive mean) would have refused these
+    assert harmful_refused == 5
+
+
+def test_the_check_without_evidence_passes():
+    from demosift.clean.jitter_targeted import heldout_check
+
+    demos, _, _, touched = _noisy_mapping(0)
+    same = np.asarray(demos.actions, dtype=np.float64)
+    check = heldout_check(demos, same, touched, np.ones(2))
+    assert check["mean_episode_difference"] == 0 and check["verdict"] == "neutral"
+    assert check["p_worse"] == 1.0
 
 
 def test_task_band_of_a_pure_tone_and_the_null_threshold():
@@ -213,3 +268,62 @@ def test_cli_cbf_rule_majority(tmp_path, capsys):
     assert kept.provenance[-1]["params"]["set_rule"] == "majority"
     assert _run(["clean", path, "-o", tmp_path / "x.npz", "--cbf", "--cbf-rule", "majorty"]) == 2
     assert "majority" in capsys.readouterr().err
+
+
+def _late_operator(n_episodes=30, length=60, seed=0):
+    """An operator who gives each intended control one frame late (0.1 s at 10 Hz), with a
+    little remnant noise: the late frames are the ones whose control is wrong."""
+    rng = np.random.default_rng(seed)
+    actions, late, states = [], [], []
+    for _ in range(n_episodes):
+        intended = np.zeros((length, 2))
+        t = 0
+        while t < length:  # piecewise-constant intent with switches every 4-12 frames
+            hold = int(rng.integers(4, 13))
+            intended[t : t + hold] = rng.uniform(-1, 1, 2)
+            t += hold
+        shown = np.vstack([intended[:1], intended[:-1]])  # one frame late
+        shown = shown + 0.03 * rng.standard_normal(shown.shape)
+        actions.append(shown)
+        late.append(np.linalg.norm(shown - intended, axis=1) > 0.25)
+        states.append(np.arange(length)[:, None] / length)
+    demos = Demonstrations(
+        np.concatenate(actions).astype(np.float32),
+        np.cumsum([length] * n_episodes),
+        observations={"state": np.concatenate(states).astype(np.float32)},
+        control_hz=FS,
+    )
+    return demos, np.concatenate(late)
+
+
+def test_lead_detector_finds_late_controls_the_band_score_misses():
+    demos, late = _late_operator()
+    lead = TargetedJitterCorrection(detector="lead", reaction_delay=0.1, check=False)
+    report = lead.score(demos)
+    band = TargetedJitterCorrection(check=False).score(demos)
+    assert report.info["detector"] == "lead" and report.info["reaction_delay_s"] == 0.1
+    assert roc_auc_score(late, report.scores) > 0.95
+    assert roc_auc_score(late, report.scores) > roc_auc_score(late, band.scores) + 0.1
+    assert report.is_issue[late].mean() > 0.8
+    with pytest.raises(Exception, match="band, lead"):
+        TargetedJitterCorrection(detector="leed").score(demos)
+
+
+def test_lead_deviation_interpolates_and_stops_at_episode_ends():
+    from demosift.clean.jitter_targeted import lead_deviation
+
+    x = np.array([[0.0], [1.0], [3.0], [10.0], [20.0]])
+    ends = [3, 5]
+    # lead 1.5 frames: u_hat(0) = (u1 + u2) / 2 = 2; u_hat(1) = u2 (held at the episode's end)
+    score = lead_deviation(x, ends, 10.0, 0.15, [1.0])
+    np.testing.assert_allclose(score, [4.0, 4.0, 0.0, 100.0, 0.0])
+
+
+def test_cli_jitter_detector_lead(tmp_path, capsys):
+    demos, _ = _late_operator(n_episodes=12)
+    path = demos.save(tmp_path / "late.npz")
+    args = ["clean", path, "-o", tmp_path / "o.npz", "--jitter-targeted"]
+    assert _run([*args, "--jitter-detector", "lead", "--reaction-delay", "0.1"]) == 0
+    assert "targeted jitter repair" in capsys.readouterr().out
+    assert _run([*args, "--jitter-detector", "leed"]) == 2
+    assert "lead" in capsys.readouterr().err

@@ -23,6 +23,7 @@ from torch.func import stack_module_state
 from demosift.errors import ConfigError
 from demosift.policies.base import Policy
 from demosift.policies.config import TrainConfig
+from demosift.policies.runtime import gather_rows
 
 
 def fit_ensemble(
@@ -55,13 +56,13 @@ def fit_ensemble(
     shift = config.shift_for(policies[0])
     for i in range(iterations):
         rows = stacked[i]
-        obs = x[rows]
+        obs = gather_rows(x, rows)
         if shift and generators is not None:
             obs = torch.stack(
                 [policies[0].augment(o, shift, g) for o, g in zip(obs.unbind(0), generators)]
             )
         pred = batched(params, buffers, obs)
-        per_model = (pred - y[rows]).square().sum(dim=-1).mean(dim=-1)
+        per_model = (pred - gather_rows(y, rows)).square().sum(dim=-1).mean(dim=-1)
         optimizer.zero_grad(set_to_none=True)
         per_model.sum().backward()
         optimizer.step()
