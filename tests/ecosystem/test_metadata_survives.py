@@ -185,3 +185,71 @@ def test_task_from_frames_when_episodes_have_no_tasks_column(tmp_path):
     pq.write_table(pq.read_table(path).drop_columns(["tasks"]), path)
     demos = demosift.load(root)
     assert {t for m in demos.episode_meta for t in m["tasks"]} == {"push the part out"}
+
+
+def test_split_parents_are_dropped_with_the_ids_they_name(tmp_path):
+    """Repeated episode ids are replaced: a part's parent id named the old ids, so it goes too."""
+    from demosift.data.gaps import remove_frames
+
+    demos = make_demos(4, 12, seed=1, control_hz=10)
+    remove = np.zeros(demos.n_frames, dtype=bool)
+    remove[demos.episode_starts[1] + 5 : demos.episode_starts[1] + 7] = True
+    out = remove_frames(demos, remove, gaps="split").save(tmp_path / "lr")
+    _strip_demosift_metadata(out)
+    path = out / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    i = table.column_names.index("demosift.episode_id")
+    episode = table.column("episode_index").to_numpy()
+    ids = np.array([0, 1, 0, 1, 2])[episode]  # two origins' ids, merged
+    table = table.set_column(i, "demosift.episode_id", pa.array(ids.astype(np.int64)))
+    pq.write_table(table, path)
+    with pytest.warns(DatasetWarning, match="episode ids repeat.*parent links are dropped"):
+        back = demosift.load(out)
+    assert np.array_equal(back.episode_ids, np.arange(back.n_episodes))
+    assert not any("parent_episode_id" in m or "parent_frames" in m for m in back.episode_meta)
+
+
+def test_the_edit_warning_says_what_an_older_dataset_lost(tmp_path):
+    """Written before the per-frame episode ids: lerobot's edit loses them, and the warning says
+    so rather than claiming they were recovered."""
+    out = make_demos(3, 10, n_operators=3, seed=1, control_hz=10).save(tmp_path / "lr")
+    _strip_demosift_metadata(out)
+    path = out / "data/chunk-000/file-000.parquet"
+    pq.write_table(pq.read_table(path).drop_columns(["demosift.episode_id"]), path)
+    info = json.loads((out / "meta/info.json").read_text())
+    del info["features"]["demosift.episode_id"]
+    (out / "meta/info.json").write_text(json.dumps(info))
+    with pytest.warns(DatasetWarning, match="edited by another tool") as caught:
+        back = demosift.load(out)
+    message = next(str(w.message) for w in caught if "edited" in str(w.message))
+    assert "Frame ids and operators are recovered" in message
+    assert "episode ids (fresh ones 0.. are assigned)" in message
+    assert np.array_equal(back.episode_ids, np.arange(3))
+
+
+def test_an_episode_id_that_changes_inside_an_episode_is_one_error(tmp_path):
+    out = make_demos(3, 10, seed=1, control_hz=10).save(tmp_path / "lr")
+    _strip_demosift_metadata(out)
+    path = out / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    ids = table.column("demosift.episode_id").to_numpy().copy()
+    ids[13] = 99  # episode 1, frame 3
+    i = table.column_names.index("demosift.episode_id")
+    pq.write_table(table.set_column(i, "demosift.episode_id", pa.array(ids)), path)
+    with pytest.raises(FormatError) as caught:
+        demosift.load(out)
+    message = str(caught.value)
+    assert "episode episode_000001, frame 3" in message and "changes inside an episode" in message
+    assert "\n" not in message
+
+
+@pytest.mark.parametrize("attrs", [3, {"lerobot": 3}, {"lerobot": {"video": []}}])
+def test_malformed_attrs_in_the_metadata_file_are_one_error_or_ignored(tmp_path, attrs):
+    out = make_demos(3, 10, seed=1, control_hz=10).save(tmp_path / "lr")
+    meta = json.loads((out / "meta/demosift.json").read_text())
+    meta["attrs"] = attrs
+    (out / "meta/demosift.json").write_text(json.dumps(meta))
+    try:
+        demosift.load(out)
+    except FormatError as exc:  # the metadata reader's error, not an AttributeError
+        assert "attrs" in str(exc)

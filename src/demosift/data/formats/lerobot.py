@@ -367,7 +367,10 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
     }
     if episode_ids is None and EPISODE_ID_FEATURE in per_episode:
         episode_ids = per_episode[EPISODE_ID_FEATURE]  # meta/episodes was rewritten
-    frame_ids, episode_ids = _unique_or_none(frame_ids, episode_ids, root)
+    links = PARENT_EPISODE_FEATURE in per_episode
+    frame_ids, episode_ids = _unique_or_none(frame_ids, episode_ids, root, links)
+    if episode_ids is None:  # replaced (or never stored): parent ids name no episode here
+        per_episode.pop(PARENT_EPISODE_FEATURE, None)
     for name, spec in features.items():
         if name == action_key or name in STANDARD_COLUMNS or name in ID_FEATURES:
             continue
@@ -437,6 +440,8 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         )
 
     stored = _read_demosift_meta(root)
+    if stored is not None:
+        _crf_from_meta(video_settings, stored)
     if stored is None and (frame_ids is not None or episode_ids is not None) and not edited:
         # meta/episodes is still demosift's (its demosift/episode_id column is there; v2.x is
         # never rewritten by lerobot's current tools): the file went missing
@@ -450,13 +455,23 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
         # meta/episodes rewritten without demosift's columns: lerobot's own tools
         # (delete_episodes, split_dataset, merge_datasets) do that. Read on with what
         # survives (frame ids, operators) and say what was lost.
+        recovered = ["frame ids"]
+        lost = ["other episode metadata", "action bounds", "provenance", "filter keys"]
+        if episode_ids is not None:
+            recovered.append("episode ids")
+        else:  # written before the per-frame episode ids, or they repeated
+            lost.insert(0, "episode ids (fresh ones 0.. are assigned)")
+        if PARENT_EPISODE_FEATURE in per_episode:
+            recovered.append("split parts' parents")
+        if operators is not None:
+            recovered.append("operators")
+        said = _listed(recovered)
         warnings.warn(
             f"file {root}: {DEMOSIFT_META} and demosift's episode columns are missing, but the "
             "frames carry demosift's ids: the dataset was written by demosift and edited by "
-            "another tool (lerobot's delete_episodes or split_dataset drop them). Frame and "
-            "episode ids, split parts' parents and operators are recovered from the frame "
-            "columns; other episode metadata, action bounds, provenance, filter keys and the "
-            "exact control_hz are lost",
+            "another tool (lerobot's delete_episodes or split_dataset drop them). "
+            f"{said[0].upper()}{said[1:]} are recovered from the frame columns; "
+            f"{_listed([*lost, 'the exact control_hz'])} are lost",
             DatasetWarning,
             stacklevel=3,
         )
@@ -535,6 +550,30 @@ def _to_demonstrations(raw: RawDataset, *, lazy: bool, action_key: str) -> Demon
     )
 
 
+def _listed(items: list[str]) -> str:
+    """``a, b and c``."""
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def _crf_from_meta(video_settings: dict[str, dict[str, Any]], stored: dict[str, Any]) -> None:
+    """Fill a video feature's ``crf`` from :data:`DEMOSIFT_META` where its stream states none.
+
+    x264 and x265 state their options in a stream's first packet only: a file demosift copied
+    from a later keyframe holds none, so the writer records the crf it kept (same codec only).
+    """
+    written: Any = stored
+    for key in ("attrs", "lerobot", "video"):  # a malformed file is the metadata reader's error
+        written = written.get(key) if isinstance(written, dict) else None
+    if not isinstance(written, dict):
+        return
+    for name, record in video_settings.items():
+        kept = written.get(name)
+        if record.get("crf") is not None or not isinstance(kept, dict):
+            continue
+        if kept.get("codec") == record.get("codec") and isinstance(kept.get("crf"), (int, float)):
+            record["crf"] = float(kept["crf"])
+
+
 def _per_episode_column(
     raw: RawDataset,
     name: str,
@@ -557,30 +596,47 @@ def _per_episode_column(
             key=name,
         )
     values = values.astype(np.int64, copy=False)
-    firsts = values[[sl.start for sl in slices]]
-    for i, sl in enumerate(slices):
-        differs = np.flatnonzero(np.any((values[sl] != firsts[i]).reshape(len(values[sl]), -1), 1))
-        if differs.size:
-            raise FormatError(
-                f"feature {name!r} changes inside an episode (it holds one value per episode)",
-                path=raw.root,
-                episode=names[i],
-                frame=int(differs[0]),
-                key=name,
-            )
+    starts = np.array([sl.start for sl in slices], dtype=np.int64)
+    lengths = np.array([sl.stop - sl.start for sl in slices], dtype=np.int64)
+    firsts = values[starts]
+    # one comparison over every frame (a loop over 10^5 episodes took seconds)
+    differs = np.any((values != np.repeat(firsts, lengths, axis=0)).reshape(len(values), -1), 1)
+    if differs.any():
+        row = int(np.flatnonzero(differs)[0])
+        i = int(np.searchsorted(starts, row, side="right")) - 1
+        raise FormatError(
+            f"feature {name!r} changes inside an episode (it holds one value per episode)",
+            path=raw.root,
+            episode=names[i],
+            frame=row - int(starts[i]),
+            key=name,
+        )
     return firsts
 
 
 def _unique_or_none(
-    frame_ids: np.ndarray | None, episode_ids: np.ndarray | None, root: Path
+    frame_ids: np.ndarray | None,
+    episode_ids: np.ndarray | None,
+    root: Path,
+    parent_links: bool = False,
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Ids that repeat (datasets of separate origins merged by lerobot) -> fresh ones, warned."""
+    """Ids that repeat (datasets of separate origins merged by lerobot) -> fresh ones, warned.
+
+    ``parent_links``: the frames carry split parts' parent ids, which name the replaced episode
+    ids and are dropped with them (the warning says so).
+    """
     out = []
     for ids, what in ((frame_ids, "frame"), (episode_ids, "episode")):
         if ids is not None and len(np.unique(ids)) < len(ids):
+            dropped = (
+                "; split parts' parent links are dropped (they name the old ids)"
+                if what == "episode" and parent_links
+                else ""
+            )
             warnings.warn(
                 f"file {root}: demosift's {what} ids repeat (datasets of separate origins "
-                f"merged, e.g. by lerobot's merge_datasets); fresh {what} ids 0.. are assigned",
+                f"merged, e.g. by lerobot's merge_datasets); fresh {what} ids 0.. are "
+                f"assigned{dropped}",
                 DatasetWarning,
                 stacklevel=4,
             )
