@@ -171,3 +171,24 @@ def test_the_uncertain_queue_asks_about_the_lowest_scored_segments_first(planted
         hit = np.unique(seg_of[np.isin(code, [1, 7]) & (seg_of >= 0)])
         asked[order] = segs["score"][hit].mean()
     assert asked["uncertain"] < asked["score"]
+
+
+def test_one_progress_bar_runs_across_the_rounds(planted):
+    calls = []
+    method = AutoClean(
+        max_rounds=3,
+        group_by=None,
+        n_folds=3,
+        train_kwargs={"iterations": 40},
+        progress=lambda done, total, stage="": calls.append((done, total, stage)),
+    )
+    result = method.clean(planted)
+    rounds = len(result.report.info["rounds"])
+    sized = [c for c in calls if c[1]]
+    assert sized and len({t for _, t, _ in sized}) == 1  # one bar, one total
+    done = [d for d, _, _ in sized]
+    assert done == sorted(done)  # never restarts
+    assert sized[-1][0] == sized[-1][1]  # ends full
+    assert sized[-1][2].startswith(f"{rounds} round(s): ")
+    seen = {s.split(":")[0] for _, _, s in sized[:-1]}
+    assert seen == {f"round {r}/3" for r in range(1, rounds + 1)}

@@ -171,3 +171,52 @@ def test_more_episodes_leave_the_first_ones_unchanged_and_custom_states_work():
     custom = simulate_demonstrations(n_operators=1, obs_mode="image", states=states)
     assert [m["index"] for m in custom.episode_meta] == [0, 1]
     assert set(custom.observations) == {"image"} and "gripper_xy" in custom.annotations
+
+
+def _digest(demos) -> str:
+    import hashlib
+    import json
+
+    h = hashlib.sha256()
+    arrays = [demos.actions, demos.episode_ends, demos.observations["state"]]
+    arrays += [demos.annotations[k] for k in sorted(demos.annotations)]
+    for a in arrays:
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(json.dumps(demos.episode_meta, sort_keys=True, default=str).encode())
+    h.update(json.dumps(demos.attrs, sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+def test_the_default_operators_data_are_bit_identical_to_before_the_bad_episode_mode():
+    # recorded with the code before p_wrong_goal existed (main at 634cc1d): the off-by-default
+    # mode draws nothing and writes nothing, so every existing dataset stays as it was
+    demos = simulate_demonstrations(n_operators=8, n_episodes=2, obs_mode="state", seed=3)
+    assert _digest(demos) == "f3dcfa0aa9afefee368633fed6a408db5aafeb0a03ebbee8217daafd0c0ea31a"
+    assert all("p_wrong_goal" not in p for p in demos.attrs["operators"].values())
+
+
+def test_a_misread_goal_makes_the_whole_episode_wrong():
+    from demosift.sim.operators import with_wrong_goal
+
+    profiles = with_wrong_goal([OPERATOR_PROFILES[1], OPERATOR_PROFILES[6]], 1.0)
+    demos = simulate_demonstrations(
+        n_operators=2, n_episodes=3, obs_mode="state", seed=4, profiles=profiles
+    )
+    normal = simulate_demonstrations(
+        n_operators=2,
+        n_episodes=3,
+        obs_mode="state",
+        seed=4,
+        profiles=[OPERATOR_PROFILES[1], OPERATOR_PROFILES[6]],
+    )
+    mistake = np.asarray(demos.annotations["mistake"])
+    base = np.asarray(normal.annotations["mistake"])
+    for i, meta in enumerate(demos.episode_meta):
+        goal = [e for e in meta["events"] if e["mode"] == "wrong_goal"]
+        assert len(goal) == 1 and goal[0]["slot"] in (1, 2, 3) and goal[0]["start"] == 0
+        frames = slice(demos.episode_starts[i], demos.episode_ends[i])
+        assert (mistake[frames] == MISTAKE_OBSTRUCTIVE).mean() > 0.7  # wrong start to end
+    assert (base == MISTAKE_OBSTRUCTIVE).mean() < 0.3
+    assert demos.attrs["operators"]["op1"]["p_wrong_goal"] == 1.0
+    with pytest.raises(ConfigError, match="p_wrong_goal"):
+        with_wrong_goal(OPERATOR_PROFILES[:1], 1.5)

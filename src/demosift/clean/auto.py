@@ -65,7 +65,7 @@ from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, did_you_mean
 
 FALLBACKS = ("remove", "robot", "keep")
-EXPERT_ANSWERS = ("correct", "replace", "remove", "extent")
+EXPERT_ANSWERS = ("correct", "replace", "remove", "extent", "recover")
 #: Per-frame treatment codes in the report's ``arrays["treatment"]``.
 TREATMENT_CODES = {
     "none": 0,
@@ -226,7 +226,7 @@ class AutoClean(CleaningMethod):
         if self.fallback == "robot" and self.holdout_test_fold:
             pass  # robot needs held-out predictions; the test fold has none and is never treated
 
-    def _scorer(self) -> Any:
+    def _scorer(self, round_index: int | None = None) -> Any:
         from demosift.clean.confidence import LowConfidenceCorrection
 
         return LowConfidenceCorrection(
@@ -240,7 +240,7 @@ class AutoClean(CleaningMethod):
             holdout_test_fold=self.holdout_test_fold,
             seed=self.seed,
             n_jobs=self.n_jobs,
-            progress=self.progress,
+            progress=self.progress if round_index is None else self._round_progress(round_index),
             backend=self.backend,
             device=self.device,
         )
@@ -279,6 +279,7 @@ class AutoClean(CleaningMethod):
             file, or scores pooled over a larger dataset); later rounds rescore.
         """
         self._check()
+        self._progress_unit: int | None = None  # one round's work, learned from its scoring
         n = demos.n_frames
         current = demos
         scale = action_scale(
@@ -302,7 +303,7 @@ class AutoClean(CleaningMethod):
             if r == 0 and first_report is not None:
                 report = first_report
             else:
-                report = self._scorer().score(current)
+                report = self._scorer(r).score(current)
             rows_in = demos.rows_of(current.frame_ids)  # stable ids -> the input's rows
             scores = np.asarray(report.scores, dtype=np.float64)
             if r == 0:
@@ -387,6 +388,10 @@ class AutoClean(CleaningMethod):
                         new_actions[asked[disagreed]] = got[disagreed]
                     elif self.expert_answers == "remove":  # what the expert disagrees with
                         expert_drop.extend(asked[disagreed].tolist())
+                    elif self.expert_answers == "recover":  # the fallback's removal stands;
+                        # the expert's controls where it disagrees are kept as recovery data
+                        new_actions[asked[disagreed]] = got[disagreed]
+                        expert_drop.extend(rows[~disagreed[: len(rows)]].tolist())
                     else:  # "extent": the segment and the run the expert found beyond it go
                         expert_drop.extend(np.r_[rows, extra[disagreed[len(rows) :]]].tolist())
                     asked_rows.extend(asked.tolist())
@@ -456,6 +461,10 @@ class AutoClean(CleaningMethod):
                 queries_total=int(queries),
             )
             rounds.append(round_info)
+        unit = getattr(self, "_progress_unit", None)
+        if self.progress is not None and unit:  # the bar ends full, saying why the rounds ended
+            total = int(self.max_rounds) * unit
+            self.progress(total, total, f"{len(rounds)} round(s): {stop_reason}")
         cleaned = self._split_gaps(demos, current) if self.gaps == "split" else current
         summary_report = self._summary_report(
             demos, first_scores, first_preds, flagged_round, treatment, all_segments,
@@ -537,6 +546,30 @@ class AutoClean(CleaningMethod):
         extra = np.asarray(extra_rows, dtype=np.int64)
         controls = np.vstack([got, *extra_got]) if extra_got else got
         return controls.astype(np.float32), extra, np.asarray(disagree, dtype=bool)
+
+    def _round_progress(self, r: int) -> Callable[..., None] | None:
+        """Round ``r``'s scoring progress as a stretch of one bar across every round.
+
+        Each round trains the same fold models (the same work), so round ``r`` of
+        ``max_rounds`` fills the ``r``-th share of the bar, labelled with the round; rounds that
+        stop early leave the rest, which :meth:`clean` fills when it finishes.
+        """
+        if self.progress is None:
+            return None
+        outer, rounds = self.progress, int(self.max_rounds)
+
+        def update(done: int, total: int | None, stage: str = "") -> None:
+            if not total:
+                outer(done, total, f"round {r + 1}/{rounds}: {stage or 'training fold policies'}")
+                return
+            self._progress_unit = int(total)
+            outer(
+                r * int(total) + int(done),
+                rounds * int(total),
+                f"round {r + 1}/{rounds}: {stage or 'training fold policies'}",
+            )
+
+        return update
 
     @staticmethod
     def _queue_dry(history: list[tuple[int, int]], n: int) -> bool:

@@ -63,6 +63,18 @@ model above):
   ("moved for some time in one direction, but decided to backtrack after finding that would not
   be likely to succeed").
 
+Bad episodes (off by default)
+-----------------------------
+``p_wrong_goal`` (0 for every profile of :data:`OPERATOR_PROFILES`, so their data do not change)
+is the probability per episode that the operator **misreads the goal**: for the whole episode
+they demonstrate the task toward another part (a slot drawn uniformly from the other three),
+aligning with, inserting beside and sweeping that part, still through the steering model and
+still making the error modes above. Such a demonstration is wrong from start to end: its frames
+are labelled against the true goal (slot 0) like every other frame, ``obstructive`` where they
+deviate, and the episode's ``events`` record ``{"mode": "wrong_goal", "slot": k}``. It is the
+planted bad episode the episode rule (:mod:`demosift.clean.episodes`) is measured on
+(:func:`with_wrong_goal`).
+
 Labels
 ------
 A frame's ``mistake`` is ``none`` when its demonstrated control is within
@@ -83,7 +95,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -95,6 +107,8 @@ from demosift.sim.experts import PartExtractionExpert, clip_to_disc
 from demosift.sim.part_extraction import (
     EXTENSION_PER_UNIT,
     MAX_STEPS,
+    N_PARTS,
+    PART_OFFSET,
     PD_NATURAL_FREQUENCY,
     ROTATION_PER_UNIT,
     STATE_NAMES,
@@ -139,6 +153,9 @@ class OperatorProfile:
         Range of the remaining depth (cm) at which a premature sweep starts.
     early_sweep_steps, backtrack_steps
         Range (inclusive integers) of steps spent on the premature sweep / the wrong move.
+    p_wrong_goal
+        Probability per episode that the whole episode is demonstrated toward the wrong part
+        (a bad episode; default 0: see the module docstring).
     """
 
     name: str
@@ -158,6 +175,7 @@ class OperatorProfile:
     early_sweep_cm: tuple[float, float] = (2.0, 6.0)
     early_sweep_steps: tuple[int, int] = (2, 5)
     backtrack_steps: tuple[int, int] = (3, 6)
+    p_wrong_goal: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 < self.gain < 3:
@@ -169,12 +187,17 @@ class OperatorProfile:
                 raise ConfigError(f"{self.name}: {key} must be a probability")
         if not 0 <= self.p_backtrack <= 1 or not 0 <= self.dead_zone < 1:
             raise ConfigError(f"{self.name}: p_backtrack / dead_zone out of range")
+        if not 0 <= self.p_wrong_goal <= 1:
+            raise ConfigError(f"{self.name}: p_wrong_goal must be a probability")
 
     def mode_probability(self, mode: str) -> float:
         return float(getattr(self, f"p_{mode}"))
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        out = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        if not self.p_wrong_goal:  # off: the datasets' metadata stay as they were before it
+            del out["p_wrong_goal"]
+        return out
 
 
 OPERATOR_PROFILES: tuple[OperatorProfile, ...] = (
@@ -228,6 +251,26 @@ OPERATOR_PROFILES: tuple[OperatorProfile, ...] = (
     ),
 )  # fmt: skip
 """The eight operator profiles, from most to least skilled (roughly)."""
+
+
+def with_wrong_goal(
+    profiles: Sequence[OperatorProfile], p_wrong_goal: float
+) -> tuple[OperatorProfile, ...]:
+    """``profiles`` whose operators misread the goal in a share ``p_wrong_goal`` of episodes.
+
+    The bad-episode mode of the module docstring; everything else about each person stays.
+    """
+    return tuple(replace(p, p_wrong_goal=float(p_wrong_goal)) for p in profiles)
+
+
+def wrong_goal_state(state: np.ndarray, slot: int) -> np.ndarray:
+    """``state`` with part ``slot`` and part 0 swapped: the scene as a person misreading the
+    goal plans it (the expert always extracts slot 0).
+    """
+    out = np.array(state, dtype=np.float64, copy=True)
+    a, b = PART_OFFSET, PART_OFFSET + 4 * int(slot)
+    out[a : a + 4], out[b : b + 4] = state[b : b + 4], state[a : a + 4]
+    return out
 
 
 def apply_dead_zone(stick: np.ndarray, dead_zone: float) -> np.ndarray:
@@ -288,6 +331,10 @@ class SimulatedOperator:
         self._last_phase = None
         self._align_direction = 1.0
         self.events = []
+        self._wrong_slot: int | None = None
+        if p.p_wrong_goal > 0 and rng.random() < p.p_wrong_goal:  # no draw when off
+            self._wrong_slot = int(rng.integers(1, N_PARTS))
+            self.events.append({"mode": "wrong_goal", "start": 0, "slot": self._wrong_slot})
 
     # ------------------------------------------------------------ perception
     def _perceived(self) -> np.ndarray:
@@ -386,6 +433,8 @@ class SimulatedOperator:
         p, rng = self.profile, self._rng
         intended = clip_to_disc(self.expert.plan(state).increment)
         perceived = self._perceived()
+        if self._wrong_slot is not None:  # the whole episode heads for the wrong part
+            perceived = wrong_goal_state(perceived, self._wrong_slot)
         plan = self.expert.plan(perceived)
         if plan.phase == "align" and plan.increment[0] != 0:
             self._align_direction = math.copysign(1.0, plan.increment[0])
@@ -406,7 +455,8 @@ class SimulatedOperator:
         if float(np.hypot(*(demonstrated - intended))) <= LABEL_TOLERANCE:
             label = MISTAKE_NONE
         else:
-            label = MISTAKE_OBSTRUCTIVE if in_mode else MISTAKE_JITTER
+            wrong = in_mode or self._wrong_slot is not None
+            label = MISTAKE_OBSTRUCTIVE if wrong else MISTAKE_JITTER
         return demonstrated, intended, label
 
 
