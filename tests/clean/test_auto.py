@@ -65,7 +65,7 @@ def test_without_an_expert_flagged_segments_are_removed(planted):
 
 def test_the_expert_queue_keeps_to_its_budget_and_corrects_whole_segments(planted):
     expert = TruthExpert()
-    result = AutoClean(budget=0.03, expert=expert, max_rounds=1).clean(
+    result = AutoClean(budget=0.03, expert=expert, max_rounds=1, expert_answers="correct").clean(
         planted, first_report=_report(planted)
     )
     s = result.report.summary
@@ -92,9 +92,9 @@ def test_the_experts_disagreement_at_an_edge_extends_the_segment(planted):
     wrong = np.asarray(planted.annotations["mistake"]) == MISTAKE_OBSTRUCTIVE
     found = {}
     for extend in (False, True):
-        result = AutoClean(budget=0.5, expert=TruthExpert(), extend=extend, max_rounds=1).clean(
-            planted, first_report=report
-        )
+        result = AutoClean(
+            budget=0.5, expert=TruthExpert(), extend=extend, max_rounds=1, expert_answers="correct"
+        ).clean(planted, first_report=report)
         asked = np.isin(result.report.arrays["treatment"], [1, 7])  # corrected or kept
         found[extend] = asked[wrong].mean()
     assert found[False] < 0.5 < 0.9 < found[True]
@@ -116,9 +116,9 @@ def test_auto_budget_stops_when_the_expert_stops_disagreeing():
             acts = np.array(demos.actions[rows], dtype=np.float64)
             return acts + 3.0 * wrong[np.asarray(rows)][:, None]
 
-    result = AutoClean(budget="auto", expert=ShiftExpert(), max_rounds=1, max_grow=0).clean(
-        demos, first_report=report
-    )
+    result = AutoClean(
+        budget="auto", expert=ShiftExpert(), max_rounds=1, max_grow=0, expert_answers="correct"
+    ).clean(demos, first_report=report)
     asked = np.isin(result.report.arrays["treatment"], [1, 7])
     assert asked[wrong].mean() > 0.95  # it asked about the real mistakes
     assert asked[fake].mean() < 0.5  # and stopped in the false alarms
@@ -163,7 +163,12 @@ def test_the_uncertain_queue_asks_about_the_lowest_scored_segments_first(planted
     asked = {}
     for order in ("score", "uncertain"):
         result = AutoClean(
-            budget=0.02, expert=TruthExpert(), max_rounds=1, queue_order=order, extend=False
+            budget=0.02,
+            expert=TruthExpert(),
+            max_rounds=1,
+            queue_order=order,
+            extend=False,
+            expert_answers="correct",
         ).clean(planted, first_report=report)
         segs = result.report.segments
         seg_of = result.report.arrays["segment"]
@@ -192,3 +197,34 @@ def test_one_progress_bar_runs_across_the_rounds(planted):
     assert sized[-1][2].startswith(f"{rounds} round(s): ")
     seen = {s.split(":")[0] for _, _, s in sized[:-1]}
     assert seen == {f"round {r}/3" for r in range(1, rounds + 1)}
+
+
+def test_by_default_the_expert_finds_where_each_mistake_ends_and_the_fallback_acts_there(planted):
+    # the scores see only each planted run's middle frame: the segments are too short
+    report = _report(planted, only_centre=True)
+    wrong = np.asarray(planted.annotations["mistake"]) == MISTAKE_OBSTRUCTIVE
+    alone = AutoClean(max_rounds=1).clean(planted, first_report=report)
+    expert = TruthExpert()
+    helped = AutoClean(budget=0.5, expert=expert, max_rounds=1).clean(planted, first_report=report)
+    gone = {}
+    for name, result in (("alone", alone), ("helped", helped)):
+        kept = np.zeros(planted.n_frames, bool)
+        kept[planted.rows_of(result.demos.frame_ids)] = True
+        gone[name] = ~kept
+    assert gone["alone"][wrong].mean() < 0.5 < 0.9 < gone["helped"][wrong].mean()
+    assert gone["helped"][~wrong].mean() < 0.05  # where it agreed, the frames stay
+    code = helped.report.arrays["treatment"]
+    segment = helped.report.arrays["segment"]
+    asked = np.isin(code, [TREATMENT_CODES[k] for k in ("expert_kept", "expert_removed")])
+    # only frames outside the segments were asked, and every one of them counted
+    assert expert.asked == helped.report.summary["queries"] == asked.sum() > 0
+    assert not (asked & (segment >= 0)).any()
+    # the kept frames keep their demonstrated controls (nothing relabelled)
+    np.testing.assert_array_equal(helped.demos.actions, planted.actions[~gone["helped"]])
+
+
+def test_edge_questions_keep_to_the_budget(planted):
+    report = _report(planted, only_centre=True)
+    expert = TruthExpert()
+    result = AutoClean(budget=0.01, expert=expert, max_rounds=1).clean(planted, first_report=report)
+    assert 0 < expert.asked == result.report.summary["queries"] <= 0.01 * planted.n_frames

@@ -13,15 +13,30 @@
    (:mod:`demosift.clean.episodes`).
 4. **Segments**: seeded above ``high``, grown over the neighbours while above ``low``, at most
    ``max_grow`` frames beyond a seed (:func:`demosift.clean.segments.hysteresis_segments`).
-5. **Expert queue** (when an expert is given): segments in order of their mean score (the
-   expected error a correction removes per frame asked), each asked about whole while the
-   budget lasts. When the expert's control at a segment's edge frame disagrees with the
-   demonstrated one (normalised squared difference above ``low``), the mistake goes on past
-   the edge: the next frame outward is asked too, up to ``max_grow`` frames (``extend``). So
-   the expert's answers find the mistake's extent, and every asked frame takes the expert's
-   control.
+5. **Expert queue** (when an expert is given), segments in order of their mean score. By
+   default (``expert_answers="edges"``) the expert is asked only where the fallback would be
+   wrong: the fallback treats every flagged segment, and the expert is asked about the frames
+   just **outside** each segment's edges, frame by frame outward while it disagrees with the
+   demonstrated control (normalised squared difference above ``low``), at most ``max_grow``
+   frames a side. The frames it finds wrong get the fallback's treatment too (the mistake
+   went on past the segment, where the scores alone would have kept it); the frames it agrees
+   with stay. Other answer modes ask about the segment's frames themselves and relabel them
+   with the expert's controls (``"correct"``, ``"replace"``, ``"recover"``) or remove what it
+   disagrees with (``"remove"``, ``"extent"``).
 6. **Fallback** for the segments the expert did not review: ``remove`` (default), ``robot``
    (the cross-validated policy's control) or ``keep``.
+
+Why the expert does not relabel by default
+------------------------------------------
+Measured on part extraction (dev data seed 100, validation initial states, state MLP, 10% of
+frames asked): relabelling the asked frames with the expert's controls lost 6 to 8 points of
+downstream success against simply removing every flagged segment, whatever was done with the
+frames it agreed with (kept: -7.5, removed: -5.8, relabelled too: -6.9; asking the lowest-
+scored segments first: -6.7), although it left fewer labelled mistakes in the data and few of
+them beside a relabelled frame. A few percent of expert controls at the mistakes' states, beside
+the operators' own controls at the neighbouring states, teach the policy two targets there;
+the same relabelling pays only when it covers most of the data (every frame: the oracle). So at
+a small budget the expert's answers are worth most where they change what the fallback does.
 
 Rounds stop when a round flags no frame that an earlier round had not flagged, or after
 ``max_rounds``. Frames an expert answered are never asked about or treated again.
@@ -65,7 +80,7 @@ from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, did_you_mean
 
 FALLBACKS = ("remove", "robot", "keep")
-EXPERT_ANSWERS = ("correct", "replace", "remove", "extent", "recover")
+EXPERT_ANSWERS = ("correct", "replace", "remove", "extent", "recover", "edges")
 #: Per-frame treatment codes in the report's ``arrays["treatment"]``.
 TREATMENT_CODES = {
     "none": 0,
@@ -106,12 +121,15 @@ class AutoClean(CleaningMethod):
     extend
         Let the expert's disagreement at a segment's edge grow the segment (default True).
     expert_answers
-        How an answered frame is used: ``"correct"`` (default: the expert's control where it
-        disagrees with the demonstrated one, the demonstrated control where it agrees, so
-        correct frames keep the demonstrator's style), ``"replace"`` (the expert's control on
-        every asked frame), ``"remove"`` (drop the frames the expert disagrees with) or
-        ``"extent"`` (the expert only finds the mistake's extent: the segment and the frames
-        beyond its edges the expert disagrees with are dropped).
+        What the expert is asked and how its answers are used: ``"edges"`` (default: the
+        fallback treats each segment, the expert is asked about the frames outward from its
+        edges, and those it finds wrong get the fallback's treatment too; see the module
+        docstring), ``"correct"`` (each segment's frames are asked: the expert's control where
+        it disagrees with the demonstrated one, the demonstrated control where it agrees),
+        ``"replace"`` (the expert's control on every asked frame), ``"recover"`` (the
+        segment is removed as the fallback would, the expert's controls where it disagrees
+        are kept), ``"remove"`` (drop the frames the expert disagrees with) or ``"extent"``
+        (the segment and the frames beyond its edges the expert disagrees with are dropped).
     queue_order
         ``"score"`` (default: the segments with the highest mean score first, the expected
         error a correction removes) or ``"uncertain"`` (the lowest-scored flagged segments
@@ -147,7 +165,7 @@ class AutoClean(CleaningMethod):
         max_grow: int | None = DEFAULT_MAX_GROW,
         drop_episodes: bool = True,
         extend: bool = True,
-        expert_answers: str = "correct",
+        expert_answers: str = "edges",
         queue_order: str = "score",
         thresholds: dict[str, float] | None = None,
         n_folds: int = 11,
@@ -358,6 +376,7 @@ class AutoClean(CleaningMethod):
             asked_rows: list[int] = []
             expert_drop: list[int] = []
             agreed_rows: list[int] = []
+            edge_wrong: list[int] = []  # "edges": probed frames the expert found wrong
             if self.expert is not None and self.budget is not None and queue_open:
                 asked_now = np.zeros(current.n_frames, dtype=bool)
                 order = np.arange(len(segments))
@@ -368,6 +387,25 @@ class AutoClean(CleaningMethod):
                     if budget_frames is not None and queries >= budget_frames:
                         queue_open = False
                         break
+                    if self.expert_answers == "edges":  # the fallback treats the segment;
+                        # the expert finds where the mistake really ends
+                        probed, _, wrong = self._walk_out(
+                            current, int(s["start"]), int(s["stop"]) - 1, True, True, scale,
+                            low, exclude | in_dropped | asked_now | (segment >= 0),
+                            None if budget_frames is None else budget_frames - queries,
+                        )  # fmt: skip
+                        asked_now[probed] = True
+                        queries += len(probed)
+                        asked_rows.extend(probed.tolist())
+                        agreed_rows.extend(probed[~wrong].tolist())
+                        edge_wrong.extend(probed[wrong].tolist())
+                        found = rows_in[probed[wrong]]
+                        flagged_round[found[flagged_round[found] < 0]] = r + 1
+                        history.append((len(probed), int(wrong.sum())))
+                        if self.budget == "auto" and self._queue_dry(history, n):
+                            queue_open = False
+                            break
+                        continue
                     rows = np.arange(s["start"], s["stop"])
                     rows = rows[~asked_now[rows]]  # an earlier extension may have asked some
                     if rows.size == 0:
@@ -427,6 +465,16 @@ class AutoClean(CleaningMethod):
                 preds = np.asarray(report.arrays["heldout_predictions"], dtype=np.float32)
                 ok = unreviewed & np.isfinite(preds).all(axis=1)
                 new_actions[ok] = preds[ok]
+            if edge_wrong:  # the mistake went on past the segment: the fallback's treatment
+                ew = np.asarray(edge_wrong, dtype=np.int64)
+                if self.fallback == "remove":
+                    remove[ew] = True
+                    treatment[rows_in[ew]] = TREATMENT_CODES["expert_removed"]
+                elif self.fallback == "robot":
+                    preds = np.asarray(report.arrays["heldout_predictions"], dtype=np.float32)
+                    ew = ew[np.isfinite(preds[ew]).all(axis=1)]
+                    new_actions[ew] = preds[ew]
+                    treatment[rows_in[ew]] = TREATMENT_CODES["robot"]
             treatment[rows_in[in_dropped]] = TREATMENT_CODES["episode_dropped"]
             if expert_drop:
                 remove[np.asarray(expert_drop)] = True
@@ -516,36 +564,58 @@ class AutoClean(CleaningMethod):
         """
         got = np.asarray(self.expert.correct(demos, rows), dtype=np.float64)
         demonstrated = np.asarray(demos.actions[rows], dtype=np.float64)
-        disagree = list(normalised_squared_error(got, demonstrated, scale) > low)
-        extra_rows: list[int] = []
-        extra_got: list[np.ndarray] = []
-        if self.extend and len(rows):
-            ep = int(demos.episode_index[rows[0]])
-            lo_row, hi_row = int(demos.episode_starts[ep]), int(demos.episode_ends[ep])
-            limit = self.max_grow if self.max_grow is not None else hi_row - lo_row
-            for direction, edge_ok, start in (
-                (-1, bool(disagree[0]), int(rows[0]) - 1),
-                (+1, bool(disagree[-1]), int(rows[-1]) + 1),
-            ):
-                row, steps, go = start, 0, edge_ok
-                while go and lo_row <= row < hi_row and steps < limit and not blocked[row]:
-                    if spare is not None and len(extra_rows) >= spare:
-                        break
-                    answer = np.asarray(
-                        self.expert.correct(demos, np.array([row])), dtype=np.float64
-                    )[0]
-                    extra_rows.append(row)
-                    extra_got.append(answer)
-                    d = normalised_squared_error(
-                        answer[None], np.asarray(demos.actions[[row]], dtype=np.float64), scale
-                    )[0]
-                    go = bool(d > low)
-                    disagree.append(go)
-                    row += direction
-                    steps += 1
-        extra = np.asarray(extra_rows, dtype=np.int64)
-        controls = np.vstack([got, *extra_got]) if extra_got else got
-        return controls.astype(np.float32), extra, np.asarray(disagree, dtype=bool)
+        disagree = normalised_squared_error(got, demonstrated, scale) > low
+        if not (self.extend and len(rows)):
+            return got.astype(np.float32), np.zeros(0, np.int64), disagree
+        extra, extra_got, extra_disagree = self._walk_out(
+            demos, int(rows[0]), int(rows[-1]), bool(disagree[0]), bool(disagree[-1]),
+            scale, low, blocked, spare,
+        )  # fmt: skip
+        controls = np.vstack([got, extra_got]) if len(extra) else got
+        return controls.astype(np.float32), extra, np.r_[disagree, extra_disagree].astype(bool)
+
+    def _walk_out(
+        self,
+        demos: Demonstrations,
+        first: int,
+        last: int,
+        left: bool,
+        right: bool,
+        scale: np.ndarray,
+        low: float,
+        blocked: np.ndarray,
+        spare: int | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ask frame by frame outward from rows ``first``..``last`` (one episode): before
+        ``first`` when ``left``, after ``last`` when ``right``, while the expert disagrees with
+        the demonstrated control, at most ``max_grow`` frames a side, never into ``blocked``
+        rows, at most ``spare`` frames in all (None: no limit).
+
+        Returns the asked rows, the expert's controls there and whether it disagreed.
+        """
+        ep = int(demos.episode_index[first])
+        lo_row, hi_row = int(demos.episode_starts[ep]), int(demos.episode_ends[ep])
+        limit = self.max_grow if self.max_grow is not None else hi_row - lo_row
+        rows: list[int] = []
+        controls: list[np.ndarray] = []
+        disagree: list[bool] = []
+        for direction, go, row in ((-1, left, first - 1), (+1, right, last + 1)):
+            steps = 0
+            while go and lo_row <= row < hi_row and steps < limit and not blocked[row]:
+                if spare is not None and len(rows) >= spare:
+                    break
+                answer = np.asarray(self.expert.correct(demos, np.array([row])), np.float64)[0]
+                rows.append(row)
+                controls.append(answer)
+                d = normalised_squared_error(
+                    answer[None], np.asarray(demos.actions[[row]], dtype=np.float64), scale
+                )[0]
+                go = bool(d > low)
+                disagree.append(go)
+                row += direction
+                steps += 1
+        got = np.asarray(controls, dtype=np.float64).reshape(-1, demos.actions.shape[1])
+        return np.asarray(rows, dtype=np.int64), got, np.asarray(disagree, dtype=bool)
 
     def _round_progress(self, r: int) -> Callable[..., None] | None:
         """Round ``r``'s scoring progress as a stretch of one bar across every round.

@@ -16,7 +16,12 @@ cleaned data with the same cross-validation. The simulator's oracle is the exper
 ``auto_b30``       ... at most 30% (budget sweep)
 ``auto_bauto``     ... with the automatic budget (the queue stops once the expert's answers
                    show it has run dry)
+``auto_b10_relabel`` ... at most 10%, the asked segments relabelled with the expert's controls
+                   (``expert_answers="correct"``: the rule before issue 10's second session)
 =================  ==============================================================================
+
+The budget treatments use :class:`~demosift.clean.auto.AutoClean`'s default answer mode
+(``"edges"``: the segments are removed, the expert finds where each mistake really ends).
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ AUTO_TREATMENTS = (
     "auto_b20",
     "auto_b30",
     "auto_bauto",
+    "auto_b10_relabel",
 )
 AUTO_LABELS = {
     "seg_remove": "Segments, remove (1 round)",
@@ -48,6 +54,7 @@ AUTO_LABELS = {
     "auto_b20": "Auto + expert 20%",
     "auto_b30": "Auto + expert 30%",
     "auto_bauto": "Auto + expert, auto budget",
+    "auto_b10_relabel": "Auto + expert 10%, relabelled",
 }
 BUDGETS: dict[str, float | str | None] = {
     "seg_remove": None,
@@ -57,7 +64,10 @@ BUDGETS: dict[str, float | str | None] = {
     "auto_b20": 0.20,
     "auto_b30": 0.30,
     "auto_bauto": "auto",
+    "auto_b10_relabel": 0.10,
 }
+#: Treatments whose expert answers differently from AutoClean's default.
+EXPERT_ANSWERS = {"auto_b10_relabel": "correct"}
 #: The budget sweep of the report, in order.
 BUDGET_SWEEP = ("auto", "auto_b05", "auto_b10", "auto_b20", "auto_b30")
 
@@ -89,7 +99,9 @@ def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, fl
         ).items()
         if v is not None
     }
+    answers = {"expert_answers": EXPERT_ANSWERS[name]} if name in EXPERT_ANSWERS else {}
     return AutoClean(
+        **answers,
         budget=budget,
         expert=None if budget is None else get_task(config.task).make_expert(),
         fallback="remove",
@@ -140,7 +152,10 @@ def auto_metrics(ctx: TreatmentContext) -> dict[str, Any]:
         if summary is None:
             continue
         code = summary.arrays["treatment"]
-        asked = np.isin(code, [TREATMENT_CODES["expert"], TREATMENT_CODES["expert_kept"]])
+        asked = np.isin(  # every frame the expert answered, whatever became of it
+            code,
+            [TREATMENT_CODES[k] for k in ("expert", "expert_kept", "expert_removed")],
+        )
         kept = ctx.treated(name).n_frames
         info[name] = {
             "summary": summary.summary,
@@ -149,7 +164,7 @@ def auto_metrics(ctx: TreatmentContext) -> dict[str, Any]:
             "flagged_vs_obstructive": precision_recall(summary.is_issue, obstructive),
             "flagged_vs_any_mistake": precision_recall(summary.is_issue, mistake > 0),
             "asked_vs_obstructive": precision_recall(asked, obstructive),
-            "query_share": float(asked.mean()),
+            "query_share": float(summary.summary["queries"] / op.n_frames),
             "touched_share": float((code > 0).mean()),
             "removed_share": float(1 - kept / op.n_frames),
         }
