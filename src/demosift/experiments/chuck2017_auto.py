@@ -241,6 +241,95 @@ def _f(v: Any, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
 
 
+def budget_sweep_figure(section: dict[str, Any], path: Any) -> Any:
+    """Plot the budget sweep (difference to baseline with 95% CIs against the expert budget),
+    with the oracle's gain and the relabelling rule at 10% for reference; None when empty.
+    """
+    from matplotlib.figure import Figure
+
+    from demosift.plots import save_figure
+
+    sweep = section.get("budget_sweep") or []
+    if not sweep:
+        return None
+    fig = Figure(figsize=(6.0, 4.0), dpi=110, layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    x = [100 * float(r["budget"]) for r in sweep]
+    d = [r["difference"] for r in sweep]
+    y = [100 * v["mean"] for v in d]
+    err = [
+        [100 * (v["mean"] - v["ci_low"]) for v in d],
+        [100 * (v["ci_high"] - v["mean"]) for v in d],
+    ]
+    ax.errorbar(x, y, yerr=err, fmt="o-", capsize=4, label="expert finds the extent (default)")
+    relabel = section["variants"].get("auto_b10_relabel")
+    if relabel is not None:
+        v = relabel["difference"]
+        ax.errorbar(
+            [10.6],
+            [100 * v["mean"]],
+            yerr=[[100 * (v["mean"] - v["ci_low"])], [100 * (v["ci_high"] - v["mean"])]],
+            fmt="s",
+            color="tab:red",
+            capsize=4,
+            label="expert relabels (10%)",
+        )
+    if section.get("oracle_gain") is not None:
+        ax.axhline(100 * section["oracle_gain"], color="black", ls="--", lw=1, label="oracle")
+    ax.set_xlabel("expert budget (% of frames; 0 = no expert)")
+    ax.set_ylabel("success difference to baseline (points, 95% CI)")
+    ax.set_title("Expert budget sweep (recommended pipeline)")
+    ax.legend(loc="lower right", fontsize=8)
+    return save_figure(fig, path)
+
+
+def budget_sweep_section(section: dict[str, Any], note: str = "") -> Any:
+    """The budget sweep's table as one report section (None when there is no sweep)."""
+    from demosift.experiments.document import Section, Table
+
+    if not section or not section.get("budget_sweep"):
+        return None
+
+    def pct(v: Any, fmt: str = ".1f") -> str:
+        return "-" if v is None else format(100 * v, fmt)
+
+    rows = []
+    for row in section["budget_sweep"]:
+        d = row["difference"]
+        vs = row.get("versus_auto")
+        rows.append(
+            [
+                f"{100 * row['budget']:.0f}%",
+                pct(row["query_share"]),
+                f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f}",
+                f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}]",
+                pct(row["share_of_oracle_gain"], ".0f") + "%",
+                "-"
+                if vs is None
+                else f"{100 * vs['mean']:+.1f} [{100 * vs['ci_low']:+.1f}, "
+                f"{100 * vs['ci_high']:+.1f}]",
+            ]
+        )
+    return Section(
+        "Expert budget sweep",
+        [
+            "The recommended pipeline (`demosift clean --auto`) with the expert allowed this "
+            "share of the frames (0%: no expert). " + note,
+            Table(
+                [
+                    "expert budget",
+                    "queries used (% frames)",
+                    "diff. to baseline (pts ±SE)",
+                    "95% CI",
+                    "share of oracle gain",
+                    "vs. no expert (pts, 95% CI)",
+                ],
+                rows,
+            ),
+        ],
+    )
+
+
 def auto_sections(section: dict[str, Any]) -> list[Any]:
     """The report sections of the auto treatments (none when they did not run)."""
     from demosift.experiments.document import Section, Table
@@ -305,36 +394,7 @@ def auto_sections(section: dict[str, Any]) -> list[Any]:
         + ".",
     ]
     out = [Section("The recommended pipeline and its parts (issue 10)", blocks)]
-    if section["budget_sweep"]:
-        sweep_rows = []
-        for row in section["budget_sweep"]:
-            d = row["difference"]
-            sweep_rows.append(
-                [
-                    f"{100 * row['budget']:.0f}%",
-                    pct(row["query_share"]),
-                    f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f}",
-                    f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}]",
-                    pct(row["share_of_oracle_gain"], ".0f") + "%",
-                ]
-            )
-        out.append(
-            Section(
-                "Expert budget sweep",
-                [
-                    "The recommended pipeline with the expert allowed this share of the frames "
-                    "(0%: no expert).",
-                    Table(
-                        [
-                            "expert budget",
-                            "queries used (% frames)",
-                            "diff. to baseline (pts ±SE)",
-                            "95% CI",
-                            "share of oracle gain",
-                        ],
-                        sweep_rows,
-                    ),
-                ],
-            )
-        )
+    sweep = budget_sweep_section(section)
+    if sweep is not None:
+        out.append(sweep)
     return out

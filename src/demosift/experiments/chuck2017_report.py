@@ -38,6 +38,7 @@ FIGURES = {
     "fig6_treatments.png": "Figure 6: alternative treatments of low-confidence frames",
     "fig7_experience.png": "Figure 7: error against the demonstration's index",
     "cutoff_sweep.png": "Jitter-correction cutoff sweep: success and training error",
+    "budget_sweep.png": "Expert budget sweep of the recommended pipeline",
     "success_by_operator.png": "Success per operator and treatment",
 }
 
@@ -401,6 +402,10 @@ def make_figures(results: Chuck2017Results, summary: dict[str, Any], out: Path) 
         ax.set_ylabel("success (%)")
         ax.set_title("Success per unit (operator x data seed)")
         written.append(_save(fig, out / "success_by_operator.png").name)
+    from demosift.experiments.chuck2017_auto import budget_sweep_figure
+
+    if budget_sweep_figure(summary.get("auto") or {}, out / "budget_sweep.png") is not None:
+        written.append("budget_sweep.png")
     return written
 
 
@@ -551,10 +556,19 @@ def findings(summary: dict[str, Any]) -> list[str]:
 
 
 def report_document(
-    results: Chuck2017Results, summary: dict[str, Any], figures: list[str]
+    results: Chuck2017Results,
+    summary: dict[str, Any],
+    figures: list[str],
+    budget_sweep: tuple[dict[str, Any], str] | None = None,
 ) -> Document:
-    """The report's text, tables and figures (written as README.md and index.html)."""
-    from demosift.experiments.chuck2017_auto import auto_sections
+    """The report's text, tables and figures (written as README.md and index.html).
+
+    ``budget_sweep``: another run's auto summary and a note saying which run, shown beside the
+    cutoff sweep (a report whose own run has no auto treatments).
+    """
+    from demosift.experiments.chuck2017_auto import auto_sections, budget_sweep_section
+
+    external = None if budget_sweep is None else budget_sweep_section(*budget_sweep)
 
     cfg = results.config
     policy = f"`{cfg['policy']}`" + (
@@ -672,6 +686,7 @@ def report_document(
                 )
             ],
         ),
+        *([external] if external is not None else []),
         Section(
             "Seeds",
             [
@@ -707,16 +722,41 @@ def report_document(
     return Document(title, sections, intro)
 
 
-def write_report(results: Chuck2017Results, out: str | Path) -> dict[str, Any]:
-    """Write results.json, curves.npz, figures, README.md and index.html into ``out``."""
+def write_report(
+    results: Chuck2017Results, out: str | Path, *, budget_sweep_from: str | Path | None = None
+) -> dict[str, Any]:
+    """Write results.json, curves.npz, figures, README.md and index.html into ``out``.
+
+    ``budget_sweep_from``: the folder of another report of the same protocol whose run had the
+    auto treatments (``docs/results/chuck2017-auto``): its expert budget sweep is shown beside
+    this report's cutoff sweep, against that run's own baseline.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(results)
+    budget_sweep = None
+    if budget_sweep_from is not None:
+        from demosift.experiments.chuck2017_auto import budget_sweep_figure
+
+        other = json.loads((Path(budget_sweep_from) / "results.json").read_text())
+        auto = other["summary"].get("auto") or {}
+        base = other["summary"]["success"]["baseline"]["mean"]
+        cfg = other["config"]
+        budget_sweep = (
+            auto,
+            f"From the run in `{Path(budget_sweep_from).name}` (same protocol and data seeds "
+            f"{cfg['data_seeds']}, training seeds {cfg['train_seeds']}); differences are to "
+            f"that run's own baseline ({100 * base:.1f}%).",
+        )
+    if budget_sweep is not None:
+        budget_sweep_figure(budget_sweep[0], out / "budget_sweep.png")
     results.save(out)
     doc = json.loads((out / "results.json").read_text())
     doc["summary"] = summary
     with atomic_file(out / "results.json") as tmp:
         tmp.write_text(json.dumps(doc, indent=1, default=float))
     figures = make_figures(results, summary, out)
-    report_document(results, summary, figures).write(out)
+    if budget_sweep is not None and (out / "budget_sweep.png").exists():
+        figures.append("budget_sweep.png")
+    report_document(results, summary, figures, budget_sweep).write(out)
     return summary
