@@ -228,3 +228,19 @@ def test_edge_questions_keep_to_the_budget(planted):
     expert = TruthExpert()
     result = AutoClean(budget=0.01, expert=expert, max_rounds=1).clean(planted, first_report=report)
     assert 0 < expert.asked == result.report.summary["queries"] <= 0.01 * planted.n_frames
+
+
+def test_a_budget_that_never_stopped_a_question_gives_what_any_larger_one_gives(planted):
+    report = _report(planted, only_centre=True)
+    results = {
+        b: AutoClean(budget=b, expert=TruthExpert(), max_rounds=1).clean(
+            planted, first_report=report
+        )
+        for b in (0.01, 0.5, 0.9)
+    }
+    assert results[0.01].report.info["budget_limited"] is True
+    assert results[0.5].report.info["budget_limited"] is False
+    np.testing.assert_array_equal(results[0.5].demos.frame_ids, results[0.9].demos.frame_ids)
+    np.testing.assert_array_equal(
+        results[0.5].report.arrays["treatment"], results[0.9].report.arrays["treatment"]
+    )

@@ -298,6 +298,7 @@ class AutoClean(CleaningMethod):
         """
         self._check()
         self._progress_unit: int | None = None  # one round's work, learned from its scoring
+        self._budget_limited = False  # whether the budget ever stopped a question
         n = demos.n_frames
         current = demos
         scale = action_scale(
@@ -386,6 +387,7 @@ class AutoClean(CleaningMethod):
                     s = segments[k]
                     if budget_frames is not None and queries >= budget_frames:
                         queue_open = False
+                        self._budget_limited = True
                         break
                     if self.expert_answers == "edges":  # the fallback treats the segment;
                         # the expert finds where the mistake really ends
@@ -412,6 +414,7 @@ class AutoClean(CleaningMethod):
                         reviewed_seg[k] = True
                         continue
                     if budget_frames is not None and queries + len(rows) > budget_frames:
+                        self._budget_limited = True
                         continue  # a smaller segment further down may still fit
                     got, extra, disagreed = self._ask(
                         current, rows, scale, low, exclude | in_dropped | asked_now,
@@ -603,6 +606,7 @@ class AutoClean(CleaningMethod):
             steps = 0
             while go and lo_row <= row < hi_row and steps < limit and not blocked[row]:
                 if spare is not None and len(rows) >= spare:
+                    self._budget_limited = True
                     break
                 answer = np.asarray(self.expert.correct(demos, np.array([row])), np.float64)[0]
                 rows.append(row)
@@ -700,6 +704,9 @@ class AutoClean(CleaningMethod):
                 "segment_thresholds": thresholds,
                 "budget": self.budget,
                 "budget_frames": budget_frames,
+                # False: the budget never stopped a question, so any larger budget gives
+                # exactly this result
+                "budget_limited": bool(self._budget_limited),
                 "fallback": self.fallback,
                 "max_rounds": int(self.max_rounds),
                 "max_grow": self.max_grow,

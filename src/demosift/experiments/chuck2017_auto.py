@@ -117,10 +117,37 @@ def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, fl
     )
 
 
+def _same_as_smaller_budget(ctx: TreatmentContext, name: str) -> str | None:
+    """An auto treatment already run for this operator whose result ``name`` would repeat.
+
+    A run with budget ``b`` that the budget never stopped (``info["budget_limited"]`` False)
+    asks the same questions in the same order under any budget above ``b``: the result is the
+    same, so it is reused rather than recomputed (the runs stay separate entries).
+    """
+    budget = BUDGETS[name]
+    if not isinstance(budget, float):
+        return None
+    for other, b in BUDGETS.items():
+        done = ctx.reports.get(f"auto:{other}")
+        if (
+            done is not None
+            and isinstance(b, float)
+            and b < budget
+            and EXPERT_ANSWERS.get(other) == EXPERT_ANSWERS.get(name)
+            and done.info.get("budget_limited") is False
+        ):
+            return other
+    return None
+
+
 def _run_auto(name: str) -> Callable[[TreatmentContext], Demonstrations]:
     def run(ctx: TreatmentContext) -> Demonstrations:
         if ctx.auto is None:
             raise ConfigError(f"treatment {name!r} needs the data seed's every-frame scores")
+        same = _same_as_smaller_budget(ctx, name)
+        if same is not None:
+            ctx.reports[f"auto:{name}"] = ctx.reports[f"auto:{same}"]
+            return ctx.treated(same)
         report, thresholds = ctx.auto
         method = auto_method(ctx.config, name, ctx.data_seed, thresholds)
         result = method.clean(ctx.op, first_report=report)
