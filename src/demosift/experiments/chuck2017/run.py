@@ -340,11 +340,17 @@ def train_and_evaluate(
     fit_policies(policies, x, y, row_sets, batch_seeds, cfg, backend=backend)
     train_seconds = (time.perf_counter() - t0) / len(policies)
     runs = []
+    rolled: dict[tuple[int, int], tuple[Any, Any]] = {}  # (dataset, seed) -> policy, rollouts
     for policy, rows, (name, s) in zip(policies, row_sets, keys):
         pred = predict_rows(policy, x, rows, cfg.eval_batch_size)
         err = float(squared_error(pred, y[torch.from_numpy(rows)]).mean())
-        evaluation = evaluate_policy(config, policy)
         t = treated[name]
+        twin = rolled.get((id(t), s))
+        if twin is not None and _same_weights(twin[0], policy):
+            evaluation = twin[1]  # the same dataset trained to the same weights: same rollouts
+        else:
+            evaluation = evaluate_policy(config, policy)
+            rolled.setdefault((id(t), s), (policy, evaluation))
         original = t.annotations.get("original_actions")
         changed = 0 if original is None else int(np.any(original != t.actions, axis=1).sum())
         runs.append(
@@ -364,6 +370,14 @@ def train_and_evaluate(
             }
         )
     return runs
+
+
+def _same_weights(a: Any, b: Any) -> bool:
+    """Whether two policies have exactly the same parameters (and buffers)."""
+    import torch
+
+    sa, sb = a.state_dict(), b.state_dict()
+    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
 def _rollouts(config: Chuck2017Config, policy: Any, obs_mode: str) -> Any:
