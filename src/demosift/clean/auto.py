@@ -118,6 +118,11 @@ class AutoClean(CleaningMethod):
         (:mod:`demosift.clean.segments`).
     drop_episodes
         Apply the episode rule (default True).
+    novel_episodes
+        Also drop, in round 1, the episodes whose states are far from everybody else's
+        (:func:`demosift.clean.episodes.novel_episodes` on the ``state`` observation, compared
+        across ``group_by`` groups): demonstrations of the wrong goal, which the policy error
+        can miss. Default False (measured on planted bad episodes, not yet on rollouts).
     extend
         Let the expert's disagreement at a segment's edge grow the segment (default True).
     expert_answers
@@ -164,6 +169,7 @@ class AutoClean(CleaningMethod):
         grow_p: float = DEFAULT_GROW_P,
         max_grow: int | None = DEFAULT_MAX_GROW,
         drop_episodes: bool = True,
+        novel_episodes: bool = False,
         extend: bool = True,
         expert_answers: str = "edges",
         queue_order: str = "score",
@@ -192,6 +198,7 @@ class AutoClean(CleaningMethod):
         self.grow_p = grow_p
         self.max_grow = max_grow
         self.drop_episodes = drop_episodes
+        self.novel_episodes = novel_episodes
         self.extend = extend
         self.expert_answers = expert_answers
         self.queue_order = queue_order
@@ -337,6 +344,8 @@ class AutoClean(CleaningMethod):
             if self.drop_episodes:
                 ep_score = episode_scores(np.where(exclude, np.nan, scores), current.episode_ends)
                 drop_ep = bad_episodes(ep_score, high)
+            if self.novel_episodes and r == 0:
+                drop_ep |= self._novel(current)
             in_dropped = drop_ep[current.episode_index]
             segments, segment = hysteresis_segments(
                 scores, current.episode_ends, high, low, max_grow=self.max_grow,
@@ -621,6 +630,21 @@ class AutoClean(CleaningMethod):
         got = np.asarray(controls, dtype=np.float64).reshape(-1, demos.actions.shape[1])
         return np.asarray(rows, dtype=np.int64), got, np.asarray(disagree, dtype=bool)
 
+    def _novel(self, demos: Demonstrations) -> np.ndarray:
+        """Episodes of ``demos`` far from every other group's states (see ``novel_episodes``)."""
+        from demosift.clean.episodes import novel_episodes, state_novelty
+
+        if "state" not in demos.observations:
+            raise ConfigError(
+                "novel_episodes needs a 'state' observation; this dataset has "
+                f"{sorted(demos.observations)}"
+            )
+        groups = None
+        if self.group_by and all(self.group_by in m for m in demos.episode_meta):
+            groups = [m[self.group_by] for m in demos.episode_meta]
+        novelty = state_novelty(demos.observations["state"], demos.episode_ends, groups)
+        return novel_episodes(novelty, demos.episode_ends)
+
     def _round_progress(self, r: int) -> Callable[..., None] | None:
         """Round ``r``'s scoring progress as a stretch of one bar across every round.
 
@@ -714,6 +738,7 @@ class AutoClean(CleaningMethod):
                 "expert_answers": self.expert_answers,
                 "queue_order": self.queue_order,
                 "drop_episodes": bool(self.drop_episodes),
+                "novel_episodes": bool(self.novel_episodes),
                 "rounds": rounds,
                 "stop_reason": stop_reason,
                 "treatment_codes": TREATMENT_CODES,

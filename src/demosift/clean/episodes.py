@@ -51,3 +51,59 @@ def bad_episodes(episode_score: Any, high: float, *, keep_at_least: int = 1) -> 
         order = np.argsort(np.where(np.isfinite(e), e, -np.inf), kind="stable")
         drop[order[:keep_at_least]] = False
     return drop
+
+
+def state_novelty(
+    observations: Any,
+    episode_ends: Any,
+    groups: Any = None,
+    *,
+    n_folds: int = 8,
+) -> np.ndarray:
+    """Per-frame distance (N,) from each frame's state to the nearest state of *other* data.
+
+    The states are standardised per dimension; "other data" is every other group (one group
+    per operator when ``groups`` gives each episode's, so a person is compared with the other
+    people) or, without groups (or with one), the other of ``n_folds`` interleaved folds of
+    episodes. A
+    demonstration that goes where nobody else went (the wrong part, a misread goal) is novel
+    from start to end, which the cross-validated policy error can miss: a policy that reads the
+    robot's own velocities predicts a consistent wrong motion well.
+    """
+    from sklearn.neighbors import NearestNeighbors
+
+    x = np.asarray(observations, dtype=np.float64).reshape(len(observations), -1)
+    x = (x - x.mean(axis=0)) / np.where(x.std(axis=0) > 0, x.std(axis=0), 1.0)
+    ends = np.asarray(episode_ends, dtype=np.int64).reshape(-1)
+    episode = np.repeat(np.arange(len(ends)), np.diff(np.r_[0, ends]))
+    if groups is None or len(set(groups)) < 2:  # one person: folds of their episodes
+        group_of_episode = np.arange(len(ends)) % max(2, int(n_folds))
+    else:
+        _, group_of_episode = np.unique(np.asarray(groups), return_inverse=True)
+    group = group_of_episode[episode]
+    out = np.full(len(x), np.nan)
+    for g in np.unique(group):
+        mine = group == g
+        if mine.all():  # one group only: nothing to compare with
+            return out
+        nn = NearestNeighbors(n_neighbors=1).fit(x[~mine])
+        out[mine] = nn.kneighbors(x[mine])[0][:, 0]
+    return out
+
+
+def novel_episodes(novelty: Any, episode_ends: Any, *, p: float = 0.01) -> np.ndarray:
+    """E bool: episodes whose median frame novelty exceeds the frames' null ``p`` quantile.
+
+    The same rule as for the policy error: a Gamma fitted to the lower half of the **frames'**
+    novelties stands for ordinary frames (:func:`demosift.stats.null.fit_gamma_null`), and an
+    episode goes when its median frame is beyond that null's ``p`` quantile, i.e. when more
+    than half of its frames are as far from everybody else's as an ordinary frame is with
+    probability below ``p``.
+    """
+    from demosift.stats.null import fit_gamma_null, null_quantile
+
+    v = np.asarray(novelty, dtype=np.float64)
+    if np.isfinite(v).sum() < 4:
+        return np.zeros(len(np.asarray(episode_ends).reshape(-1)), dtype=bool)
+    threshold = null_quantile(fit_gamma_null(v[np.isfinite(v)]), p)
+    return bad_episodes(episode_scores(v, episode_ends), threshold)
