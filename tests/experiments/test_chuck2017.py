@@ -160,3 +160,14 @@ def test_auto_treatments_report_their_queries_rounds_and_budget_sweep(tiny_run):
     assert [row["budget"] for row in auto["budget_sweep"]] == [0.0, 0.05, 0.10, 0.20, 0.30]
     text = (root / "report" / "README.md").read_text()
     assert "Expert budget sweep" in text and "vs. no expert" in text
+
+
+def test_a_report_shows_another_runs_budget_sweep_beside_its_cutoff_sweep(tiny_run, tmp_path):
+    _, results, summary, root, _ = tiny_run
+    write_report(results, tmp_path / "other", budget_sweep_from=root / "report")
+    text = (tmp_path / "other" / "README.md").read_text()
+    assert text.index("## Cutoff sweep") < text.rindex("## Expert budget sweep")
+    assert "that run's own baseline" in text
+    assert (tmp_path / "other" / "budget_sweep.png").stat().st_size > 0
+    sweep = summary["auto"]["budget_sweep"]
+    assert f"{100 * sweep[1]['difference']['mean']:+.1f}" in text
