@@ -187,3 +187,14 @@ def test_training_options_reach_every_model_the_run_trains():
         (run,) = train_and_evaluate(cfg, op, {"baseline": op}, 0)
         errors[shift] = run["training_error"]
     assert errors[0] != errors[2]  # the rollout policy trained on shifted images
+
+
+def test_a_report_shows_another_runs_budget_sweep_beside_its_cutoff_sweep(tiny_run, tmp_path):
+    _, results, summary, root, _ = tiny_run
+    write_report(results, tmp_path / "other", budget_sweep_from=root / "report")
+    text = (tmp_path / "other" / "README.md").read_text()
+    assert text.index("## Cutoff sweep") < text.rindex("## Expert budget sweep")
+    assert "that run's own baseline" in text
+    assert (tmp_path / "other" / "budget_sweep.png").stat().st_size > 0
+    sweep = summary["auto"]["budget_sweep"]
+    assert f"{100 * sweep[1]['difference']['mean']:+.1f}" in text

@@ -13,15 +13,30 @@
    (:mod:`demosift.clean.episodes`).
 4. **Segments**: seeded above ``high``, grown over the neighbours while above ``low``, at most
    ``max_grow`` frames beyond a seed (:func:`demosift.clean.segments.hysteresis_segments`).
-5. **Expert queue** (when an expert is given): segments in order of their mean score (the
-   expected error a correction removes per frame asked), each asked about whole while the
-   budget lasts. When the expert's control at a segment's edge frame disagrees with the
-   demonstrated one (normalised squared difference above ``low``), the mistake goes on past
-   the edge: the next frame outward is asked too, up to ``max_grow`` frames (``extend``). So
-   the expert's answers find the mistake's extent, and every asked frame takes the expert's
-   control.
+5. **Expert queue** (when an expert is given), segments in order of their mean score. By
+   default (``expert_answers="edges"``) the expert is asked only where the fallback would be
+   wrong: the fallback treats every flagged segment, and the expert is asked about the frames
+   just **outside** each segment's edges, frame by frame outward while it disagrees with the
+   demonstrated control (normalised squared difference above ``low``), at most ``max_grow``
+   frames a side. The frames it finds wrong get the fallback's treatment too (the mistake
+   went on past the segment, where the scores alone would have kept it); the frames it agrees
+   with stay. Other answer modes ask about the segment's frames themselves and relabel them
+   with the expert's controls (``"correct"``, ``"replace"``, ``"recover"``) or remove what it
+   disagrees with (``"remove"``, ``"extent"``).
 6. **Fallback** for the segments the expert did not review: ``remove`` (default), ``robot``
    (the cross-validated policy's control) or ``keep``.
+
+Why the expert does not relabel by default
+------------------------------------------
+Measured on part extraction (dev data seed 100, validation initial states, state MLP, 10% of
+frames asked): relabelling the asked frames with the expert's controls lost 6 to 8 points of
+downstream success against simply removing every flagged segment, whatever was done with the
+frames it agreed with (kept: -7.5, removed: -5.8, relabelled too: -6.9; asking the lowest-
+scored segments first: -6.7), although it left fewer labelled mistakes in the data and few of
+them beside a relabelled frame. A few percent of expert controls at the mistakes' states, beside
+the operators' own controls at the neighbouring states, teach the policy two targets there;
+the same relabelling pays only when it covers most of the data (every frame: the oracle). So at
+a small budget the expert's answers are worth most where they change what the fallback does.
 
 Rounds stop when a round flags no frame that an earlier round had not flagged, or after
 ``max_rounds``. Frames an expert answered are never asked about or treated again.
@@ -65,7 +80,7 @@ from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, did_you_mean
 
 FALLBACKS = ("remove", "robot", "keep")
-EXPERT_ANSWERS = ("correct", "replace", "remove", "extent")
+EXPERT_ANSWERS = ("correct", "replace", "remove", "extent", "recover", "edges")
 #: Per-frame treatment codes in the report's ``arrays["treatment"]``.
 TREATMENT_CODES = {
     "none": 0,
@@ -103,15 +118,23 @@ class AutoClean(CleaningMethod):
         (:mod:`demosift.clean.segments`).
     drop_episodes
         Apply the episode rule (default True).
+    novel_episodes
+        Also drop, in round 1, the episodes whose states are far from everybody else's
+        (:func:`demosift.clean.episodes.novel_episodes` on the ``state`` observation, compared
+        across ``group_by`` groups): demonstrations of the wrong goal, which the policy error
+        can miss. Default False (measured on planted bad episodes, not yet on rollouts).
     extend
         Let the expert's disagreement at a segment's edge grow the segment (default True).
     expert_answers
-        How an answered frame is used: ``"correct"`` (default: the expert's control where it
-        disagrees with the demonstrated one, the demonstrated control where it agrees, so
-        correct frames keep the demonstrator's style), ``"replace"`` (the expert's control on
-        every asked frame), ``"remove"`` (drop the frames the expert disagrees with) or
-        ``"extent"`` (the expert only finds the mistake's extent: the segment and the frames
-        beyond its edges the expert disagrees with are dropped).
+        What the expert is asked and how its answers are used: ``"edges"`` (default: the
+        fallback treats each segment, the expert is asked about the frames outward from its
+        edges, and those it finds wrong get the fallback's treatment too; see the module
+        docstring), ``"correct"`` (each segment's frames are asked: the expert's control where
+        it disagrees with the demonstrated one, the demonstrated control where it agrees),
+        ``"replace"`` (the expert's control on every asked frame), ``"recover"`` (the
+        segment is removed as the fallback would, the expert's controls where it disagrees
+        are kept), ``"remove"`` (drop the frames the expert disagrees with) or ``"extent"``
+        (the segment and the frames beyond its edges the expert disagrees with are dropped).
     queue_order
         ``"score"`` (default: the segments with the highest mean score first, the expected
         error a correction removes) or ``"uncertain"`` (the lowest-scored flagged segments
@@ -146,8 +169,9 @@ class AutoClean(CleaningMethod):
         grow_p: float = DEFAULT_GROW_P,
         max_grow: int | None = DEFAULT_MAX_GROW,
         drop_episodes: bool = True,
+        novel_episodes: bool = False,
         extend: bool = True,
-        expert_answers: str = "correct",
+        expert_answers: str = "edges",
         queue_order: str = "score",
         thresholds: dict[str, float] | None = None,
         n_folds: int = 11,
@@ -174,6 +198,7 @@ class AutoClean(CleaningMethod):
         self.grow_p = grow_p
         self.max_grow = max_grow
         self.drop_episodes = drop_episodes
+        self.novel_episodes = novel_episodes
         self.extend = extend
         self.expert_answers = expert_answers
         self.queue_order = queue_order
@@ -226,7 +251,7 @@ class AutoClean(CleaningMethod):
         if self.fallback == "robot" and self.holdout_test_fold:
             pass  # robot needs held-out predictions; the test fold has none and is never treated
 
-    def _scorer(self) -> Any:
+    def _scorer(self, round_index: int | None = None) -> Any:
         from demosift.clean.confidence import LowConfidenceCorrection
 
         return LowConfidenceCorrection(
@@ -240,7 +265,7 @@ class AutoClean(CleaningMethod):
             holdout_test_fold=self.holdout_test_fold,
             seed=self.seed,
             n_jobs=self.n_jobs,
-            progress=self.progress,
+            progress=self.progress if round_index is None else self._round_progress(round_index),
             backend=self.backend,
             device=self.device,
         )
@@ -279,6 +304,8 @@ class AutoClean(CleaningMethod):
             file, or scores pooled over a larger dataset); later rounds rescore.
         """
         self._check()
+        self._progress_unit: int | None = None  # one round's work, learned from its scoring
+        self._budget_limited = False  # whether the budget ever stopped a question
         n = demos.n_frames
         current = demos
         scale = action_scale(
@@ -302,7 +329,7 @@ class AutoClean(CleaningMethod):
             if r == 0 and first_report is not None:
                 report = first_report
             else:
-                report = self._scorer().score(current)
+                report = self._scorer(r).score(current)
             rows_in = demos.rows_of(current.frame_ids)  # stable ids -> the input's rows
             scores = np.asarray(report.scores, dtype=np.float64)
             if r == 0:
@@ -317,6 +344,8 @@ class AutoClean(CleaningMethod):
             if self.drop_episodes:
                 ep_score = episode_scores(np.where(exclude, np.nan, scores), current.episode_ends)
                 drop_ep = bad_episodes(ep_score, high)
+            if self.novel_episodes and r == 0:
+                drop_ep |= self._novel(current)
             in_dropped = drop_ep[current.episode_index]
             segments, segment = hysteresis_segments(
                 scores, current.episode_ends, high, low, max_grow=self.max_grow,
@@ -357,6 +386,7 @@ class AutoClean(CleaningMethod):
             asked_rows: list[int] = []
             expert_drop: list[int] = []
             agreed_rows: list[int] = []
+            edge_wrong: list[int] = []  # "edges": probed frames the expert found wrong
             if self.expert is not None and self.budget is not None and queue_open:
                 asked_now = np.zeros(current.n_frames, dtype=bool)
                 order = np.arange(len(segments))
@@ -366,13 +396,34 @@ class AutoClean(CleaningMethod):
                     s = segments[k]
                     if budget_frames is not None and queries >= budget_frames:
                         queue_open = False
+                        self._budget_limited = True
                         break
+                    if self.expert_answers == "edges":  # the fallback treats the segment;
+                        # the expert finds where the mistake really ends
+                        probed, _, wrong = self._walk_out(
+                            current, int(s["start"]), int(s["stop"]) - 1, True, True, scale,
+                            low, exclude | in_dropped | asked_now | (segment >= 0),
+                            None if budget_frames is None else budget_frames - queries,
+                        )  # fmt: skip
+                        asked_now[probed] = True
+                        queries += len(probed)
+                        asked_rows.extend(probed.tolist())
+                        agreed_rows.extend(probed[~wrong].tolist())
+                        edge_wrong.extend(probed[wrong].tolist())
+                        found = rows_in[probed[wrong]]
+                        flagged_round[found[flagged_round[found] < 0]] = r + 1
+                        history.append((len(probed), int(wrong.sum())))
+                        if self.budget == "auto" and self._queue_dry(history, n):
+                            queue_open = False
+                            break
+                        continue
                     rows = np.arange(s["start"], s["stop"])
                     rows = rows[~asked_now[rows]]  # an earlier extension may have asked some
                     if rows.size == 0:
                         reviewed_seg[k] = True
                         continue
                     if budget_frames is not None and queries + len(rows) > budget_frames:
+                        self._budget_limited = True
                         continue  # a smaller segment further down may still fit
                     got, extra, disagreed = self._ask(
                         current, rows, scale, low, exclude | in_dropped | asked_now,
@@ -387,6 +438,10 @@ class AutoClean(CleaningMethod):
                         new_actions[asked[disagreed]] = got[disagreed]
                     elif self.expert_answers == "remove":  # what the expert disagrees with
                         expert_drop.extend(asked[disagreed].tolist())
+                    elif self.expert_answers == "recover":  # the fallback's removal stands;
+                        # the expert's controls where it disagrees are kept as recovery data
+                        new_actions[asked[disagreed]] = got[disagreed]
+                        expert_drop.extend(rows[~disagreed[: len(rows)]].tolist())
                     else:  # "extent": the segment and the run the expert found beyond it go
                         expert_drop.extend(np.r_[rows, extra[disagreed[len(rows) :]]].tolist())
                     asked_rows.extend(asked.tolist())
@@ -422,6 +477,16 @@ class AutoClean(CleaningMethod):
                 preds = np.asarray(report.arrays["heldout_predictions"], dtype=np.float32)
                 ok = unreviewed & np.isfinite(preds).all(axis=1)
                 new_actions[ok] = preds[ok]
+            if edge_wrong:  # the mistake went on past the segment: the fallback's treatment
+                ew = np.asarray(edge_wrong, dtype=np.int64)
+                if self.fallback == "remove":
+                    remove[ew] = True
+                    treatment[rows_in[ew]] = TREATMENT_CODES["expert_removed"]
+                elif self.fallback == "robot":
+                    preds = np.asarray(report.arrays["heldout_predictions"], dtype=np.float32)
+                    ew = ew[np.isfinite(preds[ew]).all(axis=1)]
+                    new_actions[ew] = preds[ew]
+                    treatment[rows_in[ew]] = TREATMENT_CODES["robot"]
             treatment[rows_in[in_dropped]] = TREATMENT_CODES["episode_dropped"]
             if expert_drop:
                 remove[np.asarray(expert_drop)] = True
@@ -456,6 +521,10 @@ class AutoClean(CleaningMethod):
                 queries_total=int(queries),
             )
             rounds.append(round_info)
+        unit = getattr(self, "_progress_unit", None)
+        if self.progress is not None and unit:  # the bar ends full, saying why the rounds ended
+            total = int(self.max_rounds) * unit
+            self.progress(total, total, f"{len(rounds)} round(s): {stop_reason}")
         cleaned = self._split_gaps(demos, current) if self.gaps == "split" else current
         summary_report = self._summary_report(
             demos, first_scores, first_preds, flagged_round, treatment, all_segments,
@@ -507,36 +576,98 @@ class AutoClean(CleaningMethod):
         """
         got = np.asarray(self.expert.correct(demos, rows), dtype=np.float64)
         demonstrated = np.asarray(demos.actions[rows], dtype=np.float64)
-        disagree = list(normalised_squared_error(got, demonstrated, scale) > low)
-        extra_rows: list[int] = []
-        extra_got: list[np.ndarray] = []
-        if self.extend and len(rows):
-            ep = int(demos.episode_index[rows[0]])
-            lo_row, hi_row = int(demos.episode_starts[ep]), int(demos.episode_ends[ep])
-            limit = self.max_grow if self.max_grow is not None else hi_row - lo_row
-            for direction, edge_ok, start in (
-                (-1, bool(disagree[0]), int(rows[0]) - 1),
-                (+1, bool(disagree[-1]), int(rows[-1]) + 1),
-            ):
-                row, steps, go = start, 0, edge_ok
-                while go and lo_row <= row < hi_row and steps < limit and not blocked[row]:
-                    if spare is not None and len(extra_rows) >= spare:
-                        break
-                    answer = np.asarray(
-                        self.expert.correct(demos, np.array([row])), dtype=np.float64
-                    )[0]
-                    extra_rows.append(row)
-                    extra_got.append(answer)
-                    d = normalised_squared_error(
-                        answer[None], np.asarray(demos.actions[[row]], dtype=np.float64), scale
-                    )[0]
-                    go = bool(d > low)
-                    disagree.append(go)
-                    row += direction
-                    steps += 1
-        extra = np.asarray(extra_rows, dtype=np.int64)
-        controls = np.vstack([got, *extra_got]) if extra_got else got
-        return controls.astype(np.float32), extra, np.asarray(disagree, dtype=bool)
+        disagree = normalised_squared_error(got, demonstrated, scale) > low
+        if not (self.extend and len(rows)):
+            return got.astype(np.float32), np.zeros(0, np.int64), disagree
+        extra, extra_got, extra_disagree = self._walk_out(
+            demos, int(rows[0]), int(rows[-1]), bool(disagree[0]), bool(disagree[-1]),
+            scale, low, blocked, spare,
+        )  # fmt: skip
+        controls = np.vstack([got, extra_got]) if len(extra) else got
+        return controls.astype(np.float32), extra, np.r_[disagree, extra_disagree].astype(bool)
+
+    def _walk_out(
+        self,
+        demos: Demonstrations,
+        first: int,
+        last: int,
+        left: bool,
+        right: bool,
+        scale: np.ndarray,
+        low: float,
+        blocked: np.ndarray,
+        spare: int | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ask frame by frame outward from rows ``first``..``last`` (one episode): before
+        ``first`` when ``left``, after ``last`` when ``right``, while the expert disagrees with
+        the demonstrated control, at most ``max_grow`` frames a side, never into ``blocked``
+        rows, at most ``spare`` frames in all (None: no limit).
+
+        Returns the asked rows, the expert's controls there and whether it disagreed.
+        """
+        ep = int(demos.episode_index[first])
+        lo_row, hi_row = int(demos.episode_starts[ep]), int(demos.episode_ends[ep])
+        limit = self.max_grow if self.max_grow is not None else hi_row - lo_row
+        rows: list[int] = []
+        controls: list[np.ndarray] = []
+        disagree: list[bool] = []
+        for direction, go, row in ((-1, left, first - 1), (+1, right, last + 1)):
+            steps = 0
+            while go and lo_row <= row < hi_row and steps < limit and not blocked[row]:
+                if spare is not None and len(rows) >= spare:
+                    self._budget_limited = True
+                    break
+                answer = np.asarray(self.expert.correct(demos, np.array([row])), np.float64)[0]
+                rows.append(row)
+                controls.append(answer)
+                d = normalised_squared_error(
+                    answer[None], np.asarray(demos.actions[[row]], dtype=np.float64), scale
+                )[0]
+                go = bool(d > low)
+                disagree.append(go)
+                row += direction
+                steps += 1
+        got = np.asarray(controls, dtype=np.float64).reshape(-1, demos.actions.shape[1])
+        return np.asarray(rows, dtype=np.int64), got, np.asarray(disagree, dtype=bool)
+
+    def _novel(self, demos: Demonstrations) -> np.ndarray:
+        """Episodes of ``demos`` far from every other group's states (see ``novel_episodes``)."""
+        from demosift.clean.episodes import novel_episodes, state_novelty
+
+        if "state" not in demos.observations:
+            raise ConfigError(
+                "novel_episodes needs a 'state' observation; this dataset has "
+                f"{sorted(demos.observations)}"
+            )
+        groups = None
+        if self.group_by and all(self.group_by in m for m in demos.episode_meta):
+            groups = [m[self.group_by] for m in demos.episode_meta]
+        novelty = state_novelty(demos.observations["state"], demos.episode_ends, groups)
+        return novel_episodes(novelty, demos.episode_ends)
+
+    def _round_progress(self, r: int) -> Callable[..., None] | None:
+        """Round ``r``'s scoring progress as a stretch of one bar across every round.
+
+        Each round trains the same fold models (the same work), so round ``r`` of
+        ``max_rounds`` fills the ``r``-th share of the bar, labelled with the round; rounds that
+        stop early leave the rest, which :meth:`clean` fills when it finishes.
+        """
+        if self.progress is None:
+            return None
+        outer, rounds = self.progress, int(self.max_rounds)
+
+        def update(done: int, total: int | None, stage: str = "") -> None:
+            if not total:
+                outer(done, total, f"round {r + 1}/{rounds}: {stage or 'training fold policies'}")
+                return
+            self._progress_unit = int(total)
+            outer(
+                r * int(total) + int(done),
+                rounds * int(total),
+                f"round {r + 1}/{rounds}: {stage or 'training fold policies'}",
+            )
+
+        return update
 
     @staticmethod
     def _queue_dry(history: list[tuple[int, int]], n: int) -> bool:
@@ -597,6 +728,9 @@ class AutoClean(CleaningMethod):
                 "segment_thresholds": thresholds,
                 "budget": self.budget,
                 "budget_frames": budget_frames,
+                # False: the budget never stopped a question, so any larger budget gives
+                # exactly this result
+                "budget_limited": bool(self._budget_limited),
                 "fallback": self.fallback,
                 "max_rounds": int(self.max_rounds),
                 "max_grow": self.max_grow,
@@ -604,6 +738,7 @@ class AutoClean(CleaningMethod):
                 "expert_answers": self.expert_answers,
                 "queue_order": self.queue_order,
                 "drop_episodes": bool(self.drop_episodes),
+                "novel_episodes": bool(self.novel_episodes),
                 "rounds": rounds,
                 "stop_reason": stop_reason,
                 "treatment_codes": TREATMENT_CODES,

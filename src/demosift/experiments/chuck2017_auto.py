@@ -16,7 +16,12 @@ cleaned data with the same cross-validation. The simulator's oracle is the exper
 ``auto_b30``       ... at most 30% (budget sweep)
 ``auto_bauto``     ... with the automatic budget (the queue stops once the expert's answers
                    show it has run dry)
+``auto_b10_relabel`` ... at most 10%, the asked segments relabelled with the expert's controls
+                   (``expert_answers="correct"``: the rule before issue 10's second session)
 =================  ==============================================================================
+
+The budget treatments use :class:`~demosift.clean.auto.AutoClean`'s default answer mode
+(``"edges"``: the segments are removed, the expert finds where each mistake really ends).
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ AUTO_TREATMENTS = (
     "auto_b20",
     "auto_b30",
     "auto_bauto",
+    "auto_b10_relabel",
 )
 AUTO_LABELS = {
     "seg_remove": "Segments, remove (1 round)",
@@ -48,6 +54,7 @@ AUTO_LABELS = {
     "auto_b20": "Auto + expert 20%",
     "auto_b30": "Auto + expert 30%",
     "auto_bauto": "Auto + expert, auto budget",
+    "auto_b10_relabel": "Auto + expert 10%, relabelled",
 }
 BUDGETS: dict[str, float | str | None] = {
     "seg_remove": None,
@@ -57,7 +64,10 @@ BUDGETS: dict[str, float | str | None] = {
     "auto_b20": 0.20,
     "auto_b30": 0.30,
     "auto_bauto": "auto",
+    "auto_b10_relabel": 0.10,
 }
+#: Treatments whose expert answers differently from AutoClean's default.
+EXPERT_ANSWERS = {"auto_b10_relabel": "correct"}
 #: The budget sweep of the report, in order.
 BUDGET_SWEEP = ("auto", "auto_b05", "auto_b10", "auto_b20", "auto_b30")
 
@@ -81,7 +91,9 @@ def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, fl
 
     budget = BUDGETS[name]
     train_kwargs = config.train_options(scoring=True)
+    answers = {"expert_answers": EXPERT_ANSWERS[name]} if name in EXPERT_ANSWERS else {}
     return AutoClean(
+        **answers,
         budget=budget,
         expert=None if budget is None else get_task(config.task).make_expert(),
         fallback="remove",
@@ -97,10 +109,37 @@ def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, fl
     )
 
 
+def _same_as_smaller_budget(ctx: TreatmentContext, name: str) -> str | None:
+    """An auto treatment already run for this operator whose result ``name`` would repeat.
+
+    A run with budget ``b`` that the budget never stopped (``info["budget_limited"]`` False)
+    asks the same questions in the same order under any budget above ``b``: the result is the
+    same, so it is reused rather than recomputed (the runs stay separate entries).
+    """
+    budget = BUDGETS[name]
+    if not isinstance(budget, float):
+        return None
+    for other, b in BUDGETS.items():
+        done = ctx.reports.get(f"auto:{other}")
+        if (
+            done is not None
+            and isinstance(b, float)
+            and b < budget
+            and EXPERT_ANSWERS.get(other) == EXPERT_ANSWERS.get(name)
+            and done.info.get("budget_limited") is False
+        ):
+            return other
+    return None
+
+
 def _run_auto(name: str) -> Callable[[TreatmentContext], Demonstrations]:
     def run(ctx: TreatmentContext) -> Demonstrations:
         if ctx.auto is None:
             raise ConfigError(f"treatment {name!r} needs the data seed's every-frame scores")
+        same = _same_as_smaller_budget(ctx, name)
+        if same is not None:
+            ctx.reports[f"auto:{name}"] = ctx.reports[f"auto:{same}"]
+            return ctx.treated(same)
         report, thresholds = ctx.auto
         method = auto_method(ctx.config, name, ctx.data_seed, thresholds)
         result = method.clean(ctx.op, first_report=report)
@@ -132,7 +171,10 @@ def auto_metrics(ctx: TreatmentContext) -> dict[str, Any]:
         if summary is None:
             continue
         code = summary.arrays["treatment"]
-        asked = np.isin(code, [TREATMENT_CODES["expert"], TREATMENT_CODES["expert_kept"]])
+        asked = np.isin(  # every frame the expert answered, whatever became of it
+            code,
+            [TREATMENT_CODES[k] for k in ("expert", "expert_kept", "expert_removed")],
+        )
         kept = ctx.treated(name).n_frames
         info[name] = {
             "summary": summary.summary,
@@ -141,7 +183,7 @@ def auto_metrics(ctx: TreatmentContext) -> dict[str, Any]:
             "flagged_vs_obstructive": precision_recall(summary.is_issue, obstructive),
             "flagged_vs_any_mistake": precision_recall(summary.is_issue, mistake > 0),
             "asked_vs_obstructive": precision_recall(asked, obstructive),
-            "query_share": float(asked.mean()),
+            "query_share": float(summary.summary["queries"] / op.n_frames),
             "touched_share": float((code > 0).mean()),
             "removed_share": float(1 - kept / op.n_frames),
         }
@@ -219,6 +261,95 @@ def _f(v: Any, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
 
 
+def budget_sweep_figure(section: dict[str, Any], path: Any) -> Any:
+    """Plot the budget sweep (difference to baseline with 95% CIs against the expert budget),
+    with the oracle's gain and the relabelling rule at 10% for reference; None when empty.
+    """
+    from matplotlib.figure import Figure
+
+    from demosift.plots import save_figure
+
+    sweep = section.get("budget_sweep") or []
+    if not sweep:
+        return None
+    fig = Figure(figsize=(6.0, 4.0), dpi=110, layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    x = [100 * float(r["budget"]) for r in sweep]
+    d = [r["difference"] for r in sweep]
+    y = [100 * v["mean"] for v in d]
+    err = [
+        [100 * (v["mean"] - v["ci_low"]) for v in d],
+        [100 * (v["ci_high"] - v["mean"]) for v in d],
+    ]
+    ax.errorbar(x, y, yerr=err, fmt="o-", capsize=4, label="expert finds the extent (default)")
+    relabel = section["variants"].get("auto_b10_relabel")
+    if relabel is not None:
+        v = relabel["difference"]
+        ax.errorbar(
+            [10.6],
+            [100 * v["mean"]],
+            yerr=[[100 * (v["mean"] - v["ci_low"])], [100 * (v["ci_high"] - v["mean"])]],
+            fmt="s",
+            color="tab:red",
+            capsize=4,
+            label="expert relabels (10%)",
+        )
+    if section.get("oracle_gain") is not None:
+        ax.axhline(100 * section["oracle_gain"], color="black", ls="--", lw=1, label="oracle")
+    ax.set_xlabel("expert budget (% of frames; 0 = no expert)")
+    ax.set_ylabel("success difference to baseline (points, 95% CI)")
+    ax.set_title("Expert budget sweep (recommended pipeline)")
+    ax.legend(loc="lower right", fontsize=8)
+    return save_figure(fig, path)
+
+
+def budget_sweep_section(section: dict[str, Any], note: str = "") -> Any:
+    """The budget sweep's table as one report section (None when there is no sweep)."""
+    from demosift.experiments.document import Section, Table
+
+    if not section or not section.get("budget_sweep"):
+        return None
+
+    def pct(v: Any, fmt: str = ".1f") -> str:
+        return "-" if v is None else format(100 * v, fmt)
+
+    rows = []
+    for row in section["budget_sweep"]:
+        d = row["difference"]
+        vs = row.get("versus_auto")
+        rows.append(
+            [
+                f"{100 * row['budget']:.0f}%",
+                pct(row["query_share"]),
+                f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f}",
+                f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}]",
+                pct(row["share_of_oracle_gain"], ".0f") + "%",
+                "-"
+                if vs is None
+                else f"{100 * vs['mean']:+.1f} [{100 * vs['ci_low']:+.1f}, "
+                f"{100 * vs['ci_high']:+.1f}]",
+            ]
+        )
+    return Section(
+        "Expert budget sweep",
+        [
+            "The recommended pipeline (`demosift clean --auto`) with the expert allowed this "
+            "share of the frames (0%: no expert). " + note,
+            Table(
+                [
+                    "expert budget",
+                    "queries used (% frames)",
+                    "diff. to baseline (pts ±SE)",
+                    "95% CI",
+                    "share of oracle gain",
+                    "vs. no expert (pts, 95% CI)",
+                ],
+                rows,
+            ),
+        ],
+    )
+
+
 def auto_sections(section: dict[str, Any]) -> list[Any]:
     """The report sections of the auto treatments (none when they did not run)."""
     from demosift.experiments.document import Section, Table
@@ -283,36 +414,7 @@ def auto_sections(section: dict[str, Any]) -> list[Any]:
         + ".",
     ]
     out = [Section("The recommended pipeline and its parts (issue 10)", blocks)]
-    if section["budget_sweep"]:
-        sweep_rows = []
-        for row in section["budget_sweep"]:
-            d = row["difference"]
-            sweep_rows.append(
-                [
-                    f"{100 * row['budget']:.0f}%",
-                    pct(row["query_share"]),
-                    f"{100 * d['mean']:+.1f} ± {100 * d['se']:.1f}",
-                    f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}]",
-                    pct(row["share_of_oracle_gain"], ".0f") + "%",
-                ]
-            )
-        out.append(
-            Section(
-                "Expert budget sweep",
-                [
-                    "The recommended pipeline with the expert allowed this share of the frames "
-                    "(0%: no expert).",
-                    Table(
-                        [
-                            "expert budget",
-                            "queries used (% frames)",
-                            "diff. to baseline (pts ±SE)",
-                            "95% CI",
-                            "share of oracle gain",
-                        ],
-                        sweep_rows,
-                    ),
-                ],
-            )
-        )
+    sweep = budget_sweep_section(section)
+    if sweep is not None:
+        out.append(sweep)
     return out
