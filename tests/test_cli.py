@@ -175,3 +175,10 @@ def test_reproduce_commands_share_the_protocol_options(tmp_path, capsys):
         capsys, "reproduce", "chuck2017", "--scale", "tiny", "--episodes", "2", "-o", str(tmp_path)
     )
     assert code == 2 and "--episodes (2) must be at least --folds + 1" in err
+
+
+def test_summary_counts_take_the_right_number():
+    from demosift.cli.clean import _count
+
+    assert _count(1, "episode") == "1 episode"
+    assert _count(0, "episode") == "0 episodes" and _count(12, "frame") == "12 frames"

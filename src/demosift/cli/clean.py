@@ -164,17 +164,22 @@ def _print_cbf_summary(report: Any, marked: bool = False) -> None:
     )
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 episode``, ``2 episodes``: a count with its noun in the right number."""
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
 def _print_idle_summary(report: Any) -> None:
     from demosift.cli import console
 
     s, info = report.summary, report.info
     console.print(
         f"idle trimming ({info['side']}, tolerance {info['tolerance_rule']}): "
-        f"{s['frames_trimmed_at_start']} frames from the start of "
-        f"{s['episodes_trimmed_at_start']} episodes, {s['frames_trimmed_at_end']} from the end "
-        f"of {s['episodes_trimmed_at_end']}"
+        f"{_count(s['frames_trimmed_at_start'], 'frame')} from the start of "
+        f"{_count(s['episodes_trimmed_at_start'], 'episode')}, "
+        f"{s['frames_trimmed_at_end']} from the end of {s['episodes_trimmed_at_end']}"
         + (
-            f"; {s['episodes_left_one_frame']} episodes were idle throughout (one frame kept)"
+            f"; {_count(s['episodes_left_one_frame'], 'episode')} idle throughout (one frame kept)"
             if s["episodes_left_one_frame"]
             else ""
         ),
