@@ -55,6 +55,7 @@ Demonstrations", CASE 2017, section VI-B and Algorithm 2.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -277,6 +278,33 @@ def filter_episodes(
 
 
 # ------------------------------------------------------------------------------ the method
+
+
+def control_rate(demos: Demonstrations, control_hz: float | None, needed_for: str) -> float:
+    """The rate a method was given, else the dataset's; an error naming ``--control-hz`` if neither.
+
+    ``needed_for`` ends the message: what needs the rate and how to pass it.
+    """
+    fs = control_hz if control_hz is not None else demos.control_hz
+    if fs is None:
+        raise DatasetError(
+            f"the dataset declares no control rate, which {needed_for}", path=demos.source
+        )
+    return float(fs)
+
+
+def filtered_columns(demos: Demonstrations, exclude: str | Sequence[str]) -> np.ndarray:
+    """The action columns a filter touches: all but the ``exclude`` names (checked against data)."""
+    names = [exclude] if isinstance(exclude, str) else list(exclude)
+    for name in names:
+        if name not in demos.action_names:
+            raise ConfigError(
+                f"exclude names action dimension {name!r}, but the dataset's are "
+                f"{demos.action_names}." + did_you_mean(name, demos.action_names)
+            )
+    return np.array([j for j, n in enumerate(demos.action_names) if n not in names], dtype=np.int64)
+
+
 class JitterCorrection(CleaningMethod):
     """Low-pass filter each trajectory's controls (Chuck et al. 2017, Algorithm 2).
 
@@ -339,27 +367,15 @@ class JitterCorrection(CleaningMethod):
 
     # --------------------------------------------------------------- helpers
     def _fs(self, demos: Demonstrations) -> float:
-        fs = self.control_hz if self.control_hz is not None else demos.control_hz
-        if fs is None:
-            raise DatasetError(
-                "the dataset declares no control rate, which the filter needs; pass "
-                "--control-hz HZ on the command line, or JitterCorrection(control_hz=...) in "
-                "Python (the paper's rate is 1/0.35 Hz)",
-                path=demos.source,
-            )
-        return float(fs)
+        return control_rate(
+            demos,
+            self.control_hz,
+            "the filter needs; pass --control-hz HZ on the command line, or "
+            "JitterCorrection(control_hz=...) in Python (the paper's rate is 1/0.35 Hz)",
+        )
 
     def _columns(self, demos: Demonstrations) -> np.ndarray:
-        exclude = [self.exclude] if isinstance(self.exclude, str) else list(self.exclude)
-        for name in exclude:
-            if name not in demos.action_names:
-                raise ConfigError(
-                    f"exclude names action dimension {name!r}, but the dataset's are "
-                    f"{demos.action_names}." + did_you_mean(name, demos.action_names)
-                )
-        return np.array(
-            [j for j, n in enumerate(demos.action_names) if n not in exclude], dtype=np.int64
-        )
+        return filtered_columns(demos, self.exclude)
 
     def _sos(self, fs: float) -> np.ndarray:
         if not self.zero_phase and self.cutoff_meaning != "single_pass":

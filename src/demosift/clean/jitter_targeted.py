@@ -65,7 +65,12 @@ import scipy.stats
 
 from demosift.clean.action_error import action_scale
 from demosift.clean.base import SEGMENT_DTYPE, CleaningMethod, CleaningResult, Interval, IssueReport
-from demosift.clean.jitter import butterworth_sos, filter_episodes
+from demosift.clean.jitter import (
+    butterworth_sos,
+    control_rate,
+    filter_episodes,
+    filtered_columns,
+)
 from demosift.data.demonstrations import Demonstrations, assign_folds
 from demosift.errors import ConfigError, DatasetError, did_you_mean
 from demosift.stats.null import fit_gamma_null, null_quantile
@@ -575,26 +580,14 @@ class TargetedJitterCorrection(CleaningMethod):
         self.seed = seed
 
     def _fs(self, demos: Demonstrations) -> float:
-        fs = self.control_hz if self.control_hz is not None else demos.control_hz
-        if fs is None:
-            raise DatasetError(
-                "the dataset declares no control rate, which the spectrum needs; "
-                "pass --control-hz HZ (TargetedJitterCorrection(control_hz=...))",
-                path=demos.source,
-            )
-        return float(fs)
+        return control_rate(
+            demos,
+            self.control_hz,
+            "the spectrum needs; pass --control-hz HZ (TargetedJitterCorrection(control_hz=...))",
+        )
 
     def _columns(self, demos: Demonstrations) -> np.ndarray:
-        exclude = [self.exclude] if isinstance(self.exclude, str) else list(self.exclude)
-        for name in exclude:
-            if name not in demos.action_names:
-                raise ConfigError(
-                    f"exclude names action dimension {name!r}, but the dataset's are "
-                    f"{demos.action_names}." + did_you_mean(name, demos.action_names)
-                )
-        return np.array(
-            [j for j, n in enumerate(demos.action_names) if n not in exclude], dtype=np.int64
-        )
+        return filtered_columns(demos, self.exclude)
 
     def _detect(self, demos: Demonstrations) -> tuple[IssueReport, dict[str, Any]]:
         fs = self._fs(demos)
