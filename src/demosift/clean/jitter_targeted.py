@@ -83,15 +83,23 @@ __all__ = [
     "heldout_check",
     "high_band_energy",
     "jitter_segments",
+    "later_controls",
     "lead_deviation",
+    "mixture_threshold",
     "null_threshold",
     "repair_segments",
+    "response_deviation",
+    "response_time",
     "task_band",
 ]
 
 
-DETECTORS = ("band", "lead")
+DETECTORS = ("band", "lead", "response")
 """The per-frame jitter scores :class:`TargetedJitterCorrection` offers."""
+FLAG_RULES = ("null", "mixture")
+"""How a score becomes a flag: :func:`null_threshold` or :func:`mixture_threshold`."""
+DEFAULT_FLAG_RULE = {"band": "null", "lead": "null", "response": "mixture"}
+"""Each detector's flag rule when ``flag_rule`` is None."""
 
 
 def _starts(ends: np.ndarray) -> np.ndarray:
@@ -214,19 +222,111 @@ def lead_deviation(
         Per-dimension scale ``s``.
     """
     x = np.asarray(actions, dtype=np.float64)
-    ends = np.asarray(episode_ends, dtype=np.int64)
-    starts = _starts(ends)
     if not delay_s > 0:
         raise ConfigError(f"reaction_delay must be positive, got {delay_s}")
-    lead = float(delay_s) * float(fs)
-    whole, frac = int(np.floor(lead)), lead - np.floor(lead)
+    later = later_controls(x, episode_ends, float(delay_s) * float(fs))
+    s = np.asarray(scale, dtype=np.float64)
+    return (((x - later) / np.where(s > 0, s, 1.0)) ** 2).mean(axis=1)
+
+
+def later_controls(actions: Any, episode_ends: Any, lead_frames: float) -> np.ndarray:
+    """Each frame's control ``lead_frames`` frames later in its episode.
+
+    Linearly interpolated between frames (``lead_frames`` may be fractional) and held at the
+    episode's last frame; N x d float64.
+    """
+    x = np.asarray(actions, dtype=np.float64)
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    starts = _starts(ends)
+    whole, frac = int(np.floor(lead_frames)), float(lead_frames - np.floor(lead_frames))
     rows = np.arange(len(x))
     last = np.repeat(ends - 1, ends - starts)
     at = np.minimum(rows + whole, last)
     after = np.minimum(rows + whole + 1, last)
-    later = (1.0 - frac) * x[at] + frac * x[after]
+    return (1.0 - frac) * x[at] + frac * x[after]
+
+
+def response_time(actions: Any, episode_ends: Any, scale: Any, *, max_lag: int = 64) -> float:
+    """The operator's response time in frames, read from the data: the integrated
+    autocorrelation time of the control's frame-to-frame increments.
+
+    A person follows a change of intent late and through a lag, so one change of intent becomes
+    a run of increments in the same direction; the run's length is the time the control needs
+    to reach what was meant. Its estimate is ``tau = 1 + 2 sum_k rho_k`` over the initial
+    positive sequence of the increments' autocorrelation ``rho_k`` (summed up to the first lag
+    with ``rho_k <= 0``, at most ``max_lag``; Geyer's initial positive sequence estimator of
+    an integrated autocorrelation time). White increments (a control that jumps to each new
+    intent within one frame) give ``tau = 1``.
+
+    Parameters
+    ----------
+    actions, episode_ends
+        N x d controls and the episodes' exclusive end rows.
+    scale
+        Per-dimension scale (the increments are divided by it before the dot products).
+    max_lag
+        Longest lag summed, in frames.
+
+    Returns
+    -------
+    float
+        ``tau`` in frames (>= 1).
+    """
+    x = np.asarray(actions, dtype=np.float64)
+    ends = np.asarray(episode_ends, dtype=np.int64)
     s = np.asarray(scale, dtype=np.float64)
-    return (((x - later) / np.where(s > 0, s, 1.0)) ** 2).mean(axis=1)
+    episode = np.repeat(np.arange(len(ends)), ends - _starts(ends))
+    du = np.diff(x / np.where(s > 0, s, 1.0), axis=0)
+    du_episode = episode[1:]
+    inside = du_episode == episode[:-1]  # increments that do not cross an episode boundary
+    du, du_episode = du[inside], du_episode[inside]
+    if len(du) < 2:
+        return 1.0
+    du = du - du.mean(axis=0)
+    total = float((du * du).sum())
+    if not total > 0:
+        return 1.0
+    tau = 1.0
+    for k in range(1, min(int(max_lag), len(du) - 1) + 1):
+        same = du_episode[:-k] == du_episode[k:]
+        rho = float((du[:-k][same] * du[k:][same]).sum()) / total
+        if rho <= 0:
+            break
+        tau += 2.0 * rho
+    return tau
+
+
+REVERSAL_QUANTILE = 0.95
+"""Quantile of the controls' own size that stands for a full deflection
+(:func:`response_deviation`)."""
+
+
+def response_deviation(
+    actions: Any, episode_ends: Any, lead_frames: float, scale: Any
+) -> tuple[np.ndarray, float]:
+    """Per-frame deviation from the control reached one response time later, reversals ranked
+    down.
+
+    ``u_hat(t) = u(t + lead_frames)`` (:func:`later_controls`); the deviation is
+    ``r = sqrt(mean_j ((u(t) - u_hat(t))_j / s_j) ** 2)``. A deviation larger than a full
+    deflection ``c`` (the :data:`REVERSAL_QUANTILE` quantile of the controls' own size
+    ``sqrt(mean_j (u_j / s_j) ** 2)``) turns the control round rather than correcting it: a
+    change of plan (the end of a wrong move, a backtrack), not steering error, so it scores as
+    ``2c - r`` (0 for an exact full reversal). The score is the square of that (the lead
+    score's units).
+
+    Returns ``(score, c)``.
+    """
+    x = np.asarray(actions, dtype=np.float64)
+    s = np.asarray(scale, dtype=np.float64)
+    s = np.where(s > 0, s, 1.0)
+    later = later_controls(x, episode_ends, lead_frames)
+    r = np.sqrt((((x - later) / s) ** 2).mean(axis=1))
+    size = np.sqrt(((x / s) ** 2).mean(axis=1))
+    c = float(np.quantile(size, REVERSAL_QUANTILE)) if len(size) else 0.0
+    if not c > 0:
+        return r**2, c
+    return np.where(r <= c, r, np.maximum(2.0 * c - r, 0.0)) ** 2, c
 
 
 def null_threshold(scores: Any, p: float = 0.01) -> dict[str, float]:
@@ -247,6 +347,48 @@ def null_threshold(scores: Any, p: float = 0.01) -> dict[str, float]:
         return {"threshold": float(np.quantile(v, 1 - p)), "shape": float("nan"), "scale": 0.0}
     value = null_quantile(null, p)
     return {"threshold": value, "shape": null["shape"], "scale": null["scale"], "p": float(p)}
+
+
+def mixture_threshold(scores: Any, seed: int = 0) -> dict[str, float]:
+    """The split of a two-component Gaussian mixture fitted to the square roots of the scores.
+
+    For data where jitter is common -- more than half the frames, as on FetchPush -- the lower
+    half of the scores is no null (:func:`null_threshold` then lies above nearly every frame).
+    The deviations ``sqrt(score)`` of steady and of jittery frames form two groups whatever
+    their shares; the threshold is the smallest score above the lower component's mean whose
+    posterior belongs to the upper component (``scikit-learn``'s ``GaussianMixture``, seeded).
+    It always splits: on data without jitter it still flags the upper group (compare the
+    ``null`` rule, which flags about ``p`` there).
+
+    Returns ``threshold``, the components' ``means`` / ``sds`` (in deviation units), ``weight``
+    (the upper component's share) and ``rule``.
+    """
+    from sklearn.mixture import GaussianMixture
+
+    v = np.asarray(scores, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size < 8:
+        raise DatasetError(f"{v.size} scores are too few to fit a mixture")
+    dev = np.sqrt(np.maximum(v, 0.0))
+    if not np.ptp(dev) > 0:  # every frame alike: nothing to split
+        return {"threshold": float("inf"), "rule": "mixture"}
+    gm = GaussianMixture(2, random_state=int(seed)).fit(dev[:, None])
+    means = gm.means_[:, 0]
+    low, high = int(np.argmin(means)), int(np.argmax(means))
+    upper = (gm.predict_proba(dev[:, None])[:, high] > 0.5) & (dev > means[low])
+    if upper.any():
+        below = dev[dev < dev[upper].min()]  # score > threshold flags exactly the upper group
+        threshold = float(below.max() ** 2) if below.size else 0.0
+    else:
+        threshold = float("inf")
+    sds = np.sqrt(gm.covariances_.reshape(-1))
+    return {
+        "threshold": threshold,
+        "means": [float(means[low]), float(means[high])],
+        "sds": [float(sds[low]), float(sds[high])],
+        "weight": float(gm.weights_[high]),
+        "rule": "mixture",
+    }
 
 
 def jitter_segments(
@@ -497,10 +639,17 @@ class TargetedJitterCorrection(CleaningMethod):
         Share of the typical episode's spectral energy inside the task band (default 0.9).
     detector
         ``"band"`` (default): energy above the task band; ``"lead"``: deviation from the
-        control given ``reaction_delay`` seconds later (:func:`lead_deviation`).
+        control given ``reaction_delay`` seconds later (:func:`lead_deviation`);
+        ``"response"``: deviation from the control given one response time later, the
+        response time read from the data (:func:`response_time`), reversals ranked down
+        (:func:`response_deviation`).
     reaction_delay
         The operators' effective reaction delay in seconds for ``detector="lead"`` (default 0.3 s,
         a human visuomotor delay; see :func:`lead_deviation`).
+    flag_rule
+        ``"null"`` (:func:`null_threshold`) or ``"mixture"`` (:func:`mixture_threshold`);
+        None (default): the detector's own (:data:`DEFAULT_FLAG_RULE`: ``"mixture"`` for
+        ``"response"``, whose scores are large on most frames of jitter-heavy data).
     order
         Butterworth order of the detection and repair low-pass filters.
     null_p
@@ -530,6 +679,7 @@ class TargetedJitterCorrection(CleaningMethod):
         "band_quantile": [Interval(float, 0, 1, closed="neither")],
         "detector": [str],
         "reaction_delay": [Interval(float, 0, None, closed="neither")],
+        "flag_rule": [str, None],
         "order": [Interval(int, 1, None)],
         "null_p": [Interval(float, 0, 1, closed="neither")],
         "repair_cutoff_hz": [Interval(float, 0, None, closed="neither"), None],
@@ -549,6 +699,7 @@ class TargetedJitterCorrection(CleaningMethod):
         band_quantile: float = 0.9,
         detector: str = "band",
         reaction_delay: float = 0.3,
+        flag_rule: str | None = None,
         order: int = 4,
         null_p: float = 0.01,
         repair_cutoff_hz: float | None = None,
@@ -566,6 +717,7 @@ class TargetedJitterCorrection(CleaningMethod):
         self.band_quantile = band_quantile
         self.detector = detector
         self.reaction_delay = reaction_delay
+        self.flag_rule = flag_rule
         self.order = order
         self.null_p = null_p
         self.repair_cutoff_hz = repair_cutoff_hz
@@ -608,11 +760,32 @@ class TargetedJitterCorrection(CleaningMethod):
                 f"detector must be one of {', '.join(DETECTORS)}, got {self.detector!r}."
                 + did_you_mean(str(self.detector), DETECTORS)
             )
+        rule = DEFAULT_FLAG_RULE[self.detector] if self.flag_rule is None else self.flag_rule
+        if rule not in FLAG_RULES:
+            raise ConfigError(
+                f"flag_rule must be one of {', '.join(FLAG_RULES)} or None, got {rule!r}."
+                + did_you_mean(str(rule), FLAG_RULES)
+            )
+        delay_s, extra = float(self.reaction_delay), {}
         if self.detector == "lead":
             score = lead_deviation(x, ends, fs, self.reaction_delay, scale)
+        elif self.detector == "response":
+            travel = action_scale(
+                x,
+                method="box",
+                low=_bound(demos.action_low, cols),
+                high=_bound(demos.action_high, cols),
+            )
+            tau = response_time(x, ends, travel)
+            delay_s = tau / fs
+            score, full = response_deviation(x, ends, tau, travel)
+            extra = {"response_time_frames": tau, "full_deflection": full}
         else:
             score, _ = high_band_energy(x, ends, fs, f_task, scale, order=self.order)
-        null = null_threshold(score, self.null_p)
+        if rule == "mixture":
+            null = mixture_threshold(score, self.seed)
+        else:
+            null = null_threshold(score, self.null_p)
         flagged = score > null["threshold"]
         segments, of_frame = jitter_segments(flagged, score, ends)
         in_segment = of_frame >= 0
@@ -625,13 +798,10 @@ class TargetedJitterCorrection(CleaningMethod):
             "null": null,
             "scored_dimensions": [demos.action_names[j] for j in cols],
             "detector": self.detector,
-            "reaction_delay_s": float(self.reaction_delay),
-            "score": (
-                f"normalised deviation from the control {self.reaction_delay:g} s later"
-                if self.detector == "lead"
-                else "normalised energy above the task band (residual of a zero-phase "
-                "low-pass at the band edge), mean of the frame and the next"
-            ),
+            "reaction_delay_s": delay_s,
+            "flag_rule": rule,
+            "score": _SCORE_MEANING[self.detector].format(delay=delay_s),
+            **extra,
         }
         report = _report(
             self.name,
@@ -719,6 +889,20 @@ class TargetedJitterCorrection(CleaningMethod):
             "check": {k: v for k, v in check.items() if k != "model"},
         }
         return CleaningResult(demos.with_actions(new, step=step), [report])
+
+
+_SCORE_MEANING = {
+    "band": "normalised energy above the task band (residual of a zero-phase low-pass at the "
+    "band edge), mean of the frame and the next",
+    "lead": "normalised deviation from the control {delay:g} s later",
+    "response": "squared deviation (fraction of the travel) from the control one response time "
+    "({delay:.3g} s, from the data) later; deviations beyond a full deflection ranked down",
+}
+
+
+def _bound(bound: Any, cols: np.ndarray) -> np.ndarray | None:
+    """The declared action bound's ``cols`` entries, or None."""
+    return None if bound is None else np.asarray(bound, dtype=np.float64).reshape(-1)[cols]
 
 
 def _segments_of(report: IssueReport) -> np.ndarray:
