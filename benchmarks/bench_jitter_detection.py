@@ -8,12 +8,19 @@ them) are scored by
   score (energy above the typical episode's band), with its flags (precision / recall);
 - ``targeted lead``: the same method with ``detector="lead"`` (each frame's deviation from the
   control given 0.3 s later, :func:`~demosift.clean.jitter_targeted.lead_deviation`);
+- ``targeted response``: ``detector="response"`` (the deviation from the control one response
+  time later, the response time read from each unit's own controls,
+  :func:`~demosift.clean.jitter_targeted.response_time`; reversals ranked down), with its
+  mixture flags;
 - ``paper JC change``: the paper's 0.2 Hz filter's per-frame control change;
 - ``oracle deviation``: ``|u - u*|`` against the simulator's intended control ``u*`` (no
   detector can see ``u*``; it is the label's own variable);
 
 and the AUROC against the ``jitter`` label is printed per unit (mean, min-max) and pooled, with
-and without the obstructive frames among the negatives. Then the label's anatomy: the share of
+and without the obstructive frames among the negatives, and against the obstructive frames alone
+(``vs obstr.``: how often a jitter frame outranks an obstructive one). The overall AUROC is the
+two partial ones weighted by the negatives' counts, so the last two columns say which negatives
+hold a detector back. Then the label's anatomy: the share of
 jitter frames within two steps of an intended switch (``|u*_t - u*_(t-1)| > 0.5``), the share
 whose deviation is within 0.1 of the label's 0.25 tolerance, and the mean deviation of jitter
 and obstructive frames.
@@ -84,12 +91,16 @@ def score_unit(op: Demonstrations) -> dict[str, np.ndarray]:
     u = np.asarray(op.actions, dtype=np.float64)
     report = TargetedJitterCorrection(check=False).score(op)
     lead = TargetedJitterCorrection(check=False, detector="lead").score(op)
+    response = TargetedJitterCorrection(check=False, detector="response").score(op)
     smooth = np.asarray(JitterCorrection(cutoff_hz=0.2).clean(op).demos.actions, np.float64)
     out = {
         "targeted": np.asarray(report.scores),
         "targeted_flag": np.asarray(report.is_issue, dtype=bool),
         "targeted lead": np.asarray(lead.scores),
         "lead_flag": np.asarray(lead.is_issue, dtype=bool),
+        "targeted response": np.asarray(response.scores),
+        "response_flag": np.asarray(response.is_issue, dtype=bool),
+        "response_time_s": np.asarray(response.info["reaction_delay_s"]),
         "paper JC change": np.linalg.norm(u - smooth, axis=1),
     }
     if "intended_actions" in op.annotations:
@@ -126,13 +137,26 @@ def main() -> None:
         )
         bound_model = HistGradientBoostingClassifier(max_iter=300, random_state=0).fit(x, y)
 
-    detectors = ["targeted", "targeted lead", "paper JC change", "oracle deviation"]
+    detectors = [
+        "targeted",
+        "targeted lead",
+        "targeted response",
+        "paper JC change",
+        "oracle deviation",
+    ]
     if bound_model is not None:
         detectors.append("bound: label-trained on controls -3..+3")
     per_unit: dict[str, list[float]] = {d: [] for d in detectors}
     per_unit_clean: dict[str, list[float]] = {d: [] for d in detectors}
+    per_unit_obstructive: dict[str, list[float]] = {d: [] for d in detectors}
     pooled: dict[str, list[np.ndarray]] = {d: [] for d in detectors}
-    labels, obstructive_all, flags, lead_flags, near_all, deviation_all = [], [], [], [], [], []
+    labels, obstructive_all, near_all, deviation_all = [], [], [], []
+    flag_sets: dict[str, list[np.ndarray]] = {
+        "targeted": [],
+        "targeted lead": [],
+        "targeted response": [],
+    }
+    response_times: list[float] = []
     for seed in args.seeds:
         demos = simulate(args.task, seed, args.operators, args.episodes)
         for _, op in units(demos):
@@ -147,13 +171,17 @@ def main() -> None:
                     continue
                 per_unit[d].append(auroc(scores[d], jitter))
                 per_unit_clean[d].append(auroc(scores[d][~obstructive], jitter[~obstructive]))
+                either = jitter | obstructive
+                per_unit_obstructive[d].append(auroc(scores[d][either], jitter[either]))
                 # pooled: each unit's scores as ranks within the unit (units scale differently)
                 ranks = np.argsort(np.argsort(scores[d])) / max(len(jitter) - 1, 1)
                 pooled[d].append(ranks)
             labels.append(jitter)
             obstructive_all.append(obstructive)
-            flags.append(scores["targeted_flag"])
-            lead_flags.append(scores["lead_flag"])
+            flag_sets["targeted"].append(scores["targeted_flag"])
+            flag_sets["targeted lead"].append(scores["lead_flag"])
+            flag_sets["targeted response"].append(scores["response_flag"])
+            response_times.append(float(scores["response_time_s"]))
             if "near_switch" in scores:
                 near_all.append(scores["near_switch"])
                 deviation_all.append(scores["oracle deviation"])
@@ -164,19 +192,27 @@ def main() -> None:
         f"{args.task}: seeds {args.seeds}, {n_units} units (operator x seed), "
         f"{len(jitter):,} frames; jitter {jitter.mean():.1%}, obstructive {obstructive.mean():.1%}"
     )
-    head = f"{'AUROC/unit':>11s} {'min-max':>11s} {'pooled':>7s} {'no obstr.':>10s}"
+    head = (
+        f"{'AUROC/unit':>11s} {'min-max':>11s} {'pooled':>7s} {'no obstr.':>10s} {'vs obstr.':>10s}"
+    )
     print(f"{'detector':44s} {head}")
     for d in detectors:
         if not per_unit[d]:
             continue
         v = np.asarray(per_unit[d])
         c = np.asarray(per_unit_clean[d])
+        o = np.asarray(per_unit_obstructive[d])
         p = auroc(np.concatenate(pooled[d]), jitter)
         print(
             f"{d:44s} {np.nanmean(v):11.3f} {np.nanmin(v):5.2f}-{np.nanmax(v):.2f} {p:7.3f} "
-            f"{np.nanmean(c):10.3f}"
+            f"{np.nanmean(c):10.3f} {np.nanmean(o):10.3f}"
         )
-    for name, flagged in (("targeted", flags), ("targeted lead", lead_flags)):
+    times = np.asarray(response_times)
+    print(
+        f"response time read from the data: {times.mean():.3f} s per unit "
+        f"({times.min():.3f}-{times.max():.3f})"
+    )
+    for name, flagged in flag_sets.items():
         flagged = np.concatenate(flagged)
         pr = precision_recall(flagged, jitter)
         print(

@@ -318,8 +318,10 @@ class TargetedJitterConfig(Config):
         default="band",
         metadata=option(
             "--jitter-detector",
-            help="With --jitter-targeted: band (default: energy above the task's band) or lead "
-            "(deviation from the control given --reaction-delay seconds later).",
+            help="With --jitter-targeted: band (default: energy above the task's band), lead "
+            "(deviation from the control given --reaction-delay seconds later) or response "
+            "(deviation from the controls of the next response time, read from the data; "
+            "flags split by a two-component mixture, for data where most frames are jittery).",
         ),
     )
     reaction_delay: float = field(

@@ -23,14 +23,30 @@ Steps
    (a late switch) or overshot shows as a large deviation. On the simulators' labels it finds
    jitter far better than the band score (``benchmarks/bench_jitter_detection.py``); it is not
    the default because the repair and its rollout results were measured with the band score.
+   ``detector="response"`` (:func:`response_deviation`) is the lead score without a constant:
+   each frame against the controls of the next *response time*, read from the data
+   (:func:`response_time`, the integrated autocorrelation time of the control's increments: a
+   person reaches a new intent through a run of same-direction increments as long as their
+   lag), so a 25 Hz arm and a 2.9 Hz stick each get their own; and a deviation larger than a
+   full deflection (a reversal: the end of a wrong move, a change of plan rather than
+   steering error) is ranked down. A pure dead time leaves no trace in the controls alone: an
+   operator whose delay is long beside their lag is looked at over too short a window. It
+   ranks the simulators' jitter labels best of the three on both simulators (the numbers:
+   ``benchmarks/README.md``).
 3. **Threshold from the scores** (:func:`null_threshold`): a frame is jittery when its score lies
    above the ``1 - p`` quantile (default ``p = 0.01``) of a Gamma distribution fitted to the
    lower half of the scores (their median and lower quartile), the null of a frame with no
    jitter (a sum of squared residuals is Gamma-like). Fixed before any labels were looked at;
-   it means the same on any task.
+   it means the same on any task. When most frames are jittery (FetchPush's operators: over
+   half) the lower half is no null and this rule flags almost nothing; ``flag_rule="mixture"``
+   (:func:`mixture_threshold`, the ``"response"`` detector's default) splits the deviations
+   into two Gaussian components instead and flags the upper one, whatever its share (it also
+   splits data without jitter: it has no "nothing here" answer).
 4. **Segments**: runs of jittery frames inside one episode (gaps of one frame bridged), each
-   widened by one frame on each side; contract 3's structured array (``episode``, ``start``,
-   ``stop``, ``score``), sorted by score descending, plus a per-frame ``segment`` index.
+   widened by one frame on each side (not for ``"response"``, whose score belongs to its own
+   frame, where the band score averages a frame and the next); contract 3's structured array
+   (``episode``, ``start``, ``stop``, ``score``), sorted by score descending, plus a per-frame
+   ``segment`` index.
 5. **Repair** (:func:`repair_segments`): inside each segment the controls are replaced by a
    zero-phase low-pass at ``repair_cutoff_hz`` (default: the band edge ``f_task``, so the task
    band passes and what lies above it is removed). **Deliberate switches** are found first
@@ -302,26 +318,32 @@ REVERSAL_QUANTILE = 0.95
 
 
 def response_deviation(
-    actions: Any, episode_ends: Any, lead_frames: float, scale: Any
+    actions: Any, episode_ends: Any, response_frames: float, scale: Any
 ) -> tuple[np.ndarray, float]:
-    """Per-frame deviation from the control reached one response time later, reversals ranked
-    down.
+    """Per-frame deviation from the controls of the next response time, reversals ranked down.
 
-    ``u_hat(t) = u(t + lead_frames)`` (:func:`later_controls`); the deviation is
-    ``r = sqrt(mean_j ((u(t) - u_hat(t))_j / s_j) ** 2)``. A deviation larger than a full
-    deflection ``c`` (the :data:`REVERSAL_QUANTILE` quantile of the controls' own size
-    ``sqrt(mean_j (u_j / s_j) ** 2)``) turns the control round rather than correcting it: a
-    change of plan (the end of a wrong move, a backtrack), not steering error, so it scores as
-    ``2c - r`` (0 for an exact full reversal). The score is the square of that (the lead
-    score's units).
+    The operator reaches what they meant at ``t`` somewhere within one response time ``T``
+    (``response_frames``, :func:`response_time`): a pure dead time leaves no trace in the
+    controls, so where inside is not known, and the deviation averages over the window,
+    ``r^2 = mean_L mean_j ((u(t) - u(t + L))_j / s_j) ** 2`` over ``ceil(T) + 1`` leads
+    ``L`` evenly spaced from 1 frame to ``T`` (:func:`later_controls`: interpolated, held at
+    the episode's end). A deviation larger than a full deflection ``c`` (the
+    :data:`REVERSAL_QUANTILE` quantile of the controls' own size ``sqrt(mean_j (u_j / s_j) **
+    2)``) turns the control round rather than correcting it: a change of plan (the end of a
+    wrong move, a backtrack), not steering error, so it scores as ``2c - r`` (0 for an exact
+    full reversal). The score is the square of that (the lead score's units).
 
     Returns ``(score, c)``.
     """
     x = np.asarray(actions, dtype=np.float64)
     s = np.asarray(scale, dtype=np.float64)
     s = np.where(s > 0, s, 1.0)
-    later = later_controls(x, episode_ends, lead_frames)
-    r = np.sqrt((((x - later) / s) ** 2).mean(axis=1))
+    span = max(float(response_frames), 1.0)
+    leads = np.linspace(1.0, span, int(np.ceil(span)) + 1)
+    squared = np.zeros(len(x))
+    for lead in leads:
+        squared += (((x - later_controls(x, episode_ends, lead)) / s) ** 2).mean(axis=1)
+    r = np.sqrt(squared / len(leads))
     size = np.sqrt(((x / s) ** 2).mean(axis=1))
     c = float(np.quantile(size, REVERSAL_QUANTILE)) if len(size) else 0.0
     if not c > 0:
@@ -787,7 +809,10 @@ class TargetedJitterCorrection(CleaningMethod):
         else:
             null = null_threshold(score, self.null_p)
         flagged = score > null["threshold"]
-        segments, of_frame = jitter_segments(flagged, score, ends)
+        # the band score averages a frame and the next (an excursion leaves and comes back), so
+        # its runs widen by a frame; a response deviation belongs to its own frame
+        widen = 0 if self.detector == "response" else 1
+        segments, of_frame = jitter_segments(flagged, score, ends, widen=widen)
         in_segment = of_frame >= 0
         info = {
             "control_hz": fs,
@@ -895,8 +920,9 @@ _SCORE_MEANING = {
     "band": "normalised energy above the task band (residual of a zero-phase low-pass at the "
     "band edge), mean of the frame and the next",
     "lead": "normalised deviation from the control {delay:g} s later",
-    "response": "squared deviation (fraction of the travel) from the control one response time "
-    "({delay:.3g} s, from the data) later; deviations beyond a full deflection ranked down",
+    "response": "mean squared deviation (fraction of the travel) from the controls of the next "
+    "response time ({delay:.3g} s, from the data); deviations beyond a full deflection ranked "
+    "down",
 }
 
 
