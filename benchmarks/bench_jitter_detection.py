@@ -86,6 +86,19 @@ def window_features(op: Demonstrations, reach: int = 3) -> np.ndarray:
     return np.hstack([shifted(u, k, ep) for k in range(-reach, reach + 1)])
 
 
+def mode_of_frame(op: Demonstrations) -> np.ndarray:
+    """Each frame's active error mode from the episodes' ``events`` ("" where none)."""
+    mode = np.full(op.n_frames, "", dtype=object)
+    starts = op.episode_ends - op.episode_lengths
+    for e, meta in enumerate(op.episode_meta):
+        for event in meta.get("events", []):
+            if "mode" not in event or "start" not in event:
+                continue
+            stop = event.get("end", int(op.episode_lengths[e]) - 1)
+            mode[starts[e] + event["start"] : starts[e] + stop + 1] = event["mode"]
+    return mode
+
+
 def score_unit(op: Demonstrations) -> dict[str, np.ndarray]:
     """The detectors' per-frame scores of one operator's data, and the label's variables."""
     u = np.asarray(op.actions, dtype=np.float64)
@@ -146,6 +159,11 @@ def main() -> None:
     ]
     if bound_model is not None:
         detectors.append("bound: label-trained on controls -3..+3")
+    ceiling = "ceiling: mistakes known, response order"
+    detectors.append(ceiling)
+    by_mode: dict[str, list[float]] = {}
+    by_size: dict[str, list[float]] = {"<= 0.35": [], "> 0.35": []}
+    mode_frames: dict[str, int] = {}
     per_unit: dict[str, list[float]] = {d: [] for d in detectors}
     per_unit_clean: dict[str, list[float]] = {d: [] for d in detectors}
     per_unit_obstructive: dict[str, list[float]] = {d: [] for d in detectors}
@@ -165,7 +183,28 @@ def main() -> None:
             obstructive = mistake == MISTAKE_OBSTRUCTIVE
             scores = score_unit(op)
             if bound_model is not None:
-                scores[detectors[-1]] = bound_model.predict_proba(window_features(op))[:, 1]
+                scores[detectors[-2]] = bound_model.predict_proba(window_features(op))[:, 1]
+            # every mistake frame (jitter or obstructive) known, ranked among themselves by the
+            # response score: what is left is telling jitter from obstructive frames
+            order = np.argsort(np.argsort(scores["targeted response"])) / max(len(jitter), 1)
+            scores[ceiling] = (jitter | obstructive) + order
+            if "oracle deviation" in scores:
+                # jitter frames near the label's tolerance against the frames without a mistake
+                none = ~jitter & ~obstructive
+                small = scores["oracle deviation"] <= 0.35
+                for key, part in (("<= 0.35", jitter & small), ("> 0.35", jitter & ~small)):
+                    if part.any() and none.any():
+                        mixed = part | none
+                        by_size[key].append(auroc(scores["targeted response"][mixed], part[mixed]))
+            mode = mode_of_frame(op)
+            for name in sorted(set(mode[obstructive])):
+                rows = obstructive & (mode == name)
+                if rows.sum() < 5 or not jitter.any():
+                    continue
+                mixed = jitter | rows
+                value = auroc(scores["targeted response"][mixed], jitter[mixed])
+                by_mode.setdefault(name, []).append(value)
+                mode_frames[name] = mode_frames.get(name, 0) + int(rows.sum())
             for d in detectors:
                 if d not in scores:
                     continue
@@ -206,6 +245,22 @@ def main() -> None:
         print(
             f"{d:44s} {np.nanmean(v):11.3f} {np.nanmin(v):5.2f}-{np.nanmax(v):.2f} {p:7.3f} "
             f"{np.nanmean(c):10.3f} {np.nanmean(o):10.3f}"
+        )
+    if by_mode:
+        total = sum(mode_frames.values())
+        print(
+            "response: jitter ranked above the obstructive frames of each error mode (AUROC per "
+            "unit; share of obstructive frames): "
+            + ", ".join(
+                f"{name} {np.mean(v):.3f} ({mode_frames[name] / total:.0%})"
+                for name, v in sorted(by_mode.items())
+            )
+        )
+    if by_size["<= 0.35"]:
+        print(
+            "response: jitter ranked above the frames without a mistake, by the jitter frame's "
+            "deviation |u - u*|: "
+            + ", ".join(f"{key} {np.mean(v):.3f}" for key, v in by_size.items())
         )
     times = np.asarray(response_times)
     print(
