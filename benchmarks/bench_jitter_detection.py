@@ -44,6 +44,7 @@ import time
 import numpy as np
 
 from demosift.clean.jitter import JitterCorrection
+from demosift.clean.jitter_targeted import DETECTORS as DETECTOR_NAMES
 from demosift.clean.jitter_targeted import TargetedJitterCorrection
 from demosift.data import Demonstrations
 from demosift.data.labels import MISTAKE_JITTER, MISTAKE_OBSTRUCTIVE
@@ -175,8 +176,19 @@ def main() -> None:
         "targeted response": [],
     }
     response_times: list[float] = []
+    timings: dict[str, float] = {}
     for seed in args.seeds:
         demos = simulate(args.task, seed, args.operators, args.episodes)
+        if not timings:  # detection + repair of the whole first seed, side by side, best of 3
+            for name in DETECTOR_NAMES:
+                method = TargetedJitterCorrection(check=False, detector=name)
+                runs = []
+                for _ in range(3):
+                    start = time.perf_counter()
+                    method.clean(demos)
+                    runs.append(time.perf_counter() - start)
+                timings[name] = min(runs)
+            n_timed = demos.n_frames
         for _, op in units(demos):
             mistake = np.asarray(op.annotations["mistake"])
             jitter = mistake == MISTAKE_JITTER
@@ -262,6 +274,11 @@ def main() -> None:
             "deviation |u - u*|: "
             + ", ".join(f"{key} {np.mean(v):.3f}" for key, v in by_size.items())
         )
+    print(
+        f"detection + repair of {n_timed:,} frames (no check), best of 3: "
+        + ", ".join(f"{name} {t:.2f} s" for name, t in timings.items())
+        + f"; response / band {timings['response'] / timings['band']:.2f}"
+    )
     times = np.asarray(response_times)
     print(
         f"response time read from the data: {times.mean():.3f} s per unit "

@@ -150,7 +150,7 @@ def test_flag_rule_choice_and_segments():
     assert in_segment.sum() <= above.sum() + len(report.segments)
     null = TargetedJitterCorrection(detector="response", flag_rule="null", check=False)
     assert null.score(demos).info["flag_rule"] == "null"
-    band = TargetedJitterCorrection(check=False).score(demos)
+    band = TargetedJitterCorrection(detector="band", check=False).score(demos)
     assert band.info["flag_rule"] == "null"  # the band score keeps its rule
     with pytest.raises(ConfigError, match="mixture"):
         TargetedJitterCorrection(detector="response", flag_rule="mixtur").score(demos)

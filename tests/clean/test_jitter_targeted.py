@@ -300,7 +300,7 @@ def test_lead_detector_finds_late_controls_the_band_score_misses():
     demos, late = _late_operator()
     lead = TargetedJitterCorrection(detector="lead", reaction_delay=0.1, check=False)
     report = lead.score(demos)
-    band = TargetedJitterCorrection(check=False).score(demos)
+    band = TargetedJitterCorrection(detector="band", check=False).score(demos)
     assert report.info["detector"] == "lead" and report.info["reaction_delay_s"] == 0.1
     assert roc_auc_score(late, report.scores) > 0.95
     assert roc_auc_score(late, report.scores) > roc_auc_score(late, band.scores) + 0.1

@@ -315,13 +315,14 @@ class TargetedJitterConfig(Config):
         ),
     )
     detector: str = field(
-        default="band",
+        default="response",
         metadata=option(
             "--jitter-detector",
-            help="With --jitter-targeted: band (default: energy above the task's band), lead "
-            "(deviation from the control given --reaction-delay seconds later) or response "
-            "(deviation from the controls of the next response time, read from the data; "
-            "flags split by a two-component mixture, for data where most frames are jittery).",
+            help="With --jitter-targeted: response (default: deviation from the controls of "
+            "the next response time, read from the data; flags split by a two-component "
+            "mixture, so they stay sane where most frames are jittery), band (energy above the "
+            "task's band) or lead (deviation from the control given --reaction-delay seconds "
+            "later).",
         ),
     )
     reaction_delay: float = field(

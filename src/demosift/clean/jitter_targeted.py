@@ -13,7 +13,9 @@ Steps
    over episodes is what most demonstrations share; jitter, present in a minority of frames and
    at varying frequencies, moves it little. The band edge ``f_task`` is the frequency below
    which ``band_quantile`` (default 0.9) of that spectrum's energy lies.
-2. **Score** (:func:`high_band_energy`): each frame's normalised energy above the band, the
+2. **Score** (``detector``, default ``"response"``). ``"band"`` (:func:`high_band_energy`, the
+   first detector, used by the rollouts of ``docs/results/chuck2017-state-jitter-targeted``):
+   each frame's normalised energy above the band, the
    squared residual of a zero-phase Butterworth low-pass at ``f_task`` (order ``order``),
    ``mean_j ((u - lowpass(u))_j / s_j) ** 2``, averaged over the frame and the next one (an
    excursion is the frame that leaves and the one that comes back). Higher = more jitter.
@@ -21,9 +23,9 @@ Steps
    control the operator gave ``reaction_delay`` seconds later: a person sees the scene late, so
    their later control is the better estimate of what they meant now, and a frame held too long
    (a late switch) or overshot shows as a large deviation. On the simulators' labels it finds
-   jitter far better than the band score (``benchmarks/bench_jitter_detection.py``); it is not
-   the default because the repair and its rollout results were measured with the band score.
-   ``detector="response"`` (:func:`response_deviation`) is the lead score without a constant:
+   jitter far better than the band score (``benchmarks/bench_jitter_detection.py``).
+   ``detector="response"`` (:func:`response_deviation`, the default) is the lead score without
+   a constant:
    each frame against the controls of the next *response time*, read from the data
    (:func:`response_time`, the integrated autocorrelation time of the control's increments: a
    person reaches a new intent through a run of same-direction increments as long as their
@@ -31,8 +33,9 @@ Steps
    full deflection (a reversal: the end of a wrong move, a change of plan rather than
    steering error) is ranked down. A pure dead time leaves no trace in the controls alone: an
    operator whose delay is long beside their lag is looked at over too short a window. It
-   ranks the simulators' jitter labels best of the three on both simulators (the numbers:
-   ``benchmarks/README.md``).
+   ranks the simulators' jitter labels best of the three on both simulators (report seeds:
+   AUROC 0.857 on part extraction, 0.849 on FetchPush, against the band score's 0.731 / 0.641;
+   ``benchmarks/README.md``), which made it the default. Its repair has not been rolled out.
 3. **Threshold from the scores** (:func:`null_threshold`): a frame is jittery when its score lies
    above the ``1 - p`` quantile (default ``p = 0.01``) of a Gamma distribution fitted to the
    lower half of the scores (their median and lower quartile), the null of a frame with no
@@ -660,11 +663,11 @@ class TargetedJitterCorrection(CleaningMethod):
     band_quantile
         Share of the typical episode's spectral energy inside the task band (default 0.9).
     detector
-        ``"band"`` (default): energy above the task band; ``"lead"``: deviation from the
-        control given ``reaction_delay`` seconds later (:func:`lead_deviation`);
-        ``"response"``: deviation from the control given one response time later, the
+        ``"response"`` (default): deviation from the controls of the next response time, the
         response time read from the data (:func:`response_time`), reversals ranked down
-        (:func:`response_deviation`).
+        (:func:`response_deviation`); ``"band"``: energy above the task band
+        (:func:`high_band_energy`); ``"lead"``: deviation from the control given
+        ``reaction_delay`` seconds later (:func:`lead_deviation`).
     reaction_delay
         The operators' effective reaction delay in seconds for ``detector="lead"`` (default 0.3 s,
         a human visuomotor delay; see :func:`lead_deviation`).
@@ -719,7 +722,7 @@ class TargetedJitterCorrection(CleaningMethod):
         self,
         control_hz: float | None = None,
         band_quantile: float = 0.9,
-        detector: str = "band",
+        detector: str = "response",
         reaction_delay: float = 0.3,
         flag_rule: str | None = None,
         order: int = 4,
