@@ -62,3 +62,37 @@ def test_clean_auto_refuses_a_budget_without_an_expert(data, tmp_path, capsys):
     assert "--budget" in capsys.readouterr().err
     assert run(["clean", path, "-o", tmp_path / "z.npz", "--jitter", "--budget", "0.1"]) == 2
     assert "--auto" in capsys.readouterr().err
+
+
+def test_clean_auto_novel_episodes_drops_demonstrations_that_went_elsewhere(tmp_path, capsys):
+    from demosift.data.demonstrations import Demonstrations
+
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 25)
+    states, actions, planted = [], [], {3, 10}
+    for i in range(16):
+        path = np.stack([t, t**2, np.zeros_like(t), np.sin(3 * t)], axis=1)
+        if i in planted:  # this demonstration heads for another goal throughout
+            path[:, 2] = 1.5 * (t + 0.3) * (-1) ** i
+        states.append(path + rng.normal(0, 0.05, path.shape))
+        actions.append(np.tanh(np.diff(path[:, :2], axis=0, append=path[-1:, :2]) * 20))
+    demos = Demonstrations(
+        actions=np.concatenate(actions).astype(np.float32),
+        episode_ends=np.cumsum([25] * 16),
+        observations={"state": np.concatenate(states).astype(np.float32)},
+        episode_meta=[{"operator": f"op{i % 4}"} for i in range(16)],
+    )
+    path = demos.save(tmp_path / "paths.npz")
+    args = ["clean", path, "--auto", "--folds", "3", "--iterations", "40", "--rounds", "1"]
+    assert run([*args, "-o", tmp_path / "plain.npz", "--save-scores", tmp_path / "p.h5"]) == 0
+    novel_args = ["-o", tmp_path / "novel.npz", "--save-scores", tmp_path / "n.h5"]
+    assert run([*args, *novel_args, "--novel-episodes"]) == 0
+    capsys.readouterr()
+    plain, novel = load(tmp_path / "plain.npz"), load(tmp_path / "novel.npz")
+    kept_sources = {int(i) // 25 for i in novel.frame_ids}
+    assert planted.isdisjoint(kept_sources)  # both planted demonstrations are gone
+    assert len(kept_sources) == 16 - len(planted)  # and nothing else was dropped whole
+    reports = {name: IssueReport.load(tmp_path / f"{name}.h5") for name in ("p", "n")}
+    assert reports["n"].info["novel_episodes"] and not reports["p"].info["novel_episodes"]
+    assert reports["n"].info["rounds"][0]["episodes_dropped"] == len(planted)
+    assert novel.n_frames <= plain.n_frames

@@ -806,6 +806,15 @@ class AutoConfig(Config):
         default=3,
         metadata=option("--rounds", help="With --auto: at most this many score-and-treat rounds."),
     )
+    novel_episodes: bool = field(
+        default=False,
+        metadata=option(
+            "--novel-episodes",
+            help="With --auto: also drop, in round 1, whole demonstrations whose states are far "
+            "from every other operator's (a misread goal the policy error misses; needs a "
+            "'state' observation and, to compare people, --group-by).",
+        ),
+    )
 
     def __post_init__(self) -> None:
         _parse_budget(self.budget)
@@ -832,6 +841,7 @@ class AutoConfig(Config):
             expert=expert,
             fallback=self.fallback,
             max_rounds=int(self.rounds),
+            novel_episodes=bool(self.novel_episodes),
             n_folds=scoring.n_folds,
             group_by=scoring.group_by,
             make_policy=scoring.policy,
