@@ -165,7 +165,8 @@ def test_cli_jitter_detector_response(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main([*args, "--jitter-detector", "response"])
     assert exc.value.code == 0
-    assert "targeted jitter repair" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "targeted jitter repair" in out and "response time" in out and "mixture" in out
     with pytest.raises(SystemExit) as exc:
         main(["clean", "--help"])
     assert "response" in capsys.readouterr().out

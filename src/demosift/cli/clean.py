@@ -131,6 +131,12 @@ def _print_targeted_summary(report: Any) -> None:
         f"up to {info['task_band_hz']:.3g} Hz (fs {info['control_hz']:.4g} Hz); repair cutoff "
         f"{info.get('repair_cutoff_hz', info['task_band_hz']):.3g} Hz",
     )
+    detector = info.get("detector", "band")
+    if detector != "band":
+        table.add_row(
+            "detector",
+            f"{detector}: {info.get('score', '')} (flags: {info.get('flag_rule', 'null')} rule)",
+        )
     table.add_row("jitter found", f"{s['segments']} segments, {s['frames_in_segments']} frames")
     if "error_with" in check:
         table.add_row(
