@@ -96,3 +96,51 @@ def test_cli_refuses_cuda_without_a_gpu(tmp_path, capsys):
         main(["score", str(path), "-o", str(tmp_path / "s.h5"), "--device", "cuda", "--folds", "2"])
     assert exit_info.value.code == 2
     assert "no CUDA GPU" in capsys.readouterr().err
+
+
+def test_opened_backend_leaves_a_given_backend_open():
+    from demosift.backends import opened_backend
+
+    given = LocalBackend(n_jobs=2)
+    with opened_backend(given) as runner:
+        assert runner is given
+    with pytest.raises(ConfigError, match="Did you mean .ray."), opened_backend("rey"):
+        pass
+
+
+def test_a_ray_backend_made_from_a_name_is_shut_down(request, monkeypatch):
+    """``backend="ray"`` starts a Ray instance for the call and shuts it down on return."""
+    if not inside_private_netns():
+        rerun_in_private_netns(request.node.nodeid)
+        return
+    import ray
+
+    from demosift.stats.ks_graph import episode_embedding, knn_coherence_graph, knn_pairs
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    rng = np.random.default_rng(3)
+    samples = [rng.normal(size=(25, 2)) + (k % 3) for k in range(40)]
+    embedding = episode_embedding(samples)
+    local_pairs = knn_pairs(embedding, 4)
+    assert not ray.is_initialized()
+    try:
+        ray_pairs = knn_pairs(embedding, 4, backend="ray", block_rows=16)
+        assert not ray.is_initialized()  # the instance it started is gone
+        for a, b in zip(ray_pairs, local_pairs):
+            np.testing.assert_array_equal(a, b)
+        # one instance for every stage (random pairs, neighbours, tests), shut down at the end
+        local_graph = knn_coherence_graph(samples, n_neighbors=4, threshold_pairs=200)
+        ray_graph = knn_coherence_graph(samples, n_neighbors=4, threshold_pairs=200, backend="ray")
+        assert not ray.is_initialized()
+        assert ray_graph.sets == local_graph.sets
+        np.testing.assert_array_equal(ray_graph.statistic, local_graph.statistic)
+        # the filter opens one for all its groups
+        demos = make_demos(16, (15, 20), n_operators=2, outlier_fraction=0.1, seed=2)
+        params = dict(n_jobs=1, graph="knn", n_neighbors=3, group_by="operator")
+        here = CoherenceFilter(**params).score(demos)
+        there = CoherenceFilter(**params, backend="ray").score(demos)
+        assert not ray.is_initialized()
+        np.testing.assert_array_equal(there.scores, here.scores)
+        assert there.info["candidate_sets"] == here.info["candidate_sets"]
+    finally:
+        ray.shutdown()

@@ -9,6 +9,7 @@ every backend, so a task's result does not depend on where it ran.
 Public API::
 
     get_backend("local" | "ray" | Backend, *, n_jobs=1, address=None, ...) -> Backend
+    with opened_backend(...) as backend: ...   the same, closed on exit when made from a name
     backend.map(fn, payloads, *, memory=None, progress=None) -> list (in payload order)
     backend.put(obj) -> a handle the tasks receive in place of ``obj`` (Ray: object store)
     DatasetRef.of(demos) / ref.load()       a dataset named by its file, for workers
@@ -17,11 +18,18 @@ Ray is an optional extra (``pip install "demosift[ray]"``); the local backend ne
 joblib.
 """
 
-from demosift.backends.base import Backend, get_backend
+from demosift.backends.base import Backend, get_backend, opened_backend
 from demosift.backends.dataset import DatasetRef, content_fingerprint
 from demosift.backends.local import LocalBackend
 
-__all__ = ["Backend", "DatasetRef", "LocalBackend", "content_fingerprint", "get_backend"]
+__all__ = [
+    "Backend",
+    "DatasetRef",
+    "LocalBackend",
+    "content_fingerprint",
+    "get_backend",
+    "opened_backend",
+]
 
 
 def __getattr__(name: str):  # RayBackend without importing ray at ``import demosift``

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from demosift.errors import ConfigError, did_you_mean
@@ -116,3 +117,32 @@ def get_backend(
         f"unknown backend {backend!r}; expected one of {list(BACKEND_NAMES)} or a Backend."
         + did_you_mean(str(backend), BACKEND_NAMES)
     )
+
+
+@contextmanager
+def opened_backend(
+    backend: str | Backend = "local",
+    *,
+    n_jobs: int = 1,
+    address: str | None = None,
+    **options: Any,
+) -> Iterator[Backend]:
+    """:func:`get_backend` as a context: what it made from a name is closed on exit.
+
+    A :class:`Backend` instance passed in is the caller's and stays open (so a function can
+    hand the backend it opened to the functions it calls, which open nothing). Use it wherever
+    a function accepts ``backend="ray"``: a Ray instance started for one call is shut down when
+    the call returns or raises.
+
+    Examples
+    --------
+    >>> with opened_backend("local") as runner:
+    ...     runner.map(abs, [-1, 2])
+    [1, 2]
+    """
+    runner = get_backend(backend, n_jobs=n_jobs, address=address, **options)
+    try:
+        yield runner
+    finally:
+        if runner is not backend:
+            runner.close()

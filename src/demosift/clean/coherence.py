@@ -54,12 +54,13 @@ from typing import Any, Literal
 
 import numpy as np
 
+from demosift.backends.base import Backend, opened_backend
 from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.frames import iter_batches
 from demosift.data.metadata import to_jsonable
 from demosift.errors import ConfigError, DatasetError, did_you_mean
-from demosift.stats.graph import components_from_adjacency, majority_sets
+from demosift.stats.graph import choose_largest_set, components_from_adjacency, majority_sets
 from demosift.stats.ks_graph import ks2d_pairwise_on
 
 __all__ = [
@@ -293,27 +294,65 @@ def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -
         sub = statistic[np.ix_(s, s)]
         return float(sub[np.triu_indices(len(s), k=1)].mean())
 
-    order = sorted(
-        range(len(sets)), key=lambda k: (-len(sets[k]), coherence(sets[k]), min(sets[k]))
+    return choose_largest_set(
+        sets, lambda k: coherence(sets[k]), alone="to the others", within="within-set D"
     )
-    best = order[0]
-    size = len(sets[best])
-    runner = len(sets[order[1]]) if len(order) > 1 else 0
-    if len(sets) == 1:
-        why = f"the only candidate set ({size} episodes): every episode is connected"
-    elif runner < size:
-        why = f"the largest candidate set ({size} episodes; the next largest has {runner})"
-    elif size == 1:
-        why = (
-            "every episode is its own candidate set; kept the most central one (lowest mean D "
-            f"to the others, {coherence(sets[best]):.4f})"
+
+
+class GroupSets:
+    """The candidate sets of every group of a scoring run, gathered in global episode positions.
+
+    Attributes
+    ----------
+    set_id
+        Per episode: the global id of its candidate set (sets numbered largest first within
+        each group, groups in order).
+    kept
+        Per episode: in its group's kept set.
+    all_sets, group_info
+        The sets as lists of episode positions; one ``info`` record per group.
+    """
+
+    def __init__(self, n_episodes: int) -> None:
+        self.set_id = np.full(n_episodes, -1, np.int64)
+        self.kept = np.zeros(n_episodes, bool)
+        self.all_sets: list[list[int]] = []
+        self.group_info: list[dict[str, Any]] = []
+
+    def add(
+        self,
+        value: Any,
+        members: np.ndarray,
+        sets: Sequence[Sequence[int]],
+        best: int,
+        why: str,
+        threshold_value: float | None,
+        n_edges: int,
+        feat_info: dict[str, Any],
+        **extra: Any,
+    ) -> None:
+        """One group's sets (positions within the group, ``members`` maps them back)."""
+        first_id = len(self.all_sets)
+        for k, s in enumerate(sets):
+            self.set_id[members[s]] = first_id + k
+            self.all_sets.append([int(members[i]) for i in s])
+        self.kept[members[sets[best]]] = True
+        m = len(members)
+        self.group_info.append(
+            {
+                "group": value,
+                "episodes": [int(i) for i in members],
+                "threshold_value": threshold_value,
+                "candidate_sets": [[int(members[i]) for i in s] for s in sets],
+                "kept_set": first_id + best,
+                "kept_episodes": [int(members[i]) for i in sets[best]],
+                "why": why,
+                "n_edges": n_edges,
+                "n_pairs": m * (m - 1) // 2,
+                **extra,
+                **feat_info,
+            }
         )
-    else:
-        why = (
-            f"tied for largest ({size} episodes); kept the one with the lowest mean within-set D "
-            f"({coherence(sets[best]):.4f})"
-        )
-    return best, why
 
 
 # ------------------------------------------------------------------------------ the method
@@ -532,70 +571,65 @@ class CoherenceFilter(CleaningMethod):
     def score(self, demos: Demonstrations) -> IssueReport:
         """Test all pairs, build the graph and candidate sets; drop or repair nothing."""
         self._check_params()
-        if self.graph == "knn":
-            from demosift.clean.coherence_knn import score_knn
+        with opened_backend(self.backend) as backend:  # one for all groups; closed if made here
+            if self.graph == "knn":
+                from demosift.clean.coherence_knn import score_knn
 
-            return score_knn(self, demos)
-        n = demos.n_episodes
+                return score_knn(self, demos, backend=backend)
+            return self._score_all_pairs(demos, backend)
+
+    def groups_of(self, demos: Demonstrations) -> dict[Any, np.ndarray]:
+        """Episode positions per ``group_by`` value (one group of all when None)."""
         if self.group_by is None:
-            groups = {None: np.arange(n)}
-        else:
-            groups = demos.group_indices(self.group_by)
-        stat = np.full((n, n), np.nan)
-        pval = np.full((n, n), np.nan)
-        adjacency = np.zeros((n, n), bool)
-        set_id = np.full(n, -1, np.int64)
-        kept = np.zeros(n, bool)
-        scores = np.zeros(n)
-        z = np.zeros(n)
-        share = np.zeros(n)
-        all_sets: list[list[int]] = []
-        group_info = []
-        for value, members in groups.items():
-            sub = demos if self.group_by is None else demos.select(members)
-            points, feat_info = self.point_sets(sub)
-            pair = ks2d_pairwise_on(points, backend=self.backend, n_jobs=self.n_jobs)
-            adj, thr = coherence_graph(pair.statistic, pair.pvalue, self.threshold, self.alpha)
-            sets = candidate_sets(adj, self.set_rule, pair.statistic)
-            best, why = choose_candidate_set(sets, pair.statistic)
-            ix = np.ix_(members, members)
-            stat[ix], pval[ix], adjacency[ix] = pair.statistic, pair.pvalue, adj
-            first_id = len(all_sets)
-            for k, s in enumerate(sets):
-                set_id[members[s]] = first_id + k
-                all_sets.append([int(members[i]) for i in s])
-            kept[members[sets[best]]] = True
-            m = len(members)
-            scores[members] = pair.statistic.sum(axis=1) / max(m - 1, 1)
-            z[members] = robust_z(scores[members])
-            share[members] = adj.sum(axis=1) / max(m - 1, 1)
-            group_info.append(
-                {
-                    "group": value,
-                    "episodes": [int(i) for i in members],
-                    "threshold_value": thr,
-                    "candidate_sets": [[int(members[i]) for i in s] for s in sets],
-                    "kept_set": first_id + best,
-                    "kept_episodes": [int(members[i]) for i in sets[best]],
-                    "why": why,
-                    "n_edges": int(adj.sum() // 2),
-                    "n_pairs": m * (m - 1) // 2,
-                    **feat_info,
-                }
-            )
-        info = {
+            return {None: np.arange(demos.n_episodes)}
+        return demos.group_indices(self.group_by)
+
+    def report_info(self, sets: GroupSets, score: str, **rule: Any) -> dict[str, Any]:
+        """The report's ``info``: the settings (``rule``: what the graph adds), the sets."""
+        return {
             "threshold_rule": self.threshold if isinstance(self.threshold, str) else "value",
-            "set_rule": self.set_rule,
+            **rule,
             "alpha": self.alpha if self.threshold == "alpha" else None,
             "levels": list(self.levels) if self.levels is not None else None,
             "group_by": self.group_by,
             "include_time": self.include_time,
             "reducer": self.reducer if isinstance(self.reducer, str) else repr(self.reducer),
-            "candidate_sets": all_sets,
-            "kept_episodes": np.flatnonzero(kept).tolist(),
-            "groups": group_info,
-            "score": "mean 2-D KS D to the other episodes of the group (higher = less coherent)",
+            "candidate_sets": sets.all_sets,
+            "kept_episodes": np.flatnonzero(sets.kept).tolist(),
+            "groups": sets.group_info,
+            "score": score,
         }
+
+    def _score_all_pairs(self, demos: Demonstrations, backend: Backend) -> IssueReport:
+        n = demos.n_episodes
+        groups = self.groups_of(demos)
+        stat = np.full((n, n), np.nan)
+        pval = np.full((n, n), np.nan)
+        adjacency = np.zeros((n, n), bool)
+        scores = np.zeros(n)
+        z = np.zeros(n)
+        share = np.zeros(n)
+        found = GroupSets(n)
+        for value, members in groups.items():
+            sub = demos if self.group_by is None else demos.select(members)
+            points, feat_info = self.point_sets(sub)
+            pair = ks2d_pairwise_on(points, backend=backend, n_jobs=self.n_jobs)
+            adj, thr = coherence_graph(pair.statistic, pair.pvalue, self.threshold, self.alpha)
+            sets = candidate_sets(adj, self.set_rule, pair.statistic)
+            best, why = choose_candidate_set(sets, pair.statistic)
+            ix = np.ix_(members, members)
+            stat[ix], pval[ix], adjacency[ix] = pair.statistic, pair.pvalue, adj
+            m = len(members)
+            scores[members] = pair.statistic.sum(axis=1) / max(m - 1, 1)
+            z[members] = robust_z(scores[members])
+            share[members] = adj.sum(axis=1) / max(m - 1, 1)
+            found.add(value, members, sets, best, why, thr, int(adj.sum() // 2), feat_info)
+        info = self.report_info(
+            found,
+            "mean 2-D KS D to the other episodes of the group (higher = less coherent)",
+            set_rule=self.set_rule,
+        )
+        set_id, kept, all_sets = found.set_id, found.kept, found.all_sets
         report = IssueReport(
             method=self.name,
             level="episode",

@@ -21,24 +21,21 @@ from typing import Any
 import numpy as np
 
 from demosift.clean.base import IssueReport
+from demosift.clean.coherence import GroupSets
 from demosift.stats.ks_graph import choose_sparse_set, knn_coherence_graph
 
 
-def score_knn(method: Any, demos: Any) -> IssueReport:
+def score_knn(method: Any, demos: Any, backend: Any = None) -> IssueReport:
     """Score ``demos`` with a :class:`~demosift.clean.coherence.CoherenceFilter`'s settings
-    on the sparse graph (its ``n_neighbors``, ``backend``, ``threshold``, ``alpha``, ``seed``).
+    on the sparse graph (its ``n_neighbors``, ``threshold``, ``alpha``, ``seed``, and
+    ``backend`` unless one is given: the filter passes the one it opened for all groups).
     """
     n = demos.n_episodes
-    groups = (
-        {None: np.arange(n)} if method.group_by is None else demos.group_indices(method.group_by)
-    )
-    set_id = np.full(n, -1, np.int64)
-    kept = np.zeros(n, bool)
+    groups = method.groups_of(demos)
     scores = np.zeros(n)
     degree = np.zeros(n, np.int64)
     pair_parts: list[tuple[np.ndarray, ...]] = []
-    all_sets: list[list[int]] = []
-    group_info = []
+    found = GroupSets(n)
     for value, members in groups.items():
         sub = demos if method.group_by is None else demos.select(members)
         points, feat_info = method.point_sets(sub)
@@ -48,15 +45,10 @@ def score_knn(method: Any, demos: Any) -> IssueReport:
             threshold=method.threshold,
             alpha=method.alpha,
             seed=method.seed,
-            backend=method.backend,
+            backend=method.backend if backend is None else backend,
             n_jobs=method.n_jobs,
         )
         best, why = choose_sparse_set(graph)
-        first_id = len(all_sets)
-        for k, s in enumerate(graph.sets):
-            set_id[members[s]] = first_id + k
-            all_sets.append([int(members[i]) for i in s])
-        kept[members[graph.sets[best]]] = True
         scores[members] = graph.scores
         degree[members] = graph.degree
         pair_parts.append(
@@ -68,36 +60,20 @@ def score_knn(method: Any, demos: Any) -> IssueReport:
                 graph.is_edge,
             )
         )
-        group_info.append(
-            {
-                "group": value,
-                "episodes": [int(i) for i in members],
-                "threshold_value": graph.threshold_value,
-                "candidate_sets": [[int(members[i]) for i in s] for s in graph.sets],
-                "kept_set": first_id + best,
-                "kept_episodes": [int(members[i]) for i in graph.sets[best]],
-                "why": why,
-                "n_edges": int(graph.is_edge.sum()),
-                "n_pairs": len(members) * (len(members) - 1) // 2,
-                "graph": graph.info,
-                **feat_info,
-            }
-        )
+        n_edges = int(graph.is_edge.sum())
+        found.add(
+            value, members, graph.sets, best, why, graph.threshold_value, n_edges, feat_info,
+            graph=graph.info,
+        )  # fmt: skip
     first, second, stat, pval, edge = (np.concatenate(c) for c in zip(*pair_parts))
     info = {
         "graph": "knn",
         "n_neighbors": int(method.n_neighbors),
-        "threshold_rule": method.threshold if isinstance(method.threshold, str) else "value",
-        "alpha": method.alpha if method.threshold == "alpha" else None,
-        "levels": list(method.levels) if method.levels is not None else None,
-        "group_by": method.group_by,
-        "include_time": method.include_time,
-        "reducer": method.reducer if isinstance(method.reducer, str) else repr(method.reducer),
-        "candidate_sets": all_sets,
-        "kept_episodes": np.flatnonzero(kept).tolist(),
-        "groups": group_info,
-        "score": "mean 2-D KS D over the episode's tested pairs (higher = less coherent)",
+        **method.report_info(
+            found, "mean 2-D KS D over the episode's tested pairs (higher = less coherent)"
+        ),
     }
+    set_id, kept, all_sets = found.set_id, found.kept, found.all_sets
     return IssueReport(
         method=method.name,
         level="episode",

@@ -14,13 +14,19 @@ one at a time (the least connected first) and form sets of their own by the same
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 
-__all__ = ["components_from_adjacency", "connected_components", "majority_sets"]
+__all__ = [
+    "choose_largest_set",
+    "components_from_adjacency",
+    "connected_components",
+    "majority_sets",
+]
 
 
 def _ordered(labels: np.ndarray) -> list[list[int]]:
@@ -117,3 +123,38 @@ def majority_sets(adjacency: Any, weights: Any = None) -> list[list[int]]:
             for c in components_from_adjacency(adj[np.ix_(rest, rest)]):
                 todo.append(rest[np.asarray(c)])
     return sorted(out, key=lambda g: (-len(g), g[0]))
+
+
+def choose_largest_set(
+    sets: Sequence[Sequence[int]],
+    coherence: Callable[[int], float],
+    *,
+    alone: str,
+    within: str,
+) -> tuple[int, str]:
+    """The position of the set to keep, and why: the largest one.
+
+    Ties go to the lowest ``coherence(k)`` (a mean D: the most coherent set), then to the set
+    with the lowest member. ``alone`` and ``within`` name what ``coherence`` averages, for the
+    explanation: over a single episode's pairs (``"to the others"``) and over a set's pairs
+    (``"within-set D"``).
+    """
+    order = sorted(range(len(sets)), key=lambda k: (-len(sets[k]), coherence(k), min(sets[k])))
+    best = order[0]
+    size = len(sets[best])
+    runner = len(sets[order[1]]) if len(order) > 1 else 0
+    if len(sets) == 1:
+        why = f"the only candidate set ({size} episodes): every episode is connected"
+    elif runner < size:
+        why = f"the largest candidate set ({size} episodes; the next largest has {runner})"
+    elif size == 1:
+        why = (
+            "every episode is its own candidate set; kept the most central one (lowest mean D "
+            f"{alone}, {coherence(best):.4f})"
+        )
+    else:
+        why = (
+            f"tied for largest ({size} episodes); kept the one with the lowest mean {within} "
+            f"({coherence(best):.4f})"
+        )
+    return best, why

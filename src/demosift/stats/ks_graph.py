@@ -34,8 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from demosift.backends.base import Backend, get_backend
+from demosift.backends.base import Backend, opened_backend
 from demosift.errors import ConfigError, did_you_mean
+from demosift.stats.graph import choose_largest_set
 from demosift.stats.ks2d import (
     PairwiseKS2D,
     _as_sample,
@@ -187,15 +188,15 @@ def pair_statistics(
         min(first.min(), second.min()) < 0 or max(first.max(), second.max()) >= len(packed)
     ):
         raise ValueError(f"pair positions must lie in [0, {len(packed)})")
-    runner = get_backend(backend)
-    if getattr(runner, "in_process", False):
-        return _statistics(packed, first, second, n_jobs)
-    handle = runner.put(packed)
-    cuts = range(0, len(first), max(1, int(block_pairs)))
-    payloads = [
-        (handle, first[c : c + block_pairs], second[c : c + block_pairs], n_jobs) for c in cuts
-    ]
-    parts = runner.map(_pairs_task, payloads, memory=_task_memory(packed, block_pairs))
+    with opened_backend(backend) as runner:
+        if getattr(runner, "in_process", False):
+            return _statistics(packed, first, second, n_jobs)
+        handle = runner.put(packed)
+        cuts = range(0, len(first), max(1, int(block_pairs)))
+        payloads = [
+            (handle, first[c : c + block_pairs], second[c : c + block_pairs], n_jobs) for c in cuts
+        ]
+        parts = runner.map(_pairs_task, payloads, memory=_task_memory(packed, block_pairs))
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
@@ -216,30 +217,22 @@ def ks2d_pairwise_on(
     The result is identical to ``ks2d_pairwise``'s (the same kernel per pair). Each task covers
     consecutive rows of the upper triangle holding about ``block_pairs`` pairs.
     """
-    runner = get_backend(backend)
-    if getattr(runner, "in_process", False):
-        from demosift.stats.ks2d import ks2d_pairwise
+    with opened_backend(backend) as runner:
+        if getattr(runner, "in_process", False):
+            from demosift.stats.ks2d import ks2d_pairwise
 
-        return ks2d_pairwise(samples, pvalues=pvalues, n_jobs=n_jobs)
-    packed = pack_samples(samples)
-    e = len(packed)
-    stat = np.zeros((e, e))
+            return ks2d_pairwise(samples, pvalues=pvalues, n_jobs=n_jobs)
+        packed = pack_samples(samples)
+        e = len(packed)
+        stat = np.zeros((e, e))
+        if e >= 2:
+            handle = runner.put(packed)
+            parts = runner.map(
+                _rows_task,
+                [(handle, a, b, n_jobs) for a, b in _row_blocks(e, block_pairs)],
+                memory=_task_memory(packed, block_pairs),
+            )
     if e >= 2:
-        per_row = np.arange(e - 1, 0, -1)
-        bounds, acc, r0 = [], 0, 0
-        for r, count in enumerate(per_row):
-            acc += count
-            if acc >= block_pairs:
-                bounds.append((r0, r + 1))
-                r0, acc = r + 1, 0
-        if r0 < e - 1:
-            bounds.append((r0, e - 1))
-        handle = runner.put(packed)
-        parts = runner.map(
-            _rows_task,
-            [(handle, a, b, n_jobs) for a, b in bounds],
-            memory=_task_memory(packed, block_pairs),
-        )
         i, j = np.triu_indices(e, k=1)
         d = np.concatenate(parts)
         stat[i, j] = d
@@ -253,6 +246,19 @@ def ks2d_pairwise_on(
             pval[i, j] = p
             pval[j, i] = p
     return PairwiseKS2D(stat, pval, packed.sizes, packed.correlations)
+
+
+def _row_blocks(e: int, block_pairs: int) -> list[tuple[int, int]]:
+    """Consecutive row ranges ``[r0, r1)`` of the upper triangle, ~``block_pairs`` pairs each."""
+    bounds, acc, r0 = [], 0, 0
+    for r, count in enumerate(range(e - 1, 0, -1)):
+        acc += count
+        if acc >= block_pairs:
+            bounds.append((r0, r + 1))
+            r0, acc = r + 1, 0
+    if r0 < e - 1:
+        bounds.append((r0, e - 1))
+    return bounds
 
 
 def _pvalues(packed: PackedSamples, first: np.ndarray, second: np.ndarray, d: np.ndarray) -> Any:
@@ -324,17 +330,17 @@ def knn_pairs(
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     if int(block_rows) < 1:
         raise ConfigError(f"block_rows must be >= 1, got {block_rows}")
-    runner = get_backend(backend)
-    if getattr(runner, "in_process", False):
-        nbr = _nearest(z, query, k)
-    else:
-        handle = runner.put(z)
-        cuts = range(0, len(query), int(block_rows))
-        memory = int(3 * z.nbytes + 16 * (k + 1) * int(block_rows) + (256 << 20))
-        parts = runner.map(
-            _knn_task, [(handle, query[c : c + block_rows], k) for c in cuts], memory=memory
-        )
-        nbr = np.concatenate(parts)
+    with opened_backend(backend) as runner:
+        if getattr(runner, "in_process", False):
+            nbr = _nearest(z, query, k)
+        else:
+            handle = runner.put(z)
+            cuts = range(0, len(query), int(block_rows))
+            memory = int(3 * z.nbytes + 16 * (k + 1) * int(block_rows) + (256 << 20))
+            parts = runner.map(
+                _knn_task, [(handle, query[c : c + block_rows], k) for c in cuts], memory=memory
+            )
+            nbr = np.concatenate(parts)
     first = np.repeat(query, nbr.shape[1])
     second = nbr.reshape(-1)
     keep = first != second
@@ -476,10 +482,9 @@ def knn_coherence_graph(
     seed
         Seeds the random pairs and the PCA.
     backend, n_jobs
-        Where the tests run (:func:`pair_statistics`).
+        Where the tests run (:func:`pair_statistics`); a backend made here from a name is
+        closed before this returns.
     """
-    import time
-
     if isinstance(threshold, str) and threshold not in ("median", "alpha"):
         raise ConfigError(
             f"unknown threshold {threshold!r}; use 'median', 'alpha' or a D value."
@@ -493,11 +498,32 @@ def knn_coherence_graph(
             "be >= 1 (or give a D value as threshold)"
         )
     verify = 4 * int(n_neighbors) if verify_neighbors is None else int(verify_neighbors)
+    with opened_backend(backend) as runner:  # one for every stage; closed if made here
+        return _knn_graph(
+            samples, runner, int(n_neighbors), verify, threshold, alpha, int(threshold_pairs),
+            int(grid), seed, n_jobs,
+        )  # fmt: skip
+
+
+def _knn_graph(
+    samples: Any,
+    runner: Backend,
+    n_neighbors: int,
+    verify: int,
+    threshold: str | float,
+    alpha: float,
+    threshold_pairs: int,
+    grid: int,
+    seed: int,
+    n_jobs: int | None,
+) -> SparseKS2D:
+    """:func:`knn_coherence_graph`'s stages on an open backend (arguments checked)."""
+    import time
+
     clock = {}
     t0 = time.perf_counter()
     packed = pack_samples(samples)
     e = len(packed)
-    runner = get_backend(backend)
 
     def test(first: np.ndarray, second: np.ndarray) -> np.ndarray:
         return pair_statistics(packed, first, second, backend=runner, n_jobs=n_jobs)
@@ -599,22 +625,6 @@ def choose_sparse_set(graph: SparseKS2D) -> tuple[int, str]:
             return float(graph.scores[sets[k]].mean())
         return float(within[k] / n_within[k])
 
-    order = sorted(range(len(sets)), key=lambda k: (-len(sets[k]), coherence(k), sets[k][0]))
-    best = order[0]
-    size = len(sets[best])
-    runner = len(sets[order[1]]) if len(order) > 1 else 0
-    if len(sets) == 1:
-        why = f"the only candidate set ({size} episodes): every episode is connected"
-    elif runner < size:
-        why = f"the largest candidate set ({size} episodes; the next largest has {runner})"
-    elif size == 1:
-        why = (
-            "every episode is its own candidate set; kept the most central one (lowest mean D "
-            f"over its tested pairs, {coherence(best):.4f})"
-        )
-    else:
-        why = (
-            f"tied for largest ({size} episodes); kept the one with the lowest mean D over its "
-            f"tested pairs ({coherence(best):.4f})"
-        )
-    return best, why
+    return choose_largest_set(
+        sets, coherence, alone="over its tested pairs", within="D over its tested pairs"
+    )
