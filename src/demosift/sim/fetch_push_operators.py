@@ -90,13 +90,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
 
 from demosift.data.demonstrations import Demonstrations
-from demosift.data.labels import MISTAKE_JITTER, MISTAKE_LABELS, MISTAKE_NONE, MISTAKE_OBSTRUCTIVE
 from demosift.errors import ConfigError
 from demosift.sim.fetch_push import (
     ACTION_NAMES,
@@ -116,6 +116,16 @@ from demosift.sim.fetch_push import (
     initial_states,
 )
 from demosift.sim.fetch_push_expert import FetchPushExpert, clip_to_ball
+from demosift.sim.teleop import (
+    ErrorMode,
+    ProfileFields,
+    Recording,
+    SimulatedOperatorBase,
+    assemble_demonstrations,
+    check_simulation,
+    run_episode,
+    simulate_operators,
+)
 
 LABEL_TOLERANCE = 0.25
 """Deviation (action units, Euclidean) above which a frame is labelled as a mistake: a quarter
@@ -128,7 +138,7 @@ HISTORY_SECONDS = 0.6
 
 
 @dataclass(frozen=True)
-class PushOperatorProfile:
+class PushOperatorProfile(ProfileFields):
     """One simulated person: steering parameters and error-mode rates.
 
     Attributes
@@ -196,15 +206,6 @@ class PushOperatorProfile:
             raise ConfigError(f"{self.name}: mistake_steps must be 1 <= low <= high")
         if not 0 <= self.p_wrong_goal <= 1:
             raise ConfigError(f"{self.name}: p_wrong_goal must be a probability")
-
-    def mode_probability(self, mode: str) -> float:
-        return float(getattr(self, f"p_{mode}"))
-
-    def to_dict(self) -> dict[str, Any]:
-        out = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-        if not self.p_wrong_goal:  # off: the datasets' metadata stay as they were before it
-            del out["p_wrong_goal"]
-        return out
 
 
 PUSH_OPERATOR_PROFILES: tuple[PushOperatorProfile, ...] = (
@@ -301,16 +302,7 @@ def apply_dead_zone(command: np.ndarray, dead_zone: float) -> np.ndarray:
     return c * (min((norm - dead_zone) / (1.0 - dead_zone), 1.0) / norm)
 
 
-@dataclass
-class _Mode:
-    kind: str
-    start: int
-    steps_left: int
-    target: np.ndarray | None = None  # overshoot: the gripper x-y it heads for
-    angle: float = 0.0  # misdirected push: rotation of the push direction (radians)
-    intent: np.ndarray | None = None  # backtrack: the wrong move (action-unit increment)
-    replay: list[np.ndarray] | None = None  # backtrack: intents to undo, in order
-    undoing: bool = False
+_Mode = ErrorMode  # the active error mode (its fields in demosift.sim.teleop)
 
 
 def _rotate_xy(v: np.ndarray, angle: float) -> np.ndarray:
@@ -320,7 +312,7 @@ def _rotate_xy(v: np.ndarray, angle: float) -> np.ndarray:
     return out
 
 
-class PushOperator:
+class PushOperator(SimulatedOperatorBase):
     """One operator teleoperating FetchPush; :meth:`reset` per episode, :meth:`act` per step.
 
     Parameters
@@ -331,35 +323,41 @@ class PushOperator:
         Whose intent they follow (default :class:`FetchPushExpert`).
     """
 
-    def __init__(self, profile: PushOperatorProfile, expert: FetchPushExpert | None = None):
-        self.profile = profile
-        self.expert = expert or FetchPushExpert()
-        self._lag = math.exp(-STEP_SECONDS / profile.neuromotor_lag)
-        self._history_length = int(math.ceil(HISTORY_SECONDS / STEP_SECONDS)) + 1
-        self.events: list[dict[str, Any]] = []
+    error_modes = ERROR_MODES
+    n_axes = 3
 
-    def reset(self, state: np.ndarray, rng: np.random.Generator) -> None:
-        """Start an episode from ``state``; ``rng`` drives every random choice in it."""
+    def __init__(self, profile: PushOperatorProfile, expert: FetchPushExpert | None = None):
+        expert = expert or FetchPushExpert()
+        super().__init__(
+            profile,
+            expert,
+            step_seconds=STEP_SECONDS,
+            history_length=int(math.ceil(HISTORY_SECONDS / STEP_SECONDS)) + 1,
+            label_tolerance=LABEL_TOLERANCE,
+            loop_gain=profile.gain * expert.gain,
+        )
+
+    def _reset_task(self, state: np.ndarray, rng: np.random.Generator) -> None:
         p = self.profile
-        self._rng = rng
-        self._history = [np.asarray(state, dtype=np.float64)]
-        self._command = np.zeros(3)
-        self._t = 0
-        self._mode: _Mode | None = None
-        self._pending = [m for m in ERROR_MODES if rng.random() < p.mode_probability(m)]
         self._early_at = rng.uniform(*p.early_descend_cm) * 0.01
         self._misdirect_after = int(rng.integers(0, 10))
         self._push_steps = 0
         self._backtrack_at = int(rng.integers(10, 60))
-        self._last_phase: str | None = None
         self._approach_direction = np.zeros(2)
-        self.events = []
-        self._wrong_goal: np.ndarray | None = None
-        if p.p_wrong_goal > 0 and rng.random() < p.p_wrong_goal:  # no draw when off
-            turn = math.radians(rng.uniform(*WRONG_GOAL_TURN_DEG))
-            s = np.asarray(state, dtype=np.float64)
-            self._wrong_goal = s[BLOCK_XY] + _rotate_xy(s[GOAL_XY] - s[BLOCK_XY], turn)
-            self.events.append({"mode": "wrong_goal", "start": 0, "turn_deg": math.degrees(turn)})
+
+    def _draw_wrong_goal(
+        self, state: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, dict]:
+        turn = math.radians(rng.uniform(*WRONG_GOAL_TURN_DEG))
+        s = np.asarray(state, dtype=np.float64)
+        goal = s[BLOCK_XY] + _rotate_xy(s[GOAL_XY] - s[BLOCK_XY], turn)
+        return goal, {"turn_deg": math.degrees(turn)}
+
+    def _misread(self, perceived: np.ndarray) -> np.ndarray:
+        return wrong_goal_state(perceived, self._wrong_goal)
+
+    def _intended(self, state: np.ndarray) -> np.ndarray:
+        return self.expert.act(state)
 
     # ------------------------------------------------------------ perception
     def _perceived(self) -> np.ndarray:
@@ -371,6 +369,15 @@ class PushOperator:
         newer = h[max(len(h) - 1 - whole, 0)]
         older = h[max(len(h) - 2 - whole, 0)]
         return newer + frac * (older - newer)
+
+    def _follow(self, plan) -> None:
+        if plan.phase == "approach":
+            heading = np.asarray(plan.increment[:2], dtype=np.float64)
+            norm = math.hypot(*heading)
+            if norm > 0:
+                self._approach_direction = heading / norm
+        if plan.phase == "push":
+            self._push_steps += 1
 
     def _steps(self) -> int:
         lo, hi = self.profile.mistake_steps
@@ -410,9 +417,7 @@ class PushOperator:
                     intent = np.array([size * math.cos(wrong), size * math.sin(wrong), 0.0])
                     mode = _Mode(kind, self._t, self._steps(), intent=intent, replay=[])
             if mode is not None:
-                self._pending.remove(kind)
-                self._mode = mode
-                self.events.append({"mode": kind, "start": self._t})
+                self.start_mode(mode)
                 return
 
     def _mode_intent(self, plan, perceived: np.ndarray) -> np.ndarray | None:
@@ -434,67 +439,22 @@ class PushOperator:
                 intent = (waypoint - grip) / DISPLACEMENT_PER_UNIT
         elif m.kind == "misdirected_push":
             intent = _rotate_xy(np.asarray(plan.increment, dtype=np.float64), m.angle)
-        else:  # backtrack: the wrong move, then the same moves undone in reverse order
-            if not m.undoing:
-                intent = m.intent
-                m.replay.append(m.intent)
-            elif m.replay:
-                intent = -m.replay.pop()
-            else:
-                intent = None
-        m.steps_left -= 1
-        if m.kind == "backtrack" and not m.undoing and m.steps_left <= 0:
-            m.undoing = True
-            m.steps_left = len(m.replay) + 1
-        if intent is None or m.steps_left < 0:
-            self.events[-1]["end"] = self._t
-            self._mode = None
-            return None
-        return np.asarray(intent, dtype=np.float64)
-
-    # ------------------------------------------------------------ acting
-    def act(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        """One step: ``(demonstrated control, intended control, mistake code)``.
-
-        ``state`` is the true current state; the operator sees a delayed version of it.
-        """
-        state = np.asarray(state, dtype=np.float64)
-        if self._t > 0:
-            self._history.append(state)
-            if len(self._history) > self._history_length:
-                self._history.pop(0)
-        p, rng, expert = self.profile, self._rng, self.expert
-        intended = expert.act(state)
-        perceived = self._perceived()
-        if self._wrong_goal is not None:  # the whole episode heads for the misread goal
-            perceived = wrong_goal_state(perceived, self._wrong_goal)
-        plan = expert.plan(perceived)
-        if plan.phase == "approach":
-            heading = np.asarray(plan.increment[:2], dtype=np.float64)
-            norm = math.hypot(*heading)
-            if norm > 0:
-                self._approach_direction = heading / norm
-        if plan.phase == "push":
-            self._push_steps += 1
-        if self._mode is None and self._pending:
-            self._maybe_start_mode(plan, perceived)
-        self._last_phase = plan.phase
-        mode_intent = self._mode_intent(plan, perceived)
-        in_mode = mode_intent is not None
-        error = np.asarray(plan.increment if mode_intent is None else mode_intent, dtype=float)
-        error = error * (1.0 + p.observation_noise * rng.standard_normal(3))
-        command = p.gain * expert.gain * error
-        command = command + p.motor_noise * float(np.linalg.norm(command)) * rng.standard_normal(3)
-        gated = clip_to_ball(command).astype(np.float64)
-        self._command = self._lag * self._command + (1.0 - self._lag) * gated
-        demonstrated = apply_dead_zone(self._command, p.dead_zone).astype(np.float32)
-        self._t += 1
-        if float(np.linalg.norm(demonstrated - intended)) <= LABEL_TOLERANCE:
-            label = MISTAKE_NONE
         else:
-            wrong = in_mode or self._wrong_goal is not None
-            label = MISTAKE_OBSTRUCTIVE if wrong else MISTAKE_JITTER
-        return demonstrated, intended, label
+            intent = self.backtrack_intent()
+        return self.mode_step(intent)
+
+    # ------------------------------------------------------------ the controller
+    def _norm(self, command: np.ndarray) -> float:
+        return float(np.linalg.norm(command))
+
+    def _gate(self, command: np.ndarray) -> np.ndarray:
+        return clip_to_ball(command)
+
+    def _dead_zone(self, command: np.ndarray, dead_zone: float) -> np.ndarray:
+        return apply_dead_zone(command, dead_zone)
+
+    def _deviation(self, difference: np.ndarray) -> float:
+        return float(np.linalg.norm(difference))
 
 
 # ---------------------------------------------------------------- datasets
@@ -506,56 +466,12 @@ def run_push_episode(
     Frames are ``(observation before the step, control)`` pairs; the episode ends on the step
     that brings the block to the goal or after ``env.max_steps`` steps.
     """
-    obs, info = env.reset(options={"initial_state": initial_state})
-    operator.reset(obs["state"], rng)
-    states, actions, intended, labels = [], [], [], []
-    success = False
-    for _ in range(env.max_steps):
-        u, u_star, label = operator.act(obs["state"])
-        states.append(obs["state"])
-        actions.append(u)
-        intended.append(u_star)
-        labels.append(label)
-        obs, _, terminated, truncated, info = env.step(u)
-        if terminated or truncated:
-            success = bool(info["success"])
-            break
-    return {
-        "state": np.asarray(states, dtype=np.float32),
-        "actions": np.asarray(actions, dtype=np.float32),
-        "intended_actions": np.asarray(intended, dtype=np.float32),
-        "mistake": np.asarray(labels, dtype=np.int8),
-        "success": success,
-        "events": list(operator.events),
-    }
+    return run_episode(env, operator, initial_state, rng, images=False)
 
 
-def _episode_seed(seed: int, operator: int, episode: int) -> np.random.SeedSequence:
-    # 7 tags the FetchPush task, so its operators never share a stream with part extraction's
-    return np.random.SeedSequence([int(seed), 7, int(operator), int(episode)])
-
-
-def _simulate_chunk(
-    profile: PushOperatorProfile,
-    operator_index: int,
-    states: Sequence[tuple[int, PushState]],
-    seed: int,
-    max_steps: int,
-) -> list[dict[str, Any]]:
-    """Episodes of one operator; ``states`` are (position in the state list, state) pairs."""
-    env = FetchPushEnv(max_steps=max_steps)
-    operator = PushOperator(profile)
-    out = []
-    try:
-        for position, s in states:
-            rng = np.random.default_rng(_episode_seed(seed, operator_index, position))
-            episode = run_push_episode(env, operator, s, rng)
-            episode["index"] = s.index if s.index >= 0 else position
-            episode["initial_state"] = s.to_dict()
-            out.append(episode)
-    finally:
-        env.close()
-    return out
+PUSH_STREAM = (7,)
+"""Tags the FetchPush task's episode seeds, so its operators never share a stream with part
+extraction's: ``SeedSequence([seed, 7, operator, episode])``."""
 
 
 def simulate_push_demonstrations(
@@ -603,95 +519,24 @@ def simulate_push_demonstrations(
         that occurred, with their start and end steps).
     """
     profiles = tuple(PUSH_OPERATOR_PROFILES if profiles is None else profiles)
-    if not 1 <= n_operators <= len(profiles):
-        raise ConfigError(f"n_operators must lie in [1, {len(profiles)}], got {n_operators}")
-    if states is None:
-        train = initial_states("train")
-        if not 1 <= n_episodes <= len(train):
-            raise ConfigError(
-                f"n_episodes must lie in [1, {len(train)}] (the training starts), got {n_episodes}"
-            )
-        states = train[:n_episodes]
-    numbered = list(enumerate(states))
-    if not numbered:
-        raise ConfigError("states is empty: give at least one start")
-    chunk = 10
-    tasks = [
-        (profiles[k], k, numbered[i : i + chunk])
-        for k in range(n_operators)
-        for i in range(0, len(numbered), chunk)
-    ]
-    total = n_operators * len(numbered)
-    results: list[list[dict[str, Any]]] = []
-    done = 0
-    if n_jobs == 1:
-        for profile, k, part in tasks:
-            episodes = []
-            for s in part:  # one episode at a time, for a finer progress bar
-                episodes.extend(_simulate_chunk(profile, k, [s], seed, max_steps))
-                done += 1
-                if progress is not None:
-                    progress(done, total)
-            results.append(episodes)
-    else:
-        from joblib import Parallel, delayed
-
-        runner = Parallel(n_jobs=n_jobs, return_as="generator")
-        jobs = (
-            delayed(_simulate_chunk)(profile, k, part, seed, max_steps)
-            for profile, k, part in tasks
-        )
-        for episodes in runner(jobs):
-            results.append(episodes)
-            done += len(episodes)
-            if progress is not None:
-                progress(done, total)
-    flat = [(task[1], ep) for task, eps in zip(tasks, results) for ep in eps]
-    return _assemble(flat, profiles, seed, max_steps)
-
-
-def _assemble(
-    episodes: list[tuple[int, dict[str, Any]]],
-    profiles: Sequence[PushOperatorProfile],
-    seed: int,
-    max_steps: int,
-) -> Demonstrations:
-    lengths = np.array([len(ep["actions"]) for _, ep in episodes], dtype=np.int64)
-    state = np.concatenate([ep["state"] for _, ep in episodes])
-    meta = [
-        {
-            "operator": profiles[k].name,
-            "index": int(ep["index"]),
-            "success": bool(ep["success"]),
-            "source": "sim",
-            "initial_state": ep["initial_state"],
-            "events": ep["events"],
-        }
-        for k, ep in episodes
-    ]
-    used = sorted({k for k, _ in episodes})
-    return Demonstrations(
-        actions=np.concatenate([ep["actions"] for _, ep in episodes]),
-        episode_ends=np.cumsum(lengths),
-        observations={"state": state},
-        annotations={
-            "mistake": np.concatenate([ep["mistake"] for _, ep in episodes]),
-            "gripper_xy": state[:, :2].copy(),
-            "intended_actions": np.concatenate([ep["intended_actions"] for _, ep in episodes]),
-        },
-        episode_meta=meta,
+    states = check_simulation(
+        profiles, n_operators, n_episodes, states, lambda: initial_states("train"), "start"
+    )
+    recording = Recording(
+        make_env=partial(FetchPushEnv, max_steps=max_steps),
+        make_operator=PushOperator,
+        stream=PUSH_STREAM,
+    )
+    episodes = simulate_operators(recording, profiles, n_operators, states, seed, progress, n_jobs)
+    return assemble_demonstrations(
+        episodes,
+        profiles,
+        observation_keys=["state"],
         control_hz=1.0 / STEP_SECONDS,
-        action_low=-np.ones(3),
-        action_high=np.ones(3),
-        action_names=list(ACTION_NAMES),
-        attrs={
-            "env_id": ENV_ID,
-            "state_names": list(STATE_NAMES),
-            "label_names": {"mistake": list(MISTAKE_LABELS)},
-            "generator": "demosift.sim.fetch_push_operators.simulate_push_demonstrations",
-            "seed": int(seed),
-            "label_tolerance": LABEL_TOLERANCE,
-            "max_steps": int(max_steps),
-            "operators": {profiles[k].name: profiles[k].to_dict() for k in used},
-        },
+        action_names=ACTION_NAMES,
+        task_attrs={"env_id": ENV_ID, "state_names": list(STATE_NAMES)},
+        generator="demosift.sim.fetch_push_operators.simulate_push_demonstrations",
+        seed=seed,
+        label_tolerance=LABEL_TOLERANCE,
+        max_steps=max_steps,
     )

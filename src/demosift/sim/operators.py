@@ -95,13 +95,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, replace
-from typing import Any
+from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
 from demosift.data.demonstrations import Demonstrations
-from demosift.data.labels import MISTAKE_JITTER, MISTAKE_LABELS, MISTAKE_NONE, MISTAKE_OBSTRUCTIVE
 from demosift.errors import ConfigError
 from demosift.sim.experts import PartExtractionExpert, clip_to_disc
 from demosift.sim.part_extraction import (
@@ -117,6 +116,16 @@ from demosift.sim.part_extraction import (
     PartExtractionEnv,
     initial_states,
 )
+from demosift.sim.teleop import (
+    ErrorMode,
+    ProfileFields,
+    Recording,
+    SimulatedOperatorBase,
+    assemble_demonstrations,
+    check_simulation,
+    simulate_operators,
+)
+from demosift.sim.teleop import run_episode as run_episode  # re-exported: its old home
 
 ENV_ID = "demosift/PartExtraction-v0"
 XINPUT_RIGHT_DEAD_ZONE = 8689 / 32767
@@ -128,7 +137,7 @@ ERROR_MODES = ("overshoot_extension", "overshoot_rotation", "early_sweep", "back
 
 
 @dataclass(frozen=True)
-class OperatorProfile:
+class OperatorProfile(ProfileFields):
     """One simulated person: steering parameters and error-mode rates.
 
     Attributes
@@ -189,15 +198,6 @@ class OperatorProfile:
             raise ConfigError(f"{self.name}: p_backtrack / dead_zone out of range")
         if not 0 <= self.p_wrong_goal <= 1:
             raise ConfigError(f"{self.name}: p_wrong_goal must be a probability")
-
-    def mode_probability(self, mode: str) -> float:
-        return float(getattr(self, f"p_{mode}"))
-
-    def to_dict(self) -> dict[str, Any]:
-        out = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-        if not self.p_wrong_goal:  # off: the datasets' metadata stay as they were before it
-            del out["p_wrong_goal"]
-        return out
 
 
 OPERATOR_PROFILES: tuple[OperatorProfile, ...] = (
@@ -288,19 +288,10 @@ def step_response(elapsed: float, natural_frequency: float = PD_NATURAL_FREQUENC
     return 1.0 - (1.0 + x) * math.exp(-x)
 
 
-@dataclass
-class _Mode:
-    kind: str
-    start: int
-    steps_left: int
-    intent: tuple[float, float] | None = None  # fixed intent (early sweep / wrong move)
-    target: float | None = None  # overshoot target (r or theta)
-    direction: float = 0.0
-    replay: list[tuple[float, float]] | None = None  # backtrack: intents to undo, in order
-    undoing: bool = False
+_Mode = ErrorMode  # the active error mode (its fields in demosift.sim.teleop)
 
 
-class SimulatedOperator:
+class SimulatedOperator(SimulatedOperatorBase):
     """One operator steering the arm; call :meth:`reset` per episode, then :meth:`act` per step.
 
     Parameters
@@ -311,30 +302,34 @@ class SimulatedOperator:
         Whose intent they follow (default :class:`PartExtractionExpert`).
     """
 
-    def __init__(self, profile: OperatorProfile, expert: PartExtractionExpert | None = None):
-        self.profile = profile
-        self.expert = expert or PartExtractionExpert()
-        self._lag = math.exp(-STEP_SECONDS / profile.neuromotor_lag)
-        self.events: list[dict[str, Any]] = []
+    error_modes = ERROR_MODES
+    n_axes = 2
 
-    def reset(self, state: np.ndarray, rng: np.random.Generator) -> None:
-        """Start an episode from ``state``; ``rng`` drives every random choice in it."""
+    def __init__(self, profile: OperatorProfile, expert: PartExtractionExpert | None = None):
+        super().__init__(
+            profile,
+            expert or PartExtractionExpert(),
+            step_seconds=STEP_SECONDS,
+            history_length=4,
+            label_tolerance=LABEL_TOLERANCE,
+            loop_gain=profile.gain,
+        )
+
+    def _reset_task(self, state: np.ndarray, rng: np.random.Generator) -> None:
         p = self.profile
-        self._rng = rng
-        self._history = [np.asarray(state, dtype=np.float64)]
-        self._stick = np.zeros(2)
-        self._t = 0
-        self._mode: _Mode | None = None
-        self._pending = [m for m in ERROR_MODES if rng.random() < p.mode_probability(m)]
         self._early_at = rng.uniform(*p.early_sweep_cm) * 0.01
         self._backtrack_at = int(rng.integers(4, 40))
-        self._last_phase = None
         self._align_direction = 1.0
-        self.events = []
-        self._wrong_slot: int | None = None
-        if p.p_wrong_goal > 0 and rng.random() < p.p_wrong_goal:  # no draw when off
-            self._wrong_slot = int(rng.integers(1, N_PARTS))
-            self.events.append({"mode": "wrong_goal", "start": 0, "slot": self._wrong_slot})
+
+    def _draw_wrong_goal(self, state: np.ndarray, rng: np.random.Generator) -> tuple[int, dict]:
+        slot = int(rng.integers(1, N_PARTS))
+        return slot, {"slot": slot}
+
+    def _misread(self, perceived: np.ndarray) -> np.ndarray:
+        return wrong_goal_state(perceived, self._wrong_goal)
+
+    def _intended(self, state: np.ndarray) -> np.ndarray:
+        return clip_to_disc(self.expert.plan(state).increment)
 
     # ------------------------------------------------------------ perception
     def _perceived(self) -> np.ndarray:
@@ -349,11 +344,15 @@ class SimulatedOperator:
         w = step_response(STEP_SECONDS - frac)
         return older + w * (newer - older)
 
+    def _follow(self, plan) -> None:
+        if plan.phase == "align" and plan.increment[0] != 0:
+            self._align_direction = math.copysign(1.0, plan.increment[0])
+
     # ------------------------------------------------------------ error modes
     def _maybe_start_mode(self, plan, perceived: np.ndarray) -> None:
         p, rng = self.profile, self._rng
         theta, r = float(perceived[2]), float(perceived[3])
-        previous, self._last_phase = self._last_phase, plan.phase
+        previous = self._last_phase
         for kind in list(self._pending):
             mode = None
             if kind == "overshoot_extension" and plan.phase == "sweep" and previous == "insert":
@@ -380,12 +379,10 @@ class SimulatedOperator:
                         wrong = (-1.0, 0.0) if rng.random() < 0.5 else (1.0, 0.0)
                     mode = _Mode(kind, self._t, n, intent=wrong, replay=[])
             if mode is not None:
-                self._pending.remove(kind)
-                self._mode = mode
-                self.events.append({"mode": kind, "start": self._t})
+                self.start_mode(mode)
                 return
 
-    def _mode_intent(self, perceived: np.ndarray) -> np.ndarray | None:
+    def _mode_intent(self, plan, perceived: np.ndarray) -> np.ndarray | None:
         """The misaligned intent (pose change in action units) of the active mode, if any."""
         m = self._mode
         if m is None:
@@ -400,135 +397,25 @@ class SimulatedOperator:
             intent = None if remaining * m.direction <= 0.3 else (remaining, 0.0)
         elif m.kind == "early_sweep":
             intent = m.intent
-        else:  # backtrack: the wrong move, then the same moves undone in reverse order
-            if not m.undoing:
-                intent = m.intent
-                m.replay.append(m.intent)
-            elif m.replay:
-                a = m.replay.pop()
-                intent = (-a[0], -a[1])
-            else:
-                intent = None
-        m.steps_left -= 1
-        if m.kind == "backtrack" and not m.undoing and m.steps_left <= 0:
-            m.undoing = True
-            m.steps_left = len(m.replay) + 1
-        if intent is None or m.steps_left < 0:
-            self.events[-1]["end"] = self._t
-            self._mode = None
-            return None
-        return np.asarray(intent, dtype=np.float64)
-
-    # ------------------------------------------------------------ acting
-    def act(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        """One step: ``(demonstrated control, intended control, mistake code)``.
-
-        ``state`` is the true current state; the operator sees a delayed version of it.
-        """
-        state = np.asarray(state, dtype=np.float64)
-        if self._t > 0:
-            self._history.append(state)
-            if len(self._history) > 4:
-                self._history.pop(0)
-        p, rng = self.profile, self._rng
-        intended = clip_to_disc(self.expert.plan(state).increment)
-        perceived = self._perceived()
-        if self._wrong_slot is not None:  # the whole episode heads for the wrong part
-            perceived = wrong_goal_state(perceived, self._wrong_slot)
-        plan = self.expert.plan(perceived)
-        if plan.phase == "align" and plan.increment[0] != 0:
-            self._align_direction = math.copysign(1.0, plan.increment[0])
-        if self._mode is None and self._pending:
-            self._maybe_start_mode(plan, perceived)
         else:
-            self._last_phase = plan.phase
-        mode_intent = self._mode_intent(perceived)
-        in_mode = mode_intent is not None
-        error = np.asarray(plan.increment if mode_intent is None else mode_intent, dtype=float)
-        error = error * (1.0 + p.observation_noise * rng.standard_normal(2))
-        command = p.gain * error
-        command = command + p.motor_noise * math.hypot(*command) * rng.standard_normal(2)
-        gated = clip_to_disc(command).astype(np.float64)
-        self._stick = self._lag * self._stick + (1.0 - self._lag) * gated
-        demonstrated = apply_dead_zone(self._stick, p.dead_zone).astype(np.float32)
-        self._t += 1
-        if float(np.hypot(*(demonstrated - intended))) <= LABEL_TOLERANCE:
-            label = MISTAKE_NONE
-        else:
-            wrong = in_mode or self._wrong_slot is not None
-            label = MISTAKE_OBSTRUCTIVE if wrong else MISTAKE_JITTER
-        return demonstrated, intended, label
+            intent = self.backtrack_intent()
+        return self.mode_step(intent)
+
+    # ------------------------------------------------------------ the stick
+    def _norm(self, command: np.ndarray) -> float:
+        return math.hypot(*command)
+
+    def _gate(self, command: np.ndarray) -> np.ndarray:
+        return clip_to_disc(command)
+
+    def _dead_zone(self, command: np.ndarray, dead_zone: float) -> np.ndarray:
+        return apply_dead_zone(command, dead_zone)
+
+    def _deviation(self, difference: np.ndarray) -> float:
+        return float(np.hypot(*difference))
 
 
 # ---------------------------------------------------------------- datasets
-def run_episode(
-    env: PartExtractionEnv,
-    operator: SimulatedOperator,
-    initial_state: InitialState,
-    rng: np.random.Generator,
-    *,
-    images: bool = True,
-) -> dict[str, Any]:
-    """Let ``operator`` demonstrate once from ``initial_state``; returns per-frame arrays.
-
-    Frames are ``(observation before the step, control)`` pairs; the episode ends on the step
-    that extracts a part or after ``env.max_steps`` steps.
-    """
-    obs, info = env.reset(options={"initial_state": initial_state})
-    operator.reset(obs["state"], rng)
-    states, frames, actions, intended, labels = [], [], [], [], []
-    success = False
-    for _ in range(env.max_steps):
-        u, u_star, label = operator.act(obs["state"])
-        states.append(obs["state"])
-        if images:
-            frames.append(obs["image"])
-        actions.append(u)
-        intended.append(u_star)
-        labels.append(label)
-        obs, _, terminated, truncated, info = env.step(u)
-        if terminated or truncated:
-            success = bool(info["success"])
-            break
-    out: dict[str, Any] = {
-        "state": np.asarray(states, dtype=np.float32),
-        "actions": np.asarray(actions, dtype=np.float32),
-        "intended_actions": np.asarray(intended, dtype=np.float32),
-        "mistake": np.asarray(labels, dtype=np.int8),
-        "success": success,
-        "events": list(operator.events),
-    }
-    if images:
-        out["image"] = np.asarray(frames, dtype=np.uint8)
-    return out
-
-
-def _episode_seed(seed: int, operator: int, episode: int) -> np.random.SeedSequence:
-    return np.random.SeedSequence([int(seed), int(operator), int(episode)])
-
-
-def _simulate_chunk(
-    profile: OperatorProfile,
-    operator_index: int,
-    states: Sequence[tuple[int, InitialState]],
-    image_size: int,
-    images: bool,
-    seed: int,
-) -> list[dict[str, Any]]:
-    """Episodes of one operator; ``states`` are (position in the state list, state) pairs."""
-    env = PartExtractionEnv(image_size=image_size, obs_mode="both" if images else "state")
-    operator = SimulatedOperator(profile)
-    out = []
-    for position, s in states:
-        rng = np.random.default_rng(_episode_seed(seed, operator_index, position))
-        episode = run_episode(env, operator, s, rng, images=images)
-        episode["index"] = s.index if s.index >= 0 else position
-        episode["initial_state"] = s.to_dict()
-        out.append(episode)
-    env.close()
-    return out
-
-
 def simulate_demonstrations(
     n_operators: int = 8,
     n_episodes: int = 60,
@@ -578,106 +465,34 @@ def simulate_demonstrations(
         with their start and end steps).
     """
     profiles = tuple(OPERATOR_PROFILES if profiles is None else profiles)
-    if not 1 <= n_operators <= len(profiles):
-        raise ConfigError(f"n_operators must lie in [1, {len(profiles)}], got {n_operators}")
     if obs_mode not in ("both", "state", "image"):
         raise ConfigError(f"obs_mode must be 'both', 'state' or 'image', got {obs_mode!r}")
-    if states is None:
-        train = initial_states("train")
-        if not 1 <= n_episodes <= len(train):
-            raise ConfigError(
-                f"n_episodes must lie in [1, {len(train)}] (the training initial states), "
-                f"got {n_episodes}"
-            )
-        states = train[:n_episodes]
-    numbered = list(enumerate(states))
-    if not numbered:
-        raise ConfigError("states is empty: give at least one initial state")
+    states = check_simulation(
+        profiles, n_operators, n_episodes, states, lambda: initial_states("train"), "initial state"
+    )
     images = obs_mode in ("both", "image")
-    chunk = 10
-    tasks = [
-        (profiles[k], k, numbered[i : i + chunk])
-        for k in range(n_operators)
-        for i in range(0, len(numbered), chunk)
-    ]
-    total = n_operators * len(numbered)
-    results: list[list[dict[str, Any]]] = []
-    done = 0
-    if n_jobs == 1:
-        for profile, k, part in tasks:
-            episodes = []
-            for s in part:  # one episode at a time, for a finer progress bar
-                episodes.extend(_simulate_chunk(profile, k, [s], image_size, images, seed))
-                done += 1
-                if progress is not None:
-                    progress(done, total)
-            results.append(episodes)
-    else:
-        from joblib import Parallel, delayed
-
-        runner = Parallel(n_jobs=n_jobs, return_as="generator")
-        jobs = (
-            delayed(_simulate_chunk)(profile, k, part, image_size, images, seed)
-            for profile, k, part in tasks
-        )
-        for episodes in runner(jobs):
-            results.append(episodes)
-            done += len(episodes)
-            if progress is not None:
-                progress(done, total)
-    flat = [(task[1], ep) for task, eps in zip(tasks, results) for ep in eps]
-    return _assemble(flat, profiles, image_size, obs_mode, seed)
-
-
-def _assemble(
-    episodes: list[tuple[int, dict[str, Any]]],
-    profiles: Sequence[OperatorProfile],
-    image_size: int,
-    obs_mode: str,
-    seed: int,
-) -> Demonstrations:
-    lengths = np.array([len(ep["actions"]) for _, ep in episodes], dtype=np.int64)
-    state = np.concatenate([ep["state"] for _, ep in episodes])
-    observations: dict[str, np.ndarray] = {}
-    if obs_mode in ("both", "state"):
-        observations["state"] = state
-    if obs_mode in ("both", "image"):
-        observations["image"] = np.concatenate([ep["image"] for _, ep in episodes])
-    meta = [
-        {
-            "operator": profiles[k].name,
-            "index": int(ep["index"]),
-            "success": bool(ep["success"]),
-            "source": "sim",
-            "initial_state": ep["initial_state"],
-            "events": ep["events"],
-        }
-        for k, ep in episodes
-    ]
-    used = sorted({k for k, _ in episodes})
-    return Demonstrations(
-        actions=np.concatenate([ep["actions"] for _, ep in episodes]),
-        episode_ends=np.cumsum(lengths),
-        observations=observations,
-        annotations={
-            "mistake": np.concatenate([ep["mistake"] for _, ep in episodes]),
-            "gripper_xy": state[:, :2].copy(),
-            "intended_actions": np.concatenate([ep["intended_actions"] for _, ep in episodes]),
-        },
-        episode_meta=meta,
+    recording = Recording(
+        make_env=partial(
+            PartExtractionEnv, image_size=image_size, obs_mode="both" if images else "state"
+        ),
+        make_operator=SimulatedOperator,
+        images=images,
+    )
+    episodes = simulate_operators(recording, profiles, n_operators, states, seed, progress, n_jobs)
+    keys = [k for k in ("state", "image") if obs_mode in ("both", k)]
+    return assemble_demonstrations(
+        episodes,
+        profiles,
+        observation_keys=keys,
         control_hz=1.0 / STEP_SECONDS,
-        action_low=-np.ones(2),
-        action_high=np.ones(2),
         action_names=["rotation", "extension"],
-        attrs={
+        task_attrs={
             "env_id": ENV_ID,
             "image_size": int(image_size),
             "state_names": list(STATE_NAMES),
-            "label_names": {"mistake": list(MISTAKE_LABELS)},
-            "generator": "demosift.sim.operators.simulate_demonstrations",
-            "seed": int(seed),
-            "label_tolerance": LABEL_TOLERANCE,
-            "max_steps": MAX_STEPS,
-            "operators": {profiles[k].name: profiles[k].to_dict() for k in used},
         },
+        generator="demosift.sim.operators.simulate_demonstrations",
+        seed=seed,
+        label_tolerance=LABEL_TOLERANCE,
+        max_steps=MAX_STEPS,
     )
