@@ -26,11 +26,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from demosift.errors import DatasetError
 from demosift.sim.part_extraction import (
     EXTENSION_PER_UNIT,
     GRIPPER_HALF_WIDTH,
@@ -41,9 +40,7 @@ from demosift.sim.part_extraction import (
     ROTATION_PER_UNIT,
     STATE_DIM,
 )
-
-if TYPE_CHECKING:
-    from demosift.data.demonstrations import Demonstrations
+from demosift.sim.scripted import ScriptedExpert
 
 PHASES = ("align", "insert", "sweep", "retract")
 SWEEP_SPEED = 3.0
@@ -78,7 +75,7 @@ def clip_to_disc(increment: Sequence[float]) -> np.ndarray:
     return (a / norm if norm > 1.0 else a).astype(np.float32)
 
 
-class PartExtractionExpert:
+class PartExtractionExpert(ScriptedExpert):
     """Scripted oracle for ``demosift/PartExtraction-v0``, acting from the ``state`` vector.
 
     Parameters
@@ -97,6 +94,11 @@ class PartExtractionExpert:
     -----
     Satisfies the cleaning module's ``Expert`` protocol through :meth:`correct`.
     """
+
+    task = "part-extraction"
+    env_id = "demosift/PartExtraction-v0"
+    state_dim = STATE_DIM
+    action_dim = 2
 
     def __init__(
         self,
@@ -173,46 +175,6 @@ class PartExtractionExpert:
         return max(safe, R_LIMITS[0])
 
     # ------------------------------------------------------------ acting
-    def act(self, state: np.ndarray) -> np.ndarray:
-        """The expert's control (2,) float32 in the unit disc for one ``state`` vector."""
-        state = np.asarray(state)
-        if state.shape != (STATE_DIM,):
-            raise ValueError(f"state must have shape ({STATE_DIM},), got {state.shape}")
-        return clip_to_disc(self.plan(state).increment)
-
-    def act_batch(self, states: np.ndarray) -> np.ndarray:
-        """Controls (N, 2) for N state vectors."""
-        states = np.asarray(states)
-        if states.ndim != 2 or states.shape[1] != STATE_DIM:
-            raise ValueError(f"states must have shape (N, {STATE_DIM}), got {states.shape}")
-        out = np.empty((len(states), 2), dtype=np.float32)
-        for i, s in enumerate(states):
-            out[i] = clip_to_disc(self.plan(s).increment)
-        return out
-
-    def correct(self, demos: Demonstrations, rows: Any) -> np.ndarray:
-        """The expert's controls at the given flat frame rows of ``demos`` (len(rows), 2).
-
-        Reads only those rows of ``demos.observations["state"]`` (lazily for an HDF5 file).
-        """
-        if "state" not in demos.observations:
-            raise DatasetError(
-                "the part-extraction expert needs the 'state' observation; this dataset has "
-                f"{sorted(demos.observations)}",
-                path=demos.source,
-            )
-        states = demos.observations["state"]
-        if states.shape[1:] != (STATE_DIM,):
-            raise DatasetError(
-                f"'state' has {states.shape[1:]} values per frame, the part-extraction state "
-                f"has ({STATE_DIM},); was this dataset recorded with demosift/PartExtraction-v0?",
-                path=demos.source,
-                key="state",
-            )
-        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
-        if rows.size == 0:
-            return np.zeros((0, 2), dtype=np.float32)
-        order = np.argsort(rows, kind="stable")
-        values = np.empty((len(rows), STATE_DIM), dtype=np.float64)
-        values[order] = np.asarray(states[rows[order]], dtype=np.float64)
-        return self.act_batch(values)
+    def command(self, plan: Plan) -> np.ndarray:
+        """The control (2,) float32 the expert gives for ``plan``: its increment in the disc."""
+        return clip_to_disc(plan.increment)

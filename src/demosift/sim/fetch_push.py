@@ -56,6 +56,7 @@ import numpy as np
 from gymnasium import spaces
 
 from demosift.errors import ConfigError
+from demosift.sim.starts import check_split, draw_split, resolve_initial_state
 
 ENV_ID = "demosift/FetchPush-v0"
 STEP_SECONDS = 0.04
@@ -197,11 +198,10 @@ def sample_push_state(
 
 @lru_cache(maxsize=16)
 def _initial_states(split: str, seed: int) -> tuple[PushState, ...]:
-    n = {"train": N_TRAIN, "test": N_TEST}[split]
-    stream = {"train": 0, "test": 1}[split]
     # 7 = the FetchPush task's stream, so its states never coincide with another task's draws
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 7, stream]))
-    return tuple(sample_push_state(rng, index=i, split=split) for i in range(n))
+    return draw_split(
+        sample_push_state, split, seed, {"train": N_TRAIN, "test": N_TEST}[split], (7,)
+    )
 
 
 def initial_states(split: str = "train", seed: int = 0) -> list[PushState]:
@@ -210,8 +210,7 @@ def initial_states(split: str = "train", seed: int = 0) -> list[PushState]:
     Train and test come from independent random streams of the same seed, so they never share
     a state. The same ``(split, seed)`` always gives the same list.
     """
-    if split not in ("train", "test"):
-        raise ConfigError(f"split must be 'train' or 'test', got {split!r}")
+    check_split(split)
     return list(_initial_states(split, int(seed)))
 
 
@@ -312,25 +311,13 @@ class FetchPushEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
-        choice = (options or {}).get("initial_state")
-        if choice is None:
-            initial = sample_push_state(self.np_random)
-        elif isinstance(choice, PushState):
-            initial = choice
-        elif isinstance(choice, (int, np.integer)):
-            train = initial_states("train")
-            if not 0 <= int(choice) < len(train):
-                raise ConfigError(
-                    f"initial_state index {choice} outside the {len(train)} training states"
-                )
-            initial = train[int(choice)]
-        elif isinstance(choice, dict):
-            initial = PushState.from_dict(choice)
-        else:
-            raise ConfigError(
-                "options['initial_state'] must be a PushState, its dict or a training-set "
-                f"index, got {type(choice).__name__}"
-            )
+        initial = resolve_initial_state(
+            (options or {}).get("initial_state"),
+            PushState,
+            sample_push_state,
+            self.np_random,
+            lambda: initial_states("train"),
+        )
         fetch = self._fetch
         fetch.reset(seed=int(self.np_random.integers(2**31)))
         # place the block and the goal as FetchPush's own _reset_sim / _sample_goal do

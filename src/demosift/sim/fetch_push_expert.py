@@ -28,11 +28,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from demosift.errors import DatasetError
 from demosift.sim.fetch_push import (
     BLOCK_HALF_SIZE,
     BLOCK_XY,
@@ -42,9 +41,7 @@ from demosift.sim.fetch_push import (
     STATE_DIM,
     TABLE_HEIGHT,
 )
-
-if TYPE_CHECKING:
-    from demosift.data.demonstrations import Demonstrations
+from demosift.sim.scripted import ScriptedExpert
 
 PHASES = ("lift", "approach", "descend", "push")
 BLEND = 0.005
@@ -79,7 +76,7 @@ def clip_to_ball(command: Any) -> np.ndarray:
     return (a / norm if norm > 1.0 else a).astype(np.float32)
 
 
-class FetchPushExpert:
+class FetchPushExpert(ScriptedExpert):
     """Scripted oracle for ``demosift/FetchPush-v0``, acting from the ``state`` vector.
 
     Parameters
@@ -100,6 +97,11 @@ class FetchPushExpert:
     -----
     Satisfies the cleaning module's ``Expert`` protocol through :meth:`correct`.
     """
+
+    task = "FetchPush"
+    env_id = "demosift/FetchPush-v0"
+    state_dim = STATE_DIM
+    action_dim = 3
 
     def __init__(
         self,
@@ -189,50 +191,6 @@ class FetchPushExpert:
     def command(self, plan: PushPlan) -> np.ndarray:
         """The control (3,) float32 the expert gives for ``plan``."""
         return clip_to_ball(self.gain * np.asarray(plan.increment))
-
-    def act(self, state: np.ndarray) -> np.ndarray:
-        """The expert's control (3,) float32 in the unit ball for one ``state`` vector."""
-        state = np.asarray(state)
-        if state.shape != (STATE_DIM,):
-            raise ValueError(f"state must have shape ({STATE_DIM},), got {state.shape}")
-        return self.command(self.plan(state))
-
-    def act_batch(self, states: np.ndarray) -> np.ndarray:
-        """Controls (N, 3) for N state vectors."""
-        states = np.asarray(states)
-        if states.ndim != 2 or states.shape[1] != STATE_DIM:
-            raise ValueError(f"states must have shape (N, {STATE_DIM}), got {states.shape}")
-        out = np.empty((len(states), 3), dtype=np.float32)
-        for i, s in enumerate(states):
-            out[i] = self.command(self.plan(s))
-        return out
-
-    def correct(self, demos: Demonstrations, rows: Any) -> np.ndarray:
-        """The expert's controls at the given flat frame rows of ``demos`` (len(rows), 3).
-
-        Reads only those rows of ``demos.observations["state"]`` (lazily for an HDF5 file).
-        """
-        if "state" not in demos.observations:
-            raise DatasetError(
-                "the FetchPush expert needs the 'state' observation; this dataset has "
-                f"{sorted(demos.observations)}",
-                path=demos.source,
-            )
-        states = demos.observations["state"]
-        if states.shape[1:] != (STATE_DIM,):
-            raise DatasetError(
-                f"'state' has {states.shape[1:]} values per frame, the FetchPush state has "
-                f"({STATE_DIM},); was this dataset recorded with demosift/FetchPush-v0?",
-                path=demos.source,
-                key="state",
-            )
-        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
-        if rows.size == 0:
-            return np.zeros((0, 3), dtype=np.float32)
-        order = np.argsort(rows, kind="stable")
-        values = np.empty((len(rows), STATE_DIM), dtype=np.float64)
-        values[order] = np.asarray(states[rows[order]], dtype=np.float64)
-        return self.act_batch(values)
 
 
 def _ramp(x: float, width: float) -> float:

@@ -54,6 +54,7 @@ from gymnasium import spaces
 
 from demosift.errors import ConfigError
 from demosift.sim.rendering import VIEW, draw_scene, render_scene
+from demosift.sim.starts import check_split, draw_split, resolve_initial_state
 
 # ---------------------------------------------------------------- task constants
 STEP_SECONDS = 0.35
@@ -406,10 +407,7 @@ def _admissible(poses: np.ndarray) -> bool:
 
 @lru_cache(maxsize=16)
 def _initial_states(split: str, seed: int) -> tuple[InitialState, ...]:
-    n = {"train": N_TRAIN, "test": N_TEST}[split]
-    stream = {"train": 0, "test": 1}[split]
-    rng = np.random.default_rng(np.random.SeedSequence([seed, stream]))
-    return tuple(sample_initial_state(rng, index=i, split=split) for i in range(n))
+    return draw_split(sample_initial_state, split, seed, {"train": N_TRAIN, "test": N_TEST}[split])
 
 
 def initial_states(split: str = "train", seed: int = 0) -> list[InitialState]:
@@ -418,8 +416,7 @@ def initial_states(split: str = "train", seed: int = 0) -> list[InitialState]:
     Train and test come from independent random streams of the same seed, so they never share
     a state. The same ``(split, seed)`` always gives the same list.
     """
-    if split not in ("train", "test"):
-        raise ConfigError(f"split must be 'train' or 'test', got {split!r}")
+    check_split(split)
     return list(_initial_states(split, int(seed)))
 
 
@@ -599,25 +596,13 @@ class PartExtractionEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
-        choice = (options or {}).get("initial_state")
-        if choice is None:
-            initial = sample_initial_state(self.np_random)
-        elif isinstance(choice, InitialState):
-            initial = choice
-        elif isinstance(choice, (int, np.integer)):
-            train = initial_states("train")
-            if not 0 <= int(choice) < len(train):
-                raise ConfigError(
-                    f"initial_state index {choice} outside the {len(train)} training states"
-                )
-            initial = train[int(choice)]
-        elif isinstance(choice, dict):
-            initial = InitialState.from_dict(choice)
-        else:
-            raise ConfigError(
-                "options['initial_state'] must be an InitialState, its dict or a training-set "
-                f"index, got {type(choice).__name__}"
-            )
+        initial = resolve_initial_state(
+            (options or {}).get("initial_state"),
+            InitialState,
+            sample_initial_state,
+            self.np_random,
+            lambda: initial_states("train"),
+        )
         self._initial_state = initial
         self._build(initial)
         self._steps = 0
