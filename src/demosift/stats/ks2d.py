@@ -216,33 +216,55 @@ def _merge_orders(xs, offsets, order, a, b, out_vals, out_order):
         k += 1
 
 
+@njit(cache=True, nogil=True)
+def _scratch(offsets):
+    """Work arrays for one pair of the packed samples (sized for the two longest)."""
+    max_len = 0
+    for s in range(offsets.shape[0] - 1):
+        length = offsets[s + 1] - offsets[s]
+        if length > max_len:
+            max_len = length
+    size = 2 * max_len
+    return (
+        np.empty(size),
+        np.empty(size),
+        np.empty(size, np.int64),
+        np.empty(size, np.int64),
+        np.empty(size, np.int64),
+        np.empty(size + 1, np.int64),
+        np.empty(size + 1, np.int64),
+        np.empty(size + 1, np.int64),
+        np.empty(size + 1, np.int64),
+    )
+
+
+@njit(cache=True, nogil=True)
+def _packed_pair(xs, ys, offsets, order_x, order_y, i, j, scratch):
+    """D of packed samples ``i`` and ``j``: pool, merge the sorted orders, sweep."""
+    x, y, ox, oy, ranks, tree1, tree2, cum1, cum2 = scratch
+    n = offsets[i + 1] - offsets[i] + offsets[j + 1] - offsets[j]
+    _merge_orders(xs, offsets, order_x, i, j, x, ox)
+    _merge_orders(ys, offsets, order_y, i, j, y, oy)
+    d1, d2 = _pair_maxima(
+        x[:n], y[:n], offsets[i + 1] - offsets[i], ox[:n], oy[:n],
+        ranks, tree1, tree2, cum1, cum2,
+    )  # fmt: skip
+    return 0.5 * (d1 + d2)
+
+
 @njit(cache=True, parallel=True)
 def _all_pairs(xs, ys, offsets, order_x, order_y, n_chunks):
     """D for every pair i < j of the samples packed in ``xs, ys`` (rows ``offsets[i]:[i+1]``)."""
     n_samples = offsets.shape[0] - 1
     n_pairs = n_samples * (n_samples - 1) // 2
     out = np.zeros((n_samples, n_samples))
-    max_len = 0
-    for s in range(n_samples):
-        length = offsets[s + 1] - offsets[s]
-        if length > max_len:
-            max_len = length
-    size = 2 * max_len
     chunk = (n_pairs + n_chunks - 1) // n_chunks
     for c in prange(n_chunks):
         start = c * chunk
         stop = min(n_pairs, start + chunk)
         if start >= stop:
             continue
-        x = np.empty(size)
-        y = np.empty(size)
-        ox = np.empty(size, np.int64)
-        oy = np.empty(size, np.int64)
-        ranks = np.empty(size, np.int64)
-        tree1 = np.empty(size + 1, np.int64)
-        tree2 = np.empty(size + 1, np.int64)
-        cum1 = np.empty(size + 1, np.int64)
-        cum2 = np.empty(size + 1, np.int64)
+        scratch = _scratch(offsets)
         # flat pair index -> (i, j), row-major over the upper triangle
         i = 0
         rest = start
@@ -251,22 +273,7 @@ def _all_pairs(xs, ys, offsets, order_x, order_y, n_chunks):
             i += 1
         j = i + 1 + rest
         for _ in range(start, stop):
-            n = offsets[i + 1] - offsets[i] + offsets[j + 1] - offsets[j]
-            _merge_orders(xs, offsets, order_x, i, j, x, ox)
-            _merge_orders(ys, offsets, order_y, i, j, y, oy)
-            d1, d2 = _pair_maxima(
-                x[:n],
-                y[:n],
-                offsets[i + 1] - offsets[i],
-                ox[:n],
-                oy[:n],
-                ranks,
-                tree1,
-                tree2,
-                cum1,
-                cum2,
-            )
-            d = 0.5 * (d1 + d2)
+            d = _packed_pair(xs, ys, offsets, order_x, order_y, i, j, scratch)
             out[i, j] = d
             out[j, i] = d
             j += 1
@@ -281,43 +288,20 @@ def _listed_pairs(xs, ys, offsets, order_x, order_y, first, second, n_chunks):
     """D for the listed pairs ``(first[k], second[k])`` (the same arithmetic as ``_all_pairs``).
 
     Added for sparse comparison graphs (:mod:`demosift.stats.ks_graph`): one pair's D is
-    bit-identical to the one :func:`_all_pairs` computes for it.
+    bit-identical to the one :func:`_all_pairs` computes for it (both call
+    :func:`_packed_pair`).
     """
     n_pairs = first.shape[0]
     out = np.zeros(n_pairs)
-    n_samples = offsets.shape[0] - 1
-    max_len = 0
-    for s in range(n_samples):
-        length = offsets[s + 1] - offsets[s]
-        if length > max_len:
-            max_len = length
-    size = 2 * max_len
     chunk = (n_pairs + n_chunks - 1) // n_chunks
     for c in prange(n_chunks):
         start = c * chunk
         stop = min(n_pairs, start + chunk)
         if start >= stop:
             continue
-        x = np.empty(size)
-        y = np.empty(size)
-        ox = np.empty(size, np.int64)
-        oy = np.empty(size, np.int64)
-        ranks = np.empty(size, np.int64)
-        tree1 = np.empty(size + 1, np.int64)
-        tree2 = np.empty(size + 1, np.int64)
-        cum1 = np.empty(size + 1, np.int64)
-        cum2 = np.empty(size + 1, np.int64)
+        scratch = _scratch(offsets)
         for k in range(start, stop):
-            i = first[k]
-            j = second[k]
-            n = offsets[i + 1] - offsets[i] + offsets[j + 1] - offsets[j]
-            _merge_orders(xs, offsets, order_x, i, j, x, ox)
-            _merge_orders(ys, offsets, order_y, i, j, y, oy)
-            d1, d2 = _pair_maxima(
-                x[:n], y[:n], offsets[i + 1] - offsets[i], ox[:n], oy[:n],
-                ranks, tree1, tree2, cum1, cum2,
-            )  # fmt: skip
-            out[k] = 0.5 * (d1 + d2)
+            out[k] = _packed_pair(xs, ys, offsets, order_x, order_y, first[k], second[k], scratch)
     return out
 
 
