@@ -24,22 +24,7 @@ import time
 
 import numpy as np
 
-
-def _steps_per_second(make, seconds: float, seed: int = 0) -> float:
-    env, sample = make()
-    env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    n, start = 0, time.perf_counter()
-    while True:
-        _, _, terminated, truncated, _ = env.step(sample(rng))
-        n += 1
-        if terminated or truncated:
-            env.reset()
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds:
-            break
-    env.close()
-    return n / elapsed
+from sim_rates import steps_per_second
 
 
 def _bare():
@@ -104,7 +89,7 @@ def main() -> None:
     speeds: dict[str, list[float]] = {name: [] for name in makers}
     for r in range(args.rounds):
         for name, make in makers.items():
-            speeds[name].append(_steps_per_second(make, args.seconds, seed=r))
+            speeds[name].append(steps_per_second(make, args.seconds, seed=r))
     medians = {k: statistics.median(v) for k, v in speeds.items()}
     out["steps_per_second"] = medians
     out["ratio_ours_to_bare"] = medians["ours"] / medians["bare FetchPush-v4"]

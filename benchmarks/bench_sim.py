@@ -33,22 +33,7 @@ import time
 
 import numpy as np
 
-
-def _steps_per_second(make, seconds: float, seed: int = 0) -> float:
-    env, sample = make()
-    env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    n, start = 0, time.perf_counter()
-    while True:
-        _, _, terminated, truncated, _ = env.step(sample(rng))
-        n += 1
-        if terminated or truncated:
-            env.reset()
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds:
-            break
-    env.close()
-    return n / elapsed
+from sim_rates import steps_per_second
 
 
 def _ours(obs_mode: str, size: int):
@@ -87,18 +72,16 @@ def _pusht_in_child(python: str, obs_type: str, seconds: float) -> float:
 def bench_steps(args) -> None:
     print("\n## 1. Steps per second, one process (random actions, resets included)\n")
     configs = {
-        "ours state": lambda: _steps_per_second(_ours("state", 64), args.seconds),
-        "ours 64x64 image+state": lambda: _steps_per_second(_ours("both", 64), args.seconds),
-        "ours 96x96 image+state": lambda: _steps_per_second(_ours("both", 96), args.seconds),
+        "ours state": lambda: steps_per_second(_ours("state", 64), args.seconds),
+        "ours 64x64 image+state": lambda: steps_per_second(_ours("both", 64), args.seconds),
+        "ours 96x96 image+state": lambda: steps_per_second(_ours("both", 96), args.seconds),
     }
     pusht_note = ""
     try:
         import gym_pusht  # noqa: F401
 
-        configs["gym-pusht state"] = lambda: _steps_per_second(_pusht("state"), args.seconds)
-        configs["gym-pusht 96x96 pixels"] = lambda: _steps_per_second(
-            _pusht("pixels"), args.seconds
-        )
+        configs["gym-pusht state"] = lambda: steps_per_second(_pusht("state"), args.seconds)
+        configs["gym-pusht 96x96 pixels"] = lambda: steps_per_second(_pusht("pixels"), args.seconds)
         pusht_note = "gym-pusht in-process"
     except ImportError as exc:
         if args.pusht_python:
@@ -248,7 +231,7 @@ def main() -> None:
     parser.add_argument("--worker", choices=["state", "pixels"], help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:  # child process: one gym-pusht measurement, JSON on stdout
-        rate = _steps_per_second(_pusht(args.worker), args.seconds)
+        rate = steps_per_second(_pusht(args.worker), args.seconds)
         print(json.dumps({"steps_per_second": rate}))
         return
     print("# bench_sim")

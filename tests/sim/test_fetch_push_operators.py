@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from sim_digest import dataset_digest
 
 pytest.importorskip(
     "gymnasium_robotics", reason="the FetchPush task needs the [fetch] extra (gymnasium-robotics)"
@@ -130,26 +131,28 @@ def test_cli_oracle_answers_with_the_fetch_expert(tmp_path):
     )
 
 
-def _digest(demos) -> str:
-    import hashlib
-    import json
-
-    h = hashlib.sha256()
-    arrays = [demos.actions, demos.episode_ends, demos.observations["state"]]
-    arrays += [demos.annotations[k] for k in sorted(demos.annotations)]
-    for a in arrays:
-        h.update(np.ascontiguousarray(a).tobytes())
-    h.update(json.dumps(demos.episode_meta, sort_keys=True, default=str).encode())
-    h.update(json.dumps(demos.attrs, sort_keys=True, default=str).encode())
-    return h.hexdigest()
-
-
 def test_the_default_operators_data_are_bit_identical_to_before_the_bad_episode_mode():
     # recorded with the code before p_wrong_goal existed (main at 634cc1d): the off-by-default
     # mode draws nothing and writes nothing, so every existing dataset stays as it was
     demos = simulate_push_demonstrations(n_operators=8, n_episodes=1, seed=3)
-    assert _digest(demos) == "f9ad26b3b0084f64971e2c335c7c7d337e7e38811e191a82a3e67c7fac1a1775"
+    assert (
+        dataset_digest(demos) == "f9ad26b3b0084f64971e2c335c7c7d337e7e38811e191a82a3e67c7fac1a1775"
+    )
     assert all("p_wrong_goal" not in p for p in demos.attrs["operators"].values())
+
+
+def test_misread_goal_data_are_bit_identical_to_before_the_shared_operator():
+    # recorded with the code before demosift.sim.teleop (main at 448f620): both simulators'
+    # operators now share its steering loop, and the data, bad episodes included, stay as they were
+    from demosift.sim.fetch_push_operators import with_wrong_goal
+
+    demos = simulate_push_demonstrations(
+        n_operators=4, n_episodes=2, seed=6, profiles=with_wrong_goal(PUSH_OPERATOR_PROFILES, 0.5)
+    )
+    assert (
+        dataset_digest(demos) == "f0dcbac0021d99e38f93a19aabf7677dbb98eedf23802b23eec198ffdb12f2f6"
+    )
+    assert any(e["mode"] == "wrong_goal" for m in demos.episode_meta for e in m["events"])
 
 
 def test_a_misread_goal_makes_the_whole_episode_wrong():

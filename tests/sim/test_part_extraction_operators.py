@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from sim_digest import dataset_digest
 
 from demosift.data.io import load
 from demosift.data.labels import MISTAKE_LABELS, MISTAKE_NONE, MISTAKE_OBSTRUCTIVE
@@ -173,26 +174,32 @@ def test_more_episodes_leave_the_first_ones_unchanged_and_custom_states_work():
     assert set(custom.observations) == {"image"} and "gripper_xy" in custom.annotations
 
 
-def _digest(demos) -> str:
-    import hashlib
-    import json
-
-    h = hashlib.sha256()
-    arrays = [demos.actions, demos.episode_ends, demos.observations["state"]]
-    arrays += [demos.annotations[k] for k in sorted(demos.annotations)]
-    for a in arrays:
-        h.update(np.ascontiguousarray(a).tobytes())
-    h.update(json.dumps(demos.episode_meta, sort_keys=True, default=str).encode())
-    h.update(json.dumps(demos.attrs, sort_keys=True, default=str).encode())
-    return h.hexdigest()
-
-
 def test_the_default_operators_data_are_bit_identical_to_before_the_bad_episode_mode():
     # recorded with the code before p_wrong_goal existed (main at 634cc1d): the off-by-default
     # mode draws nothing and writes nothing, so every existing dataset stays as it was
     demos = simulate_demonstrations(n_operators=8, n_episodes=2, obs_mode="state", seed=3)
-    assert _digest(demos) == "f3dcfa0aa9afefee368633fed6a408db5aafeb0a03ebbee8217daafd0c0ea31a"
+    assert (
+        dataset_digest(demos) == "f3dcfa0aa9afefee368633fed6a408db5aafeb0a03ebbee8217daafd0c0ea31a"
+    )
     assert all("p_wrong_goal" not in p for p in demos.attrs["operators"].values())
+
+
+def test_misread_goal_data_are_bit_identical_to_before_the_shared_operator():
+    # recorded with the code before demosift.sim.teleop (main at 448f620): both simulators'
+    # operators now share its steering loop, and the data, bad episodes included, stay as they were
+    from demosift.sim.operators import with_wrong_goal
+
+    demos = simulate_demonstrations(
+        n_operators=4,
+        n_episodes=3,
+        obs_mode="state",
+        seed=6,
+        profiles=with_wrong_goal(OPERATOR_PROFILES, 0.5),
+    )
+    assert (
+        dataset_digest(demos) == "62a056b79e06fe9b84f4434987aa897eb9cb98d70c355cbf53dd29d07e0dd246"
+    )
+    assert any(e["mode"] == "wrong_goal" for m in demos.episode_meta for e in m["events"])
 
 
 def test_a_misread_goal_makes_the_whole_episode_wrong():
