@@ -118,9 +118,9 @@ from demosift.sim.fetch_push import (
 from demosift.sim.fetch_push_expert import FetchPushExpert, clip_to_ball
 from demosift.sim.teleop import (
     ErrorMode,
-    ProfileFields,
     Recording,
     SimulatedOperatorBase,
+    SteeringProfile,
     assemble_demonstrations,
     check_simulation,
     run_episode,
@@ -138,7 +138,7 @@ HISTORY_SECONDS = 0.6
 
 
 @dataclass(frozen=True)
-class PushOperatorProfile(ProfileFields):
+class PushOperatorProfile(SteeringProfile):
     """One simulated person: steering parameters and error-mode rates.
 
     Attributes
@@ -171,13 +171,8 @@ class PushOperatorProfile(ProfileFields):
         :func:`with_wrong_goal`).
     """
 
-    name: str
-    description: str
-    gain: float
-    delay: float
-    neuromotor_lag: float
-    observation_noise: float
-    motor_noise: float
+    # name, description, gain, delay, neuromotor_lag, observation_noise, motor_noise: the
+    # fields of SteeringProfile, first and in that order
     p_overshoot_approach: float
     p_early_descend: float
     p_misdirected_push: float
@@ -190,8 +185,7 @@ class PushOperatorProfile(ProfileFields):
     p_wrong_goal: float = 0.0
 
     def __post_init__(self) -> None:
-        if not 0 < self.gain < 3:
-            raise ConfigError(f"{self.name}: gain must lie in (0, 3), got {self.gain}")
+        super().__post_init__()
         if not 0 <= self.delay < HISTORY_SECONDS - 2 * STEP_SECONDS:
             raise ConfigError(f"{self.name}: delay must lie in [0, 0.5) s, got {self.delay}")
         if not self.neuromotor_lag > 0:

@@ -118,9 +118,9 @@ from demosift.sim.part_extraction import (
 )
 from demosift.sim.teleop import (
     ErrorMode,
-    ProfileFields,
     Recording,
     SimulatedOperatorBase,
+    SteeringProfile,
     assemble_demonstrations,
     check_simulation,
     simulate_operators,
@@ -137,7 +137,7 @@ ERROR_MODES = ("overshoot_extension", "overshoot_rotation", "early_sweep", "back
 
 
 @dataclass(frozen=True)
-class OperatorProfile(ProfileFields):
+class OperatorProfile(SteeringProfile):
     """One simulated person: steering parameters and error-mode rates.
 
     Attributes
@@ -167,13 +167,8 @@ class OperatorProfile(ProfileFields):
         (a bad episode; default 0: see the module docstring).
     """
 
-    name: str
-    description: str
-    gain: float
-    delay: float
-    neuromotor_lag: float
-    observation_noise: float
-    motor_noise: float
+    # name, description, gain, delay, neuromotor_lag, observation_noise, motor_noise: the
+    # fields of SteeringProfile, first and in that order
     p_overshoot_extension: float
     p_overshoot_rotation: float
     p_early_sweep: float
@@ -187,8 +182,7 @@ class OperatorProfile(ProfileFields):
     p_wrong_goal: float = 0.0
 
     def __post_init__(self) -> None:
-        if not 0 < self.gain < 3:
-            raise ConfigError(f"{self.name}: gain must lie in (0, 3), got {self.gain}")
+        super().__post_init__()
         if not 0 <= self.delay < 2 * STEP_SECONDS:
             raise ConfigError(f"{self.name}: delay must lie in [0, 0.7) s, got {self.delay}")
         for key in ("p_overshoot_extension", "p_overshoot_rotation", "p_early_sweep"):

@@ -5,7 +5,7 @@ Each task models its own person (:mod:`demosift.sim.operators` for part extracti
 make and when, and their device. This module holds what is the same for every task, so that a
 change to the human model reaches both simulators at once:
 
-- :class:`ProfileFields`: the methods of an operator profile (``mode_probability``, ``to_dict``);
+- :class:`SteeringProfile`: the fields, checks and methods every operator profile starts with;
 - :class:`ErrorMode` and :meth:`SimulatedOperatorBase.mode_step`: an active misaligned intention
   and its bookkeeping (a backtrack's wrong move, then the same moves undone in reverse order);
 - :class:`SimulatedOperatorBase`: one step of the crossover-model operator (perceive late, plan,
@@ -37,8 +37,38 @@ from demosift.errors import ConfigError
 CHUNK_EPISODES = 10
 
 
-class ProfileFields:
-    """Methods of an operator profile (a frozen dataclass with ``p_<mode>`` probabilities)."""
+@dataclass(frozen=True)
+class SteeringProfile:
+    """What every task's operator profile starts with: who, and how they steer.
+
+    A task's profile (a frozen dataclass too) adds its error modes' probabilities
+    ``p_<mode>``, their sizes, the device's ``dead_zone`` and ``p_wrong_goal``.
+
+    Attributes
+    ----------
+    name, description
+        Identifier (``op0``..) and a one-line portrait.
+    gain
+        Loop gain, in (0, 3) (the task says relative to what).
+    delay
+        Effective reaction delay in seconds.
+    neuromotor_lag
+        Time constant ``T_N`` of the hand's first-order lag, seconds.
+    observation_noise, motor_noise
+        Remnant noise standard deviations as fractions of the perceived error / the command.
+    """
+
+    name: str
+    description: str
+    gain: float
+    delay: float
+    neuromotor_lag: float
+    observation_noise: float
+    motor_noise: float
+
+    def __post_init__(self) -> None:
+        if not 0 < self.gain < 3:
+            raise ConfigError(f"{self.name}: gain must lie in (0, 3), got {self.gain}")
 
     def mode_probability(self, mode: str) -> float:
         """Probability per episode of error mode ``mode``."""
@@ -46,10 +76,9 @@ class ProfileFields:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able fields (tuples as lists); ``p_wrong_goal`` only when it is on."""
-        fields = asdict(self)  # type: ignore[call-overload]
-        out = {k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()}
-        if not out["p_wrong_goal"]:  # off: the datasets' metadata stay as they were before it
-            del out["p_wrong_goal"]
+        out = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        if not out.get("p_wrong_goal"):  # off: the datasets' metadata stay as they were
+            out.pop("p_wrong_goal", None)
         return out
 
 
