@@ -354,6 +354,16 @@ class GroupSets:
             }
         )
 
+    def summary(self) -> dict[str, int]:
+        """The report's summary: episodes, kept, removed, candidate sets, groups."""
+        return {
+            "episodes": len(self.set_id),
+            "kept": int(self.kept.sum()),
+            "removed": int((~self.kept).sum()),
+            "candidate_sets": len(self.all_sets),
+            "groups": len(self.group_info),
+        }
+
 
 # ------------------------------------------------------------------------------ the method
 class CoherenceFilter(CleaningMethod):
@@ -629,7 +639,7 @@ class CoherenceFilter(CleaningMethod):
             "mean 2-D KS D to the other episodes of the group (higher = less coherent)",
             set_rule=self.set_rule,
         )
-        set_id, kept, all_sets = found.set_id, found.kept, found.all_sets
+        set_id, kept = found.set_id, found.kept
         report = IssueReport(
             method=self.name,
             level="episode",
@@ -645,13 +655,7 @@ class CoherenceFilter(CleaningMethod):
                 "robust_z": z,
                 "coherent_share": share,
             },
-            summary={
-                "episodes": n,
-                "kept": int(kept.sum()),
-                "removed": int((~kept).sum()),
-                "candidate_sets": len(all_sets),
-                "groups": len(groups),
-            },
+            summary=found.summary(),
         )
         return report
 

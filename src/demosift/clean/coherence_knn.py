@@ -73,7 +73,7 @@ def score_knn(method: Any, demos: Any, backend: Any = None) -> IssueReport:
             found, "mean 2-D KS D over the episode's tested pairs (higher = less coherent)"
         ),
     }
-    set_id, kept, all_sets = found.set_id, found.kept, found.all_sets
+    set_id, kept = found.set_id, found.kept
     return IssueReport(
         method=method.name,
         level="episode",
@@ -89,12 +89,5 @@ def score_knn(method: Any, demos: Any, backend: Any = None) -> IssueReport:
             "candidate_set": set_id,
             "degree": degree,
         },
-        summary={
-            "episodes": n,
-            "kept": int(kept.sum()),
-            "removed": int((~kept).sum()),
-            "candidate_sets": len(all_sets),
-            "groups": len(groups),
-            "pairs_tested": int(len(first)),
-        },
+        summary={**found.summary(), "pairs_tested": int(len(first))},
     )
