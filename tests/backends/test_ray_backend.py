@@ -108,7 +108,7 @@ def test_opened_backend_leaves_a_given_backend_open():
         pass
 
 
-def test_a_ray_backend_made_from_a_name_is_shut_down(request, monkeypatch):
+def test_a_ray_backend_made_from_a_name_is_shut_down(request, monkeypatch, tmp_path):
     """``backend="ray"`` starts a Ray instance for the call and shuts it down on return."""
     if not inside_private_netns():
         rerun_in_private_netns(request.node.nodeid)
@@ -142,5 +142,14 @@ def test_a_ray_backend_made_from_a_name_is_shut_down(request, monkeypatch):
         assert not ray.is_initialized()
         np.testing.assert_array_equal(there.scores, here.scores)
         assert there.info["candidate_sets"] == here.info["candidate_sets"]
+        # the command line: one backend for the command, closed when it ends
+        from demosift.cli import main
+
+        path = demos.save(tmp_path / "demos.h5")
+        args = ["--folds", "2", "--iterations", "20", "--backend", "ray"]
+        with pytest.raises(SystemExit) as exit_info:
+            main(["score", str(path), "-o", str(tmp_path / "scores.h5"), *args])
+        assert exit_info.value.code == 0
+        assert not ray.is_initialized()
     finally:
         ray.shutdown()

@@ -226,8 +226,9 @@ def score(
 
     check_output(data, output, overwrite)
     demos = with_control_hz(load(data), control_hz)
-    with progress_bar("training fold policies") as progress:
-        report = scoring.method(progress=progress, **execution.method_arguments()).score(demos)
+    run = execution.method_arguments()  # its backend closes at the end (a Ray it started)
+    with run["backend"], progress_bar("training fold policies") as progress:
+        report = scoring.method(progress=progress, **run).score(demos)
     report.save(output)
     _print_and_plot([report], plots)
     console.print(f"wrote {output}")
@@ -327,15 +328,14 @@ def clean(
         expert = None
         if treatment.corrections is not None or treatment.oracle:
             expert = treatment._expert(demos)
-        method = autoclean.method(
-            scoring, expert, gaps=treatment.gaps, **execution.method_arguments()
-        )
+        run = execution.method_arguments()  # one backend for every step, closed at the end
+        method = autoclean.method(scoring, expert, gaps=treatment.gaps, **run)
         steps: list[Any] = [method]
         if trim_idle:
             steps.insert(0, idle.method())
         if jitter_correct:
             steps.append(jitter.method())
-        with progress_bar("training fold policies") as progress:
+        with run["backend"], progress_bar("training fold policies") as progress:
             method.progress = progress
             result = Pipeline(steps).clean(demos)
         result.demos.save(output, overwrite=overwrite)
@@ -370,11 +370,13 @@ def clean(
         treatment.check()
     demos = with_control_hz(load(data), control_hz)
     saved = None if scores is None or not lcc else IssueReport.load(scores)
-    with progress_bar("training fold policies", enabled=lcc and saved is None) as progress:
+    run = execution.method_arguments()  # one backend for every step, closed at the end
+    bar = progress_bar("training fold policies", enabled=lcc and saved is None)
+    with run["backend"], bar as progress:
         steps: list[Any] = []
         if lcc:
             changes: dict[str, Any] = dict(
-                treatment.method_arguments(demos), progress=progress, **execution.method_arguments()
+                treatment.method_arguments(demos), progress=progress, **run
             )
             if saved is not None and scoring.threshold is None:
                 # No rule given: keep the scores file's own flags (the frames reviewed).
@@ -388,7 +390,7 @@ def clean(
         if jitter_targeted:
             steps.insert(0 if jitter_first else len(steps), targeted.method())
         if cbf:
-            steps.insert(0, coherence.method(backend=execution.make_backend()))
+            steps.insert(0, coherence.method(backend=run["backend"]))
         if trim_idle:
             steps.insert(0, idle.method())
 
