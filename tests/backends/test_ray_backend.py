@@ -108,6 +108,11 @@ def test_opened_backend_leaves_a_given_backend_open():
         pass
 
 
+def _planted_samples() -> list[np.ndarray]:
+    rng = np.random.default_rng(3)
+    return [rng.normal(size=(25, 2)) + (k % 3) for k in range(40)]
+
+
 def test_a_ray_backend_made_from_a_name_is_shut_down(request, monkeypatch, tmp_path):
     """``backend="ray"`` starts a Ray instance for the call and shuts it down on return."""
     if not inside_private_netns():
@@ -115,12 +120,11 @@ def test_a_ray_backend_made_from_a_name_is_shut_down(request, monkeypatch, tmp_p
         return
     import ray
 
-    from demosift.stats.ks_graph import episode_embedding, knn_coherence_graph, knn_pairs
+    from demosift.cli import main
+    from demosift.stats.ks_graph import episode_embedding, knn_pairs
 
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
-    rng = np.random.default_rng(3)
-    samples = [rng.normal(size=(25, 2)) + (k % 3) for k in range(40)]
-    embedding = episode_embedding(samples)
+    embedding = episode_embedding(_planted_samples())
     local_pairs = knn_pairs(embedding, 4)
     assert not ray.is_initialized()
     try:
@@ -128,13 +132,36 @@ def test_a_ray_backend_made_from_a_name_is_shut_down(request, monkeypatch, tmp_p
         assert not ray.is_initialized()  # the instance it started is gone
         for a, b in zip(ray_pairs, local_pairs):
             np.testing.assert_array_equal(a, b)
-        # one instance for every stage (random pairs, neighbours, tests), shut down at the end
+        # the command line: one backend for the command, closed when it ends
+        demos = make_demos(16, (15, 20), n_operators=2, seed=2)
+        path = demos.save(tmp_path / "demos.h5")
+        args = ["--folds", "2", "--iterations", "20", "--backend", "ray"]
+        with pytest.raises(SystemExit) as exit_info:
+            main(["score", str(path), "-o", str(tmp_path / "scores.h5"), *args])
+        assert exit_info.value.code == 0
+        assert not ray.is_initialized()
+    finally:
+        ray.shutdown()
+
+
+@pytest.mark.slow
+def test_the_sparse_graph_and_the_filter_open_one_ray_backend_and_close_it(request, monkeypatch):
+    """Every stage of the graph, every group of the filter: one instance, shut down at the end."""
+    if not inside_private_netns():
+        rerun_in_private_netns(request.node.nodeid)
+        return
+    import ray
+
+    from demosift.stats.ks_graph import knn_coherence_graph
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    samples = _planted_samples()
+    try:
         local_graph = knn_coherence_graph(samples, n_neighbors=4, threshold_pairs=200)
         ray_graph = knn_coherence_graph(samples, n_neighbors=4, threshold_pairs=200, backend="ray")
         assert not ray.is_initialized()
         assert ray_graph.sets == local_graph.sets
         np.testing.assert_array_equal(ray_graph.statistic, local_graph.statistic)
-        # the filter opens one for all its groups
         demos = make_demos(16, (15, 20), n_operators=2, outlier_fraction=0.1, seed=2)
         params = dict(n_jobs=1, graph="knn", n_neighbors=3, group_by="operator")
         here = CoherenceFilter(**params).score(demos)
@@ -142,14 +169,5 @@ def test_a_ray_backend_made_from_a_name_is_shut_down(request, monkeypatch, tmp_p
         assert not ray.is_initialized()
         np.testing.assert_array_equal(there.scores, here.scores)
         assert there.info["candidate_sets"] == here.info["candidate_sets"]
-        # the command line: one backend for the command, closed when it ends
-        from demosift.cli import main
-
-        path = demos.save(tmp_path / "demos.h5")
-        args = ["--folds", "2", "--iterations", "20", "--backend", "ray"]
-        with pytest.raises(SystemExit) as exit_info:
-            main(["score", str(path), "-o", str(tmp_path / "scores.h5"), *args])
-        assert exit_info.value.code == 0
-        assert not ray.is_initialized()
     finally:
         ray.shutdown()
