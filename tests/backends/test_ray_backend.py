@@ -171,3 +171,34 @@ def test_the_sparse_graph_and_the_filter_open_one_ray_backend_and_close_it(reque
         assert there.info["candidate_sets"] == here.info["candidate_sets"]
     finally:
         ray.shutdown()
+
+
+@pytest.mark.slow
+def test_auto_clean_on_ray_starts_one_instance_for_every_round_and_closes_it(
+    request, monkeypatch, tmp_path
+):
+    """``AutoClean(backend="ray")``: the local rounds' result, one Ray start, shut down after."""
+    if not inside_private_netns():
+        rerun_in_private_netns(request.node.nodeid)
+        return
+    import ray
+
+    from demosift.clean.auto import AutoClean
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    made = make_demos(12, (15, 20), outlier_fraction=0.2, n_operators=2, seed=4)
+    demos = load(made.save(tmp_path / "demos.h5"))  # Ray workers read the file
+    settings = dict(n_folds=2, max_rounds=2, train_kwargs={"iterations": 20}, seed=1)
+    local = AutoClean(**settings).clean(demos)
+    starts = []
+    real_init = ray.init
+    monkeypatch.setattr(ray, "init", lambda *a, **k: starts.append(1) or real_init(*a, **k))
+    try:
+        on_ray = AutoClean(backend="ray", **settings).clean(demos)
+        assert not ray.is_initialized()
+        assert len(starts) == 1  # every round scored on the same instance
+        np.testing.assert_array_equal(on_ray.demos.frame_ids, local.demos.frame_ids)
+        np.testing.assert_array_equal(on_ray.demos.actions, local.demos.actions)
+        assert on_ray.reports[-1].info["rounds"] == local.reports[-1].info["rounds"]
+    finally:
+        ray.shutdown()

@@ -59,8 +59,11 @@ input's ``frame_ids``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -266,7 +269,7 @@ class AutoClean(CleaningMethod):
             seed=self.seed,
             n_jobs=self.n_jobs,
             progress=self.progress if round_index is None else self._round_progress(round_index),
-            backend=self.backend,
+            backend=getattr(self, "_open_backend", None) or self.backend,
             device=self.device,
         )
 
@@ -304,6 +307,22 @@ class AutoClean(CleaningMethod):
             file, or scores pooled over a larger dataset); later rounds rescore.
         """
         self._check()
+        if isinstance(self.backend, str) and self.backend == "local":
+            return self._clean(demos, first_report)
+        from demosift.backends import opened_backend
+
+        # one backend (one Ray instance) for every round's scoring, closed when made from a name;
+        # workers read each round's data from a file, so rounds after the first are written to a
+        # scratch folder beside the input (the storage every node already reads), removed after
+        with opened_backend(self.backend) as backend, _scratch_folder(demos) as scratch:
+            self._open_backend, self._scratch = backend, scratch
+            try:
+                return self._clean(demos, first_report)
+            finally:
+                self._open_backend = self._scratch = None
+
+    def _clean(self, demos: Demonstrations, first_report: IssueReport | None) -> CleaningResult:
+        """:meth:`clean`'s rounds (the backend, when not local, already open)."""
         self._progress_unit: int | None = None  # one round's work, learned from its scoring
         self._budget_limited = False  # whether the budget ever stopped a question
         n = demos.n_frames
@@ -329,6 +348,8 @@ class AutoClean(CleaningMethod):
             if r == 0 and first_report is not None:
                 report = first_report
             else:
+                if r > 0 and getattr(self, "_scratch", None) is not None:
+                    current = _reloaded(current, self._scratch / f"round{r + 1}.h5")
                 report = self._scorer(r).score(current)
             rows_in = demos.rows_of(current.frame_ids)  # stable ids -> the input's rows
             scores = np.asarray(report.scores, dtype=np.float64)
@@ -759,6 +780,26 @@ class AutoClean(CleaningMethod):
             },
             segments=seg,
         )
+
+
+@contextmanager
+def _scratch_folder(demos: Demonstrations) -> Iterator[Path]:
+    """A temporary folder beside ``demos``' file (else the system's), removed on exit."""
+    parent = Path(demos.source).resolve().parent if demos.source else None
+    try:
+        folder = tempfile.TemporaryDirectory(prefix=".demosift-auto-rounds-", dir=parent)
+    except OSError:  # a read-only input folder: a single-node cluster still sees /tmp
+        folder = tempfile.TemporaryDirectory(prefix="demosift-auto-rounds-")
+    with folder as path:
+        yield Path(path)
+
+
+def _reloaded(demos: Demonstrations, path: Path) -> Demonstrations:
+    """``demos`` saved to ``path`` and loaded back, so distributed workers can read it."""
+    from demosift.data.io import load
+
+    demos.save(path)
+    return load(path)
 
 
 # ------------------------------------------------------------------------------ configuration

@@ -60,11 +60,22 @@ def run_chuck2017(
         function of its arguments, so every backend gives the same results; on Ray each job's
         operator dataset and scores travel with the task (one operator, not the dataset).
     """
+    from demosift.backends import opened_backend
+
+    if isinstance(backend, str) and backend == "local":
+        return _run(config, cache_dir, progress, None)
+    with opened_backend(backend) as runner:  # a backend made from a name is closed at the end
+        return _run(config, cache_dir, progress, runner)
+
+
+def _run(
+    config: Chuck2017Config,
+    cache_dir: str | Path | None,
+    progress: Progress | None,
+    runner: Any,
+) -> Chuck2017Results:
+    """:func:`run_chuck2017`'s work; ``runner`` is an open backend, or None for joblib."""
     from joblib import Parallel, delayed
-
-    from demosift.backends import get_backend
-
-    runner = None if backend == "local" else get_backend(backend)
 
     start = time.perf_counter()
     cache = JobCache(cache_dir, config.fingerprint(), config.to_dict())
