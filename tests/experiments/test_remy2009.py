@@ -172,3 +172,32 @@ def test_axis_nets_tolerance_zeroes_small_errors():
     tight = AxisNets(epochs=8, tolerances=(0.0,), seed=0)
     # with a 0.5 error limit almost every sample is "learnt" and barely moves the weights
     assert np.mean(loose.fit(demos).mse) > np.mean(tight.fit(demos).mse)
+
+
+def test_axis_nets_restarts_keep_the_lowest_error(tmp_path):
+    """Several seeded restarts: the first is the single network, the kept one has the least MSE."""
+    from demosift.experiments.remy2009_nets import AxisNets
+
+    demos = _line_demos()
+    state = demos.observations["state"]
+    single = AxisNets(epochs=10, n_hidden=4, seed=3)
+    one = single.fit(demos)
+    many = AxisNets(epochs=10, n_hidden=4, seed=3, n_restarts=4)
+    fit = many.fit(demos)
+    every = np.array(fit.mse_restarts)  # (tolerance, axis, restart)
+    assert every.shape == (4, 3, 4)
+    # restart 0 is exactly the single network (same draws, same sample order)
+    assert np.array_equal(every[:, :, 0], np.array(one.mse))
+    # Table II reports each (tolerance, axis)'s best restart; the controller uses the best overall
+    assert np.array_equal(np.array(fit.mse), every.min(axis=2))
+    assert np.array_equal(np.array(fit.restart), every.argmin(axis=2))
+    err = many.predict(state) - demos.actions[:, :3]
+    assert np.allclose((err**2).mean(axis=0), every.min(axis=(0, 2)))
+    single_err = single.predict(state) - demos.actions[:, :3]
+    assert np.all((err**2).mean(axis=0) <= (single_err**2).mean(axis=0))
+    # restarts differ from each other (their own initial weights)
+    assert len(np.unique(every[0, 0])) == 4
+    # per-tolerance prediction uses that tolerance's best restart, and survives save / load
+    loaded = AxisNets.load(many.save(tmp_path / "nets.npz"))
+    for tol in (None, 0.05):
+        assert np.array_equal(loaded.predict(state[:20], tol), many.predict(state[:20], tol))

@@ -17,8 +17,12 @@ What each term means here
 - **Learning rate 0.10**: plain stochastic gradient descent on ``0.5 e^2`` per sample, summed over
   a mini-batch of ``batch_size`` samples (so each sample moves the weights as in online
   back-propagation with rate 0.10), for ``epochs`` passes in a seeded random order.
-- **Best network**: for each axis, the tolerance whose network has the lowest training MSE is the
-  one the controller uses.
+- **Best network**: ``n_restarts`` networks are trained per (axis, tolerance), each from its own
+  seeded initial weights (restart 0 from ``seed`` itself, restart ``r`` from
+  ``SeedSequence([seed, r])``; all see the same sample order); for each axis the network with
+  the lowest training MSE over every restart and tolerance is the one the controller uses (the
+  paper: "choose the best networks in terms of error"; it does not say how many it trained).
+  Table II's figures per tolerance are those of that tolerance's lowest-MSE restart.
 - **Inputs** are standardised with the training set's mean and standard deviation (stored with the
   weights); hidden units are sigmoids (the classic three-layer network), the output is linear.
 - **Grasp**: the paper's networks output only the x, y, z increments, so the rule that closes
@@ -29,7 +33,7 @@ What each term means here
   come to rest (its next move, after the workspace limits, no faster than the fastest step a
   demonstrator took just before closing); ``"either"`` closes on either.
 
-All 12 networks (3 axes x 4 tolerances) train together, as one batch of arrays with the
+All ``3 x len(tolerances) x n_restarts`` networks train together, as one batch of arrays with the
 back-propagation written out; they share no weights and no gradients.
 
 This module lives in ``experiments/``, not ``policies/``: it drives the ReachGrasp simulator
@@ -53,6 +57,7 @@ from demosift.errors import ConfigError, DatasetError
 AXES = ("x", "y", "z")
 GRASP_RULES = ("still", "box", "either")
 PAPER_TOLERANCES = (0.01, 0.02, 0.05, 0.1)
+SELECT_BY = ("train", "heldout")
 
 
 @dataclass
@@ -67,17 +72,24 @@ class AxisNetsConfig:
     seed: int = 0
     obs_key: str = "state"
     grasp_rule: str = "still"
+    n_restarts: int = 1
+    select_by: str = "train"
+    n_folds: int = 3
 
     def __post_init__(self) -> None:
         self.tolerances = tuple(float(t) for t in self.tolerances)
-        if self.n_hidden < 1 or self.epochs < 1 or self.batch_size < 1:
-            raise ConfigError("n_hidden, epochs and batch_size must be >= 1")
+        if min(self.n_hidden, self.epochs, self.batch_size, self.n_restarts) < 1:
+            raise ConfigError("n_hidden, epochs, batch_size and n_restarts must be >= 1")
         if not self.tolerances or min(self.tolerances) < 0:
             raise ConfigError(f"tolerances must be non-negative, got {self.tolerances}")
         if not self.learning_rate > 0:
             raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
         if self.grasp_rule not in GRASP_RULES:
             raise ConfigError(f"grasp_rule must be one of {GRASP_RULES}, got {self.grasp_rule!r}")
+        if self.select_by not in SELECT_BY:
+            raise ConfigError(f"select_by must be one of {SELECT_BY}, got {self.select_by!r}")
+        if self.n_folds < 2:
+            raise ConfigError(f"n_folds must be >= 2, got {self.n_folds}")
 
 
 @dataclass
@@ -86,7 +98,9 @@ class AxisNetsFit:
 
     ``learn_rate[t][a]`` is the percentage of training samples within tolerance ``t`` for axis
     ``a`` (x, y, z); ``mse[t][a]`` the training mean squared error; ``chosen[a]`` the tolerance
-    whose network the controller uses; ``loss_curve[t][a]`` the MSE after each epoch.
+    whose network the controller uses; ``loss_curve[t][a]`` the MSE after each epoch. With
+    several restarts, every figure is that of the lowest-MSE restart of its (tolerance, axis)
+    (``restart[t][a]``), and ``mse_restarts[t][a]`` lists every restart's final MSE.
     """
 
     tolerances: list[float]
@@ -95,6 +109,9 @@ class AxisNetsFit:
     chosen: list[float]
     n_samples: int
     loss_curve: list[list[list[float]]] = field(default_factory=list)
+    restart: list[list[int]] = field(default_factory=list)
+    mse_restarts: list[list[list[float]]] = field(default_factory=list)
+    heldout_mse: list[list[float]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -116,7 +133,7 @@ class AxisNets:
 
     def __init__(self, config: AxisNetsConfig | None = None, **kwargs: Any) -> None:
         self.config = config if config is not None else AxisNetsConfig(**kwargs)
-        n_nets = 3 * len(self.config.tolerances)
+        n_nets = 3 * len(self.config.tolerances) * self.config.n_restarts
         h = self.config.n_hidden
         self._w1 = torch.zeros(n_nets, 6, h, dtype=torch.float64)
         self._b1 = torch.zeros(n_nets, 1, h, dtype=torch.float64)
@@ -124,7 +141,8 @@ class AxisNets:
         self._b2 = torch.zeros(n_nets, 1, 1, dtype=torch.float64)
         self._mean = np.zeros(6)
         self._std = np.ones(6)
-        self._chosen = np.zeros(3, dtype=np.int64)
+        self._chosen = np.zeros(3, dtype=np.int64)  # per axis: the flat index of its network
+        self._restart = np.zeros((len(self.config.tolerances), 3), dtype=np.int64)
         self._grasp_low = np.full(3, np.inf)
         self._grasp_high = np.full(3, -np.inf)
         self._still = 0.0
@@ -153,63 +171,119 @@ class AxisNets:
         n = len(x_all)
         tol = torch.tensor(cfg.tolerances, dtype=torch.float64)
         n_tol = len(cfg.tolerances)
-        # net k = axis (k // n_tol), tolerance (k % n_tol)
-        axis_of = torch.arange(3).repeat_interleave(n_tol)
-        tol_of = tol.repeat(3)[:, None]
+        n_restarts = cfg.n_restarts
+        # net k = restart (k // (3 n_tol)), axis (k // n_tol % 3), tolerance (k % n_tol)
+        axis_of = torch.arange(3).repeat_interleave(n_tol).repeat(n_restarts)
+        tol_of = tol.repeat(3 * n_restarts)[:, None]
         y_all = torch.from_numpy(targets).T[axis_of]  # (n_nets, N)
         gen = torch.Generator().manual_seed(int(cfg.seed))
-        n_nets, h = 3 * n_tol, cfg.n_hidden
-        # classic initialisation: uniform in +-1/sqrt(fan-in)
-        self._w1 = (torch.rand(n_nets, 6, h, generator=gen, dtype=torch.float64) * 2 - 1) / 6**0.5
-        self._b1 = (torch.rand(n_nets, 1, h, generator=gen, dtype=torch.float64) * 2 - 1) / 6**0.5
-        self._w2 = (torch.rand(n_nets, h, 1, generator=gen, dtype=torch.float64) * 2 - 1) / h**0.5
+        per_restart, h = 3 * n_tol, cfg.n_hidden
+        n_nets = per_restart * n_restarts
+        # classic initialisation: uniform in +-1/sqrt(fan-in); restart 0 draws from ``gen`` (as a
+        # single network always did), restart r >= 1 from its own seeded generator
+        inits = []
+        for r in range(n_restarts):
+            g = gen
+            if r > 0:
+                entropy = np.random.SeedSequence([int(cfg.seed), r]).generate_state(1)[0]
+                g = torch.Generator().manual_seed(int(entropy))
+            inits.append(
+                (
+                    (torch.rand(per_restart, 6, h, generator=g, dtype=torch.float64) * 2 - 1)
+                    / 6**0.5,
+                    (torch.rand(per_restart, 1, h, generator=g, dtype=torch.float64) * 2 - 1)
+                    / 6**0.5,
+                    (torch.rand(per_restart, h, 1, generator=g, dtype=torch.float64) * 2 - 1)
+                    / h**0.5,
+                )
+            )
+        self._w1 = torch.cat([w for w, _, _ in inits])
+        self._b1 = torch.cat([b for _, b, _ in inits])
+        self._w2 = torch.cat([w for _, _, w in inits])
         self._b2 = torch.zeros(n_nets, 1, 1, dtype=torch.float64)
-        # Plain back-propagation written out (numpy, float64): the same updates autograd would
-        # make, about 50x faster for these tiny networks, whose cost is per-step overhead.
-        w1, b1 = self._w1.numpy().copy(), self._b1.numpy().copy()
-        w2, b2 = self._w2.numpy().copy(), self._b2.numpy().copy()
         x_np, y_np, tol_np = x_all.numpy(), y_all.numpy(), tol_of.numpy()
-        rate = cfg.learning_rate
-
-        def forward(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))  # (n_nets, B, h)
-            return hidden, (np.matmul(hidden, w2) + b2)[..., 0]
-
-        curve: list[list[float]] = []
-        for epoch in range(cfg.epochs):
-            order = torch.randperm(n, generator=gen).numpy()
-            for start in range(0, n, cfg.batch_size):
-                idx = order[start : start + cfg.batch_size]
-                xb = x_np[idx]
-                hidden, out = forward(xb)
-                err = out - y_np[:, idx]
-                err = np.where(np.abs(err) > tol_np, err, 0.0)  # within tolerance: no change
-                d_out = err[..., None]  # d(0.5 e^2)/d out, (n_nets, B, 1)
-                d_hidden = np.matmul(d_out, w2.transpose(0, 2, 1)) * hidden * (1.0 - hidden)
-                w2 -= rate * np.matmul(hidden.transpose(0, 2, 1), d_out)
-                b2 -= rate * d_out.sum(axis=1, keepdims=True)
-                w1 -= rate * np.einsum("bi,kbh->kih", xb, d_hidden)
-                b1 -= rate * d_hidden.sum(axis=1, keepdims=True)
-            err = forward(x_np)[1] - y_np
-            curve.append((err * err).mean(axis=1).tolist())
-            if progress is not None:
-                progress(epoch + 1, cfg.epochs)
+        init = (self._w1.numpy(), self._b1.numpy(), self._w2.numpy(), self._b2.numpy())
+        (w1, b1, w2, b2), curve = _backprop(
+            init, x_np, y_np, tol_np, gen, cfg.epochs, cfg.batch_size, cfg.learning_rate, progress
+        )
+        heldout = None
+        if cfg.select_by == "heldout":
+            heldout = self._heldout_mse(demos, init, x_np, y_np, tol_np)
         self._w1, self._b1 = torch.from_numpy(w1), torch.from_numpy(b1)
         self._w2, self._b2 = torch.from_numpy(w2), torch.from_numpy(b2)
-        err = forward(x_np)[1] - y_np
-        mse = (err**2).mean(axis=1).reshape(3, n_tol)
-        within = (np.abs(err) <= tol_of.numpy()).mean(axis=1).reshape(3, n_tol) * 100
-        self._chosen = np.argmin(mse, axis=1)
-        curves = np.asarray(curve).reshape(cfg.epochs, 3, n_tol).transpose(2, 1, 0)
+        err = _forward((w1, b1, w2, b2), x_np)[1] - y_np
+        mse_all = (err**2).mean(axis=1).reshape(n_restarts, 3, n_tol)
+        within_all = (np.abs(err) <= tol_np).mean(axis=1).reshape(n_restarts, 3, n_tol) * 100
+        # the error that picks the networks: training MSE (the paper) or held-out MSE
+        crit = mse_all if heldout is None else heldout.reshape(n_restarts, 3, n_tol)
+        best_restart = np.argmin(crit, axis=0)  # (3, n_tol): per axis and tolerance
+        axes, tols = np.meshgrid(np.arange(3), np.arange(n_tol), indexing="ij")
+        mse = mse_all[best_restart, axes, tols]
+        within = within_all[best_restart, axes, tols]
+        best_tol = np.argmin(crit[best_restart, axes, tols], axis=1)
+        self._chosen = (
+            best_restart[np.arange(3), best_tol] * per_restart + np.arange(3) * n_tol + best_tol
+        )
+        self._restart = best_restart.T.copy()
+        curves = np.asarray(curve).reshape(cfg.epochs, n_restarts, 3, n_tol)
+        curves = curves[:, best_restart, axes, tols].transpose(2, 1, 0)
         self.fit_ = AxisNetsFit(
             tolerances=list(cfg.tolerances),
             learn_rate=within.T.tolist(),
             mse=mse.T.tolist(),
-            chosen=[cfg.tolerances[k] for k in self._chosen],
+            chosen=[cfg.tolerances[k] for k in best_tol],
             n_samples=n,
             loss_curve=curves.tolist(),
+            restart=best_restart.T.tolist(),
+            mse_restarts=mse_all.transpose(2, 1, 0).tolist(),
+            heldout_mse=([] if heldout is None else crit[best_restart, axes, tols].T.tolist()),
         )
         return self.fit_
+
+    def _heldout_mse(
+        self,
+        demos: Demonstrations,
+        init: tuple[np.ndarray, ...],
+        x: np.ndarray,
+        y: np.ndarray,
+        tol: np.ndarray,
+    ) -> np.ndarray:
+        """Every network's MSE on demonstrations it did not see (``n_folds`` folds of episodes).
+
+        Each fold trains copies of the same initial weights on the other folds' episodes (its
+        own seeded sample order) and scores the held-out episodes' frames; returns the pooled
+        held-out MSE per network, (n_nets,).
+        """
+        cfg = self.config
+        n_folds = min(cfg.n_folds, demos.n_episodes)
+        if n_folds < 2:
+            raise DatasetError(
+                f"select_by='heldout' needs at least 2 demonstrations, got {demos.n_episodes}"
+            )
+        episode_of = np.repeat(np.arange(demos.n_episodes), demos.episode_lengths)
+        perm = np.random.default_rng([int(cfg.seed), 7]).permutation(demos.n_episodes)
+        fold_of_episode = np.empty(demos.n_episodes, dtype=np.int64)
+        fold_of_episode[perm] = np.arange(demos.n_episodes) % n_folds
+        fold_of = fold_of_episode[episode_of]
+        sq_sum = np.zeros(len(y))
+        for k in range(n_folds):
+            train, test = fold_of != k, fold_of == k
+            entropy = np.random.SeedSequence([int(cfg.seed), 1000 + k]).generate_state(1)[0]
+            gen = torch.Generator().manual_seed(int(entropy))
+            weights, _ = _backprop(
+                init,
+                x[train],
+                y[:, train],
+                tol,
+                gen,
+                cfg.epochs,
+                cfg.batch_size,
+                cfg.learning_rate,
+                None,
+            )
+            err = _forward(weights, x[test])[1] - y[:, test]
+            sq_sum += (err**2).sum(axis=1)
+        return sq_sum / len(x)
 
     def _fit_grasp_rule(self, demos: Demonstrations, states: np.ndarray) -> None:
         grasp_rows = []
@@ -234,12 +308,12 @@ class AxisNets:
         x = (s - self._mean) / self._std
         n_tol = len(self.config.tolerances)
         if tolerance is None:
-            nets = [a * n_tol + int(self._chosen[a]) for a in range(3)]
+            nets = [int(k) for k in self._chosen]
         else:
             if tolerance not in self.config.tolerances:
                 raise ConfigError(f"no network for tolerance {tolerance}")
             k = self.config.tolerances.index(tolerance)
-            nets = [a * n_tol + k for a in range(3)]
+            nets = [int(self._restart[k, a]) * 3 * n_tol + a * n_tol + k for a in range(3)]
         w1, b1 = self._w1.numpy()[nets], self._b1.numpy()[nets]
         w2, b2 = self._w2.numpy()[nets], self._b2.numpy()[nets]
         hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))  # (3, N, h)
@@ -288,7 +362,8 @@ class AxisNets:
             "b2": self._b2.numpy(),
             "mean": self._mean,
             "std": self._std,
-            "chosen": self._chosen,
+            "chosen_net": self._chosen,
+            "restart": self._restart,
             "grasp_low": self._grasp_low,
             "grasp_high": self._grasp_high,
             "still": np.float64(self._still),
@@ -313,10 +388,63 @@ class AxisNets:
         with np.load(path, allow_pickle=False) as f:
             net._w1, net._b1 = torch.from_numpy(f["w1"]), torch.from_numpy(f["b1"])
             net._w2, net._b2 = torch.from_numpy(f["w2"]), torch.from_numpy(f["b2"])
-            net._mean, net._std, net._chosen = f["mean"], f["std"], f["chosen"]
+            net._mean, net._std = f["mean"], f["std"]
+            if "chosen_net" in f.files:
+                net._chosen, net._restart = f["chosen_net"], f["restart"]
+            else:  # written before restarts: one network per (axis, tolerance)
+                net._chosen = np.arange(3) * len(net.config.tolerances) + f["chosen"]
             net._grasp_low, net._grasp_high = f["grasp_low"], f["grasp_high"]
             net._still = float(f["still"]) if "still" in f.files else 0.0
         return net
+
+
+def _forward(weights: tuple[np.ndarray, ...], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hidden activations (n_nets, B, h) and outputs (n_nets, B) of every network."""
+    w1, b1, w2, b2 = weights
+    hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))
+    return hidden, (np.matmul(hidden, w2) + b2)[..., 0]
+
+
+def _backprop(
+    init: tuple[np.ndarray, ...],
+    x: np.ndarray,
+    y: np.ndarray,
+    tol: np.ndarray,
+    gen: torch.Generator,
+    epochs: int,
+    batch_size: int,
+    rate: float,
+    progress: Callable[[int, int], None] | None,
+) -> tuple[tuple[np.ndarray, ...], list[list[float]]]:
+    """Train copies of ``init`` on ``x`` (N, 6) -> ``y`` (n_nets, N); the MSE after each epoch.
+
+    Plain back-propagation written out (numpy, float64): the same updates autograd would make,
+    about 50x faster for these tiny networks, whose cost is per-step overhead. A sample whose
+    error is within its network's ``tol`` (n_nets, 1) changes nothing.
+    """
+    w1, b1, w2, b2 = (np.array(a, dtype=np.float64, copy=True) for a in init)
+    weights = (w1, b1, w2, b2)
+    n = len(x)
+    curve: list[list[float]] = []
+    for epoch in range(epochs):
+        order = torch.randperm(n, generator=gen).numpy()
+        for start in range(0, n, batch_size):
+            idx = order[start : start + batch_size]
+            xb = x[idx]
+            hidden, out = _forward(weights, xb)
+            err = out - y[:, idx]
+            err = np.where(np.abs(err) > tol, err, 0.0)  # within tolerance: no change
+            d_out = err[..., None]  # d(0.5 e^2)/d out, (n_nets, B, 1)
+            d_hidden = np.matmul(d_out, w2.transpose(0, 2, 1)) * hidden * (1.0 - hidden)
+            w2 -= rate * np.matmul(hidden.transpose(0, 2, 1), d_out)
+            b2 -= rate * d_out.sum(axis=1, keepdims=True)
+            w1 -= rate * np.einsum("bi,kbh->kih", xb, d_hidden)
+            b1 -= rate * d_hidden.sum(axis=1, keepdims=True)
+        err = _forward(weights, x)[1] - y
+        curve.append((err * err).mean(axis=1).tolist())
+        if progress is not None:
+            progress(epoch + 1, epochs)
+    return weights, curve
 
 
 @dataclass
