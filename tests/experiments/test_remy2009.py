@@ -201,3 +201,45 @@ def test_axis_nets_restarts_keep_the_lowest_error(tmp_path):
     loaded = AxisNets.load(many.save(tmp_path / "nets.npz"))
     for tol in (None, 0.05):
         assert np.array_equal(loaded.predict(state[:20], tol), many.predict(state[:20], tol))
+
+
+def test_axis_nets_heldout_selection_scores_unseen_demonstrations():
+    """select_by='heldout' picks by the error on demonstrations each fold did not train on."""
+    from demosift.errors import ConfigError
+    from demosift.experiments.remy2009_nets import AxisNets
+
+    demos = _line_demos()
+    net = AxisNets(epochs=6, n_hidden=4, seed=2, n_restarts=3, select_by="heldout")
+    fit = net.fit(demos)
+    heldout, train = np.array(fit.heldout_mse), np.array(fit.mse)
+    assert heldout.shape == train.shape == (4, 3)
+    # held-out frames were not trained on: their error is the larger one (on average)
+    assert heldout.mean() > train.mean()
+    # the controller's tolerance per axis is the held-out error's argmin
+    assert fit.chosen == [fit.tolerances[int(np.argmin(heldout[:, a]))] for a in range(3)]
+    # deterministic
+    again = AxisNets(epochs=6, n_hidden=4, seed=2, n_restarts=3, select_by="heldout")
+    assert again.fit(demos).heldout_mse == fit.heldout_mse
+    with pytest.raises(ConfigError, match="select_by"):
+        AxisNets(select_by="validation")
+
+
+def test_merge_results_joins_seeds(small_results):
+    from dataclasses import replace
+
+    from demosift.errors import ConfigError
+    from demosift.experiments.remy2009 import Remy2009Results, merge_results
+
+    other = Remy2009Results(
+        replace(small_results.config, seeds=(5,)),
+        [{**small_results.runs[0], "seed": 5}],
+        dict(small_results.timings),
+    )
+    merged = merge_results([small_results, other])
+    assert merged.config.seeds == (0, 5) and len(merged.runs) == 2
+    assert merged.timings["cbf"] == pytest.approx(2 * small_results.timings["cbf"])
+    assert merged.table1()[1]["type_i"] == 2 * small_results.table1()[1]["type_i"]
+    with pytest.raises(ConfigError, match="seed appears"):
+        merge_results([small_results, small_results])
+    with pytest.raises(ConfigError, match="epochs"):
+        merge_results([small_results, replace(other, config=replace(other.config, epochs=9))])

@@ -21,6 +21,14 @@ def remy2009(
     ),
     rollouts: int = typer.Option(200, help="Rollouts per set and seed (the first 9/12 = paper)."),
     epochs: int = typer.Option(200, help="Training epochs of the per-axis networks."),
+    restarts: int = typer.Option(
+        1, help="Seeded networks trained per axis and tolerance; the lowest-error one is kept."
+    ),
+    select_by: str = typer.Option(
+        "train",
+        help="Error that picks the kept network: 'train' (training MSE, the paper) or "
+        "'heldout' (MSE on folds of demonstrations left out).",
+    ),
     quick: bool = typer.Option(
         False, "--quick", help="A seconds-long run (1 seed, 3 epochs, 12 rollouts): a smoke test."
     ),
@@ -42,7 +50,13 @@ def remy2009(
             seed_list = tuple(int(s) for s in seeds.split(",") if s.strip())
         except ValueError:
             raise ConfigError(f"--seeds must be comma-separated integers, got {seeds!r}") from None
-        config = Remy2009Config(seeds=seed_list, rollouts=rollouts, epochs=epochs)
+        config = Remy2009Config(
+            seeds=seed_list,
+            rollouts=rollouts,
+            epochs=epochs,
+            n_restarts=restarts,
+            select_by=select_by,
+        )
     with progress_bar("remy2009", per_stage=True) as progress:
         results = run_remy2009(config, progress=progress)
     path = write_remy2009_report(results, out, overwrite=overwrite)

@@ -136,6 +136,11 @@ class Remy2009Config:
     epochs, n_hidden, batch_size, learning_rate, tolerances, grasp_rule
         The per-axis networks and their grasp rule
         (:class:`~demosift.experiments.remy2009_nets.AxisNetsConfig`).
+    n_restarts, select_by, n_folds
+        Networks trained per axis and tolerance (each from its own seeded initial weights) and
+        the error that picks the one the controller uses: ``"train"`` (training MSE, the
+        paper's "best networks in terms of error") or ``"heldout"`` (MSE on demonstrations left
+        out, ``n_folds`` folds of episodes).
     rollouts_paper
         Rollouts per set as in the paper (behaviour 1: 9, behaviour 2: 12).
     rollouts
@@ -159,6 +164,9 @@ class Remy2009Config:
     learning_rate: float = 0.10
     tolerances: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1)
     grasp_rule: str = "box"
+    n_restarts: int = 1
+    select_by: str = "train"
+    n_folds: int = 3
     rollouts_paper: dict[int, int] = field(default_factory=lambda: {1: 9, 2: 12})
     rollouts: int = 200
     max_steps: int = 300
@@ -411,6 +419,31 @@ class Remy2009Results:
         )
 
 
+def merge_results(parts: list[Remy2009Results]) -> Remy2009Results:
+    """One result from runs of the same configuration on different seeds (in the given order).
+
+    Lets a long run be made seed by seed (each part a separate process) and reported as one.
+    """
+    if not parts:
+        raise ConfigError("merge_results needs at least one result")
+    first = parts[0].config.to_dict()
+    seeds: list[int] = []
+    for part in parts:
+        other = part.config.to_dict()
+        diff = sorted(k for k in first if k != "seeds" and other.get(k) != first[k])
+        if diff:
+            raise ConfigError(f"cannot merge runs whose configurations differ in {diff}")
+        seeds += list(part.config.seeds)
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"a seed appears in more than one part: {seeds}")
+    config = Remy2009Config(**{**asdict(parts[0].config), "seeds": tuple(seeds)})
+    timings: dict[str, float] = {}
+    for part in parts:
+        for k, v in part.timings.items():
+            timings[k] = timings.get(k, 0.0) + v
+    return Remy2009Results(config, [r for part in parts for r in part.runs], timings)
+
+
 def run_remy2009(
     config: Remy2009Config | None = None, *, progress: Progress | None = None
 ) -> Remy2009Results:
@@ -535,6 +568,9 @@ def run_remy2009(
                                 batch_size=cfg.batch_size,
                                 seed=seed,
                                 grasp_rule=cfg.grasp_rule,
+                                n_restarts=cfg.n_restarts,
+                                select_by=cfg.select_by,
+                                n_folds=cfg.n_folds,
                             )
                         )
                         fit = net.fit(demos.select(episodes))

@@ -377,6 +377,12 @@ def figure_success(results: Remy2009Results, path: Path) -> Path:
 
 
 # ------------------------------------------------------------------------------ documents
+_SELECT_TEXT = {
+    "train": "training MSE (the paper's criterion)",
+    "heldout": "held-out MSE (folds of demonstrations left out)",
+}
+
+
 def _sections(results: Remy2009Results, figures: dict[str, Path]) -> list[tuple[str, list[Any]]]:
     cfg = results.config
     n = len(results.runs)
@@ -386,7 +392,8 @@ def _sections(results: Remy2009Results, figures: dict[str, Path]) -> list[tuple[
         f"{cfg.n_good} good + {cfg.n_bad} bad expert demonstrations per behaviour, CBF with "
         f"{json.dumps(cfg.cbf)}, three per-axis networks ({cfg.n_hidden} hidden sigmoid units, "
         f"learning rate {cfg.learning_rate}, {cfg.epochs} epochs, batch {cfg.batch_size}, "
-        f"grasp rule {cfg.grasp_rule!r}), "
+        f"grasp rule {cfg.grasp_rule!r}; {cfg.n_restarts} seeded network(s) per axis and "
+        f"tolerance, the one with the lowest {_SELECT_TEXT[cfg.select_by]} kept), "
         f"rollouts from random targets in the 15 x 10 cm area (the paper's {cfg.rollouts_paper} "
         f"and {cfg.rollouts} per set and seed). Ours are means ± standard deviations over seeds; "
         "the paper's numbers are in parentheses or in their own column. The paper's sets were "
