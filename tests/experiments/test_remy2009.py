@@ -243,3 +243,56 @@ def test_merge_results_joins_seeds(small_results):
         merge_results([small_results, small_results])
     with pytest.raises(ConfigError, match="epochs"):
         merge_results([small_results, replace(other, config=replace(other.config, epochs=9))])
+
+
+def test_axis_nets_rollout_selection_keeps_the_restart_that_grasps_most():
+    """select_by='rollout' rolls each restart out from the training episodes' own situations."""
+    from demosift.errors import DatasetError
+    from demosift.experiments.remy2009_nets import AxisNets, rollout
+    from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
+
+    demos = simulate_reach_grasp_demos(2, 0, seed=4)
+    demos = demos.select(np.flatnonzero(demos.meta_column("behaviour") == 2))
+    net = AxisNets(epochs=4, seed=1, n_restarts=3, select_by="rollout", n_own_starts=1)
+    fit = net.fit(demos)
+    own = fit.own_successes
+    assert len(own) == 3 and all(0 <= k <= 2 * demos.n_episodes for k in own)
+    total_mse = np.array(fit.mse_restarts).min(axis=0).sum(axis=0)  # per restart
+    best = min(range(3), key=lambda r: (-own[r], total_mse[r]))
+    assert np.all(np.array(fit.restart) == best)
+    # the kept controller is the one that was counted: replaying the episodes' own situations
+    own_only = sum(
+        rollout(net, 2, target=m["target"], start=m["start"], seed=2 * i).success
+        for i, m in enumerate(demos.episode_meta)
+    )
+    assert own_only <= own[best]
+    from demosift.data.demonstrations import Demonstrations
+
+    bare = Demonstrations(
+        demos.actions, demos.episode_ends, observations={"state": demos.frames("state")}
+    )
+    with pytest.raises(DatasetError, match="select_by='rollout' needs"):
+        AxisNets(epochs=1, n_restarts=2, select_by="rollout").fit(bare)
+
+
+def test_axis_nets_mean_combines_every_restart(tmp_path):
+    from demosift.experiments.remy2009_nets import AxisNets
+
+    demos = _line_demos()
+    state = demos.observations["state"][:30]
+    best = AxisNets(epochs=5, n_hidden=4, seed=5, n_restarts=3)
+    mean = AxisNets(epochs=5, n_hidden=4, seed=5, n_restarts=3, combine="mean")
+    best.fit(demos)
+    fit = mean.fit(demos)
+    every = np.array(fit.mse_restarts)  # (tolerance, axis, restart)
+    # by hand: each restart's own lowest-MSE tolerance per axis, outputs averaged
+    n_tol = every.shape[0]
+    by_hand = np.zeros((len(state), 3))
+    for r in range(3):
+        best._chosen = np.array(
+            [r * 3 * n_tol + a * n_tol + np.argmin(every[:, a, r]) for a in range(3)]
+        )
+        by_hand += best.predict(state) / 3
+    assert np.allclose(mean.predict(state), by_hand)
+    loaded = AxisNets.load(mean.save(tmp_path / "mean.npz"))
+    assert np.array_equal(loaded.predict(state), mean.predict(state))

@@ -27,7 +27,12 @@ def remy2009(
     select_by: str = typer.Option(
         "train",
         help="Error that picks the kept network: 'train' (training MSE, the paper) or "
-        "'heldout' (MSE on folds of demonstrations left out).",
+        "'heldout' (MSE on folds of demonstrations left out) or 'rollout' (closed-loop grasps "
+        "from the training demonstrations' own situations).",
+    ),
+    combine: str = typer.Option(
+        "best",
+        help="'best' (one network per axis, the paper) or 'mean' (the mean of every restart's).",
     ),
     quick: bool = typer.Option(
         False, "--quick", help="A seconds-long run (1 seed, 3 epochs, 12 rollouts): a smoke test."
@@ -56,6 +61,7 @@ def remy2009(
             epochs=epochs,
             n_restarts=restarts,
             select_by=select_by,
+            combine=combine,
         )
     with progress_bar("remy2009", per_stage=True) as progress:
         results = run_remy2009(config, progress=progress)

@@ -140,7 +140,11 @@ class Remy2009Config:
         Networks trained per axis and tolerance (each from its own seeded initial weights) and
         the error that picks the one the controller uses: ``"train"`` (training MSE, the
         paper's "best networks in terms of error") or ``"heldout"`` (MSE on demonstrations left
-        out, ``n_folds`` folds of episodes).
+        out, ``n_folds`` folds of episodes) or ``"rollout"`` (closed-loop grasps from the
+        training demonstrations' own situations; ours).
+    combine
+        ``"best"`` (one network per axis, the paper) or ``"mean"`` (the mean output of every
+        restart's network for the axis; ours).
     rollouts_paper
         Rollouts per set as in the paper (behaviour 1: 9, behaviour 2: 12).
     rollouts
@@ -167,6 +171,7 @@ class Remy2009Config:
     n_restarts: int = 1
     select_by: str = "train"
     n_folds: int = 3
+    combine: str = "best"
     rollouts_paper: dict[int, int] = field(default_factory=lambda: {1: 9, 2: 12})
     rollouts: int = 200
     max_steps: int = 300
@@ -571,6 +576,7 @@ def run_remy2009(
                                 n_restarts=cfg.n_restarts,
                                 select_by=cfg.select_by,
                                 n_folds=cfg.n_folds,
+                                combine=cfg.combine,
                             )
                         )
                         fit = net.fit(demos.select(episodes))

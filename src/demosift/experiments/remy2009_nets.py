@@ -17,12 +17,21 @@ What each term means here
 - **Learning rate 0.10**: plain stochastic gradient descent on ``0.5 e^2`` per sample, summed over
   a mini-batch of ``batch_size`` samples (so each sample moves the weights as in online
   back-propagation with rate 0.10), for ``epochs`` passes in a seeded random order.
-- **Best network**: ``n_restarts`` networks are trained per (axis, tolerance), each from its own
-  seeded initial weights (restart 0 from ``seed`` itself, restart ``r`` from
-  ``SeedSequence([seed, r])``; all see the same sample order); for each axis the network with
-  the lowest training MSE over every restart and tolerance is the one the controller uses (the
-  paper: "choose the best networks in terms of error"; it does not say how many it trained).
+- **Best network** (``select_by``): ``n_restarts`` networks are trained per (axis,
+  tolerance), each from its own seeded initial weights (restart 0 from ``seed`` itself,
+  restart ``r`` from ``SeedSequence([seed, r])``; all see the same sample order). ``"train"``
+  (the paper: "choose the best networks in terms of error"; it does not say how many it
+  trained): per axis, the network of lowest training MSE over every restart and tolerance;
   Table II's figures per tolerance are those of that tolerance's lowest-MSE restart.
+  ``"heldout"``: the same by the MSE on demonstrations left out (``n_folds`` folds of
+  episodes). ``"rollout"`` (ours, not the paper's): the restart whose controller (per axis, its
+  lowest-training-MSE tolerance) grasps most often in closed loop on the simulator from the
+  training demonstrations' own targets and starts (plus ``n_own_starts`` more starts per
+  target), ties to the lower training MSE: on the pilot seeds, lower open-loop error did not
+  mean more grasps.
+- **Combine** (ours, not the paper's): ``"best"`` drives each axis with its one kept network;
+  ``"mean"`` with the mean output of every restart's own choice for that axis (its tolerance
+  of lowest error), an average of ``n_restarts`` independently initialised networks.
 - **Inputs** are standardised with the training set's mean and standard deviation (stored with the
   weights); hidden units are sigmoids (the classic three-layer network), the output is linear.
 - **Grasp**: the paper's networks output only the x, y, z increments, so the rule that closes
@@ -57,7 +66,8 @@ from demosift.errors import ConfigError, DatasetError
 AXES = ("x", "y", "z")
 GRASP_RULES = ("still", "box", "either")
 PAPER_TOLERANCES = (0.01, 0.02, 0.05, 0.1)
-SELECT_BY = ("train", "heldout")
+SELECT_BY = ("train", "heldout", "rollout")
+COMBINE = ("best", "mean")
 
 
 @dataclass
@@ -75,6 +85,8 @@ class AxisNetsConfig:
     n_restarts: int = 1
     select_by: str = "train"
     n_folds: int = 3
+    n_own_starts: int = 2
+    combine: str = "best"
 
     def __post_init__(self) -> None:
         self.tolerances = tuple(float(t) for t in self.tolerances)
@@ -88,6 +100,8 @@ class AxisNetsConfig:
             raise ConfigError(f"grasp_rule must be one of {GRASP_RULES}, got {self.grasp_rule!r}")
         if self.select_by not in SELECT_BY:
             raise ConfigError(f"select_by must be one of {SELECT_BY}, got {self.select_by!r}")
+        if self.combine not in COMBINE:
+            raise ConfigError(f"combine must be one of {COMBINE}, got {self.combine!r}")
         if self.n_folds < 2:
             raise ConfigError(f"n_folds must be >= 2, got {self.n_folds}")
 
@@ -112,6 +126,7 @@ class AxisNetsFit:
     restart: list[list[int]] = field(default_factory=list)
     mse_restarts: list[list[list[float]]] = field(default_factory=list)
     heldout_mse: list[list[float]] = field(default_factory=list)
+    own_successes: list[int] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -142,6 +157,7 @@ class AxisNets:
         self._mean = np.zeros(6)
         self._std = np.ones(6)
         self._chosen = np.zeros(3, dtype=np.int64)  # per axis: the flat index of its network
+        self._members = self._chosen[None, :].copy()  # (restarts, 3), averaged by "mean"
         self._restart = np.zeros((len(self.config.tolerances), 3), dtype=np.int64)
         self._grasp_low = np.full(3, np.inf)
         self._grasp_high = np.full(3, -np.inf)
@@ -217,6 +233,16 @@ class AxisNets:
         # the error that picks the networks: training MSE (the paper) or held-out MSE
         crit = mse_all if heldout is None else heldout.reshape(n_restarts, 3, n_tol)
         best_restart = np.argmin(crit, axis=0)  # (3, n_tol): per axis and tolerance
+        own_successes: list[int] = []
+        if cfg.select_by == "rollout":
+            self._w1, self._b1 = torch.from_numpy(w1), torch.from_numpy(b1)
+            self._w2, self._b2 = torch.from_numpy(w2), torch.from_numpy(b2)
+            own_successes = self._own_successes(demos, mse_all)
+            # most successes on the training situations; ties: the lowest training MSE
+            key = [
+                (-own_successes[r], float(mse_all[r].min(axis=1).sum())) for r in range(n_restarts)
+            ]
+            best_restart[:] = min(range(n_restarts), key=key.__getitem__)
         axes, tols = np.meshgrid(np.arange(3), np.arange(n_tol), indexing="ij")
         mse = mse_all[best_restart, axes, tols]
         within = within_all[best_restart, axes, tols]
@@ -225,6 +251,11 @@ class AxisNets:
             best_restart[np.arange(3), best_tol] * per_restart + np.arange(3) * n_tol + best_tol
         )
         self._restart = best_restart.T.copy()
+        # every restart's own choice per axis (its tolerance of lowest criterion), for "mean"
+        own_tol = np.argmin(crit, axis=2)  # (n_restarts, 3)
+        self._members = (
+            np.arange(n_restarts)[:, None] * per_restart + np.arange(3) * n_tol + own_tol
+        )
         curves = np.asarray(curve).reshape(cfg.epochs, n_restarts, 3, n_tol)
         curves = curves[:, best_restart, axes, tols].transpose(2, 1, 0)
         self.fit_ = AxisNetsFit(
@@ -237,8 +268,51 @@ class AxisNets:
             restart=best_restart.T.tolist(),
             mse_restarts=mse_all.transpose(2, 1, 0).tolist(),
             heldout_mse=([] if heldout is None else crit[best_restart, axes, tols].T.tolist()),
+            own_successes=own_successes,
         )
         return self.fit_
+
+    def _own_successes(self, demos: Demonstrations, mse_all: np.ndarray) -> list[int]:
+        """Per restart: grasps in closed loop from the training demonstrations' own situations.
+
+        Each restart's controller (per axis, its tolerance of lowest training MSE) is rolled out
+        on the simulator from every training episode's target and start (episode meta
+        ``behaviour``, ``target``, ``start``), plus ``n_own_starts`` more starts per target drawn
+        from the behaviour's start distribution (seeded by ``seed`` and the episode).
+        """
+        from demosift.sim.reach_grasp import sample_start
+
+        cfg = self.config
+        n_tol = len(cfg.tolerances)
+        situations = []
+        for i, meta in enumerate(demos.episode_meta):
+            missing = [k for k in ("behaviour", "target", "start") if k not in meta]
+            if missing:
+                raise DatasetError(
+                    f"select_by='rollout' needs the episodes' {missing} in their meta "
+                    "(ReachGrasp demonstrations record them); use select_by='train'",
+                    path=demos.source,
+                    episode=i,
+                )
+            behaviour, target = int(meta["behaviour"]), np.asarray(meta["target"], float)
+            situations.append((behaviour, target, np.asarray(meta["start"], float)))
+            rng = np.random.default_rng([int(cfg.seed), 11, i])
+            for _ in range(cfg.n_own_starts):
+                situations.append((behaviour, target, sample_start(behaviour, target, rng)))
+        chosen = self._chosen.copy()
+        out = []
+        for r in range(cfg.n_restarts):
+            self._chosen = np.array(
+                [r * 3 * n_tol + a * n_tol + int(np.argmin(mse_all[r, a])) for a in range(3)]
+            )
+            out.append(
+                sum(
+                    rollout(self, b, target=t, start=s0, seed=k).success
+                    for k, (b, t, s0) in enumerate(situations)
+                )
+            )
+        self._chosen = chosen
+        return out
 
     def _heldout_mse(
         self,
@@ -307,6 +381,10 @@ class AxisNets:
         s = np.atleast_2d(np.asarray(states, dtype=np.float64))
         x = (s - self._mean) / self._std
         n_tol = len(self.config.tolerances)
+        if tolerance is None and self.config.combine == "mean":
+            members = self._members
+            out = self._forward_nets(x, [int(k) for k in members.ravel()])  # (N, R * 3)
+            return out.reshape(len(x), *members.shape).mean(axis=1)
         if tolerance is None:
             nets = [int(k) for k in self._chosen]
         else:
@@ -314,9 +392,14 @@ class AxisNets:
                 raise ConfigError(f"no network for tolerance {tolerance}")
             k = self.config.tolerances.index(tolerance)
             nets = [int(self._restart[k, a]) * 3 * n_tol + a * n_tol + k for a in range(3)]
+        return self._forward_nets(x, nets)
+
+    def _forward_nets(self, x: np.ndarray, nets: list[int]) -> np.ndarray:
+        """(N, len(nets)) outputs of the networks ``nets`` on standardised x."""
         w1, b1 = self._w1.numpy()[nets], self._b1.numpy()[nets]
         w2, b2 = self._w2.numpy()[nets], self._b2.numpy()[nets]
-        hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))  # (3, N, h)
+        with np.errstate(over="ignore"):  # a saturated unit: exp overflows to inf, the unit to 0
+            hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))  # (nets, N, h)
         return (np.matmul(hidden, w2) + b2)[..., 0].T
 
     def wants_grasp(self, state: np.ndarray, increment: np.ndarray | None = None) -> bool:
@@ -363,6 +446,7 @@ class AxisNets:
             "mean": self._mean,
             "std": self._std,
             "chosen_net": self._chosen,
+            "members": self._members,
             "restart": self._restart,
             "grasp_low": self._grasp_low,
             "grasp_high": self._grasp_high,
@@ -391,8 +475,10 @@ class AxisNets:
             net._mean, net._std = f["mean"], f["std"]
             if "chosen_net" in f.files:
                 net._chosen, net._restart = f["chosen_net"], f["restart"]
+                net._members = f["members"]
             else:  # written before restarts: one network per (axis, tolerance)
                 net._chosen = np.arange(3) * len(net.config.tolerances) + f["chosen"]
+                net._members = net._chosen[None, :].copy()
             net._grasp_low, net._grasp_high = f["grasp_low"], f["grasp_high"]
             net._still = float(f["still"]) if "still" in f.files else 0.0
         return net
@@ -401,7 +487,8 @@ class AxisNets:
 def _forward(weights: tuple[np.ndarray, ...], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hidden activations (n_nets, B, h) and outputs (n_nets, B) of every network."""
     w1, b1, w2, b2 = weights
-    hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))
+    with np.errstate(over="ignore"):  # a saturated unit: exp overflows to inf, the unit to 0
+        hidden = 1.0 / (1.0 + np.exp(-(np.matmul(x, w1) + b1)))
     return hidden, (np.matmul(hidden, w2) + b2)[..., 0]
 
 

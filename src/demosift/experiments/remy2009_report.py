@@ -380,6 +380,11 @@ def figure_success(results: Remy2009Results, path: Path) -> Path:
 _SELECT_TEXT = {
     "train": "training MSE (the paper's criterion)",
     "heldout": "held-out MSE (folds of demonstrations left out)",
+    "rollout": "closed-loop grasps from the training demonstrations' own situations (ours)",
+}
+_COMBINE_TEXT = {
+    "best": "one network per axis kept, by",
+    "mean": "each axis driven by the mean of every restart's network (ours), each chosen by",
 }
 
 
@@ -393,7 +398,7 @@ def _sections(results: Remy2009Results, figures: dict[str, Path]) -> list[tuple[
         f"{json.dumps(cfg.cbf)}, three per-axis networks ({cfg.n_hidden} hidden sigmoid units, "
         f"learning rate {cfg.learning_rate}, {cfg.epochs} epochs, batch {cfg.batch_size}, "
         f"grasp rule {cfg.grasp_rule!r}; {cfg.n_restarts} seeded network(s) per axis and "
-        f"tolerance, the one with the lowest {_SELECT_TEXT[cfg.select_by]} kept), "
+        f"tolerance, {_COMBINE_TEXT[cfg.combine]} {_SELECT_TEXT[cfg.select_by]}), "
         f"rollouts from random targets in the 15 x 10 cm area (the paper's {cfg.rollouts_paper} "
         f"and {cfg.rollouts} per set and seed). Ours are means ± standard deviations over seeds; "
         "the paper's numbers are in parentheses or in their own column. The paper's sets were "
