@@ -222,6 +222,8 @@ def test_axis_nets_heldout_selection_scores_unseen_demonstrations():
     assert again.fit(demos).heldout_mse == fit.heldout_mse
     with pytest.raises(ConfigError, match="select_by"):
         AxisNets(select_by="validation")
+    with pytest.raises(ConfigError, match="cannot be combined"):
+        AxisNets(select_by="rollout", combine="mean")
 
 
 def test_merge_results_joins_seeds(small_results):

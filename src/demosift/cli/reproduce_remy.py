@@ -22,7 +22,7 @@ def remy2009(
     rollouts: int = typer.Option(200, help="Rollouts per set and seed (the first 9/12 = paper)."),
     epochs: int = typer.Option(200, help="Training epochs of the per-axis networks."),
     restarts: int = typer.Option(
-        1, help="Seeded networks trained per axis and tolerance; the lowest-error one is kept."
+        10, help="Seeded networks trained per axis and tolerance (see --combine, --select-by)."
     ),
     select_by: str = typer.Option(
         "train",
@@ -31,8 +31,9 @@ def remy2009(
         "from the training demonstrations' own situations).",
     ),
     combine: str = typer.Option(
-        "best",
-        help="'best' (one network per axis, the paper) or 'mean' (the mean of every restart's).",
+        "mean",
+        help="'mean' (each axis: the mean of every restart's network) or 'best' (the one "
+        "network of lowest error, the paper's choice).",
     ),
     quick: bool = typer.Option(
         False, "--quick", help="A seconds-long run (1 seed, 3 epochs, 12 rollouts): a smoke test."

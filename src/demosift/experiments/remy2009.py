@@ -144,7 +144,12 @@ class Remy2009Config:
         training demonstrations' own situations; ours).
     combine
         ``"best"`` (one network per axis, the paper) or ``"mean"`` (the mean output of every
-        restart's network for the axis; ours).
+        restart's network for the axis; ours). The defaults (10 restarts, ``"mean"``) were
+        chosen on the pilot seeds 0-5 (good sets, 40 targets each): against one network per
+        axis and tolerance, behaviour 1 grasped 217 of 240 targets instead of 175, behaviour 2
+        199 instead of 213; 10 restarts picked by training MSE (the paper's criterion) gave
+        78 and 117 of 160 instead of 141 and 135, picked by held-out MSE or by closed-loop
+        grasps from the training situations no better (``docs/results/remy2009``).
     rollouts_paper
         Rollouts per set as in the paper (behaviour 1: 9, behaviour 2: 12).
     rollouts
@@ -168,10 +173,10 @@ class Remy2009Config:
     learning_rate: float = 0.10
     tolerances: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1)
     grasp_rule: str = "box"
-    n_restarts: int = 1
+    n_restarts: int = 10
     select_by: str = "train"
     n_folds: int = 3
-    combine: str = "best"
+    combine: str = "mean"
     rollouts_paper: dict[int, int] = field(default_factory=lambda: {1: 9, 2: 12})
     rollouts: int = 200
     max_steps: int = 300

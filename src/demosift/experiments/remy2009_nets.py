@@ -102,6 +102,10 @@ class AxisNetsConfig:
             raise ConfigError(f"select_by must be one of {SELECT_BY}, got {self.select_by!r}")
         if self.combine not in COMBINE:
             raise ConfigError(f"combine must be one of {COMBINE}, got {self.combine!r}")
+        if self.combine == "mean" and self.select_by == "rollout":
+            raise ConfigError(
+                "select_by='rollout' keeps one restart; it cannot be combined with combine='mean'"
+            )
         if self.n_folds < 2:
             raise ConfigError(f"n_folds must be >= 2, got {self.n_folds}")
 
