@@ -8,12 +8,19 @@ them) are scored by
   score (energy above the typical episode's band), with its flags (precision / recall);
 - ``targeted lead``: the same method with ``detector="lead"`` (each frame's deviation from the
   control given 0.3 s later, :func:`~demosift.clean.jitter_targeted.lead_deviation`);
+- ``targeted response``: ``detector="response"`` (the deviation from the control one response
+  time later, the response time read from each unit's own controls,
+  :func:`~demosift.clean.jitter_targeted.response_time`; reversals ranked down), with its
+  mixture flags;
 - ``paper JC change``: the paper's 0.2 Hz filter's per-frame control change;
 - ``oracle deviation``: ``|u - u*|`` against the simulator's intended control ``u*`` (no
   detector can see ``u*``; it is the label's own variable);
 
 and the AUROC against the ``jitter`` label is printed per unit (mean, min-max) and pooled, with
-and without the obstructive frames among the negatives. Then the label's anatomy: the share of
+and without the obstructive frames among the negatives, and against the obstructive frames alone
+(``vs obstr.``: how often a jitter frame outranks an obstructive one). The overall AUROC is the
+two partial ones weighted by the negatives' counts, so the last two columns say which negatives
+hold a detector back. Then the label's anatomy: the share of
 jitter frames within two steps of an intended switch (``|u*_t - u*_(t-1)| > 0.5``), the share
 whose deviation is within 0.1 of the label's 0.25 tolerance, and the mean deviation of jitter
 and obstructive frames.
@@ -37,6 +44,7 @@ import time
 import numpy as np
 
 from demosift.clean.jitter import JitterCorrection
+from demosift.clean.jitter_targeted import DETECTORS as DETECTOR_NAMES
 from demosift.clean.jitter_targeted import TargetedJitterCorrection
 from demosift.data import Demonstrations
 from demosift.data.labels import MISTAKE_JITTER, MISTAKE_OBSTRUCTIVE
@@ -79,17 +87,34 @@ def window_features(op: Demonstrations, reach: int = 3) -> np.ndarray:
     return np.hstack([shifted(u, k, ep) for k in range(-reach, reach + 1)])
 
 
+def mode_of_frame(op: Demonstrations) -> np.ndarray:
+    """Each frame's active error mode from the episodes' ``events`` ("" where none)."""
+    mode = np.full(op.n_frames, "", dtype=object)
+    starts = op.episode_ends - op.episode_lengths
+    for e, meta in enumerate(op.episode_meta):
+        for event in meta.get("events", []):
+            if "mode" not in event or "start" not in event:
+                continue
+            stop = event.get("end", int(op.episode_lengths[e]) - 1)
+            mode[starts[e] + event["start"] : starts[e] + stop + 1] = event["mode"]
+    return mode
+
+
 def score_unit(op: Demonstrations) -> dict[str, np.ndarray]:
     """The detectors' per-frame scores of one operator's data, and the label's variables."""
     u = np.asarray(op.actions, dtype=np.float64)
     report = TargetedJitterCorrection(check=False).score(op)
     lead = TargetedJitterCorrection(check=False, detector="lead").score(op)
+    response = TargetedJitterCorrection(check=False, detector="response").score(op)
     smooth = np.asarray(JitterCorrection(cutoff_hz=0.2).clean(op).demos.actions, np.float64)
     out = {
         "targeted": np.asarray(report.scores),
         "targeted_flag": np.asarray(report.is_issue, dtype=bool),
         "targeted lead": np.asarray(lead.scores),
         "lead_flag": np.asarray(lead.is_issue, dtype=bool),
+        "targeted response": np.asarray(response.scores),
+        "response_flag": np.asarray(response.is_issue, dtype=bool),
+        "response_time_s": np.asarray(response.info["reaction_delay_s"]),
         "paper JC change": np.linalg.norm(u - smooth, axis=1),
     }
     if "intended_actions" in op.annotations:
@@ -126,34 +151,88 @@ def main() -> None:
         )
         bound_model = HistGradientBoostingClassifier(max_iter=300, random_state=0).fit(x, y)
 
-    detectors = ["targeted", "targeted lead", "paper JC change", "oracle deviation"]
+    detectors = [
+        "targeted",
+        "targeted lead",
+        "targeted response",
+        "paper JC change",
+        "oracle deviation",
+    ]
     if bound_model is not None:
         detectors.append("bound: label-trained on controls -3..+3")
+    ceiling = "ceiling: mistakes known, response order"
+    detectors.append(ceiling)
+    by_mode: dict[str, list[float]] = {}
+    by_size: dict[str, list[float]] = {"<= 0.35": [], "> 0.35": []}
+    mode_frames: dict[str, int] = {}
     per_unit: dict[str, list[float]] = {d: [] for d in detectors}
     per_unit_clean: dict[str, list[float]] = {d: [] for d in detectors}
+    per_unit_obstructive: dict[str, list[float]] = {d: [] for d in detectors}
     pooled: dict[str, list[np.ndarray]] = {d: [] for d in detectors}
-    labels, obstructive_all, flags, lead_flags, near_all, deviation_all = [], [], [], [], [], []
+    labels, obstructive_all, near_all, deviation_all = [], [], [], []
+    flag_sets: dict[str, list[np.ndarray]] = {
+        "targeted": [],
+        "targeted lead": [],
+        "targeted response": [],
+    }
+    response_times: list[float] = []
+    timings: dict[str, float] = {}
     for seed in args.seeds:
         demos = simulate(args.task, seed, args.operators, args.episodes)
+        if not timings:  # detection + repair of the whole first seed, side by side, best of 3
+            for name in DETECTOR_NAMES:
+                method = TargetedJitterCorrection(check=False, detector=name)
+                runs = []
+                for _ in range(3):
+                    start = time.perf_counter()
+                    method.clean(demos)
+                    runs.append(time.perf_counter() - start)
+                timings[name] = min(runs)
+            n_timed = demos.n_frames
         for _, op in units(demos):
             mistake = np.asarray(op.annotations["mistake"])
             jitter = mistake == MISTAKE_JITTER
             obstructive = mistake == MISTAKE_OBSTRUCTIVE
             scores = score_unit(op)
             if bound_model is not None:
-                scores[detectors[-1]] = bound_model.predict_proba(window_features(op))[:, 1]
+                scores[detectors[-2]] = bound_model.predict_proba(window_features(op))[:, 1]
+            # every mistake frame (jitter or obstructive) known, ranked among themselves by the
+            # response score: what is left is telling jitter from obstructive frames
+            order = np.argsort(np.argsort(scores["targeted response"])) / max(len(jitter), 1)
+            scores[ceiling] = (jitter | obstructive) + order
+            if "oracle deviation" in scores:
+                # jitter frames near the label's tolerance against the frames without a mistake
+                none = ~jitter & ~obstructive
+                small = scores["oracle deviation"] <= 0.35
+                for key, part in (("<= 0.35", jitter & small), ("> 0.35", jitter & ~small)):
+                    if part.any() and none.any():
+                        mixed = part | none
+                        by_size[key].append(auroc(scores["targeted response"][mixed], part[mixed]))
+            mode = mode_of_frame(op)
+            for name in sorted(set(mode[obstructive])):
+                rows = obstructive & (mode == name)
+                if rows.sum() < 5 or not jitter.any():
+                    continue
+                mixed = jitter | rows
+                value = auroc(scores["targeted response"][mixed], jitter[mixed])
+                by_mode.setdefault(name, []).append(value)
+                mode_frames[name] = mode_frames.get(name, 0) + int(rows.sum())
             for d in detectors:
                 if d not in scores:
                     continue
                 per_unit[d].append(auroc(scores[d], jitter))
                 per_unit_clean[d].append(auroc(scores[d][~obstructive], jitter[~obstructive]))
+                either = jitter | obstructive
+                per_unit_obstructive[d].append(auroc(scores[d][either], jitter[either]))
                 # pooled: each unit's scores as ranks within the unit (units scale differently)
                 ranks = np.argsort(np.argsort(scores[d])) / max(len(jitter) - 1, 1)
                 pooled[d].append(ranks)
             labels.append(jitter)
             obstructive_all.append(obstructive)
-            flags.append(scores["targeted_flag"])
-            lead_flags.append(scores["lead_flag"])
+            flag_sets["targeted"].append(scores["targeted_flag"])
+            flag_sets["targeted lead"].append(scores["lead_flag"])
+            flag_sets["targeted response"].append(scores["response_flag"])
+            response_times.append(float(scores["response_time_s"]))
             if "near_switch" in scores:
                 near_all.append(scores["near_switch"])
                 deviation_all.append(scores["oracle deviation"])
@@ -164,19 +243,48 @@ def main() -> None:
         f"{args.task}: seeds {args.seeds}, {n_units} units (operator x seed), "
         f"{len(jitter):,} frames; jitter {jitter.mean():.1%}, obstructive {obstructive.mean():.1%}"
     )
-    head = f"{'AUROC/unit':>11s} {'min-max':>11s} {'pooled':>7s} {'no obstr.':>10s}"
+    head = (
+        f"{'AUROC/unit':>11s} {'min-max':>11s} {'pooled':>7s} {'no obstr.':>10s} {'vs obstr.':>10s}"
+    )
     print(f"{'detector':44s} {head}")
     for d in detectors:
         if not per_unit[d]:
             continue
         v = np.asarray(per_unit[d])
         c = np.asarray(per_unit_clean[d])
+        o = np.asarray(per_unit_obstructive[d])
         p = auroc(np.concatenate(pooled[d]), jitter)
         print(
             f"{d:44s} {np.nanmean(v):11.3f} {np.nanmin(v):5.2f}-{np.nanmax(v):.2f} {p:7.3f} "
-            f"{np.nanmean(c):10.3f}"
+            f"{np.nanmean(c):10.3f} {np.nanmean(o):10.3f}"
         )
-    for name, flagged in (("targeted", flags), ("targeted lead", lead_flags)):
+    if by_mode:
+        total = sum(mode_frames.values())
+        print(
+            "response: jitter ranked above the obstructive frames of each error mode (AUROC per "
+            "unit; share of obstructive frames): "
+            + ", ".join(
+                f"{name} {np.mean(v):.3f} ({mode_frames[name] / total:.0%})"
+                for name, v in sorted(by_mode.items())
+            )
+        )
+    if by_size["<= 0.35"]:
+        print(
+            "response: jitter ranked above the frames without a mistake, by the jitter frame's "
+            "deviation |u - u*|: "
+            + ", ".join(f"{key} {np.mean(v):.3f}" for key, v in by_size.items())
+        )
+    print(
+        f"detection + repair of {n_timed:,} frames (no check), best of 3: "
+        + ", ".join(f"{name} {t:.2f} s" for name, t in timings.items())
+        + f"; response / band {timings['response'] / timings['band']:.2f}"
+    )
+    times = np.asarray(response_times)
+    print(
+        f"response time read from the data: {times.mean():.3f} s per unit "
+        f"({times.min():.3f}-{times.max():.3f})"
+    )
+    for name, flagged in flag_sets.items():
         flagged = np.concatenate(flagged)
         pr = precision_recall(flagged, jitter)
         print(
