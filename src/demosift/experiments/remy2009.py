@@ -201,7 +201,7 @@ class Remy2009Config:
     @classmethod
     def small(cls) -> Remy2009Config:
         """A configuration that runs in seconds (for tests; its numbers mean little)."""
-        return cls(seeds=(0,), epochs=3, rollouts=12, max_steps=150)
+        return cls(seeds=(0,), epochs=3, rollouts=12, max_steps=150, n_restarts=2)
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
