@@ -172,3 +172,129 @@ def test_axis_nets_tolerance_zeroes_small_errors():
     tight = AxisNets(epochs=8, tolerances=(0.0,), seed=0)
     # with a 0.5 error limit almost every sample is "learnt" and barely moves the weights
     assert np.mean(loose.fit(demos).mse) > np.mean(tight.fit(demos).mse)
+
+
+def test_axis_nets_restarts_keep_the_lowest_error(tmp_path):
+    """Several seeded restarts: the first is the single network, the kept one has the least MSE."""
+    from demosift.experiments.remy2009_nets import AxisNets
+
+    demos = _line_demos()
+    state = demos.observations["state"]
+    single = AxisNets(epochs=10, n_hidden=4, seed=3)
+    one = single.fit(demos)
+    many = AxisNets(epochs=10, n_hidden=4, seed=3, n_restarts=4)
+    fit = many.fit(demos)
+    every = np.array(fit.mse_restarts)  # (tolerance, axis, restart)
+    assert every.shape == (4, 3, 4)
+    # restart 0 is exactly the single network (same draws, same sample order)
+    assert np.array_equal(every[:, :, 0], np.array(one.mse))
+    # Table II reports each (tolerance, axis)'s best restart; the controller uses the best overall
+    assert np.array_equal(np.array(fit.mse), every.min(axis=2))
+    assert np.array_equal(np.array(fit.restart), every.argmin(axis=2))
+    err = many.predict(state) - demos.actions[:, :3]
+    assert np.allclose((err**2).mean(axis=0), every.min(axis=(0, 2)))
+    single_err = single.predict(state) - demos.actions[:, :3]
+    assert np.all((err**2).mean(axis=0) <= (single_err**2).mean(axis=0))
+    # restarts differ from each other (their own initial weights)
+    assert len(np.unique(every[0, 0])) == 4
+    # per-tolerance prediction uses that tolerance's best restart, and survives save / load
+    loaded = AxisNets.load(many.save(tmp_path / "nets.npz"))
+    for tol in (None, 0.05):
+        assert np.array_equal(loaded.predict(state[:20], tol), many.predict(state[:20], tol))
+
+
+def test_axis_nets_heldout_selection_scores_unseen_demonstrations():
+    """select_by='heldout' picks by the error on demonstrations each fold did not train on."""
+    from demosift.errors import ConfigError
+    from demosift.experiments.remy2009_nets import AxisNets
+
+    demos = _line_demos()
+    net = AxisNets(epochs=6, n_hidden=4, seed=2, n_restarts=3, select_by="heldout")
+    fit = net.fit(demos)
+    heldout, train = np.array(fit.heldout_mse), np.array(fit.mse)
+    assert heldout.shape == train.shape == (4, 3)
+    # held-out frames were not trained on: their error is the larger one (on average)
+    assert heldout.mean() > train.mean()
+    # the controller's tolerance per axis is the held-out error's argmin
+    assert fit.chosen == [fit.tolerances[int(np.argmin(heldout[:, a]))] for a in range(3)]
+    # deterministic
+    again = AxisNets(epochs=6, n_hidden=4, seed=2, n_restarts=3, select_by="heldout")
+    assert again.fit(demos).heldout_mse == fit.heldout_mse
+    with pytest.raises(ConfigError, match="select_by"):
+        AxisNets(select_by="validation")
+    with pytest.raises(ConfigError, match="cannot be combined"):
+        AxisNets(select_by="rollout", combine="mean")
+
+
+def test_merge_results_joins_seeds(small_results):
+    from dataclasses import replace
+
+    from demosift.errors import ConfigError
+    from demosift.experiments.remy2009 import Remy2009Results, merge_results
+
+    other = Remy2009Results(
+        replace(small_results.config, seeds=(5,)),
+        [{**small_results.runs[0], "seed": 5}],
+        dict(small_results.timings),
+    )
+    merged = merge_results([small_results, other])
+    assert merged.config.seeds == (0, 5) and len(merged.runs) == 2
+    assert merged.timings["cbf"] == pytest.approx(2 * small_results.timings["cbf"])
+    assert merged.table1()[1]["type_i"] == 2 * small_results.table1()[1]["type_i"]
+    with pytest.raises(ConfigError, match="seed appears"):
+        merge_results([small_results, small_results])
+    with pytest.raises(ConfigError, match="epochs"):
+        merge_results([small_results, replace(other, config=replace(other.config, epochs=9))])
+
+
+def test_axis_nets_rollout_selection_keeps_the_restart_that_grasps_most():
+    """select_by='rollout' rolls each restart out from the training episodes' own situations."""
+    from demosift.errors import DatasetError
+    from demosift.experiments.remy2009_nets import AxisNets, rollout
+    from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
+
+    demos = simulate_reach_grasp_demos(2, 0, seed=4)
+    demos = demos.select(np.flatnonzero(demos.meta_column("behaviour") == 2))
+    net = AxisNets(epochs=4, seed=1, n_restarts=3, select_by="rollout", n_own_starts=1)
+    fit = net.fit(demos)
+    own = fit.own_successes
+    assert len(own) == 3 and all(0 <= k <= 2 * demos.n_episodes for k in own)
+    total_mse = np.array(fit.mse_restarts).min(axis=0).sum(axis=0)  # per restart
+    best = min(range(3), key=lambda r: (-own[r], total_mse[r]))
+    assert np.all(np.array(fit.restart) == best)
+    # the kept controller is the one that was counted: replaying the episodes' own situations
+    own_only = sum(
+        rollout(net, 2, target=m["target"], start=m["start"], seed=2 * i).success
+        for i, m in enumerate(demos.episode_meta)
+    )
+    assert own_only <= own[best]
+    from demosift.data.demonstrations import Demonstrations
+
+    bare = Demonstrations(
+        demos.actions, demos.episode_ends, observations={"state": demos.frames("state")}
+    )
+    with pytest.raises(DatasetError, match="select_by='rollout' needs"):
+        AxisNets(epochs=1, n_restarts=2, select_by="rollout").fit(bare)
+
+
+def test_axis_nets_mean_combines_every_restart(tmp_path):
+    from demosift.experiments.remy2009_nets import AxisNets
+
+    demos = _line_demos()
+    state = demos.observations["state"][:30]
+    best = AxisNets(epochs=5, n_hidden=4, seed=5, n_restarts=3)
+    mean = AxisNets(epochs=5, n_hidden=4, seed=5, n_restarts=3, combine="mean")
+    best.fit(demos)
+    fit = mean.fit(demos)
+    every = np.array(fit.mse_restarts)  # (tolerance, axis, restart)
+    # by hand: each restart's own lowest-MSE tolerance per axis, outputs averaged
+    n_tol = every.shape[0]
+    by_hand = np.zeros((len(state), 3))
+    for r in range(3):
+        best._chosen = np.array(
+            [r * 3 * n_tol + a * n_tol + np.argmin(every[:, a, r]) for a in range(3)]
+        )
+        by_hand += best.predict(state) / 3
+    assert np.allclose(mean.predict(state), by_hand)
+    loaded = AxisNets.load(mean.save(tmp_path / "mean.npz"))
+    assert np.array_equal(loaded.predict(state), mean.predict(state))

@@ -21,6 +21,20 @@ def remy2009(
     ),
     rollouts: int = typer.Option(200, help="Rollouts per set and seed (the first 9/12 = paper)."),
     epochs: int = typer.Option(200, help="Training epochs of the per-axis networks."),
+    restarts: int = typer.Option(
+        10, help="Seeded networks trained per axis and tolerance (see --combine, --select-by)."
+    ),
+    select_by: str = typer.Option(
+        "train",
+        help="Error that picks the kept network: 'train' (training MSE, the paper) or "
+        "'heldout' (MSE on folds of demonstrations left out) or 'rollout' (closed-loop grasps "
+        "from the training demonstrations' own situations).",
+    ),
+    combine: str = typer.Option(
+        "mean",
+        help="'mean' (each axis: the mean of every restart's network) or 'best' (the one "
+        "network of lowest error, the paper's choice).",
+    ),
     quick: bool = typer.Option(
         False, "--quick", help="A seconds-long run (1 seed, 3 epochs, 12 rollouts): a smoke test."
     ),
@@ -42,7 +56,14 @@ def remy2009(
             seed_list = tuple(int(s) for s in seeds.split(",") if s.strip())
         except ValueError:
             raise ConfigError(f"--seeds must be comma-separated integers, got {seeds!r}") from None
-        config = Remy2009Config(seeds=seed_list, rollouts=rollouts, epochs=epochs)
+        config = Remy2009Config(
+            seeds=seed_list,
+            rollouts=rollouts,
+            epochs=epochs,
+            n_restarts=restarts,
+            select_by=select_by,
+            combine=combine,
+        )
     with progress_bar("remy2009", per_stage=True) as progress:
         results = run_remy2009(config, progress=progress)
     path = write_remy2009_report(results, out, overwrite=overwrite)

@@ -136,6 +136,20 @@ class Remy2009Config:
     epochs, n_hidden, batch_size, learning_rate, tolerances, grasp_rule
         The per-axis networks and their grasp rule
         (:class:`~demosift.experiments.remy2009_nets.AxisNetsConfig`).
+    n_restarts, select_by, n_folds
+        Networks trained per axis and tolerance (each from its own seeded initial weights) and
+        the error that picks the one the controller uses: ``"train"`` (training MSE, the
+        paper's "best networks in terms of error") or ``"heldout"`` (MSE on demonstrations left
+        out, ``n_folds`` folds of episodes) or ``"rollout"`` (closed-loop grasps from the
+        training demonstrations' own situations; ours).
+    combine
+        ``"best"`` (one network per axis, the paper) or ``"mean"`` (the mean output of every
+        restart's network for the axis; ours). The defaults (10 restarts, ``"mean"``) were
+        chosen on the pilot seeds 0-5 (good sets, 40 targets each): against one network per
+        axis and tolerance, behaviour 1 grasped 217 of 240 targets instead of 175, behaviour 2
+        199 instead of 213; 10 restarts picked by training MSE (the paper's criterion) gave
+        78 and 117 of 160 instead of 141 and 135, picked by held-out MSE or by closed-loop
+        grasps from the training situations no better (``docs/results/remy2009``).
     rollouts_paper
         Rollouts per set as in the paper (behaviour 1: 9, behaviour 2: 12).
     rollouts
@@ -159,6 +173,10 @@ class Remy2009Config:
     learning_rate: float = 0.10
     tolerances: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1)
     grasp_rule: str = "box"
+    n_restarts: int = 10
+    select_by: str = "train"
+    n_folds: int = 3
+    combine: str = "mean"
     rollouts_paper: dict[int, int] = field(default_factory=lambda: {1: 9, 2: 12})
     rollouts: int = 200
     max_steps: int = 300
@@ -183,7 +201,7 @@ class Remy2009Config:
     @classmethod
     def small(cls) -> Remy2009Config:
         """A configuration that runs in seconds (for tests; its numbers mean little)."""
-        return cls(seeds=(0,), epochs=3, rollouts=12, max_steps=150)
+        return cls(seeds=(0,), epochs=3, rollouts=12, max_steps=150, n_restarts=2)
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
@@ -411,6 +429,31 @@ class Remy2009Results:
         )
 
 
+def merge_results(parts: list[Remy2009Results]) -> Remy2009Results:
+    """One result from runs of the same configuration on different seeds (in the given order).
+
+    Lets a long run be made seed by seed (each part a separate process) and reported as one.
+    """
+    if not parts:
+        raise ConfigError("merge_results needs at least one result")
+    first = parts[0].config.to_dict()
+    seeds: list[int] = []
+    for part in parts:
+        other = part.config.to_dict()
+        diff = sorted(k for k in first if k != "seeds" and other.get(k) != first[k])
+        if diff:
+            raise ConfigError(f"cannot merge runs whose configurations differ in {diff}")
+        seeds += list(part.config.seeds)
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"a seed appears in more than one part: {seeds}")
+    config = Remy2009Config(**{**asdict(parts[0].config), "seeds": tuple(seeds)})
+    timings: dict[str, float] = {}
+    for part in parts:
+        for k, v in part.timings.items():
+            timings[k] = timings.get(k, 0.0) + v
+    return Remy2009Results(config, [r for part in parts for r in part.runs], timings)
+
+
 def run_remy2009(
     config: Remy2009Config | None = None, *, progress: Progress | None = None
 ) -> Remy2009Results:
@@ -535,6 +578,10 @@ def run_remy2009(
                                 batch_size=cfg.batch_size,
                                 seed=seed,
                                 grasp_rule=cfg.grasp_rule,
+                                n_restarts=cfg.n_restarts,
+                                select_by=cfg.select_by,
+                                n_folds=cfg.n_folds,
+                                combine=cfg.combine,
                             )
                         )
                         fit = net.fit(demos.select(episodes))
