@@ -392,7 +392,11 @@ class CoherenceFilter(CleaningMethod):
     threshold
         ``"median"`` (the paper), ``"alpha"`` or a D value (see :func:`coherence_graph`).
     alpha
-        Significance level for ``threshold="alpha"``.
+        Significance level for ``threshold="alpha"``. The KS p-value treats a demonstration's
+        frames as independent samples; successive frames are strongly autocorrelated (about 35
+        steps of integrated autocorrelation on the reach-to-grasp task, ~3 effective samples
+        per demonstration), so these p-values are far too small and ``"alpha"`` rejects
+        coherent pairs too: prefer ``"median"`` (docs/results/remy2009, pilot rules).
     set_rule
         How the graph becomes candidate sets: ``"components"`` (the paper: connected components,
         "sets replaced by their union") or ``"majority"`` (every member coherent with a majority
