@@ -157,6 +157,9 @@ class AutoClean(CleaningMethod):
         (:func:`demosift.data.gaps.remove_frames`).
     backend, device
         Where the fold models train (:class:`~demosift.clean.confidence.LowConfidenceCorrection`).
+    scorer_capacity
+        The fold models' network: ``"default"`` or ``"auto"`` (chosen per group and round from
+        the folds' held-out loss, :mod:`demosift.clean.scoring`).
     """
 
     name = "auto"
@@ -189,7 +192,9 @@ class AutoClean(CleaningMethod):
         gaps: str = "split",
         backend: Any = "local",
         device: str = "cpu",
+        scorer_capacity: str = "default",
     ) -> None:
+        self.scorer_capacity = scorer_capacity
         self.gaps = gaps
         self.backend = backend
         self.device = device
@@ -271,6 +276,7 @@ class AutoClean(CleaningMethod):
             progress=self.progress if round_index is None else self._round_progress(round_index),
             backend=getattr(self, "_open_backend", None) or self.backend,
             device=self.device,
+            scorer_capacity=self.scorer_capacity,
         )
 
     # ------------------------------------------------------------------ running
@@ -890,6 +896,7 @@ class AutoConfig(Config):
             normalisation=scoring.normalisation,
             holdout_test_fold=scoring.holdout_test_fold,
             seed=scoring.seed,
+            scorer_capacity=scoring.scorer_capacity,
         )
         params.update(changes)
         return AutoClean(**params)

@@ -258,6 +258,11 @@ class LowConfidenceCorrection(CleaningMethod):
         :class:`~demosift.backends.Backend` (the same scores on every backend).
     device
         ``"cpu"`` (default), ``"cuda"`` or ``"auto"``: where fold models train and predict.
+    scorer_capacity
+        ``"default"`` (the library's network, :data:`~demosift.policies.config.DEFAULT_ITERATIONS`
+        steps) or ``"auto"``: per group, the network of a fixed ladder with the lowest held-out
+        loss on two folds, ties to the smaller (:mod:`demosift.clean.scoring`); the choice is
+        in ``info["scorer_capacity"]``.
     """
 
     name = "low_confidence"
@@ -272,6 +277,7 @@ class LowConfidenceCorrection(CleaningMethod):
         "seed": [Interval(int, None, None)],
         "n_jobs": [Interval(int, 1, None), None],
         "progress": [callable, None],
+        "scorer_capacity": [Options("default", "auto")],
     }
 
     def __init__(
@@ -293,7 +299,9 @@ class LowConfidenceCorrection(CleaningMethod):
         gaps: str = "split",
         backend: Any = "local",
         device: str = "cpu",
+        scorer_capacity: str = "default",
     ) -> None:
+        self.scorer_capacity = scorer_capacity
         self.n_folds = n_folds
         self.threshold = threshold
         self.treatment = treatment
@@ -373,9 +381,8 @@ class LowConfidenceCorrection(CleaningMethod):
                 )
         from demosift.policies import cross_val_predict
 
-        cvp = cross_val_predict(
-            demos,
-            self.make_policy if self.make_policy is not None else "auto",
+        make_policy = self.make_policy if self.make_policy is not None else "auto"
+        common = dict(
             n_folds=int(self.n_folds),
             seed=int(self.seed),
             train_kwargs=self.train_kwargs,
@@ -386,6 +393,8 @@ class LowConfidenceCorrection(CleaningMethod):
             backend=self.backend,
             device=self.device,
         )
+        selection, group_models = self._select_capacity(demos, make_policy, common)
+        cvp = cross_val_predict(demos, make_policy, group_models=group_models, **common)
         report = self.report_from_predictions(
             demos,
             cvp.heldout_predictions,
@@ -397,7 +406,24 @@ class LowConfidenceCorrection(CleaningMethod):
         cv_info = cvp.info()
         report.info["train_kwargs"] = cv_info.get("train", report.info["train_kwargs"])
         report.info["cross_validation"] = cv_info
+        report.info["scorer_capacity"] = (
+            {"mode": "default"} if selection is None else selection.info()
+        )
         return report
+
+    def _select_capacity(
+        self, demos: Demonstrations, make_policy: Any, common: dict[str, Any]
+    ) -> tuple[Any, dict | None]:
+        """``scorer_capacity="auto"``: each group's network (:mod:`demosift.clean.scoring`)."""
+        if self.scorer_capacity != "auto":
+            return None, None
+        from demosift.clean.scoring import select_capacity
+
+        options = {k: v for k, v in common.items() if k not in ("groups",)}
+        selection = select_capacity(demos, make_policy=make_policy, groups=self.group_by, **options)
+        if not selection.applied:
+            return selection, None
+        return selection, selection.group_models(self.train_kwargs)
 
     def report_from_predictions(
         self,

@@ -114,9 +114,25 @@ class ScoringConfig(Config):
         ),
     )
     seed: int = _seed_field()
+    # ---- issue 10: the scoring network chosen per dataset (demosift.clean.scoring)
+    scorer_capacity: str = field(
+        default="default",
+        metadata=option(
+            "--scorer-capacity",
+            help="The fold models' network: default (MLP 64x64, 500 steps) or auto (per "
+            "group, the candidate of a fixed ladder, 64x64/500, 128x128/1000, 256x256/2000, "
+            "with the lowest held-out loss on two folds, ties to the smaller; state MLP only).",
+        ),
+    )
 
     def __post_init__(self) -> None:
+        from demosift.clean.scoring import check_capacity
         from demosift.stats.thresholds import as_threshold_rule
+
+        try:
+            check_capacity(self.scorer_capacity)
+        except ConfigError as exc:
+            raise ConfigError(f"--scorer-capacity: {exc}") from None
 
         if isinstance(self.group_by, str) and self.group_by.lower() == "none":
             object.__setattr__(self, "group_by", None)
@@ -165,6 +181,7 @@ class ScoringConfig(Config):
             normalisation=self.normalisation,
             holdout_test_fold=self.holdout_test_fold,
             seed=self.seed,
+            scorer_capacity=self.scorer_capacity,
         )
         params.update(changes)
         return LowConfidenceCorrection(**params)

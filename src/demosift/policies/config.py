@@ -124,3 +124,19 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+#: The scoring networks ``scorer_capacity="auto"`` chooses from (``--scorer-capacity auto``),
+#: smallest first: (MLP hidden sizes, Adam steps). Fixed before any measurement: the library's
+#: default network, then twice the width with twice the steps, twice again (four times the
+#: width of the default and the steps of issue 10's FetchPush policy recipe's 256 x 256 at half
+#: its 4,000 steps). Larger candidates get more steps because a wider network fitted with the
+#: default's 500 steps is not yet converged (the FetchPush recipe table:
+#: docs/results/fetchpush/README.md).
+SCORER_LADDER: tuple[tuple[tuple[int, ...], int], ...] = (
+    ((64, 64), 500),
+    ((128, 128), 1000),
+    ((256, 256), 2000),
+)
+#: Training folds of each group on which the candidates are compared (folds 0 and 1).
+SCORER_SELECTION_FOLDS = 2

@@ -420,6 +420,8 @@ def cross_val_predict(
     max_ensemble: int | None = DEFAULT_MAX_ENSEMBLE,
     device: str = "cpu",
     progress: ProgressCallback | None = None,
+    folds: Sequence[int] | None = None,
+    group_models: Mapping[Any, tuple[str | PolicyFactory, Any]] | None = None,
 ) -> CrossValPrediction:
     """Predict every training-fold frame with a policy that never saw its episode.
 
@@ -468,6 +470,17 @@ def cross_val_predict(
         each task trains and predicts. Results on a GPU differ from CPU ones in the last bits.
     progress
         Called as ``progress(model_iterations_done, total)`` as tasks finish.
+    folds
+        Train and predict only these training folds (ids in ``0 .. n_folds - 1``) of every
+        group; the other folds' frames stay NaN (unpredicted), and their errors and loss curves
+        NaN. The fold assignment and every fold model's seeds are those of the full run, so
+        fold ``k`` here is the same model as fold ``k`` of a run over every fold (used to
+        compare candidate networks on a few folds: :mod:`demosift.clean.scoring`). None: all.
+    group_models
+        Per-group networks: ``{group label: (make_policy, train_kwargs)}`` replaces
+        ``make_policy`` / ``train_kwargs`` for the fold models of the groups named (the others
+        keep them); recorded in ``extra["group_models"]``. Loss curves of groups trained for
+        fewer steps than the longest are NaN-padded.
 
     Returns
     -------
@@ -496,6 +509,10 @@ def cross_val_predict(
     used_training = resolve_training(training, template)
     names, episode_group = _groups_of(demos, groups)
     fold, jobs = _plan(demos, names, episode_group, n_folds, int(seed), holdout_test_fold)
+    if folds is not None:
+        wanted = _fold_subset(folds, n_folds)
+        jobs = [j for j in jobs if j.fold in wanted]
+    templates, configs = _group_networks(demos, names, template, config, group_models)
     runner = get_backend(backend, n_jobs=n_jobs)
     # a distributed backend's workers resolve the device themselves (the driver may have no GPU)
     used_device = resolve_device(device) if isinstance(runner, LocalBackend) else str(device)
@@ -513,20 +530,21 @@ def cross_val_predict(
     planned = _tasks(jobs, group_rows, per_task)
     data = _data_for(demos, runner)
     payloads = [
-        FoldTask(g, task_jobs, rows, data, template, config, used_training, max_ensemble,
-                 threads, used_device)
+        FoldTask(g, task_jobs, rows, data, templates[g], configs[g],
+                 resolve_training(training, templates[g]), max_ensemble, threads, used_device)
         for g, rows, task_jobs in planned
     ]  # fmt: skip
     frame_bytes = _frame_nbytes(demos, template.obs_key)
     memory = max(
-        task_memory_bytes(len(rows), frame_bytes, len(task_jobs), template)
-        for _, rows, task_jobs in planned
+        task_memory_bytes(len(rows), frame_bytes, len(task_jobs), templates[g])
+        for g, rows, task_jobs in planned
     )
-    models_done = np.cumsum([len(t[2]) for t in planned]) * config.iterations
+    models_done = np.cumsum([len(t[2]) * configs[t[0]].iterations for t in planned])
+    total_work = int(models_done[-1]) if len(models_done) else 0
 
     def tick(done: int, _total: int) -> None:
         if progress is not None:
-            progress(int(models_done[done - 1]), len(jobs) * config.iterations)
+            progress(int(models_done[done - 1]), total_work)
 
     try:
         results = runner.map(run_fold_task, payloads, memory=memory, progress=tick)
@@ -539,7 +557,8 @@ def cross_val_predict(
     train_errors = np.full((n_groups, n_folds), np.nan)
     test_errors = np.full((n_groups, n_folds), np.nan)
     heldout_errors = np.full((n_groups, n_folds), np.nan)
-    loss_curves = np.zeros((n_groups, n_folds, config.iterations), dtype=np.float32)
+    longest = max(c.iterations for c in configs)
+    loss_curves = np.full((n_groups, n_folds, longest), np.nan, dtype=np.float32)
     task_seconds = []
     for (g, rows, task_jobs), res in zip(planned, results):
         task_seconds.append(res.seconds)
@@ -549,7 +568,7 @@ def cross_val_predict(
             heldout_errors[g, k] = res.heldout_errors[i]
             train_errors[g, k] = res.train_errors[i]
             test_errors[g, k] = res.test_errors[i]
-            loss_curves[g, k] = res.curves[i]
+            loss_curves[g, k, : len(res.curves[i])] = res.curves[i]
     seconds = time.perf_counter() - start
     y_np = np.asarray(demos.actions, dtype=np.float32)
     cv_error = np.sum((heldout.astype(np.float64) - y_np) ** 2, axis=1)
@@ -579,5 +598,53 @@ def cross_val_predict(
             "task_seconds": task_seconds,
             "task_memory_bytes": memory,
             "device": used_device,
+            **({} if folds is None else {"folds_fitted": sorted(wanted)}),
+            **({"group_models": _networks_info(names, templates, configs)} if group_models else {}),
         },
     )
+
+
+def _fold_subset(folds: Sequence[int], n_folds: int) -> set[int]:
+    """``folds`` checked: training fold ids in ``0 .. n_folds - 1``, at least one."""
+    wanted = {int(k) for k in folds}
+    if not wanted or any(k < 0 or k >= n_folds for k in wanted):
+        raise ConfigError(
+            f"folds must name training folds in 0..{n_folds - 1}, got {sorted(wanted)}"
+        )
+    return wanted
+
+
+def _networks_info(
+    names: list[Any], templates: list[Policy], configs: list[TrainConfig]
+) -> dict[str, Any]:
+    """Each group's network and training settings, JSON-able, keyed on the group's label."""
+    return {
+        str(name): {"policy": templates[g].config, "train": configs[g].to_dict()}
+        for g, name in enumerate(names)
+    }
+
+
+def _group_networks(
+    demos: Any,
+    names: list[Any],
+    template: Policy,
+    config: TrainConfig,
+    group_models: Mapping[Any, tuple[str | PolicyFactory, Any]] | None,
+) -> tuple[list[Policy], list[TrainConfig]]:
+    """Each group's template policy and training settings (``group_models`` over the defaults)."""
+    templates = [template] * len(names)
+    configs = [config] * len(names)
+    for label, (make, kwargs) in dict(group_models or {}).items():
+        if label not in names:
+            raise ConfigError(
+                f"group_models names group {label!r}, which no episode has; groups: {names}"
+            )
+        g = names.index(label)
+        policy = as_factory(make)(demos)
+        if not isinstance(policy, Policy):
+            raise ConfigError(
+                f"group_models[{label!r}] built {type(policy).__name__}, not a Policy"
+            )
+        policy.check_dataset(demos)
+        templates[g], configs[g] = policy, TrainConfig.from_kwargs(kwargs)
+    return templates, configs
