@@ -1,0 +1,156 @@
+"""The scoring network chosen per group from the folds' held-out loss (scorer_capacity)."""
+
+import json
+
+import numpy as np
+import pytest
+
+import demosift.clean.scoring as scoring
+from demosift.clean.confidence import LowConfidenceCorrection
+from demosift.clean.scoring import choose_capacity, paired_excess, select_capacity
+from demosift.cli import main
+from demosift.data.demonstrations import Demonstrations
+from demosift.errors import ConfigError
+from demosift.policies import cross_val_predict
+
+SMALL, BIG = ((8,), 600), ((64, 64), 600)
+
+
+def planted(kind: str, n_episodes: int = 24, length: int = 40, operators: int = 1):
+    """Random walks in [-1, 1]^2; ``"hard"``: a wiggly control field that 8 hidden units
+    underfit (held-out loss 0.43-0.52 against 0.05-0.12 for 64 x 64, seeds 0-1); ``"easy"``: a
+    linear field under heavy noise, which 8 units fit as well as 64 x 64 (0.17-0.19 both).
+    """
+    seed = 0
+    rng = np.random.default_rng(seed)
+    states, actions = [], []
+    for _ in range(n_episodes):
+        x = np.clip(rng.uniform(-1, 1, 2) + np.cumsum(rng.normal(0, 0.15, (length, 2)), 0), -1, 1)
+        if kind == "hard":
+            a = 0.8 * np.stack(
+                [np.sin(2 * np.pi * x[:, 0]) * np.cos(2 * np.pi * x[:, 1]),
+                 np.cos(2 * np.pi * x[:, 1] + 2 * x[:, 0])], axis=1,
+            )  # fmt: skip
+        else:
+            a = x @ np.array([[0.5, 0.2], [-0.3, 0.4]]) + rng.normal(0, 0.3, (length, 2))
+        states.append(x.astype(np.float32))
+        actions.append(np.clip(a, -1, 1).astype(np.float32))
+    return Demonstrations(
+        actions=np.concatenate(actions),
+        episode_ends=np.cumsum([length] * n_episodes),
+        observations={"state": np.concatenate(states)},
+        episode_meta=[{"operator": f"op{i % operators}"} for i in range(n_episodes)],
+        action_low=-np.ones(2),
+        action_high=np.ones(2),
+    )
+
+
+# ------------------------------------------------------------------------------ the rule
+def test_rule_prefers_the_smaller_network_on_a_near_tie():
+    rng = np.random.default_rng(0)
+    episode = np.repeat(np.arange(10), 20)
+    base = rng.gamma(2.0, 0.1, size=200)
+    noise = rng.normal(0, 0.02, size=200)
+    clearly_better = base * 0.5
+    near_tie = base - 0.001 + noise  # lower on average, within its noise
+    assert choose_capacity(np.stack([base, clearly_better]), episode)["chosen"] == 1
+    got = choose_capacity(np.stack([base, near_tie]), episode)
+    assert got["best"] == 1 and got["chosen"] == 0
+    assert got["excess"][0] <= got["excess_se"][0]
+    assert choose_capacity(np.stack([base, base]), episode)["chosen"] == 0  # exact tie
+
+
+def test_paired_excess_counts_episodes_not_frames():
+    episode = np.repeat(np.arange(4), 50)
+    shift = np.repeat([1.0, -1.0, 1.0, -1.0], 50)  # constant within an episode
+    mean, se = paired_excess(shift, np.zeros(200), episode)
+    assert mean == pytest.approx(0.0)
+    # four independent units of +-1: SE = sqrt(4/3 * 4 * 50^2) / 200 = 0.577, not 1/sqrt(200)
+    assert se == pytest.approx(np.sqrt(4 / 3 * 4 * 50**2) / 200)
+
+
+# ------------------------------------------------------------------------------ selection
+def test_selection_takes_the_bigger_network_where_the_small_one_underfits():
+    demos = planted("hard")
+    sel = select_capacity(demos, candidates=[SMALL, BIG], n_folds=4, seed=0)
+    assert sel.applied and sel.group_names == ["op0"] and sel.folds == (0, 1)
+    (choice,) = sel.choices
+    assert choice["chosen"] == 1, choice
+    assert choice["heldout_loss"][1] < 0.8 * choice["heldout_loss"][0]
+    assert choice["frames"] == 40 * choice["episodes"]  # the episodes of folds 0 and 1
+    assert 6 <= choice["episodes"] <= 18
+    assert sel.info()["groups"]["op0"]["chosen_name"] == "64x64/600"
+
+
+def test_selection_keeps_the_small_network_where_it_fits():
+    demos = planted("easy")
+    sel = select_capacity(demos, candidates=[SMALL, BIG], n_folds=4, seed=0)
+    assert [c["chosen"] for c in sel.choices] == [0], sel.choices
+
+
+def test_no_ladder_for_image_or_callable_policies():
+    demos = planted("easy")
+    sel = select_capacity(demos, make_policy="conv", candidates=[SMALL, BIG])
+    assert not sel.applied and "default kept" in sel.info()["reason"]
+
+
+def test_folds_subset_trains_the_same_fold_models():
+    demos = planted("easy", operators=2)
+    kw = dict(n_folds=4, seed=3, groups="operator", holdout_test_fold=False,
+              train_kwargs={"iterations": 60}, training="sequential")  # fmt: skip
+    full = cross_val_predict(demos, "mlp", **kw)
+    part = cross_val_predict(demos, "mlp", folds=[1], **kw)
+    in_fold = full.frame_fold == 1
+    np.testing.assert_allclose(part.cv_error[in_fold], full.cv_error[in_fold], rtol=1e-5)
+    assert np.isnan(part.cv_error[~in_fold]).all()
+    assert np.isnan(part.heldout_errors[:, [0, 2, 3]]).all()
+    with pytest.raises(ConfigError, match="training folds"):
+        cross_val_predict(demos, "mlp", folds=[4], **kw)
+
+
+# ------------------------------------------------------------------------------ the method
+def test_lcc_auto_scores_with_the_chosen_networks(monkeypatch):
+    monkeypatch.setattr(scoring, "SCORER_LADDER", (((64, 64), 500), ((64, 64), 600)))
+    demos = planted("easy", operators=2)
+    kw = dict(n_folds=4, group_by="operator", make_policy="mlp", treatment="none")
+    default = LowConfidenceCorrection(**kw).score(demos)
+    auto = LowConfidenceCorrection(scorer_capacity="auto", **kw).score(demos)
+    info = auto.info["scorer_capacity"]
+    assert default.info["scorer_capacity"] == {"mode": "default"}
+    assert info["applied"] and info["candidates"] == ["64x64/500", "64x64/600"]
+    assert {g: c["chosen_name"] for g, c in info["groups"].items()} == {
+        "op0": "64x64/500",
+        "op1": "64x64/500",
+    }
+    # the default network chosen everywhere: the same fold models, the same scores
+    np.testing.assert_allclose(auto.scores, default.scores, rtol=1e-6)
+    json.dumps(auto.info)  # the choice is saved with the scores
+    with pytest.raises(ConfigError, match="scorer_capacity"):
+        LowConfidenceCorrection(scorer_capacity="big", **kw).score(demos)
+
+
+# ------------------------------------------------------------------------------ the CLI
+def run(args):
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in args])
+    return exc.value.code
+
+
+def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
+    from demosift.clean.base import IssueReport
+
+    monkeypatch.setattr(scoring, "SCORER_LADDER", (SMALL, BIG))
+    path = planted("hard").save(tmp_path / "demos.npz")
+    out = tmp_path / "s.h5"
+    assert run(["score", path, "-o", out, "--folds", "4", "--scorer-capacity", "auto"]) == 0
+    saved = IssueReport.load(out).info
+    assert saved["scorer_capacity"]["groups"]["op0"]["chosen_name"] == "64x64/600"
+    network = saved["cross_validation"]["group_models"]["op0"]  # what scored the frames
+    assert network["policy"]["hidden_sizes"] == [64, 64] and network["train"]["iterations"] == 600
+    capsys.readouterr()
+    assert run(["score", path, "-o", tmp_path / "t.h5", "--scorer-capacity", "huge"]) == 2
+    err = capsys.readouterr().err
+    assert "--scorer-capacity" in err and "Traceback" not in err
+    with pytest.raises(SystemExit):
+        main(["clean", "--help"])
+    assert "--scorer-capacity" in capsys.readouterr().out
