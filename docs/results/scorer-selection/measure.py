@@ -31,7 +31,7 @@ from demosift.clean.action_error import action_scale, normalised_squared_error  
 from demosift.clean.confidence import LowConfidenceCorrection  # noqa: E402
 from demosift.clean.scoring import Candidate, ladder  # noqa: E402
 from demosift.data.io import load  # noqa: E402
-from demosift.data.labels import MISTAKE_OBSTRUCTIVE  # noqa: E402
+from demosift.data.labels import MISTAKE_JITTER, MISTAKE_OBSTRUCTIVE  # noqa: E402
 from demosift.experiments.stats import auroc  # noqa: E402
 
 
@@ -43,7 +43,9 @@ def main() -> None:
     groups = full.group_indices("operator")
     names = [list(groups)[int(i)] for i in ops.split(",")]
     demos = full.select(np.concatenate([groups[n] for n in names]))
-    obstructive = np.asarray(demos.annotations["mistake"]) == MISTAKE_OBSTRUCTIVE
+    mistake = np.asarray(demos.annotations["mistake"])
+    obstructive = mistake == MISTAKE_OBSTRUCTIVE
+    not_jitter = mistake != MISTAKE_JITTER  # obstructive against correct frames only
     result: dict = {"data": path, "seed": seed, "operators": names, "frames": demos.n_frames}
     for arm in arms:
         kwargs: dict = dict(n_folds=11, group_by="operator", make_policy="mlp", seed=seed)
@@ -66,6 +68,9 @@ def main() -> None:
             rows = group == g
             per_op[name] = {
                 "auroc": auroc(scores[rows], obstructive[rows]),
+                "auroc_without_jitter_frames": auroc(
+                    scores[rows & not_jitter], obstructive[rows & not_jitter]
+                ),
                 "train_error": float(np.mean(cv["train_errors"][g])),
                 "heldout_error": float(np.mean(cv["heldout_errors"][g])),
             }
