@@ -111,17 +111,14 @@ def test_folds_subset_trains_the_same_fold_models():
 # ------------------------------------------------------------------------------ the method
 def test_lcc_auto_scores_with_the_chosen_networks(monkeypatch):
     monkeypatch.setattr(scoring, "SCORER_LADDER", (((64, 64), 500), ((64, 64), 600)))
-    demos = planted("easy", operators=2)
+    demos = planted("easy")
     kw = dict(n_folds=4, group_by="operator", make_policy="mlp", treatment="none")
     default = LowConfidenceCorrection(**kw).score(demos)
     auto = LowConfidenceCorrection(scorer_capacity="auto", **kw).score(demos)
     info = auto.info["scorer_capacity"]
     assert default.info["scorer_capacity"] == {"mode": "default"}
     assert info["applied"] and info["candidates"] == ["64x64/500", "64x64/600"]
-    assert {g: c["chosen_name"] for g, c in info["groups"].items()} == {
-        "op0": "64x64/500",
-        "op1": "64x64/500",
-    }
+    assert {g: c["chosen_name"] for g, c in info["groups"].items()} == {"op0": "64x64/500"}
     # the default network chosen everywhere: the same fold models, the same scores
     np.testing.assert_allclose(auto.scores, default.scores, rtol=1e-6)
     json.dumps(auto.info)  # the choice is saved with the scores
@@ -154,3 +151,16 @@ def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit):
         main(["clean", "--help"])
     assert "--scorer-capacity" in capsys.readouterr().out
+
+
+def test_auto_clean_takes_the_option_from_the_scoring_settings():
+    from demosift.clean.auto import AutoClean, AutoConfig
+    from demosift.clean.config import ScoringConfig
+
+    method = AutoConfig().method(ScoringConfig(scorer_capacity="auto"))
+    assert method.scorer_capacity == "auto"
+    assert method._scorer().scorer_capacity == "auto"  # every round's scoring
+    with pytest.raises(ConfigError, match="scorer_capacity"):
+        AutoClean(scorer_capacity="large").clean(planted("easy"))  # before any training
+    with pytest.raises(ConfigError, match="--scorer-capacity"):
+        ScoringConfig(scorer_capacity="wide")

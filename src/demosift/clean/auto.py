@@ -223,6 +223,9 @@ class AutoClean(CleaningMethod):
 
     # ------------------------------------------------------------------ checks
     def _check(self) -> None:
+        from demosift.clean.scoring import check_capacity
+
+        check_capacity(self.scorer_capacity)
         if self.expert_answers not in EXPERT_ANSWERS:
             raise ConfigError(
                 f"expert_answers must be one of {EXPERT_ANSWERS}, got {self.expert_answers!r}."
