@@ -189,6 +189,44 @@ def test_training_options_reach_every_model_the_run_trains():
     assert errors[0] != errors[2]  # the rollout policy trained on shifted images
 
 
+def test_a_treatment_returning_another_ones_dataset_shares_its_policy(monkeypatch):
+    """A refused repair hands back the baseline's dataset: one policy per seed, the same runs.
+
+    Models at different positions of one batched ensemble differ in their weights' last bits,
+    and closed-loop rollouts amplify that; an unchanged dataset must give a difference of 0.
+    """
+    import demosift.policies.training as training
+    from demosift.experiments.chuck2017.run import simulate_dataset, train_and_evaluate
+
+    trained = []
+    real_fit = training.fit_policies
+
+    def counting_fit(policies, *args, **kwargs):
+        trained.append(len(policies))
+        return real_fit(policies, *args, **kwargs)
+
+    monkeypatch.setattr(training, "fit_policies", counting_fit)
+    config = Chuck2017Config.tiny(
+        treatments=("baseline", "jitter_targeted", "oracle"), train_seeds=(0, 1), n_test_states=2
+    )
+    demos = simulate_dataset(config, 0)
+    op = demos.select(demos.group_indices("operator")["op0"])
+    op = op.with_annotations(source_row=np.arange(op.n_frames, dtype=np.int64))
+    other = op.with_actions(np.clip(op.actions * 0.5, -1, 1), step={"step": "halved"})
+    treated = {"baseline": op, "jitter_targeted": op, "oracle": other}
+    runs = train_and_evaluate(config, op, treated, 0)
+    assert trained == [4]  # (baseline, oracle) x 2 seeds; jitter_targeted trains nothing
+    assert [(r["treatment"], r["train_seed"]) for r in runs] == [
+        (n, s) for n in ("baseline", "jitter_targeted", "oracle") for s in (0, 1)
+    ]
+    by = {(r["treatment"], r["train_seed"]): r for r in runs}
+    for s in (0, 1):
+        same, base = by[("jitter_targeted", s)], by[("baseline", s)]
+        assert same["successes"] == base["successes"] and same["lengths"] == base["lengths"]
+        assert same["training_error"] == base["training_error"]
+    assert by[("oracle", 0)]["training_error"] != by[("baseline", 0)]["training_error"]
+
+
 def test_a_report_shows_another_runs_budget_sweep_beside_its_cutoff_sweep(tiny_run, tmp_path):
     _, results, summary, root, _ = tiny_run
     write_report(results, tmp_path / "other", budget_sweep_from=root / "report")

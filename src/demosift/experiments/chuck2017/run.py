@@ -313,6 +313,13 @@ def train_and_evaluate(
     :func:`demosift.policies.training.fit_policies` (one batched ensemble when the policy class
     is faster that way): every treated dataset is a subset of the operator's frames with its
     own controls, so the models share one observation tensor.
+
+    A treatment that hands back the very dataset of another (the baseline's, when a do-no-harm
+    check refuses a repair) shares that dataset's policy and rollouts: models at different
+    positions of one batched ensemble differ in the last bits of their weights (the batched GEMM
+    sums in a position-dependent order; 2e-7 measured on FetchPush), and closed-loop rollouts
+    amplify that into several points of success, noise a paired difference of an unchanged
+    dataset must not carry.
     """
     import torch
 
@@ -323,10 +330,14 @@ def train_and_evaluate(
 
     cfg = TrainConfig.from_kwargs(config.train_options())
     names = [n for n in config.all_treatments if n in treated]
+    distinct: dict[int, str] = {}  # id(dataset) -> the first treatment that returned it
+    for name in names:
+        distinct.setdefault(id(treated[name]), name)
+    trained = list(distinct.values())
     obs_key = "image" if config.policy == "conv" else "state"
     x_op = torch.from_numpy(np.array(op.frames(obs_key)))  # a writable copy
     source_rows, targets, offsets = [], [], [0]
-    for name in names:
+    for name in trained:
         t = treated[name]
         source_rows.append(np.asarray(t.annotations["source_row"], dtype=np.int64))
         targets.append(np.asarray(t.actions, dtype=np.float32))
@@ -335,7 +346,7 @@ def train_and_evaluate(
     y = torch.from_numpy(np.concatenate(targets))
     policies, row_sets, batch_seeds, keys = [], [], [], []
     architecture = {} if config.hidden_sizes is None else {"hidden_sizes": config.hidden_sizes}
-    for ti, name in enumerate(names):
+    for ti, name in enumerate(trained):
         rows = np.arange(offsets[ti], offsets[ti + 1])
         for s in config.train_seeds:
             init_seed, batch_seed = derive_seeds(s, data_seed)
@@ -347,18 +358,16 @@ def train_and_evaluate(
     t0 = time.perf_counter()
     fit_policies(policies, x, y, row_sets, batch_seeds, cfg, backend=backend)
     train_seconds = (time.perf_counter() - t0) / len(policies)
-    runs = []
-    rolled: dict[tuple[int, int], tuple[Any, Any]] = {}  # (dataset, seed) -> policy, rollouts
+    # (trained treatment, seed) -> training error, rollouts
+    measured: dict[tuple[str, int], tuple[float, Any]] = {}
     for policy, rows, (name, s) in zip(policies, row_sets, keys):
         pred = predict_rows(policy, x, rows, cfg.eval_batch_size)
         err = float(squared_error(pred, y[torch.from_numpy(rows)]).mean())
+        measured[(name, s)] = (err, evaluate_policy(config, policy))
+    runs = []
+    for name, s in ((n, s) for n in names for s in config.train_seeds):
         t = treated[name]
-        twin = rolled.get((id(t), s))
-        if twin is not None and _same_weights(twin[0], policy):
-            evaluation = twin[1]  # the same dataset trained to the same weights: same rollouts
-        else:
-            evaluation = evaluate_policy(config, policy)
-            rolled.setdefault((id(t), s), (policy, evaluation))
+        err, evaluation = measured[(distinct[id(t)], s)]
         original = t.annotations.get("original_actions")
         changed = 0 if original is None else int(np.any(original != t.actions, axis=1).sum())
         runs.append(
@@ -378,14 +387,6 @@ def train_and_evaluate(
             }
         )
     return runs
-
-
-def _same_weights(a: Any, b: Any) -> bool:
-    """Whether two policies have exactly the same parameters (and buffers)."""
-    import torch
-
-    sa, sb = a.state_dict(), b.state_dict()
-    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
 def _rollouts(config: Chuck2017Config, policy: Any, obs_mode: str) -> Any:
