@@ -327,3 +327,14 @@ def test_cli_jitter_detector_lead(tmp_path, capsys):
     assert "targeted jitter repair" in capsys.readouterr().out
     assert _run([*args, "--jitter-detector", "leed"]) == 2
     assert "lead" in capsys.readouterr().err
+
+
+def test_the_experiments_forced_treatment_writes_what_the_checked_one_refuses():
+    from demosift.experiments.chuck2017 import Chuck2017Config
+    from demosift.experiments.chuck2017.treatments import TreatmentContext, get_treatment
+
+    demos = _informative_oscillation()
+    ctx = TreatmentContext(Chuck2017Config.tiny(), demos, 0, None, None)
+    assert get_treatment("jitter_targeted").run(ctx) is demos  # refused: the very dataset
+    forced = get_treatment("jitter_targeted_forced").run(ctx)
+    assert not np.array_equal(np.asarray(forced.actions), np.asarray(demos.actions))

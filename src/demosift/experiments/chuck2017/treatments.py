@@ -28,6 +28,8 @@ oracle         every frame relabelled by the expert (an upper bound on cleaning)
 jitter_targeted  only the frames with energy above the task's band, filtered without smearing
                deliberate switches, refused when a held-out check finds it harmful
                (:class:`~demosift.clean.jitter_targeted.TargetedJitterCorrection`)
+jitter_targeted_forced  the same repair written even where the check refuses it (measures
+               the check)
 jitter@<hz>    jitter correction at another cutoff (the cutoff sweep; not registered, derived)
 ============== ==============================================================================
 """
@@ -240,6 +242,14 @@ def _jitter_targeted(ctx: TreatmentContext) -> Demonstrations:
     result = TargetedJitterCorrection(seed=ctx.data_seed).clean(ctx.op)
     ctx.reports["jitter_targeted"] = result.report
     return result.demos
+
+
+@register_treatment("jitter_targeted_forced", "JC targeted (forced)")
+def _jitter_targeted_forced(ctx: TreatmentContext) -> Demonstrations:
+    """The targeted repair, written even where its do-no-harm check refuses it (measures it)."""
+    from demosift.clean.jitter_targeted import TargetedJitterCorrection
+
+    return TargetedJitterCorrection(seed=ctx.data_seed, force=True).clean(ctx.op).demos
 
 
 def simulated_reviewer(expert: Any, tolerance: float) -> Callable[[Demonstrations, Any], Any]:
