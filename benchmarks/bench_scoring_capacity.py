@@ -16,7 +16,8 @@ auto's time and the networks chosen. Auto's cost = the ladder on two folds (64x6
 for the wider ones) + the K fold models of the network chosen. The machine's cores are shared:
 absolute times vary, the ratio measured side by side is the result.
 
-Measured (see docs/results/scorer-selection/README.md for the run and its load).
+Measured: FetchPush dev operator 0 at load 17, default 28 s, auto 82 s (x2.90; selection 56 s;
+128x128/1000 chosen); the 8-operator runs in docs/results/scorer-selection/README.md (x2.9-x9.9).
 """
 
 from __future__ import annotations
