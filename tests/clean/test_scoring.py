@@ -110,17 +110,23 @@ def test_folds_subset_trains_the_same_fold_models():
 
 # ------------------------------------------------------------------------------ the method
 def test_lcc_auto_scores_with_the_chosen_networks(monkeypatch):
-    monkeypatch.setattr(scoring, "SCORER_LADDER", (((64, 64), 500), ((64, 64), 600)))
-    demos = planted("easy")
+    # a ladder of the default network alone: the group_models path must give the default's
+    # scores exactly (the same fold models from the same seeds)
+    monkeypatch.setattr(scoring, "SCORER_LADDER", (((64, 64), 500),))
+    demos = planted("easy", operators=2)
     kw = dict(n_folds=4, group_by="operator", make_policy="mlp", treatment="none")
     default = LowConfidenceCorrection(**kw).score(demos)
     auto = LowConfidenceCorrection(scorer_capacity="auto", **kw).score(demos)
     info = auto.info["scorer_capacity"]
     assert default.info["scorer_capacity"] == {"mode": "default"}
-    assert info["applied"] and info["candidates"] == ["64x64/500", "64x64/600"]
-    assert {g: c["chosen_name"] for g, c in info["groups"].items()} == {"op0": "64x64/500"}
-    # the default network chosen everywhere: the same fold models, the same scores
-    np.testing.assert_allclose(auto.scores, default.scores, rtol=1e-6)
+    assert info["applied"] and info["candidates"] == ["64x64/500"]
+    assert {g: c["chosen_name"] for g, c in info["groups"].items()} == {
+        "op0": "64x64/500",
+        "op1": "64x64/500",
+    }
+    assert info["groups"]["op0"]["frames"] > 0 and info["folds"] == [0, 1]
+    assert "group_models" in auto.info["cross_validation"]
+    np.testing.assert_array_equal(auto.scores, default.scores)
     json.dumps(auto.info)  # the choice is saved with the scores
     with pytest.raises(ConfigError, match="scorer_capacity"):
         LowConfidenceCorrection(scorer_capacity="big", **kw).score(demos)
