@@ -232,3 +232,103 @@ def test_unknown_set_rule_is_a_clear_error():
     demos, _ = _two_behaviours(n_good=3, n_bad=1)
     with pytest.raises(ConfigError, match="majority"):
         CoherenceFilter(set_rule="majorty").score(demos)
+
+
+def _reaches_with_extra_motions(n_good=9, n_bad=3, seed=0):
+    """Good episodes follow one half-circle reach at their own pace (60-120 frames); the last
+    ``n_bad`` add an extra excursion (out and back) somewhere in the middle of the reach."""
+    rng = np.random.default_rng(seed)
+    episodes_s, episodes_a, meta = [], [], []
+    for i in range(n_good + n_bad):
+        n = int(rng.integers(60, 121))
+        u = np.linspace(0, 1, n)
+        s = np.c_[np.cos(np.pi * u), np.sin(np.pi * u), u] + rng.normal(0, 0.02, (n, 3))
+        if i >= n_good:
+            centre, width = rng.uniform(0.35, 0.65), rng.uniform(0.08, 0.15)
+            s[:, rng.integers(0, 2)] += (
+                rng.choice([-1, 1]) * 1.0 * np.exp(-(((u - centre) / width) ** 2))
+            )
+        a = np.gradient(s[:, :2], axis=0) * 30 + rng.normal(0, 0.05, (n, 2))
+        episodes_s.append(s)
+        episodes_a.append(a)
+        meta.append({"label": "bad" if i >= n_good else "good"})
+    return (
+        Demonstrations(
+            np.concatenate(episodes_a).astype(np.float32),
+            np.cumsum([len(a) for a in episodes_a]),
+            observations={"state": np.concatenate(episodes_s).astype(np.float32)},
+            episode_meta=meta,
+        ),
+        np.arange(n_good, n_good + n_bad),
+    )
+
+
+@pytest.mark.parametrize("set_rule", ["components", "majority", "outlier"])
+def test_phase_statistic_ranks_planted_extra_motions_above_every_coherent_demo(set_rule):
+    exact = 0
+    for seed in range(5):
+        demos, bad = _reaches_with_extra_motions(seed=seed)
+        report = CoherenceFilter(statistic="phase", set_rule=set_rule).score(demos)
+        good = np.setdiff1d(np.arange(demos.n_episodes), bad)
+        assert report.scores[bad].min() > report.scores[good].max()
+        exact += np.flatnonzero(report.is_issue).tolist() == bad.tolist()
+    # the paper's union of sets lets a bad one in through a single close neighbour
+    assert exact >= (4 if set_rule == "components" else 5)
+    assert report.info["statistic"] == "phase" and report.info["set_rule"] == set_rule
+    d = report.arrays["phase_distance"]
+    assert d.shape == (12, 12) and np.allclose(d, d.T) and "ks_statistic" not in report.arrays
+
+
+def test_phase_statistic_leaves_out_the_time_step_and_checks_its_settings():
+    demos, bad = _reaches_with_extra_motions(seed=7)
+    cbf = CoherenceFilter(statistic="phase", include_time=True, sensing_columns=[0, 1])
+    trajectories, info = cbf.phase_trajectories(demos)
+    assert info["sensing_features"] == ["state[0]", "state[1]"]
+    assert trajectories[0].shape == (demos.episode_lengths[0], 4)  # 2 sensing + 2 actions
+    report = cbf.score(demos)
+    assert report.scores[bad].min() > np.delete(report.scores, bad).max()
+    with pytest.raises(ConfigError, match="p-value"):
+        CoherenceFilter(statistic="phase", threshold="alpha").score(demos)
+    with pytest.raises(ConfigError, match="knn"):
+        CoherenceFilter(statistic="phase", graph="knn").score(demos)
+    with pytest.raises(ConfigError, match="time step"):
+        CoherenceFilter(statistic="phase", sensing=[], include_time=True).score(demos)
+    with pytest.raises(ConfigError, match="phase"):
+        CoherenceFilter(statistic="phases").score(demos)
+
+
+def test_outlier_sets_set_apart_robust_outliers_only():
+    from demosift.clean.coherence import outlier_sets
+
+    points = np.r_[np.linspace(-1, 1, 20), [12.0, -15.0]]
+    d = np.abs(points[:, None] - points[None, :])
+    sets = outlier_sets(d, k=3.0)
+    assert sets[0] == list(range(20)) and sets[1:] == [[20], [21]]
+    assert outlier_sets(d, k=1e9) == [list(range(22))]
+    assert outlier_sets(np.zeros((2, 2))) == [[0, 1]]
+
+
+def test_cli_cbf_statistic_phase(tmp_path, capsys):
+    # seed 0 (a pilot seed), behaviour 1 of the simulated reach-to-grasp task: the phase
+    # distance with the majority rule keeps exactly the nine good demonstrations
+    from demosift.cli import main
+    from demosift.data import load
+    from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
+
+    def run(*args):
+        with pytest.raises(SystemExit) as exc:
+            main([str(a) for a in args])
+        return exc.value.code
+
+    demos = simulate_reach_grasp_demos(9, 3, seed=0)
+    demos = demos.select(np.flatnonzero(demos.meta_column("behaviour") == 1))
+    path = demos.save(tmp_path / "b1.npz")
+    out = tmp_path / "kept.npz"
+    assert run("clean", path, "-o", out, "--cbf", "--cbf-statistic", "phase", "--cbf-rule",
+               "majority") == 0  # fmt: skip
+    kept = load(out)
+    assert [m["label"] for m in kept.episode_meta] == ["good"] * 9
+    assert kept.provenance[-1]["params"]["statistic"] == "phase"
+    capsys.readouterr()
+    assert run("clean", path, "-o", tmp_path / "x.npz", "--cbf", "--cbf-statistic", "phse") == 2
+    assert "phase" in capsys.readouterr().err

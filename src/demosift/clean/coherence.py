@@ -9,6 +9,13 @@ are the connected components of that graph (the paper's "sets replaced by their 
 :mod:`demosift.stats.graph`). The largest candidate set is kept by default; the others are
 reported and can be trained on separately (:meth:`CoherenceFilter.split`).
 
+Beside the paper's statistic and rule (kept unchanged, the defaults): ``statistic="phase"``
+compares the episodes point by point at a common phase (:mod:`demosift.stats.phase`), which sees
+*when* an episode does what it does (the 2-D KS statistic sees only the distribution of its
+frames, and its p-values assume independent frames); ``set_rule="majority"`` and
+``set_rule="outlier"`` (median + ``outlier_k`` scaled MADs on the mean dissimilarity) form the
+sets so that one close neighbour cannot carry an incoherent episode in.
+
 Steps, and where each is configured
 -----------------------------------
 1. Sensing features per frame: the ``sensing`` observation keys (``sensing_columns`` picks
@@ -69,8 +76,10 @@ __all__ = [
     "choose_candidate_set",
     "coherence_graph",
     "downsample_images",
+    "outlier_sets",
     "quantize",
     "reduce_to_1d",
+    "scale_blocks",
 ]
 
 Reducer = str | Callable[[np.ndarray], np.ndarray] | Any
@@ -120,15 +129,7 @@ def reduce_to_1d(
             )
         if x.shape[1] == 1:
             return x[:, 0].copy(), {"reducer": "pca", "explained_variance_ratio": 1.0}
-        var = x.var(axis=0)
-        block = np.arange(x.shape[1]) if blocks is None else np.asarray(blocks).reshape(-1)
-        if block.shape != (x.shape[1],):
-            raise ValueError(f"blocks has {block.size} ids for {x.shape[1]} columns")
-        scale = np.ones(x.shape[1])
-        for b in np.unique(block):
-            cols = block == b
-            scale[cols] = np.sqrt(var[cols].mean())
-        z = (x - x.mean(axis=0)) / np.where(scale > 0, scale, 1.0)
+        z = scale_blocks(x, blocks)
         from sklearn.decomposition import PCA
 
         pca = PCA(n_components=1, svd_solver="full")
@@ -161,6 +162,28 @@ def reduce_to_1d(
     raise ConfigError(
         f"reducer must be 'pca', 'first', a transformer or a callable, got {reducer!r}"
     )
+
+
+def scale_blocks(features: Any, blocks: Any = None) -> np.ndarray:
+    """Centre an (N, p) feature matrix and scale each block of columns as a whole.
+
+    A block is divided by the square root of its columns' mean variance, so the relative
+    variances inside a block survive (columns sharing units, e.g. the action dimensions or an
+    image's principal components); by default every column is its own block (standardisation).
+    A constant block is only centred.
+    """
+    x = np.asarray(features, dtype=np.float64)
+    if x.ndim == 1:
+        x = x[:, None]
+    var = x.var(axis=0)
+    block = np.arange(x.shape[1]) if blocks is None else np.asarray(blocks).reshape(-1)
+    if block.shape != (x.shape[1],):
+        raise ValueError(f"blocks has {block.size} ids for {x.shape[1]} columns")
+    scale = np.ones(x.shape[1])
+    for b in np.unique(block):
+        cols = block == b
+        scale[cols] = np.sqrt(var[cols].mean())
+    return (x - x.mean(axis=0)) / np.where(scale > 0, scale, 1.0)
 
 
 def quantize(values: Any, levels: int) -> np.ndarray:
@@ -240,24 +263,53 @@ def coherence_graph(
     return (statistic <= value) & off, value
 
 
-SET_RULES = ("components", "majority")
-"""How candidate sets are formed from the graph: the paper's union of sets (connected
-components), or :func:`demosift.stats.graph.majority_sets` (each member coherent with a majority
-of its set, so one close neighbour cannot carry an episode in)."""
+SET_RULES = ("components", "majority", "outlier")
+"""How candidate sets are formed: the paper's union of sets (connected components of the graph),
+:func:`demosift.stats.graph.majority_sets` (each member coherent with a majority of its set, so
+one close neighbour cannot carry an episode in), or :func:`outlier_sets` (no graph: every
+episode whose mean dissimilarity to the others is a robust outlier is set apart)."""
+
+STATISTICS = ("ks2d", "phase")
+"""The pairwise dissimilarity of episodes: the paper's 2-D KS statistic of the (sensing, action)
+point sets, or the distance at a common phase (:func:`demosift.stats.phase.phase_distances`)."""
+
+
+def outlier_sets(statistic: np.ndarray, k: float = 3.0) -> list[list[int]]:
+    """Set apart every episode whose mean dissimilarity to the others is a robust outlier.
+
+    An episode's score is its mean ``statistic`` to the other episodes; it is an outlier when
+    its :func:`robust_z` exceeds ``k`` (median + k scaled MADs: about 0.1% of normal scores
+    for k = 3). The first set holds every other episode; each outlier is a set of its own.
+    """
+    n = statistic.shape[0]
+    if n < 3:  # no robust spread from fewer than three episodes
+        return [list(range(n))] if n else []
+    score = np.nansum(np.where(np.eye(n, dtype=bool), 0.0, statistic), axis=1) / (n - 1)
+    flagged = robust_z(score) > k
+    return [np.flatnonzero(~flagged).tolist()] + [[int(i)] for i in np.flatnonzero(flagged)]
 
 
 def candidate_sets(
-    adjacency: np.ndarray, rule: str = "components", statistic: np.ndarray | None = None
+    adjacency: np.ndarray,
+    rule: str = "components",
+    statistic: np.ndarray | None = None,
+    outlier_k: float = 3.0,
 ) -> list[list[int]]:
-    """The candidate sets of the graph (largest first, each sorted) by ``rule``.
+    """The candidate sets (largest first, each sorted) by ``rule``.
 
-    ``"components"``: connected components (the paper); ``"majority"``: every member coherent
-    with a majority of its set (ties broken by the mean ``statistic`` to the set).
+    ``"components"``: connected components of the graph (the paper); ``"majority"``: every
+    member coherent with a majority of its set (ties broken by the mean ``statistic`` to the
+    set); ``"outlier"``: :func:`outlier_sets` of ``statistic`` with ``k = outlier_k`` (the
+    graph is not used).
     """
     if rule == "components":
         return components_from_adjacency(adjacency)
     if rule == "majority":
         return majority_sets(adjacency, statistic)
+    if rule == "outlier":
+        if statistic is None:
+            raise ConfigError("set_rule='outlier' needs the pairwise statistic")
+        return outlier_sets(statistic, outlier_k)
     raise ConfigError(
         f"unknown set rule {rule!r}; use one of {SET_RULES}." + did_you_mean(str(rule), SET_RULES)
     )
@@ -367,7 +419,7 @@ class GroupSets:
 
 # ------------------------------------------------------------------------------ the method
 class CoherenceFilter(CleaningMethod):
-    """Coherence-based filtering of whole episodes with the 2-D two-sample KS test.
+    """Coherence-based filtering of whole episodes (the paper's 2-D KS test, or a phase distance).
 
     Parameters
     ----------
@@ -400,7 +452,9 @@ class CoherenceFilter(CleaningMethod):
     set_rule
         How the graph becomes candidate sets: ``"components"`` (the paper: connected components,
         "sets replaced by their union") or ``"majority"`` (every member coherent with a majority
-        of its set; see :func:`demosift.stats.graph.majority_sets`).
+        of its set; see :func:`demosift.stats.graph.majority_sets`) or ``"outlier"`` (no
+        graph: the episodes whose mean dissimilarity to the others exceeds the median by more
+        than ``outlier_k`` scaled MADs are set apart, :func:`outlier_sets`).
     group_by
         Episode-metadata key: run the filter separately within each group (e.g. per behaviour or
         per task) and keep the largest set of each. None = one group.
@@ -423,6 +477,24 @@ class CoherenceFilter(CleaningMethod):
     backend
         Where the tests run: ``"local"``, ``"ray"`` or a :class:`~demosift.backends.Backend`
         (identical statistics on every backend).
+    statistic
+        The pairwise dissimilarity of episodes: ``"ks2d"`` (the paper: the 2-D KS statistic D
+        of the (sensing, action) point sets, after ``reducer`` and ``levels``) or ``"phase"``
+        (ours: every episode's sensing features and actions resampled to ``n_phase_points``
+        instants of its own duration, the root mean square difference at a common phase,
+        :func:`demosift.stats.phase.phase_distances`). ``"phase"`` sees *when* an episode does
+        what it does, which the distribution of its frames cannot show: on the reach-to-grasp
+        pilot seeds (0-9) it ranked the 3 bad demonstrations above the 9 good ones in 20 of 20
+        (seed, behaviour) cases, the KS mean D in 9 (docs/results/remy2009). It uses the
+        sensing features without the time step (the phase is the time axis), each sensing
+        feature standardised and the action dimensions scaled together (:func:`scale_blocks`);
+        ``reducer`` and ``levels`` do not apply, nor ``threshold="alpha"`` (no p-value) or
+        ``graph="knn"``.
+    n_phase_points
+        Instants per episode for ``statistic="phase"``.
+    outlier_k
+        Robust z above which ``set_rule="outlier"`` sets an episode apart (3, fixed a priori,
+        not tuned on any result).
 
     References
     ----------
@@ -437,7 +509,10 @@ class CoherenceFilter(CleaningMethod):
         "levels": [tuple, list, None],
         "threshold": [Options("median", "alpha"), Interval(float, 0, None)],
         "alpha": [Interval(float, 0, 1, closed="neither")],
-        "set_rule": [Options("components", "majority")],
+        "statistic": [Options(*STATISTICS)],
+        "n_phase_points": [Interval(int, 2, None)],
+        "set_rule": [Options(*SET_RULES)],
+        "outlier_k": [Interval(float, 0, None)],
         "group_by": [str, None],
         "mode": [Options("drop", "mark")],
         "filter_key": [str],
@@ -459,7 +534,7 @@ class CoherenceFilter(CleaningMethod):
         levels: tuple[int, int] | None = None,
         threshold: Literal["median", "alpha"] | float = "median",
         alpha: float = 0.05,
-        set_rule: Literal["components", "majority"] = "components",
+        set_rule: Literal["components", "majority", "outlier"] = "components",
         group_by: str | None = None,
         mode: Literal["drop", "mark"] = "drop",
         filter_key: str = "coherent",
@@ -468,6 +543,9 @@ class CoherenceFilter(CleaningMethod):
         graph: Literal["all", "knn"] = "all",
         n_neighbors: int = 10,
         backend: Any = "local",
+        statistic: Literal["ks2d", "phase"] = "ks2d",
+        n_phase_points: int = 50,
+        outlier_k: float = 3.0,
     ) -> None:
         self.sensing = sensing
         self.sensing_columns = sensing_columns
@@ -488,11 +566,21 @@ class CoherenceFilter(CleaningMethod):
         self.graph = graph
         self.n_neighbors = n_neighbors
         self.backend = backend
+        self.statistic = statistic
+        self.n_phase_points = n_phase_points
+        self.outlier_k = outlier_k
 
     # ---------------------------------------------------------------- features
     def _check_params(self) -> None:  # the rest is declared in _parameter_constraints
         if self.levels is not None and (len(self.levels) != 2 or min(self.levels) < 1):
             raise ConfigError(f"levels must be (sensing_levels, action_levels), got {self.levels}")
+        if self.statistic == "phase":
+            if self.threshold == "alpha":
+                raise ConfigError(
+                    "statistic='phase' has no p-value; use threshold='median' or a distance"
+                )
+            if self.graph == "knn":
+                raise ConfigError("graph='knn' needs statistic='ks2d' (the KS embedding)")
 
     def _sensing_features(self, demos: Demonstrations) -> tuple[np.ndarray, list[str], np.ndarray]:
         keys = [self.sensing] if isinstance(self.sensing, str) else list(self.sensing)
@@ -581,6 +669,41 @@ class CoherenceFilter(CleaningMethod):
         }
         return demos.split_by_episode(pts), info
 
+    def phase_trajectories(self, demos: Demonstrations) -> tuple[list[np.ndarray], dict[str, Any]]:
+        """Each episode's (T_i, p) scaled sensing features and actions, for ``"phase"``.
+
+        The time step is left out (resampling to a phase replaces it); each sensing feature is
+        standardised (an image key's components together), the action dimensions are scaled
+        together (they share the action space's units), over all frames of ``demos``.
+        """
+        sensing, names, blocks = self._sensing_features(demos)
+        keep = np.array([n != "time_step" for n in names], bool)
+        if not keep.any():
+            raise ConfigError("statistic='phase' needs sensing features besides the time step")
+        feats = np.c_[
+            scale_blocks(sensing[:, keep], blocks[keep]),
+            scale_blocks(demos.actions, np.zeros(demos.action_dim)),
+        ]
+        info = {
+            "sensing_features": [n for n, k in zip(names, keep) if k],
+            "action_features": list(demos.action_names),
+            "n_phase_points": self.n_phase_points,
+        }
+        return demos.split_by_episode(feats), info
+
+    def pairwise(
+        self, demos: Demonstrations, backend: Backend
+    ) -> tuple[np.ndarray, np.ndarray | None, dict[str, Any]]:
+        """The E x E dissimilarity of ``statistic``, its p-values (None for ``"phase"``), info."""
+        if self.statistic == "phase":
+            from demosift.stats.phase import phase_distances
+
+            trajectories, feat_info = self.phase_trajectories(demos)
+            return phase_distances(trajectories, self.n_phase_points), None, feat_info
+        points, feat_info = self.point_sets(demos)
+        pair = ks2d_pairwise_on(points, backend=backend, n_jobs=self.n_jobs)
+        return pair.statistic, pair.pvalue, feat_info
+
     # ---------------------------------------------------------------- scoring
     def score(self, demos: Demonstrations) -> IssueReport:
         """Test all pairs, build the graph and candidate sets; drop or repair nothing."""
@@ -626,24 +749,31 @@ class CoherenceFilter(CleaningMethod):
         found = GroupSets(n)
         for value, members in groups.items():
             sub = demos if self.group_by is None else demos.select(members)
-            points, feat_info = self.point_sets(sub)
-            pair = ks2d_pairwise_on(points, backend=backend, n_jobs=self.n_jobs)
-            adj, thr = coherence_graph(pair.statistic, pair.pvalue, self.threshold, self.alpha)
-            sets = candidate_sets(adj, self.set_rule, pair.statistic)
-            best, why = choose_candidate_set(sets, pair.statistic)
+            d, p, feat_info = self.pairwise(sub, backend)
+            adj, thr = coherence_graph(d, p, self.threshold, self.alpha)
+            sets = candidate_sets(adj, self.set_rule, d, self.outlier_k)
+            best, why = choose_candidate_set(sets, d)
             ix = np.ix_(members, members)
-            stat[ix], pval[ix], adjacency[ix] = pair.statistic, pair.pvalue, adj
+            stat[ix], adjacency[ix] = d, adj
+            if p is not None:
+                pval[ix] = p
             m = len(members)
-            scores[members] = pair.statistic.sum(axis=1) / max(m - 1, 1)
+            scores[members] = d.sum(axis=1) / max(m - 1, 1)
             z[members] = robust_z(scores[members])
             share[members] = adj.sum(axis=1) / max(m - 1, 1)
             found.add(value, members, sets, best, why, thr, int(adj.sum() // 2), feat_info)
+        phase = self.statistic == "phase"
+        what = "distance at a common phase" if phase else "2-D KS D"
         info = self.report_info(
             found,
-            "mean 2-D KS D to the other episodes of the group (higher = less coherent)",
+            f"mean {what} to the other episodes of the group (higher = less coherent)",
             set_rule=self.set_rule,
+            statistic=self.statistic,
+            n_phase_points=self.n_phase_points if phase else None,
+            outlier_k=self.outlier_k if self.set_rule == "outlier" else None,
         )
         set_id, kept = found.set_id, found.kept
+        matrices = {"phase_distance": stat} if phase else {"ks_statistic": stat, "p_value": pval}
         report = IssueReport(
             method=self.name,
             level="episode",
@@ -651,8 +781,7 @@ class CoherenceFilter(CleaningMethod):
             is_issue=~kept,
             info=info,
             arrays={
-                "ks_statistic": stat,
-                "p_value": pval,
+                **matrices,
                 "adjacency": adjacency,
                 "candidate_set": set_id,
                 "degree": adjacency.sum(axis=1).astype(np.int64),

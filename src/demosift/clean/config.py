@@ -369,7 +369,7 @@ class TargetedJitterConfig(Config):
         return TargetedJitterCorrection(**params)
 
 
-CBF_RULES = {"median": "components", "majority": "majority"}
+CBF_RULES = {"median": "components", "majority": "majority", "outlier": "outlier"}
 """``--cbf-rule`` -> :class:`~demosift.clean.CoherenceFilter` ``set_rule``."""
 
 
@@ -387,9 +387,19 @@ class CoherenceConfig(Config):
         default="median",
         metadata=option(
             "--cbf-rule",
-            help="median: the paper's rule (pairs at or below the median KS D are coherent; "
+            help="median: the paper's rule (pairs at or below the median D are coherent; "
             "sets are joined through any shared episode); majority: each episode must be "
-            "coherent with a majority of its set.",
+            "coherent with a majority of its set; outlier: no graph, an episode is dropped "
+            "when its mean dissimilarity to the others exceeds the median by 3 scaled MADs.",
+        ),
+    )
+    statistic: str = field(
+        default="ks2d",
+        metadata=option(
+            "--cbf-statistic",
+            help="ks2d: the paper's 2-D KS statistic of the (sensing, action) frames; phase: "
+            "the distance of the episodes resampled to a common phase (sees when an episode "
+            "does what it does; demosift.stats.phase).",
         ),
     )
     seed: int = _seed_field()
@@ -411,6 +421,9 @@ class CoherenceConfig(Config):
     def __post_init__(self) -> None:
         _choose("--cbf-graph", self.graph, ("all", "knn"))
         _choose("--cbf-rule", self.rule, tuple(CBF_RULES))
+        _choose("--cbf-statistic", self.statistic, ("ks2d", "phase"))
+        if self.statistic == "phase" and self.graph == "knn":
+            raise ConfigError("--cbf-graph knn needs --cbf-statistic ks2d")
 
     def method(self, **changes: Any) -> Any:
         """A :class:`~demosift.clean.CoherenceFilter` with these settings."""
@@ -419,6 +432,7 @@ class CoherenceConfig(Config):
         params: dict[str, Any] = dict(
             mode="mark" if self.mark else "drop",
             set_rule=CBF_RULES[self.rule],
+            statistic=self.statistic,
             seed=self.seed,
             graph=self.graph,
             n_neighbors=self.n_neighbors,
