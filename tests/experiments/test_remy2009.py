@@ -55,7 +55,7 @@ def test_small_run_structure(small_results):
 
 def test_tables_and_report(small_results, tmp_path):
     t3 = small_results.table3()
-    assert set(t3) == set(PAPER_TABLE3) | {"CBF1", "CBF1-M", "E-M"}
+    assert set(t3) == set(PAPER_TABLE3) | {"CBF1", "CBF1-M", "E-M", "CBF1-P", "E-P"}
     t1 = small_results.table1()
     for b in (1, 2):  # the majority rule's Table I entries say what its kept set says
         cbf = small_results.runs[0]["cbf"][b]
@@ -65,6 +65,20 @@ def test_tables_and_report(small_results, tmp_path):
             sum(labels[t] == "bad" and t in kept for t in labels)
         ]
         assert small_results.runs[0]["sets"][SETS[b][3]]["trajectories"] == sorted(kept)
+        # the phase distance's rules likewise; the trained set is the configured rule's
+        phase = cbf["phase"]
+        assert set(phase["rules"]) == {"components", "majority", "outlier"}
+        for rule, entry in phase["rules"].items():
+            kept = set(entry["kept"])
+            assert entry["type_i"] == sum(labels[t] == "good" and t not in kept for t in labels)
+            assert t1[b]["phase"][rule]["type_ii"] == [
+                sum(labels[t] == "bad" and t in kept for t in labels)
+            ]
+        trained = small_results.runs[0]["sets"][SETS[b][4]]["trajectories"]
+        assert trained == sorted(phase["rules"]["majority"]["kept"])
+        d = np.asarray(phase["distance"])
+        assert d.shape == (12, 12) and np.allclose(d, d.T)
+        assert 0 <= small_results.score_ranking()[b]["phase_auroc_mean"] <= 1
     out = write_remy2009_report(small_results, tmp_path / "report")
     names = sorted(p.name for p in (out / "figures").iterdir())
     for fig in ("fig05", "fig06", "fig12", "fig13", "fig14", "fig15"):
@@ -73,6 +87,7 @@ def test_tables_and_report(small_results, tmp_path):
     assert "Table I" in md and "Table II" in md and "Table III" in md
     assert "7/9 = 78%" in md  # the paper's number printed beside ours
     assert "majority rule: Type II" in md
+    assert "Table I with the phase distance" in md and "majority (trained)" in md
     html = (out / "index.html").read_text()
     assert "data:image/png;base64," in html and "<img src='figures" not in html
     data = json.loads((out / "results.json").read_text())

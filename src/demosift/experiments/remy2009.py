@@ -11,7 +11,10 @@ Sets (the paper's letters): behaviour 1: ``A`` = good (1-9), ``B`` = all (1-9, 1
 kept by CBF (in the paper this was exactly A); behaviour 2: ``C`` = good (10-18), ``D`` = all
 (10-18, 22-24), ``E`` = kept by CBF (the paper: 10-18 and 24). ``CBF1-M`` and ``E-M``: kept by
 CBF with the majority rule (``set_rule="majority"``: every member coherent with half its set)
-instead of the paper's union of sets, at the same median threshold.
+instead of the paper's union of sets, at the same median threshold. ``CBF1-P`` and ``E-P``:
+kept by CBF with the phase distance (``statistic="phase"``: the demonstrations compared point by
+point at a common phase, :mod:`demosift.stats.phase`) instead of the 2-D KS statistic, with the
+majority rule (``Remy2009Config.phase_rule``, chosen on the pilot seeds 0-9).
 
 Measured per seed: Table I (Type I = good demonstrations CBF excluded, of 9; Type II = bad ones it
 kept, of 3), Table II (learn rate and MSE per axis and tolerance), Table III (grasp success from
@@ -28,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from demosift.errors import ConfigError
+from demosift.errors import ConfigError, did_you_mean
 from demosift.experiments.stats import proportion_ci as wilson_interval
 from demosift.progress import Progress
 from demosift.progress import report as report_progress
@@ -74,8 +77,9 @@ PAPER_TABLE2 = {
 PAPER_TABLE3 = {"A": (7, 9), "B": (4, 9), "C": (12, 12), "D": (7, 12), "E": (11, 12)}
 """Table III of the paper: successes of on-robot tests."""
 
-SETS = {1: ("A", "B", "CBF1", "CBF1-M"), 2: ("C", "D", "E", "E-M")}
-"""Per behaviour: good, all, kept by the paper's CBF rule, kept by the majority rule."""
+SETS = {1: ("A", "B", "CBF1", "CBF1-M", "CBF1-P"), 2: ("C", "D", "E", "E-M", "E-P")}
+"""Per behaviour: good, all, kept by the paper's CBF rule, kept by the majority rule, kept with
+the phase distance."""
 SET_ROLE = {
     "A": "good",
     "B": "all",
@@ -85,6 +89,8 @@ SET_ROLE = {
     "D": "all",
     "E": "cbf",
     "E-M": "cbf_majority",
+    "CBF1-P": "cbf_phase",
+    "E-P": "cbf_phase",
 }
 PAPER_EQUIVALENT = {
     "A": "A",
@@ -95,7 +101,12 @@ PAPER_EQUIVALENT = {
     "D": "D",
     "E": "E",
     "E-M": "E",
+    "CBF1-P": "A",
+    "E-P": "E",
 }
+PHASE_RULES = ("components", "majority", "outlier")
+"""The set rules Table I reports for the phase distance (the paper's, the majority, the robust
+outlier rule at k = 3)."""
 
 
 def paper_cbf_filter_params() -> dict[str, Any]:
@@ -133,6 +144,15 @@ class Remy2009Config:
     majority_rule
         Also run CBF with the majority rule (Table I) and train on its kept set (``CBF1-M``,
         ``E-M``).
+    phase_statistic, phase_rule
+        Also run CBF with the phase distance (``statistic="phase"``) under each of
+        :data:`PHASE_RULES` (Table I), and train on the kept set of ``phase_rule`` (``CBF1-P``,
+        ``E-P``). Chosen on the pilot seeds 0-9 before the report seeds were run
+        (``docs/results/remy2009/runs/pilot/statistics_pilot.txt``): with the majority rule it
+        kept exactly the 9 good demonstrations in 10 of 10 seeds for both behaviours (exactly:
+        the paper's rule on the phase distance 8 and 4 of 10, the outlier rule 9 and 6; Type I
+        0 and Type II <= 1: 9 and 9, 10 and 10; the KS statistic with the majority rule: 6 and
+        3).
     epochs, n_hidden, batch_size, learning_rate, tolerances, grasp_rule
         The per-axis networks and their grasp rule
         (:class:`~demosift.experiments.remy2009_nets.AxisNetsConfig`).
@@ -167,6 +187,8 @@ class Remy2009Config:
     cbf: dict[str, Any] = field(default_factory=paper_cbf_filter_params)
     alpha_ablation: float | None = 0.05
     majority_rule: bool = True
+    phase_statistic: bool = True
+    phase_rule: str = "majority"
     epochs: int = 200
     n_hidden: int = 5
     batch_size: int = 8
@@ -197,6 +219,11 @@ class Remy2009Config:
             )
         if self.epochs < 1:
             raise ConfigError("epochs must be >= 1")
+        if self.phase_rule not in PHASE_RULES:
+            raise ConfigError(
+                f"phase_rule must be one of {PHASE_RULES}, got {self.phase_rule!r}"
+                + did_you_mean(str(self.phase_rule), PHASE_RULES)
+            )
 
     @classmethod
     def small(cls) -> Remy2009Config:
@@ -272,6 +299,23 @@ class Remy2009Results:
                     "target_met": int(sum((a == 0) and (c <= 1) for a, c in zip(m1, m2))),
                 }
             row["target_met"] = int(sum((a == 0) and (c <= 1) for a, c in zip(t1, t2)))
+            if all("phase" in r["cbf"][b] for r in self.runs):
+                row["phase"] = {}
+                for rule in PHASE_RULES:
+                    p1, p2 = (
+                        np.array([r["cbf"][b]["phase"]["rules"][rule][k] for r in self.runs], float)
+                        for k in ("type_i", "type_ii")
+                    )
+                    row["phase"][rule] = {
+                        "type_i": p1.tolist(),
+                        "type_ii": p2.tolist(),
+                        "type_i_mean": float(p1.mean()),
+                        "type_i_std": float(p1.std(ddof=1)) if len(p1) > 1 else 0.0,
+                        "type_ii_mean": float(p2.mean()),
+                        "type_ii_std": float(p2.std(ddof=1)) if len(p2) > 1 else 0.0,
+                        "exact": int(sum((a == 0) and (c == 0) for a, c in zip(p1, p2))),
+                        "target_met": int(sum((a == 0) and (c <= 1) for a, c in zip(p1, p2))),
+                    }
             out[b] = row
         return out
 
@@ -364,10 +408,16 @@ class Remy2009Results:
                 good, bad = score[lab == "good"], score[lab == "bad"]
                 if len(bad) == 0 or len(good) == 0:
                     continue
-                auc = float(
-                    ((bad[:, None] > good[None, :]) + 0.5 * (bad[:, None] == good[None, :])).mean()
-                )
+                auc = _auroc(bad, good)
                 g = lab == "good"
+                phase: dict[str, Any] = {}
+                if "phase" in c:
+                    pd = np.asarray(c["phase"]["distance"], dtype=float)
+                    ps = pd.sum(axis=1) / max(len(pd) - 1, 1)
+                    phase = {
+                        "phase_auroc": _auroc(ps[~g], ps[g]),
+                        "phase_bad_are_top": bool(ps[~g].min() > ps[g].max()),
+                    }
                 gg = d[np.ix_(g, g)][np.triu_indices(int(g.sum()), 1)]
                 gb = d[np.ix_(g, ~g)].ravel()
                 top = set(np.argsort(-score, kind="stable")[: len(bad)].tolist())
@@ -380,6 +430,7 @@ class Remy2009Results:
                         "median_d_good_bad": float(np.median(gb)),
                         "threshold": c["threshold_value"],
                         "closest_good_d_per_bad": d[np.ix_(~g, g)].min(axis=1).tolist(),
+                        **phase,
                     }
                 )
             aucs = np.array([row["auroc"] for row in rows])
@@ -388,6 +439,10 @@ class Remy2009Results:
                 "auroc_mean": float(aucs.mean()) if len(aucs) else float("nan"),
                 "auroc_std": float(aucs.std(ddof=1)) if len(aucs) > 1 else 0.0,
             }
+            if rows and all("phase_auroc" in row for row in rows):
+                pa = np.array([row["phase_auroc"] for row in rows])
+                out[b]["phase_auroc_mean"] = float(pa.mean())
+                out[b]["phase_auroc_std"] = float(pa.std(ddof=1)) if len(pa) > 1 else 0.0
         return out
 
     @classmethod
@@ -427,6 +482,11 @@ class Remy2009Results:
                 "runs": self.runs,
             }
         )
+
+
+def _auroc(bad: np.ndarray, good: np.ndarray) -> float:
+    """The probability that a bad demonstration scores above a good one (ties count half)."""
+    return float(((bad[:, None] > good[None, :]) + 0.5 * (bad[:, None] == good[None, :])).mean())
 
 
 def merge_results(parts: list[Remy2009Results]) -> Remy2009Results:
@@ -476,7 +536,10 @@ def run_remy2009(
     cfg = config or Remy2009Config()
     timings = {"simulate": 0.0, "cbf": 0.0, "training": 0.0, "rollouts": 0.0}
     runs = []
-    n_sets = sum(len(v) for v in SETS.values()) - (0 if cfg.majority_rule else 2)
+    roles = {"good", "all", "cbf"}
+    roles |= {"cbf_majority"} if cfg.majority_rule else set()
+    roles |= {"cbf_phase"} if cfg.phase_statistic else set()
+    n_sets = sum(SET_ROLE[name] in roles for names in SETS.values() for name in names)
     total_train = len(cfg.seeds) * n_sets
     total_roll = total_train * cfg.rollouts
     done_train = done_roll = 0
@@ -503,6 +566,11 @@ def run_remy2009(
                 if cfg.majority_rule:
                     params = {**cfg.cbf, "set_rule": "majority"}
                     majority_report = CoherenceFilter(**params, n_jobs=cfg.n_jobs).score(sub)
+                phase_reports = {}
+                if cfg.phase_statistic:
+                    for rule in PHASE_RULES:
+                        params = {**cfg.cbf, "statistic": "phase", "set_rule": rule}
+                        phase_reports[rule] = CoherenceFilter(**params).score(sub)
                 timings["cbf"] += time.perf_counter() - t0
                 kept = ~report.is_issue
                 lab = labels[members]
@@ -555,6 +623,27 @@ def run_remy2009(
                         "coherent_share": majority_report.arrays["coherent_share"].tolist(),
                     }
                     chosen["cbf_majority"] = members[m_kept]
+                if phase_reports:
+                    first = phase_reports[PHASE_RULES[0]]
+                    entry["phase"] = {
+                        "distance": first.arrays["phase_distance"].tolist(),
+                        "threshold_value": first.info["groups"][0]["threshold_value"],
+                        "rule": cfg.phase_rule,
+                        "rules": {},
+                    }
+                    for rule, phase_report in phase_reports.items():
+                        p_kept = ~phase_report.is_issue
+                        entry["phase"]["rules"][rule] = {
+                            "kept": trajectories[members[p_kept]].tolist(),
+                            "candidate_sets": [
+                                trajectories[members[s]].tolist()
+                                for s in phase_report.info["candidate_sets"]
+                            ],
+                            "why": phase_report.info["groups"][0]["why"],
+                            "type_i": int((~p_kept & (lab == "good")).sum()),
+                            "type_ii": int((p_kept & (lab == "bad")).sum()),
+                        }
+                    chosen["cbf_phase"] = members[~phase_reports[cfg.phase_rule].is_issue]
                 run["cbf"][b] = entry
                 # the same random targets (and starts) for every set of this behaviour
                 rng = np.random.default_rng([seed, b, 2009])

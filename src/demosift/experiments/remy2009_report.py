@@ -89,6 +89,52 @@ def table1(results: Remy2009Results) -> Table:
     return header, rows
 
 
+PHASE_TEXT = (
+    'The same demonstrations with the phase distance (`statistic="phase"`: every '
+    "demonstration's camera features and actions resampled to 50 instants of its own duration, "
+    "the root mean square difference at a common phase) in place of the 2-D KS statistic, under "
+    "the paper's rule (pairs at or below the median distance, sets = connected components), the "
+    "majority rule, and the robust outlier rule (mean distance above the median by more than 3 "
+    "scaled MADs). The rule trained on (`CBF1-P`, `E-P`) is marked; it was chosen on the pilot "
+    "seeds 0-9 before these seeds were run."
+)
+
+
+def table1_phase(results: Remy2009Results) -> Table | None:
+    """Table I with the phase distance, one row per behaviour and set rule (None: not run)."""
+    t = results.table1()
+    if "phase" not in t[1]:
+        return None
+    n = len(results.runs)
+    trained = results.config.phase_rule
+    header = [
+        "Behaviour",
+        "set rule",
+        "Type I (α)",
+        "Type II (β)",
+        "seeds with the exact split",
+        "seeds with Type I 0 and Type II <= 1",
+    ]
+    names = {"components": "paper's (median, components)", "majority": "majority",
+             "outlier": "outlier (median + 3 MAD)"}  # fmt: skip
+    rows = []
+    for b in (1, 2):
+        for rule, m in t[b]["phase"].items():
+            rows.append(
+                [
+                    str(b),
+                    names.get(rule, rule) + (" (trained)" if rule == trained else ""),
+                    f"{_pm(m['type_i_mean'], m['type_i_std'], 2, n)} / {t[b]['n_good']}"
+                    f" (per seed {', '.join(str(int(v)) for v in m['type_i'])})",
+                    f"{_pm(m['type_ii_mean'], m['type_ii_std'], 2, n)} / {t[b]['n_bad']}"
+                    f" (per seed {', '.join(str(int(v)) for v in m['type_ii'])})",
+                    f"{m['exact']} of {n}",
+                    f"{m['target_met']} of {n}",
+                ]
+            )
+    return header, rows
+
+
 def table2(results: Remy2009Results) -> Table:
     t = results.table2()
     n = len(results.runs)
@@ -190,10 +236,24 @@ def table_ranking(results: Remy2009Results) -> Table:
         "seeds whose 3 top scores are the bad demos",
         "median D good-good / good-bad / threshold (per seed)",
     ]
+    phase = "phase_auroc_mean" in t[1]
+    if phase:
+        header += [
+            "phase distance: AUROC (per seed)",
+            "phase distance: seeds whose 3 top scores are the bad demos",
+        ]
     rows = []
     for b in (1, 2):
         r = t[b]
         n = len(r["per_seed"])
+        extra = []
+        if phase:
+            extra = [
+                f"{_pm(r['phase_auroc_mean'], r['phase_auroc_std'], 2, n)} ("
+                + ", ".join(f"{row['phase_auroc']:.2f}" for row in r["per_seed"])
+                + ")",
+                f"{sum(row['phase_bad_are_top'] for row in r['per_seed'])} of {n}",
+            ]
         rows.append(
             [
                 str(b),
@@ -208,6 +268,7 @@ def table_ranking(results: Remy2009Results) -> Table:
                     if row["threshold"] is not None
                 ),
             ]
+            + extra
         )
     return header, rows
 
@@ -409,6 +470,11 @@ def _sections(results: Remy2009Results, figures: dict[str, Path]) -> list[tuple[
     return [
         ("Setup", [intro, f"Time spent: {timing}."]),
         ("Table I: CBF errors by behaviour", [table1(results)]),
+        *(
+            [("Table I with the phase distance", [PHASE_TEXT, phase_table])]
+            if (phase_table := table1_phase(results)) is not None
+            else []
+        ),
         ("CBF candidate sets per seed", [table_cbf_runs(results)]),
         (
             "Does the statistic see the bad demonstrations?",
