@@ -291,6 +291,8 @@ def test_phase_statistic_leaves_out_the_time_step_and_checks_its_settings():
         CoherenceFilter(statistic="phase", threshold="alpha").score(demos)
     with pytest.raises(ConfigError, match="knn"):
         CoherenceFilter(statistic="phase", graph="knn").score(demos)
+    with pytest.raises(ConfigError, match="graph='all'"):  # knn's sets are components only
+        CoherenceFilter(graph="knn", set_rule="outlier").score(demos)
     with pytest.raises(ConfigError, match="time step"):
         CoherenceFilter(statistic="phase", sensing=[], include_time=True).score(demos)
     with pytest.raises(ConfigError, match="phase"):

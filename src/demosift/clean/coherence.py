@@ -489,7 +489,9 @@ class CoherenceFilter(CleaningMethod):
         sensing features without the time step (the phase is the time axis), each sensing
         feature standardised and the action dimensions scaled together (:func:`scale_blocks`);
         ``reducer`` and ``levels`` do not apply, nor ``threshold="alpha"`` (no p-value) or
-        ``graph="knn"``.
+        ``graph="knn"``. It assumes the episodes of a group perform one behaviour in one order
+        (as the paper's behaviours do); a task done along several routes needs a ``group_by``
+        per route, or the KS statistic, which does not compare order.
     n_phase_points
         Instants per episode for ``statistic="phase"``.
     outlier_k
@@ -574,6 +576,11 @@ class CoherenceFilter(CleaningMethod):
     def _check_params(self) -> None:  # the rest is declared in _parameter_constraints
         if self.levels is not None and (len(self.levels) != 2 or min(self.levels) < 1):
             raise ConfigError(f"levels must be (sensing_levels, action_levels), got {self.levels}")
+        if self.graph == "knn" and self.set_rule != "components":
+            raise ConfigError(
+                f"graph='knn' forms its sets as connected components; set_rule={self.set_rule!r} "
+                "needs graph='all'"
+            )
         if self.statistic == "phase":
             if self.threshold == "alpha":
                 raise ConfigError(
