@@ -334,3 +334,6 @@ def test_cli_cbf_statistic_phase(tmp_path, capsys):
     capsys.readouterr()
     assert run("clean", path, "-o", tmp_path / "x.npz", "--cbf", "--cbf-statistic", "phse") == 2
     assert "phase" in capsys.readouterr().err
+    for wrong in (["--cbf-statistic", "phase"], ["--cbf-rule", "outlier"]):
+        assert run("clean", path, "-o", tmp_path / "y.npz", "--cbf", "--cbf-graph", "knn", *wrong)
+        assert "--cbf-graph" in capsys.readouterr().err

@@ -424,6 +424,11 @@ class CoherenceConfig(Config):
         _choose("--cbf-statistic", self.statistic, ("ks2d", "phase"))
         if self.statistic == "phase" and self.graph == "knn":
             raise ConfigError("--cbf-graph knn needs --cbf-statistic ks2d")
+        if self.graph == "knn" and self.rule != "median":
+            raise ConfigError(
+                f"--cbf-graph knn forms its sets as connected components (the median rule); "
+                f"--cbf-rule {self.rule} needs --cbf-graph all"
+            )
 
     def method(self, **changes: Any) -> Any:
         """A :class:`~demosift.clean.CoherenceFilter` with these settings."""
