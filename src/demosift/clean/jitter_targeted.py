@@ -42,9 +42,14 @@ Steps
    jitter (a sum of squared residuals is Gamma-like). Fixed before any labels were looked at;
    it means the same on any task. When most frames are jittery (FetchPush's operators: over
    half) the lower half is no null and this rule flags almost nothing; ``flag_rule="mixture"``
-   (:func:`mixture_threshold`, the ``"response"`` detector's default) splits the deviations
-   into two Gaussian components instead and flags the upper one, whatever its share (it also
-   splits data without jitter: it has no "nothing here" answer).
+   (the ``"response"`` detector's default) first asks whether there is a jitter component at
+   all (:func:`remnant_test`: do the controls carry a frame-to-frame remnant, or are they
+   smooth between deliberate switches, as a scripted source's or filtered data are?) and, if
+   there is, splits the deviations into two Gaussian components (:func:`mixture_threshold`)
+   and flags the upper one, whatever its share. Without a remnant it flags nothing: the
+   mixture alone (``flag_rule="split"``) always splits, and flagged 22% of a jitter-free
+   operator's frames (the frames before the task's own switches) and 37-57% of data already
+   low-passed by the paper's filter.
 4. **Segments**: runs of jittery frames inside one episode (gaps of one frame bridged), each
    widened by one frame on each side (not for ``"response"``, whose score belongs to its own
    frame, where the band score averages a frame and the next); contract 3's structured array
@@ -106,6 +111,7 @@ __all__ = [
     "lead_deviation",
     "mixture_threshold",
     "null_threshold",
+    "remnant_test",
     "repair_segments",
     "response_deviation",
     "response_time",
@@ -115,8 +121,14 @@ __all__ = [
 
 DETECTORS = ("band", "lead", "response")
 """The per-frame jitter scores :class:`TargetedJitterCorrection` offers."""
-FLAG_RULES = ("null", "mixture")
-"""How a score becomes a flag: :func:`null_threshold` or :func:`mixture_threshold`."""
+FLAG_RULES = ("null", "mixture", "split")
+"""How a score becomes a flag: :func:`null_threshold`; :func:`mixture_threshold` once
+:func:`remnant_test` finds a jitter component (``"mixture"``); the mixture alone, which always
+splits (``"split"``, the rule before the test was added)."""
+STEADY_ROUGHNESS_CUT = 2**-0.5
+""":func:`remnant_test`: the steady frames carry a remnant at and above this roughness."""
+UPPER_ROUGHNESS_CUT = 2**0.5
+""":func:`remnant_test`: the upper frames oscillate at and above this roughness."""
 DEFAULT_FLAG_RULE = {"band": "null", "lead": "null", "response": "mixture"}
 """Each detector's flag rule when ``flag_rule`` is None."""
 
@@ -372,6 +384,98 @@ def null_threshold(scores: Any, p: float = 0.01) -> dict[str, float]:
         return {"threshold": float(np.quantile(v, 1 - p)), "shape": float("nan"), "scale": 0.0}
     value = null_quantile(null, p)
     return {"threshold": value, "shape": null["shape"], "scale": null["scale"], "p": float(p)}
+
+
+def remnant_test(
+    actions: Any,
+    episode_ends: Any,
+    scale: Any,
+    upper: Any,
+    *,
+    steady_cut: float = STEADY_ROUGHNESS_CUT,
+    upper_cut: float = UPPER_ROUGHNESS_CUT,
+) -> dict[str, Any]:
+    """Whether the controls carry a jitter component at all, or only the task's own switches.
+
+    Each frame's *roughness* compares its second difference with its steps,
+    ``|u(t+1) - 2 u(t) + u(t-1)|`` against ``(|u(t+1) - u(t)| + |u(t) - u(t-1)|) / 2``
+    (Euclidean norms of the scaled controls, frames with both neighbours in their episode);
+    a group's roughness ``r`` is the ratio of their medians. For Gaussian increments of lag-one
+    correlation ``rho``, ``r = sqrt(2 (1 - rho))``: a smooth trend (each increment nearly the one
+    before) gives ``r -> 0``, independent increments ``r = sqrt(2)``, white noise on the control
+    ``sqrt(3)``, a back-and-forth alternation 2. Jitter is there when
+
+    - the *steady* frames (those the mixture split leaves below its threshold) carry a remnant,
+      ``r >= steady_cut`` (default ``1/sqrt(2)``, ``rho <= 3/4``): a person's observation and
+      motor noise is on every frame, while a scripted source, the expert or data already
+      low-passed change smoothly between their switches; or
+    - the *upper* frames (``upper``: those the split would flag) oscillate, ``r >= upper_cut``
+      (default ``sqrt(2)``, ``rho <= 0``): bursts of shake in otherwise smooth data. A deliberate
+      change of direction moves one way, its increments positively correlated.
+
+    Otherwise the response score's upper tail is the frames before the task's own switches, and
+    :func:`mixture_threshold` would split them all the same. Medians, so a few large increments
+    (the switches) do not move either statistic.
+
+    Measured on the simulators' dev data (``benchmarks/bench_jitter_detection.py``): steady
+    frames of their jitter-free operators (the expert's own controls) 0.18-0.23, of the same
+    and the operators' data after the paper's 0.2 Hz / 2 Hz filter 0.34-0.43, of every simulated
+    human operator 0.97-1.57; upper frames of the jitter-free operators 0.43-0.86, of a planted
+    burst (``tests/clean/test_jitter_targeted.py``) 1.97. The cuts are the anchors above, chosen
+    in those gaps on dev data before the detection numbers were taken. An operator whose jitter
+    is lag alone, with no remnant and no oscillation, is not seen (none is simulated).
+
+    Parameters
+    ----------
+    actions, episode_ends
+        N x d controls and the episodes' exclusive end rows.
+    scale
+        Per-dimension scale (the controls are divided by it).
+    upper
+        N booleans: the frames the mixture split would flag.
+    steady_cut, upper_cut
+        Roughness at and above which the steady frames carry a remnant / the upper frames
+        oscillate.
+
+    Returns
+    -------
+    dict
+        ``steady_roughness``, ``upper_roughness``, their cuts, ``remnant`` (bool: jitter is
+        there) and ``test``.
+    """
+    x = np.asarray(actions, dtype=np.float64)
+    s = np.asarray(scale, dtype=np.float64)
+    x = x / np.where(s > 0, s, 1.0)
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    n = len(x)
+    episode = np.repeat(np.arange(len(ends)), ends - _starts(ends))
+    inside = np.zeros(n, dtype=bool)
+    inside[1:-1] = (episode[2:] == episode[1:-1]) & (episode[:-2] == episode[1:-1])
+    if not inside.any():
+        raise DatasetError("no episode has 3 frames or more: no roughness to measure")
+    step = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    steps = np.zeros(n)
+    second = np.zeros(n)
+    steps[1:-1] = 0.5 * (step[1:] + step[:-1])
+    second[1:-1] = np.linalg.norm(x[2:] - 2.0 * x[1:-1] + x[:-2], axis=1)
+    flag = np.asarray(upper, dtype=bool)
+
+    def roughness(rows: np.ndarray) -> float:
+        if not rows.any():
+            return 0.0
+        typical = float(np.median(steps[rows]))
+        # frames that stay put carry no remnant
+        return float(np.median(second[rows])) / typical if typical > 0 else 0.0
+
+    steady, high = roughness(inside & ~flag), roughness(inside & flag)
+    return {
+        "steady_roughness": steady,
+        "upper_roughness": high,
+        "steady_cut": float(steady_cut),
+        "upper_cut": float(upper_cut),
+        "remnant": bool(steady >= steady_cut or high >= upper_cut),
+        "test": "median |second difference| / median |step| of the steady and the upper frames",
+    }
 
 
 def mixture_threshold(scores: Any, seed: int = 0) -> dict[str, float]:
@@ -672,9 +776,11 @@ class TargetedJitterCorrection(CleaningMethod):
         The operators' effective reaction delay in seconds for ``detector="lead"`` (default 0.3 s,
         a human visuomotor delay; see :func:`lead_deviation`).
     flag_rule
-        ``"null"`` (:func:`null_threshold`) or ``"mixture"`` (:func:`mixture_threshold`);
-        None (default): the detector's own (:data:`DEFAULT_FLAG_RULE`: ``"mixture"`` for
-        ``"response"``, whose scores are large on most frames of jitter-heavy data).
+        ``"null"`` (:func:`null_threshold`), ``"mixture"`` (:func:`remnant_test`, then
+        :func:`mixture_threshold` when the controls carry a remnant; nothing flagged when they
+        do not) or ``"split"`` (the mixture without the test: always splits); None (default):
+        the detector's own (:data:`DEFAULT_FLAG_RULE`: ``"mixture"`` for ``"response"``, whose
+        scores are large on most frames of jitter-heavy data).
     order
         Butterworth order of the detection and repair low-pass filters.
     null_p
@@ -791,7 +897,7 @@ class TargetedJitterCorrection(CleaningMethod):
                 f"flag_rule must be one of {', '.join(FLAG_RULES)} or None, got {rule!r}."
                 + did_you_mean(str(rule), FLAG_RULES)
             )
-        delay_s, extra = float(self.reaction_delay), {}
+        delay_s, extra, score_scale = float(self.reaction_delay), {}, scale
         if self.detector == "lead":
             score = lead_deviation(x, ends, fs, self.reaction_delay, scale)
         elif self.detector == "response":
@@ -804,13 +910,23 @@ class TargetedJitterCorrection(CleaningMethod):
             tau = response_time(x, ends, travel)
             delay_s = tau / fs
             score, full = response_deviation(x, ends, tau, travel)
+            score_scale = travel
             extra = {"response_time_frames": tau, "full_deflection": full}
         else:
             score, _ = high_band_energy(x, ends, fs, f_task, scale, order=self.order)
-        if rule == "mixture":
-            null = mixture_threshold(score, self.seed)
-        else:
+        if rule == "null":
             null = null_threshold(score, self.null_p)
+        else:
+            null = mixture_threshold(score, self.seed)
+            null["rule"] = rule
+        if rule == "mixture":
+            # decide first whether there is a jitter component at all: without a remnant the
+            # mixture's upper group is the task's own switches, and nothing is flagged
+            remnant = remnant_test(x, ends, score_scale, score > null["threshold"])
+            null["remnant"] = remnant
+            if not remnant["remnant"]:
+                null["split_threshold"] = null["threshold"]
+                null["threshold"] = float("inf")
         flagged = score > null["threshold"]
         # the band score averages a frame and the next (an excursion leaves and comes back), so
         # its runs widen by a frame; a response deviation belongs to its own frame
