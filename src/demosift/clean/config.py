@@ -325,6 +325,19 @@ class TargetedJitterConfig(Config):
             "later).",
         ),
     )
+    flag_rule: str = field(
+        default="auto",
+        metadata=option(
+            "--jitter-flag-rule",
+            help="With --jitter-targeted: how scores become flags. auto (default: the "
+            "detector's own; mixture for response, null for band and lead), mixture (first "
+            "test whether the controls carry jitter at all, a frame-to-frame remnant or "
+            "oscillating bursts; if so, split the deviations by a two-component mixture; "
+            "otherwise flag nothing), split (the mixture without that test: it always splits, "
+            "even data without jitter) or null (what a frame without jitter exceeds 1% of the "
+            "time, from the lower half of the scores).",
+        ),
+    )
     reaction_delay: float = field(
         default=0.3,
         metadata=option(
@@ -344,9 +357,10 @@ class TargetedJitterConfig(Config):
     seed: int = _seed_field()
 
     def __post_init__(self) -> None:
-        from demosift.clean.jitter_targeted import DETECTORS
+        from demosift.clean.jitter_targeted import DETECTORS, FLAG_RULES
 
         _choose("--jitter-detector", self.detector, DETECTORS)
+        _choose("--jitter-flag-rule", self.flag_rule, ("auto", *FLAG_RULES))
         if not self.reaction_delay > 0:
             raise ConfigError(f"--reaction-delay must be positive, got {self.reaction_delay}")
         if not 0 < self.check_alpha < 1:
@@ -361,6 +375,7 @@ class TargetedJitterConfig(Config):
         params: dict[str, Any] = dict(
             force=self.force,
             detector=self.detector,
+            flag_rule=None if self.flag_rule == "auto" else self.flag_rule,
             reaction_delay=self.reaction_delay,
             check_alpha=self.check_alpha,
             seed=self.seed,

@@ -401,9 +401,10 @@ def remnant_test(
     ``|u(t+1) - 2 u(t) + u(t-1)|`` against ``(|u(t+1) - u(t)| + |u(t) - u(t-1)|) / 2``
     (Euclidean norms of the scaled controls, frames with both neighbours in their episode);
     a group's roughness ``r`` is the ratio of their medians. For Gaussian increments of lag-one
-    correlation ``rho``, ``r = sqrt(2 (1 - rho))``: a smooth trend (each increment nearly the one
+    correlation ``rho``, ``r ~ sqrt(2 (1 - rho))``: a smooth trend (each increment nearly the one
     before) gives ``r -> 0``, independent increments ``r = sqrt(2)``, white noise on the control
-    ``sqrt(3)``, a back-and-forth alternation 2. Jitter is there when
+    ``sqrt(3)`` (1.70 measured on 20,000 frames), a back-and-forth alternation 2. Jitter is there
+    when
 
     - the *steady* frames (those the mixture split leaves below its threshold) carry a remnant,
       ``r >= steady_cut`` (default ``1/sqrt(2)``, ``rho <= 3/4``): a person's observation and
