@@ -31,6 +31,16 @@ controls at offsets -3..+3 (no state, no intent), scored per unit on the report 
 not a method (it learns this simulator's labels); it bounds what a rule reading only the
 controls around a frame could reach.
 
+``--flag-rules`` measures instead what the response detector's flag rules flag where there is
+no jitter and where there is (issue 11): share flagged, precision, recall and AUROC of
+``flag_rule="mixture"`` (the remnant test first) and ``"split"`` (the mixture alone) on the
+task's operators, on its jitter-free operators (op0-op2's profiles with the steering made ideal:
+no delay, lag, remnant or dead zone; op0's without error modes, op1's and op2's with theirs) and
+on both after the paper's filter (0.2 Hz part extraction, 2 Hz FetchPush; their labels are not
+recomputed, so only the share flagged is meaningful there). Use dev seeds:
+``--flag-rules --seeds 100`` (part extraction), ``--task fetch --flag-rules --seeds 0
+--episodes 10``.
+
 Run: ``python benchmarks/bench_jitter_detection.py --seeds 0 1 2 --bound`` (part extraction,
 8 operators x 60 episodes, state only; about a minute per seed on an idle core);
 ``--task fetch`` runs FetchPush's simulated operators instead.
@@ -60,6 +70,82 @@ def simulate(task: str, seed: int, n_operators: int, n_episodes: int) -> Demonst
     from demosift.sim.fetch_push_operators import simulate_push_demonstrations
 
     return simulate_push_demonstrations(n_operators, n_episodes, seed=seed)
+
+
+def jitter_free_profiles(task: str) -> list:
+    """op0-op2's profiles with ideal steering; op0's without error modes (nothing labelled)."""
+    import dataclasses
+
+    if task == "part":
+        from demosift.sim.operators import ERROR_MODES, OPERATOR_PROFILES
+    else:
+        from demosift.sim.fetch_push_operators import ERROR_MODES
+        from demosift.sim.fetch_push_operators import PUSH_OPERATOR_PROFILES as OPERATOR_PROFILES
+    ideal = dict(
+        gain=1.0, delay=0.0, neuromotor_lag=1e-4, observation_noise=0.0, motor_noise=0.0,
+        dead_zone=0.0,
+    )  # fmt: skip
+    no_modes = {f"p_{m}": 0.0 for m in ERROR_MODES}
+    return [
+        dataclasses.replace(p, name=f"free{i}", **ideal, **(no_modes if i == 0 else {}))
+        for i, p in enumerate(OPERATOR_PROFILES[:3])
+    ]
+
+
+def flag_rules(args: argparse.Namespace) -> None:
+    """Share flagged / precision / recall / AUROC per flag rule, with and without jitter."""
+    datasets = {}
+    for seed in args.seeds:
+        demos = simulate(args.task, seed, args.operators, args.episodes)
+        if args.task == "part":
+            from demosift.sim.operators import simulate_demonstrations
+
+            free = simulate_demonstrations(
+                3, args.episodes, seed=seed, obs_mode="state", profiles=jitter_free_profiles("part")
+            )
+        else:
+            from demosift.sim.fetch_push_operators import simulate_push_demonstrations
+
+            free = simulate_push_demonstrations(
+                3, args.episodes, seed=seed, profiles=jitter_free_profiles("fetch")
+            )
+        for key, data in (("operators", demos), ("jitter-free operators", free)):
+            datasets.setdefault(key, []).append(data)
+    cutoff = 0.2 if args.task == "part" else 2.0
+    print(f"{args.task}: seeds {args.seeds}, {args.episodes} episodes per operator")
+    for key, parts in datasets.items():
+        for filtered in (False, True):
+            for rule in ("split", "mixture"):
+                flags, labels, aurocs, rough = [], [], [], []
+                for data in parts:
+                    for _, op in units(data):
+                        if filtered:
+                            op = JitterCorrection(cutoff_hz=cutoff).clean(op).demos
+                        jitter = np.asarray(op.annotations["mistake"]) == MISTAKE_JITTER
+                        report = TargetedJitterCorrection(check=False, flag_rule=rule).score(op)
+                        flags.append(np.asarray(report.arrays["above_threshold"], dtype=bool))
+                        labels.append(jitter)
+                        if 0 < jitter.sum() < len(jitter):
+                            aurocs.append(auroc(report.scores, jitter))
+                        if "remnant" in report.info["null"]:
+                            rough.append(report.info["null"]["remnant"]["steady_roughness"])
+                f, j = np.concatenate(flags), np.concatenate(labels)
+                shares = [x.mean() for x in flags]
+                name = key + (f" after the paper's {cutoff:g} Hz filter" if filtered else "")
+                line = (
+                    f"{name:54s} {rule:8s} {len(flags):2d} units {len(f):6,d} frames "
+                    f"jitter {j.mean():5.1%}  flagged {f.mean():5.1%} "
+                    f"({min(shares):.1%}-{max(shares):.1%})"
+                )
+                if j.any() and not filtered:
+                    pr = precision_recall(f, j)
+                    line += (
+                        f"  P {pr['precision']:.3f} R {pr['recall']:.3f}"
+                        f"  AUROC/unit {np.mean(aurocs):.3f}"
+                    )
+                if rough:
+                    line += f"  steady roughness {min(rough):.2f}-{max(rough):.2f}"
+                print(line)
 
 
 def units(demos: Demonstrations):
@@ -137,8 +223,15 @@ def main() -> None:
     parser.add_argument("--operators", type=int, default=8)
     parser.add_argument("--episodes", type=int, default=60)
     parser.add_argument("--bound", action="store_true", help="fit the label-trained bound")
+    parser.add_argument(
+        "--flag-rules", action="store_true", help="the flag rules with and without jitter"
+    )
     args = parser.parse_args()
     started = time.perf_counter()
+    if args.flag_rules:
+        flag_rules(args)
+        print(f"wall time {time.perf_counter() - started:.0f} s")
+        return
 
     bound_model = None
     if args.bound:
