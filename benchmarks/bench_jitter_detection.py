@@ -41,6 +41,12 @@ recomputed, so only the share flagged is meaningful there). Use dev seeds:
 ``--flag-rules --seeds 100`` (part extraction), ``--task fetch --flag-rules --seeds 0
 --episodes 10``.
 
+``--combinations`` ranks the frames by a rank combination of the response score with another
+score that sees no label (the lead and band scores, each frame's second difference
+``|u(t+1) - 2 u(t) + u(t-1)|``): the mean of per-unit ranks, equal weights, and the rank-wise
+maximum; AUROC per unit. Dev seeds only (``--combinations --seeds 100``; ``--task fetch
+--combinations --seeds 0 --episodes 10``).
+
 Run: ``python benchmarks/bench_jitter_detection.py --seeds 0 1 2 --bound`` (part extraction,
 8 operators x 60 episodes, state only; about a minute per seed on an idle core);
 ``--task fetch`` runs FetchPush's simulated operators instead.
@@ -148,6 +154,46 @@ def flag_rules(args: argparse.Namespace) -> None:
                 print(line)
 
 
+def second_difference(op: Demonstrations) -> np.ndarray:
+    """Each frame's ``|u(t+1) - 2 u(t) + u(t-1)|`` (travel units; 0 at an episode's ends)."""
+    from demosift.clean.action_error import action_scale
+
+    x = np.asarray(op.actions, dtype=np.float64)
+    x = x / action_scale(x, method="box", low=op.action_low, high=op.action_high)
+    ep = op.episode_index
+    out = np.zeros(len(x))
+    out[1:-1] = np.linalg.norm(x[2:] - 2 * x[1:-1] + x[:-2], axis=1)
+    out[1:-1][(ep[2:] != ep[1:-1]) | (ep[:-2] != ep[1:-1])] = 0.0
+    return out
+
+
+def combinations(args: argparse.Namespace) -> None:
+    """AUROC per unit of rank combinations of the response score with label-free scores."""
+    from scipy.stats import rankdata
+
+    per_unit: dict[str, list[float]] = {}
+    for seed in args.seeds:
+        for _, op in units(simulate(args.task, seed, args.operators, args.episodes)):
+            jitter = np.asarray(op.annotations["mistake"]) == MISTAKE_JITTER
+            scores = {
+                name: TargetedJitterCorrection(check=False, detector=name).score(op).scores
+                for name in DETECTOR_NAMES
+            }
+            scores["second difference"] = second_difference(op)
+            rank = {k: rankdata(v) / len(v) for k, v in scores.items()}
+            candidates = {k: rank[k] for k in rank}
+            for other in ("lead", "band", "second difference"):
+                candidates[f"response + {other}"] = rank["response"] + rank[other]
+            candidates["response + lead + band"] = rank["response"] + rank["lead"] + rank["band"]
+            candidates["max(response, lead)"] = np.maximum(rank["response"], rank["lead"])
+            for name, value in candidates.items():
+                per_unit.setdefault(name, []).append(auroc(value, jitter))
+    print(f"{args.task}: seeds {args.seeds}, {len(per_unit['response'])} units")
+    for name, values in per_unit.items():
+        v = np.asarray(values)
+        print(f"{name:28s} AUROC/unit {np.nanmean(v):.3f} ({np.nanmin(v):.2f}-{np.nanmax(v):.2f})")
+
+
 def units(demos: Demonstrations):
     """``(operator, demonstrations)`` per operator, in order."""
     ops = demos.meta_column("operator")
@@ -226,8 +272,15 @@ def main() -> None:
     parser.add_argument(
         "--flag-rules", action="store_true", help="the flag rules with and without jitter"
     )
+    parser.add_argument(
+        "--combinations", action="store_true", help="rank combinations of the response score"
+    )
     args = parser.parse_args()
     started = time.perf_counter()
+    if args.combinations:
+        combinations(args)
+        print(f"wall time {time.perf_counter() - started:.0f} s")
+        return
     if args.flag_rules:
         flag_rules(args)
         print(f"wall time {time.perf_counter() - started:.0f} s")
