@@ -142,3 +142,37 @@ def test_cli_jitter_flag_rule(tmp_path, capsys, monkeypatch, jitter_free):
     assert "--jitter-flag-rule" in help_text
     for rule in ("auto", *FLAG_RULES):
         assert rule in help_text
+
+
+@pytest.mark.slow
+def test_fetch_push_jitter_free_and_jittery_operators():
+    # FetchPush at 25 Hz: the expert's controls change smoothly on every frame, and most of a
+    # jittery operator's frames are jitter (what the mixture was made for); 24 s, loaded machine
+    from demosift.sim.fetch_push_operators import ERROR_MODES as PUSH_MODES
+    from demosift.sim.fetch_push_operators import (
+        PUSH_OPERATOR_PROFILES,
+        simulate_push_demonstrations,
+    )
+
+    op2 = PUSH_OPERATOR_PROFILES[2]
+    free = dataclasses.replace(
+        op2,
+        name="jitter-free",
+        gain=1.0,
+        delay=0.0,
+        neuromotor_lag=1e-4,
+        observation_noise=0.0,
+        motor_noise=0.0,
+        dead_zone=0.0,
+        **{f"p_{mode}": 0.0 for mode in PUSH_MODES},
+    )
+    smooth = simulate_push_demonstrations(1, 4, seed=0, profiles=[free])
+    _, flagged = _flags(smooth)
+    _, split = _flags(smooth, flag_rule="split")
+    assert flagged.mean() < 0.02 and split.mean() > 0.1
+    jittery = simulate_push_demonstrations(1, 4, seed=0, profiles=[op2])
+    jitter = np.asarray(jittery.annotations["mistake"]) == MISTAKE_JITTER
+    assert jitter.mean() > 0.3
+    _, flagged = _flags(jittery)
+    _, split = _flags(jittery, flag_rule="split")
+    assert (flagged & jitter).sum() >= 0.95 * (split & jitter).sum() > 0.3 * jitter.sum()
