@@ -143,8 +143,9 @@ def _print_targeted_summary(report: Any) -> None:
             "jitter component",
             f"none: the controls are smooth between their switches (roughness "
             f"{remnant['steady_roughness']:.2f} < {remnant['steady_cut']:.2f} on steady frames, "
-            f"{remnant['upper_roughness']:.2f} < {remnant['upper_cut']:.2f} on the rest); "
-            "nothing flagged (--jitter-flag-rule split flags the mixture's upper group anyway)",
+            f"{remnant['upper_roughness']:.2f} < {remnant['upper_cut']:.2f} on those a split would "
+            "flag); nothing flagged (--jitter-flag-rule split flags the mixture's upper group "
+            "anyway)",
         )
     table.add_row("jitter found", f"{s['segments']} segments, {s['frames_in_segments']} frames")
     if "error_with" in check:
