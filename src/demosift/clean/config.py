@@ -343,6 +343,19 @@ class TargetedJitterConfig(Config):
             "later).",
         ),
     )
+    flag_rule: str = field(
+        default="auto",
+        metadata=option(
+            "--jitter-flag-rule",
+            help="With --jitter-targeted: how scores become flags. auto (default: the "
+            "detector's own; mixture for response, null for band and lead), mixture (first "
+            "test whether the controls carry jitter at all, a frame-to-frame remnant or "
+            "oscillating bursts; if so, split the deviations by a two-component mixture; "
+            "otherwise flag nothing), split (the mixture without that test: it always splits, "
+            "even data without jitter) or null (what a frame without jitter exceeds 1% of the "
+            "time, from the lower half of the scores).",
+        ),
+    )
     reaction_delay: float = field(
         default=0.3,
         metadata=option(
@@ -362,9 +375,10 @@ class TargetedJitterConfig(Config):
     seed: int = _seed_field()
 
     def __post_init__(self) -> None:
-        from demosift.clean.jitter_targeted import DETECTORS
+        from demosift.clean.jitter_targeted import DETECTORS, FLAG_RULES
 
         _choose("--jitter-detector", self.detector, DETECTORS)
+        _choose("--jitter-flag-rule", self.flag_rule, ("auto", *FLAG_RULES))
         if not self.reaction_delay > 0:
             raise ConfigError(f"--reaction-delay must be positive, got {self.reaction_delay}")
         if not 0 < self.check_alpha < 1:
@@ -379,6 +393,7 @@ class TargetedJitterConfig(Config):
         params: dict[str, Any] = dict(
             force=self.force,
             detector=self.detector,
+            flag_rule=None if self.flag_rule == "auto" else self.flag_rule,
             reaction_delay=self.reaction_delay,
             check_alpha=self.check_alpha,
             seed=self.seed,
@@ -387,7 +402,7 @@ class TargetedJitterConfig(Config):
         return TargetedJitterCorrection(**params)
 
 
-CBF_RULES = {"median": "components", "majority": "majority"}
+CBF_RULES = {"median": "components", "majority": "majority", "outlier": "outlier"}
 """``--cbf-rule`` -> :class:`~demosift.clean.CoherenceFilter` ``set_rule``."""
 
 
@@ -405,9 +420,19 @@ class CoherenceConfig(Config):
         default="median",
         metadata=option(
             "--cbf-rule",
-            help="median: the paper's rule (pairs at or below the median KS D are coherent; "
+            help="median: the paper's rule (pairs at or below the median D are coherent; "
             "sets are joined through any shared episode); majority: each episode must be "
-            "coherent with a majority of its set.",
+            "coherent with a majority of its set; outlier: no graph, an episode is dropped "
+            "when its mean dissimilarity to the others exceeds the median by 3 scaled MADs.",
+        ),
+    )
+    statistic: str = field(
+        default="ks2d",
+        metadata=option(
+            "--cbf-statistic",
+            help="ks2d: the paper's 2-D KS statistic of the (sensing, action) frames; phase: "
+            "the distance of the episodes resampled to a common phase (sees when an episode "
+            "does what it does; demosift.stats.phase).",
         ),
     )
     seed: int = _seed_field()
@@ -429,6 +454,14 @@ class CoherenceConfig(Config):
     def __post_init__(self) -> None:
         _choose("--cbf-graph", self.graph, ("all", "knn"))
         _choose("--cbf-rule", self.rule, tuple(CBF_RULES))
+        _choose("--cbf-statistic", self.statistic, ("ks2d", "phase"))
+        if self.statistic == "phase" and self.graph == "knn":
+            raise ConfigError("--cbf-graph knn needs --cbf-statistic ks2d")
+        if self.graph == "knn" and self.rule != "median":
+            raise ConfigError(
+                f"--cbf-graph knn forms its sets as connected components (the median rule); "
+                f"--cbf-rule {self.rule} needs --cbf-graph all"
+            )
 
     def method(self, **changes: Any) -> Any:
         """A :class:`~demosift.clean.CoherenceFilter` with these settings."""
@@ -437,6 +470,7 @@ class CoherenceConfig(Config):
         params: dict[str, Any] = dict(
             mode="mark" if self.mark else "drop",
             set_rule=CBF_RULES[self.rule],
+            statistic=self.statistic,
             seed=self.seed,
             graph=self.graph,
             n_neighbors=self.n_neighbors,
