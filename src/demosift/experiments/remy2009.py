@@ -26,6 +26,7 @@ statistical power; the same targets for every set of a behaviour, so differences
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -263,59 +264,31 @@ class Remy2009Results:
         """Per behaviour: type I and type II counts per seed, their means and spreads."""
         out = {}
         for b in (1, 2):
-            t1 = np.array([r["cbf"][b]["type_i"] for r in self.runs], dtype=float)
-            t2 = np.array([r["cbf"][b]["type_ii"] for r in self.runs], dtype=float)
+            cbf = [r["cbf"][b] for r in self.runs]
             row = {
-                "type_i": t1.tolist(),
-                "type_ii": t2.tolist(),
-                "type_i_mean": float(t1.mean()),
-                "type_i_std": float(t1.std(ddof=1)) if len(t1) > 1 else 0.0,
-                "type_ii_mean": float(t2.mean()),
-                "type_ii_std": float(t2.std(ddof=1)) if len(t2) > 1 else 0.0,
+                **_error_counts([c["type_i"] for c in cbf], [c["type_ii"] for c in cbf]),
                 "n_good": self.config.n_good,
                 "n_bad": self.config.n_bad,
-                "exact": int(sum((a == 0) and (c == 0) for a, c in zip(t1, t2))),
             }
             if self.config.alpha_ablation is not None:
-                a1 = np.array([r["cbf"][b]["alpha"]["type_i"] for r in self.runs], dtype=float)
-                a2 = np.array([r["cbf"][b]["alpha"]["type_ii"] for r in self.runs], dtype=float)
-                row["alpha"] = {
-                    "type_i_mean": float(a1.mean()),
-                    "type_ii_mean": float(a2.mean()),
-                    "type_i": a1.tolist(),
-                    "type_ii": a2.tolist(),
-                }
+                alpha = _error_counts(
+                    [c["alpha"]["type_i"] for c in cbf], [c["alpha"]["type_ii"] for c in cbf]
+                )
+                keys = ("type_i_mean", "type_ii_mean", "type_i", "type_ii")
+                row["alpha"] = {k: alpha[k] for k in keys}
             if self.config.majority_rule:
-                m1 = np.array([r["cbf"][b]["majority"]["type_i"] for r in self.runs], dtype=float)
-                m2 = np.array([r["cbf"][b]["majority"]["type_ii"] for r in self.runs], dtype=float)
-                row["majority"] = {
-                    "type_i": m1.tolist(),
-                    "type_ii": m2.tolist(),
-                    "type_i_mean": float(m1.mean()),
-                    "type_i_std": float(m1.std(ddof=1)) if len(m1) > 1 else 0.0,
-                    "type_ii_mean": float(m2.mean()),
-                    "type_ii_std": float(m2.std(ddof=1)) if len(m2) > 1 else 0.0,
-                    "exact": int(sum((a == 0) and (c == 0) for a, c in zip(m1, m2))),
-                    "target_met": int(sum((a == 0) and (c <= 1) for a, c in zip(m1, m2))),
-                }
-            row["target_met"] = int(sum((a == 0) and (c <= 1) for a, c in zip(t1, t2)))
-            if all("phase" in r["cbf"][b] for r in self.runs):
-                row["phase"] = {}
-                for rule in PHASE_RULES:
-                    p1, p2 = (
-                        np.array([r["cbf"][b]["phase"]["rules"][rule][k] for r in self.runs], float)
-                        for k in ("type_i", "type_ii")
+                row["majority"] = _error_counts(
+                    [c["majority"]["type_i"] for c in cbf],
+                    [c["majority"]["type_ii"] for c in cbf],
+                )
+            if all("phase" in c for c in cbf):
+                row["phase"] = {
+                    rule: _error_counts(
+                        [c["phase"]["rules"][rule]["type_i"] for c in cbf],
+                        [c["phase"]["rules"][rule]["type_ii"] for c in cbf],
                     )
-                    row["phase"][rule] = {
-                        "type_i": p1.tolist(),
-                        "type_ii": p2.tolist(),
-                        "type_i_mean": float(p1.mean()),
-                        "type_i_std": float(p1.std(ddof=1)) if len(p1) > 1 else 0.0,
-                        "type_ii_mean": float(p2.mean()),
-                        "type_ii_std": float(p2.std(ddof=1)) if len(p2) > 1 else 0.0,
-                        "exact": int(sum((a == 0) and (c == 0) for a, c in zip(p1, p2))),
-                        "target_met": int(sum((a == 0) and (c <= 1) for a, c in zip(p1, p2))),
-                    }
+                    for rule in PHASE_RULES
+                }
             out[b] = row
         return out
 
@@ -736,3 +709,20 @@ def run_remy2009(
             runs.append(run)
             report_progress(progress, si + 1, len(cfg.seeds), "seeds")
     return Remy2009Results(cfg, runs, timings)
+
+
+def _error_counts(type_i: Sequence[float], type_ii: Sequence[float]) -> dict[str, Any]:
+    """Table I's figures for one rule over the seeds: the counts, their means and spreads, the
+    seeds split exactly (no error) and the seeds meeting the target (Type I 0, Type II <= 1).
+    """
+    t1, t2 = np.asarray(type_i, dtype=float), np.asarray(type_ii, dtype=float)
+    return {
+        "type_i": t1.tolist(),
+        "type_ii": t2.tolist(),
+        "type_i_mean": float(t1.mean()),
+        "type_i_std": float(t1.std(ddof=1)) if len(t1) > 1 else 0.0,
+        "type_ii_mean": float(t2.mean()),
+        "type_ii_std": float(t2.std(ddof=1)) if len(t2) > 1 else 0.0,
+        "exact": int(np.sum((t1 == 0) & (t2 == 0))),
+        "target_met": int(np.sum((t1 == 0) & (t2 <= 1))),
+    }
