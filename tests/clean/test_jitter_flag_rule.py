@@ -17,7 +17,7 @@ from demosift.sim.operators import ERROR_MODES, OPERATOR_PROFILES, simulate_demo
 DEV_SEED = 100  # the part-extraction dev seed (never a report seed)
 
 
-def _jitter_free(profile):
+def _jitter_free(profile, modes=ERROR_MODES, neuromotor_lag=1e-6):
     """The profile with its steering made ideal (no delay, lag, remnant or dead zone) and no
     error modes: the operator demonstrates the expert's own controls, no frame labelled."""
     return dataclasses.replace(
@@ -25,11 +25,11 @@ def _jitter_free(profile):
         name="jitter-free",
         gain=1.0,
         delay=0.0,
-        neuromotor_lag=1e-6,
+        neuromotor_lag=neuromotor_lag,
         observation_noise=0.0,
         motor_noise=0.0,
         dead_zone=0.0,
-        **{f"p_{mode}": 0.0 for mode in ERROR_MODES},
+        **{f"p_{mode}": 0.0 for mode in modes},
     )
 
 
@@ -155,17 +155,7 @@ def test_fetch_push_jitter_free_and_jittery_operators():
     )
 
     op2 = PUSH_OPERATOR_PROFILES[2]
-    free = dataclasses.replace(
-        op2,
-        name="jitter-free",
-        gain=1.0,
-        delay=0.0,
-        neuromotor_lag=1e-4,
-        observation_noise=0.0,
-        motor_noise=0.0,
-        dead_zone=0.0,
-        **{f"p_{mode}": 0.0 for mode in PUSH_MODES},
-    )
+    free = _jitter_free(op2, PUSH_MODES, neuromotor_lag=1e-4)
     smooth = simulate_push_demonstrations(1, 4, seed=0, profiles=[free])
     _, flagged = _flags(smooth)
     _, split = _flags(smooth, flag_rule="split")
