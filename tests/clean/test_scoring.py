@@ -10,7 +10,7 @@ from demosift.clean.confidence import LowConfidenceCorrection
 from demosift.clean.scoring import choose_capacity, paired_excess, select_capacity
 from demosift.cli import main
 from demosift.data.demonstrations import Demonstrations
-from demosift.errors import ConfigError
+from demosift.errors import ConfigError, DemosiftError
 from demosift.policies import cross_val_predict
 
 SMALL, BIG = ((8,), 600), ((64, 64), 600)
@@ -58,6 +58,18 @@ def test_rule_prefers_the_smaller_network_on_a_near_tie():
     assert got["best"] == 1 and got["chosen"] == 0
     assert got["excess"][0] <= got["excess_se"][0]
     assert choose_capacity(np.stack([base, base]), episode)["chosen"] == 0  # exact tie
+
+
+def test_rule_never_chooses_a_diverged_network():
+    episode = np.repeat(np.arange(3), 2)
+    diverged = np.array([np.nan, 1.0, 1.0, 1.0, 1.0, 1.0])
+    fits = np.full(6, 0.5)
+    worse = np.full(6, 2.0)
+    got = choose_capacity(np.stack([diverged, fits, worse]), episode)
+    assert got["chosen"] == 1 and got["best"] == 1
+    assert choose_capacity(np.stack([fits, diverged]), episode)["chosen"] == 0
+    with pytest.raises(DemosiftError, match="diverged"):
+        choose_capacity(np.stack([diverged, np.full(6, np.inf)]), episode)
 
 
 def test_paired_excess_counts_episodes_not_frames():
@@ -157,6 +169,15 @@ def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit):
         main(["clean", "--help"])
     assert "--scorer-capacity" in capsys.readouterr().out
+
+
+def test_cli_bad_scorer_capacity_is_one_line_naming_the_option_once(tmp_path, capsys):
+    path = planted("easy", n_episodes=4).save(tmp_path / "demos.npz")
+    assert run(["score", path, "-o", tmp_path / "s.h5", "--scorer-capacity", "Auto"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.count("--scorer-capacity") == 1, err  # not "--scorer-capacity: --scorer-capacity"
+    assert "Did you mean 'auto'?" in err
 
 
 def test_auto_clean_takes_the_option_from_the_scoring_settings():

@@ -127,13 +127,10 @@ class ScoringConfig(Config):
     )
 
     def __post_init__(self) -> None:
-        from demosift.clean.scoring import check_capacity
+        from demosift.clean.scoring import SCORER_CAPACITIES
         from demosift.stats.thresholds import as_threshold_rule
 
-        try:
-            check_capacity(self.scorer_capacity)
-        except ConfigError as exc:
-            raise ConfigError(f"--scorer-capacity: {exc}") from None
+        _choose("--scorer-capacity", self.scorer_capacity, SCORER_CAPACITIES)
 
         if isinstance(self.group_by, str) and self.group_by.lower() == "none":
             object.__setattr__(self, "group_by", None)

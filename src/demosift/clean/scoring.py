@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from demosift.errors import ConfigError, did_you_mean
+from demosift.errors import ConfigError, DemosiftError, did_you_mean
 from demosift.policies.config import SCORER_LADDER, SCORER_SELECTION_FOLDS
 
 SCORER_CAPACITIES = ("default", "auto")
@@ -129,6 +129,9 @@ def paired_excess(errors: np.ndarray, best: np.ndarray, episode: np.ndarray) -> 
 def choose_capacity(errors: np.ndarray, episode: np.ndarray) -> dict[str, Any]:
     """The one-standard-error rule over candidates ordered smallest first.
 
+    A candidate with a non-finite held-out loss (its training diverged) is never chosen; when
+    every candidate's is, a :class:`~demosift.errors.DemosiftError` says so.
+
     Parameters
     ----------
     errors
@@ -148,9 +151,16 @@ def choose_capacity(errors: np.ndarray, episode: np.ndarray) -> dict[str, Any]:
     if errors.ndim != 2 or errors.shape[1] != len(episode):
         raise ValueError(f"errors must be C x F with F = {len(episode)}, got {errors.shape}")
     losses = errors.mean(axis=1)
-    best = int(np.argmin(losses))
+    finite = np.isfinite(losses)
+    if not finite.any():
+        raise DemosiftError(
+            "every candidate scoring network's held-out loss is NaN or infinite (its training "
+            "diverged); lower --lr or use --scorer-capacity default"
+        )
+    # a candidate whose fold models diverged (a non-finite loss) is never chosen
+    best = int(np.argmin(np.where(finite, losses, np.inf)))
     excess, se = zip(*(paired_excess(e, errors[best], episode) for e in errors))
-    chosen = next(c for c in range(len(errors)) if excess[c] <= se[c])
+    chosen = next(c for c in range(len(errors)) if finite[c] and excess[c] <= se[c])
     return {
         "chosen": chosen,
         "best": best,
