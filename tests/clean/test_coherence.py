@@ -337,3 +337,13 @@ def test_cli_cbf_statistic_phase(tmp_path, capsys):
     for wrong in (["--cbf-statistic", "phase"], ["--cbf-rule", "outlier"]):
         assert run("clean", path, "-o", tmp_path / "y.npz", "--cbf", "--cbf-graph", "knn", *wrong)
         assert "--cbf-graph" in capsys.readouterr().err
+
+
+def test_outlier_rule_without_outliers_does_not_speak_of_a_connected_graph():
+    demos, _ = _reaches_with_extra_motions(n_good=8, n_bad=0, seed=1)
+    report = CoherenceFilter(statistic="phase", set_rule="outlier").score(demos)
+    assert not report.is_issue.any()
+    why = report.info["groups"][0]["why"]
+    assert "no episode is an outlier" in why and "connected" not in why
+    # the paper's rule keeps its wording
+    assert "connected" in choose_candidate_set([[0, 1, 2]], np.zeros((3, 3)))[1]

@@ -48,10 +48,12 @@ Report (an episode-level :class:`~demosift.clean.base.IssueReport`, method ``"co
 ------------------------------------------------------------------------------------------
 ``scores``: each episode's mean ``D`` to the other episodes of its group, in [0, 1] (higher =
 less coherent with the rest); ``is_issue``: not in its group's kept set. ``arrays``:
-``ks_statistic`` and ``p_value`` (E x E; NaN across groups), ``adjacency`` (E x E bool, the
-graph), ``candidate_set`` (E int, a global set id; sets are numbered largest first within each
-group), ``degree`` (E int). ``info``: the rule, the threshold per group, the candidate sets, the
-kept sets and why, the reducers' explained variance, the sensing features used.
+``ks_statistic`` and ``p_value`` (E x E; NaN across groups; with ``statistic="phase"``
+``phase_distance`` instead, and ``scores`` in its units, not in [0, 1]), ``adjacency`` (E x E
+bool, the graph; not what forms the sets under ``set_rule="outlier"``), ``candidate_set`` (E
+int, a global set id; sets are numbered largest first within each group), ``degree`` (E int).
+``info``: the rule, the threshold per group, the candidate sets, the kept sets and why, the
+reducers' explained variance, the sensing features used.
 """
 
 from __future__ import annotations
@@ -331,13 +333,19 @@ def robust_z(values: Any) -> np.ndarray:
     return (v - med) / spread
 
 
-def choose_candidate_set(sets: Sequence[Sequence[int]], statistic: np.ndarray) -> tuple[int, str]:
+def choose_candidate_set(
+    sets: Sequence[Sequence[int]], statistic: np.ndarray, rule: str = "components"
+) -> tuple[int, str]:
     """Pick the largest set; say why.
 
     Ties go to the set with the lowest mean within-set D (for single episodes: the lowest mean D
     to all the other episodes, the most central one), then to the lowest episode position.
+    ``rule`` is the :data:`SET_RULES` name the sets came from (the explanation of a single set
+    under ``"outlier"`` speaks of outliers, not of a connected graph).
     """
     n = statistic.shape[0]
+    if rule == "outlier" and len(sets) == 1:
+        return 0, f"the only candidate set ({len(sets[0])} episodes): no episode is an outlier"
 
     def coherence(s):
         s = np.asarray(s)
@@ -759,7 +767,7 @@ class CoherenceFilter(CleaningMethod):
             d, p, feat_info = self.pairwise(sub, backend)
             adj, thr = coherence_graph(d, p, self.threshold, self.alpha)
             sets = candidate_sets(adj, self.set_rule, d, self.outlier_k)
-            best, why = choose_candidate_set(sets, d)
+            best, why = choose_candidate_set(sets, d, self.set_rule)
             ix = np.ix_(members, members)
             stat[ix], adjacency[ix] = d, adj
             if p is not None:
