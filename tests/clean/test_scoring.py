@@ -1,5 +1,6 @@
 """The scoring network chosen per group from the folds' held-out loss (scorer_capacity)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -178,6 +179,17 @@ def test_cli_bad_scorer_capacity_is_one_line_naming_the_option_once(tmp_path, ca
     assert "Traceback" not in err
     assert err.count("--scorer-capacity") == 1, err  # not "--scorer-capacity: --scorer-capacity"
     assert "Did you mean 'auto'?" in err
+
+
+def test_help_and_docstring_state_the_one_standard_error_rule():
+    from demosift.clean.config import ScoringConfig
+    from demosift.config import cli_option
+
+    field = next(f for f in dataclasses.fields(ScoringConfig) if f.name == "scorer_capacity")
+    for text in (cli_option(field).help, LowConfidenceCorrection.__doc__):
+        text = " ".join(text.split())
+        assert "within one standard error of the lowest" in text
+        assert "with the lowest held-out loss" not in text  # not what choose_capacity does
 
 
 def test_auto_clean_takes_the_option_from_the_scoring_settings():

@@ -260,9 +260,9 @@ class LowConfidenceCorrection(CleaningMethod):
         ``"cpu"`` (default), ``"cuda"`` or ``"auto"``: where fold models train and predict.
     scorer_capacity
         ``"default"`` (the library's network, :data:`~demosift.policies.config.DEFAULT_ITERATIONS`
-        steps) or ``"auto"``: per group, the network of a fixed ladder with the lowest held-out
-        loss on two folds, ties to the smaller (:mod:`demosift.clean.scoring`); the choice is
-        in ``info["scorer_capacity"]``.
+        steps) or ``"auto"``: per group, the smallest network of a fixed ladder whose held-out
+        loss on two folds is within one standard error of the lowest (the one-standard-error
+        rule, :mod:`demosift.clean.scoring`); the choice is in ``info["scorer_capacity"]``.
     """
 
     name = "low_confidence"

@@ -120,9 +120,10 @@ class ScoringConfig(Config):
         metadata=option(
             "--scorer-capacity",
             help="The fold models' network: default (MLP 64x64, 500 steps) or auto (per "
-            "group, the candidate of a fixed ladder, 64x64/500, 128x128/1000, 256x256/2000, "
-            "with the lowest held-out loss on two folds, ties to the smaller; state MLP only; "
-            "the ladder sets the steps, --lr and --batch-size still apply).",
+            "group, the smallest network of a fixed ladder, 64x64/500, 128x128/1000, "
+            "256x256/2000, whose held-out loss on two folds is within one standard error of "
+            "the lowest; state MLP only; the ladder sets the steps, --lr and --batch-size "
+            "still apply).",
         ),
     )
 
