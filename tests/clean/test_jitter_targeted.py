@@ -255,6 +255,30 @@ def test_cli_jitter_targeted_repairs_and_refuses(tmp_path, capsys):
     assert _run(["clean", path, "-o", tmp_path / "c.npz", "--jitter", "--jitter-targeted"]) == 2
 
 
+def test_cli_exclude_reaches_the_targeted_repair(tmp_path, capsys):
+    from demosift.data import load
+
+    task, _ = _switching_task(n_episodes=12)
+    demos = Demonstrations(
+        np.asarray(task.actions),
+        task.episode_ends,
+        observations={"state": np.asarray(task.observations["state"])},
+        control_hz=FS,
+        action_names=["arm", "gripper"],
+    )
+    path = demos.save(tmp_path / "demos.npz")
+    out = tmp_path / "clean.npz"
+    args = ["clean", path, "-o", out, "--jitter-targeted", "--jitter-force"]
+    assert _run([*args, "--exclude", "gripper"]) == 0
+    cleaned = load(out)
+    assert not np.array_equal(cleaned.actions[:, 0], demos.actions[:, 0])  # repaired
+    np.testing.assert_array_equal(cleaned.actions[:, 1], demos.actions[:, 1])  # never touched
+    capsys.readouterr()
+    assert _run([*args, "--exclude", "arm", "--exclude", "gripper", "--overwrite"]) == 2
+    err = capsys.readouterr().err
+    assert "every action dimension is excluded" in err and "Traceback" not in err
+
+
 def test_cli_cbf_rule_majority(tmp_path, capsys):
     from demosift.data import load
     from demosift.experiments.remy2009 import paper_cbf_filter_params  # noqa: F401 (sim data)

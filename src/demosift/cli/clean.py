@@ -404,7 +404,9 @@ def clean(
         if jitter_correct:
             steps.insert(0 if jitter_first else len(steps), jitter.method())
         if jitter_targeted:
-            steps.insert(0 if jitter_first else len(steps), targeted.method())
+            # --exclude (the gripper, a binary command) holds for the targeted repair too
+            method = targeted.method(exclude=jitter.exclude)
+            steps.insert(0 if jitter_first else len(steps), method)
         if cbf:
             steps.insert(0, coherence.method(backend=run["backend"]))
         if trim_idle:
