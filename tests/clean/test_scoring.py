@@ -161,6 +161,7 @@ def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
     assert run(["score", path, "-o", out, "--folds", "4", "--scorer-capacity", "auto"]) == 0
     saved = IssueReport.load(out).info
     assert saved["scorer_capacity"]["groups"]["op0"]["chosen_name"] == "64x64/600"
+    assert "op0 64x64/600" in " ".join(capsys.readouterr().out.split())  # printed, too
     network = saved["cross_validation"]["group_models"]["op0"]  # what scored the frames
     assert network["policy"]["hidden_sizes"] == [64, 64] and network["train"]["iterations"] == 600
     capsys.readouterr()

@@ -71,6 +71,13 @@ def _print_lcc_summary(report: Any) -> None:
     for group, count in s.get("flagged_per_group", {}).items():
         if group != "None":
             table.add_row(f"  flagged, {report.info.get('group_by')} {group}", str(count))
+    capacity = report.info.get("scorer_capacity", {})
+    if capacity.get("mode") == "auto":  # --scorer-capacity auto: say which network scored
+        chosen = capacity.get("groups", {}).items()
+        table.add_row(
+            "scoring network",
+            ", ".join(f"{g} {c['chosen_name']}" for g, c in chosen) or capacity.get("reason", ""),
+        )
     if "treatment" in s:
         table.add_row("treatment", plain_text(s["treatment"]))
     console.print(table)
