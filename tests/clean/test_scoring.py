@@ -1,5 +1,6 @@
 """The scoring network chosen per group from the folds' held-out loss (scorer_capacity)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,7 +11,7 @@ from demosift.clean.confidence import LowConfidenceCorrection
 from demosift.clean.scoring import choose_capacity, paired_excess, select_capacity
 from demosift.cli import main
 from demosift.data.demonstrations import Demonstrations
-from demosift.errors import ConfigError
+from demosift.errors import ConfigError, DemosiftError
 from demosift.policies import cross_val_predict
 
 SMALL, BIG = ((8,), 600), ((64, 64), 600)
@@ -58,6 +59,18 @@ def test_rule_prefers_the_smaller_network_on_a_near_tie():
     assert got["best"] == 1 and got["chosen"] == 0
     assert got["excess"][0] <= got["excess_se"][0]
     assert choose_capacity(np.stack([base, base]), episode)["chosen"] == 0  # exact tie
+
+
+def test_rule_never_chooses_a_diverged_network():
+    episode = np.repeat(np.arange(3), 2)
+    diverged = np.array([np.nan, 1.0, 1.0, 1.0, 1.0, 1.0])
+    fits = np.full(6, 0.5)
+    worse = np.full(6, 2.0)
+    got = choose_capacity(np.stack([diverged, fits, worse]), episode)
+    assert got["chosen"] == 1 and got["best"] == 1
+    assert choose_capacity(np.stack([fits, diverged]), episode)["chosen"] == 0
+    with pytest.raises(DemosiftError, match="diverged"):
+        choose_capacity(np.stack([diverged, np.full(6, np.inf)]), episode)
 
 
 def test_paired_excess_counts_episodes_not_frames():
@@ -148,6 +161,7 @@ def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
     assert run(["score", path, "-o", out, "--folds", "4", "--scorer-capacity", "auto"]) == 0
     saved = IssueReport.load(out).info
     assert saved["scorer_capacity"]["groups"]["op0"]["chosen_name"] == "64x64/600"
+    assert "op0 64x64/600" in " ".join(capsys.readouterr().out.split())  # printed, too
     network = saved["cross_validation"]["group_models"]["op0"]  # what scored the frames
     assert network["policy"]["hidden_sizes"] == [64, 64] and network["train"]["iterations"] == 600
     capsys.readouterr()
@@ -157,6 +171,26 @@ def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit):
         main(["clean", "--help"])
     assert "--scorer-capacity" in capsys.readouterr().out
+
+
+def test_cli_bad_scorer_capacity_is_one_line_naming_the_option_once(tmp_path, capsys):
+    path = planted("easy", n_episodes=4).save(tmp_path / "demos.npz")
+    assert run(["score", path, "-o", tmp_path / "s.h5", "--scorer-capacity", "Auto"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.count("--scorer-capacity") == 1, err  # not "--scorer-capacity: --scorer-capacity"
+    assert "Did you mean 'auto'?" in err
+
+
+def test_help_and_docstring_state_the_one_standard_error_rule():
+    from demosift.clean.config import ScoringConfig
+    from demosift.config import cli_option
+
+    field = next(f for f in dataclasses.fields(ScoringConfig) if f.name == "scorer_capacity")
+    for text in (cli_option(field).help, LowConfidenceCorrection.__doc__):
+        text = " ".join(text.split())
+        assert "within one standard error of the lowest" in text
+        assert "with the lowest held-out loss" not in text  # not what choose_capacity does
 
 
 def test_auto_clean_takes_the_option_from_the_scoring_settings():

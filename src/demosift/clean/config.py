@@ -120,20 +120,18 @@ class ScoringConfig(Config):
         metadata=option(
             "--scorer-capacity",
             help="The fold models' network: default (MLP 64x64, 500 steps) or auto (per "
-            "group, the candidate of a fixed ladder, 64x64/500, 128x128/1000, 256x256/2000, "
-            "with the lowest held-out loss on two folds, ties to the smaller; state MLP only; "
-            "the ladder sets the steps, --lr and --batch-size still apply).",
+            "group, the smallest network of a fixed ladder, 64x64/500, 128x128/1000, "
+            "256x256/2000, whose held-out loss on two folds is within one standard error of "
+            "the lowest; state MLP only; the ladder sets the steps, --lr and --batch-size "
+            "still apply).",
         ),
     )
 
     def __post_init__(self) -> None:
-        from demosift.clean.scoring import check_capacity
+        from demosift.clean.scoring import SCORER_CAPACITIES
         from demosift.stats.thresholds import as_threshold_rule
 
-        try:
-            check_capacity(self.scorer_capacity)
-        except ConfigError as exc:
-            raise ConfigError(f"--scorer-capacity: {exc}") from None
+        _choose("--scorer-capacity", self.scorer_capacity, SCORER_CAPACITIES)
 
         if isinstance(self.group_by, str) and self.group_by.lower() == "none":
             object.__setattr__(self, "group_by", None)
