@@ -313,3 +313,11 @@ def test_axis_nets_mean_combines_every_restart(tmp_path):
     assert np.allclose(mean.predict(state), by_hand)
     loaded = AxisNets.load(mean.save(tmp_path / "mean.npz"))
     assert np.array_equal(loaded.predict(state), mean.predict(state))
+
+
+def test_the_paper_filter_stays_the_ks_statistic():
+    """The experiment reads the KS arrays of its paper filter; the phase arm has its own switch."""
+    from demosift.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="phase_statistic"):
+        Remy2009Config(cbf={"statistic": "phase"})

@@ -66,6 +66,7 @@ from demosift.clean.action_error import (
 )
 from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.clean.corrections import dataset_fingerprint
+from demosift.clean.scoring import SCORER_CAPACITIES
 from demosift.clean.treatments import TREATMENTS
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError, did_you_mean
@@ -277,7 +278,7 @@ class LowConfidenceCorrection(CleaningMethod):
         "seed": [Interval(int, None, None)],
         "n_jobs": [Interval(int, 1, None), None],
         "progress": [callable, None],
-        "scorer_capacity": [Options("default", "auto")],
+        "scorer_capacity": [Options(*SCORER_CAPACITIES)],
     }
 
     def __init__(

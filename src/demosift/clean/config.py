@@ -452,7 +452,9 @@ class CoherenceConfig(Config):
     def __post_init__(self) -> None:
         _choose("--cbf-graph", self.graph, ("all", "knn"))
         _choose("--cbf-rule", self.rule, tuple(CBF_RULES))
-        _choose("--cbf-statistic", self.statistic, ("ks2d", "phase"))
+        from demosift.clean.coherence import STATISTICS
+
+        _choose("--cbf-statistic", self.statistic, STATISTICS)
         if self.statistic == "phase" and self.graph == "knn":
             raise ConfigError("--cbf-graph knn needs --cbf-statistic ks2d")
         if self.graph == "knn" and self.rule != "median":

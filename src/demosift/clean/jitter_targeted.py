@@ -47,9 +47,9 @@ Steps
    smooth between deliberate switches, as a scripted source's or filtered data are?) and, if
    there is, splits the deviations into two Gaussian components (:func:`mixture_threshold`)
    and flags the upper one, whatever its share. Without a remnant it flags nothing: the
-   mixture alone (``flag_rule="split"``) always splits, and flagged 22% of a jitter-free
-   operator's frames (the frames before the task's own switches) and 37-57% of data already
-   low-passed by the paper's filter.
+   mixture alone (``flag_rule="split"``) always splits, and flagged 16-28% of jitter-free
+   operators' frames (the frames before the task's own switches; dev data of both simulators)
+   and 44-50% of data already low-passed by the paper's filter.
 4. **Segments**: runs of jittery frames inside one episode (gaps of one frame bridged), each
    widened by one frame on each side (not for ``"response"``, whose score belongs to its own
    frame, where the band score averages a frame and the next); contract 3's structured array
@@ -420,7 +420,7 @@ def remnant_test(
 
     Measured on the simulators' dev data (``benchmarks/bench_jitter_detection.py``): steady
     frames of their jitter-free operators (the expert's own controls) 0.18-0.23, of the same
-    and the operators' data after the paper's 0.2 Hz / 2 Hz filter 0.34-0.43, of every simulated
+    and the operators' data after the paper's 0.2 Hz / 2 Hz filter 0.24-0.43, of every simulated
     human operator 0.97-1.57; upper frames of the jitter-free operators 0.43-0.86, of a planted
     burst (``tests/clean/test_jitter_targeted.py``) 1.97. The cuts are the anchors above, chosen
     in those gaps on dev data before the detection numbers were taken. An operator whose jitter

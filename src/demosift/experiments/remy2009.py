@@ -211,6 +211,11 @@ class Remy2009Config:
         self.rollouts_paper = {int(k): int(v) for k, v in self.rollouts_paper.items()}
         if not self.seeds:
             raise ConfigError("seeds must name at least one seed")
+        if self.cbf.get("statistic", "ks2d") != "ks2d":
+            raise ConfigError(
+                "cbf is the paper's filter (2-D KS statistic); the phase distance is the "
+                "experiment's own arm: set phase_statistic=True instead"
+            )
         if self.n_good < 2 or self.n_bad < 0:
             raise ConfigError("n_good must be >= 2 and n_bad >= 0")
         if self.rollouts < max(self.rollouts_paper.values()):
