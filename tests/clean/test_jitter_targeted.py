@@ -362,3 +362,12 @@ def test_the_experiments_forced_treatment_writes_what_the_checked_one_refuses():
     assert get_treatment("jitter_targeted").run(ctx) is demos  # refused: the very dataset
     forced = get_treatment("jitter_targeted_forced").run(ctx)
     assert not np.array_equal(np.asarray(forced.actions), np.asarray(demos.actions))
+
+
+def test_the_forced_treatment_runs_only_when_named():
+    from demosift.experiments.chuck2017 import Chuck2017Config
+
+    assert "jitter_targeted" in Chuck2017Config.tiny().treatments
+    assert "jitter_targeted_forced" not in Chuck2017Config.tiny().treatments
+    named = Chuck2017Config.tiny(treatments=("baseline", "jitter_targeted_forced"))
+    assert "jitter_targeted_forced" in named.all_treatments

@@ -28,8 +28,10 @@ CACHE_VERSION = 2
 
 
 def main_treatments() -> tuple[str, ...]:
-    """Every registered treatment, in registration order (the default of ``treatments``)."""
-    return tuple(TREATMENTS)
+    """Every registered treatment but the diagnostics, in registration order (the default of
+    ``treatments``).
+    """
+    return tuple(name for name, t in TREATMENTS.items() if t.by_default)
 
 
 @dataclass(frozen=True)

@@ -57,13 +57,15 @@ class Treatment:
     """A registered treatment: its ``name``, report ``label`` and ``run(context)``.
 
     ``needs_scores`` says the runner reads the data seed's low-confidence report (the run then
-    cross-validates every operator first).
+    cross-validates every operator first). ``by_default`` False: a diagnostic (it measures another
+    treatment) that runs only when named, not in the default list.
     """
 
     name: str
     label: str
     run: Runner
     needs_scores: bool = False
+    by_default: bool = True
 
 
 TREATMENTS: dict[str, Treatment] = {}
@@ -71,14 +73,14 @@ TREATMENTS: dict[str, Treatment] = {}
 
 
 def register_treatment(
-    name: str, label: str, *, needs_scores: bool = False
+    name: str, label: str, *, needs_scores: bool = False, by_default: bool = True
 ) -> Callable[[Runner], Runner]:
     """Register the decorated ``run(context) -> Demonstrations`` as treatment ``name``."""
 
     def decorate(run: Runner) -> Runner:
         if name in TREATMENTS or "@" in name:
             raise ConfigError(f"treatment {name!r} is already registered or contains '@'")
-        TREATMENTS[name] = Treatment(name, label, run, needs_scores)
+        TREATMENTS[name] = Treatment(name, label, run, needs_scores, by_default)
         return run
 
     return decorate
@@ -244,7 +246,7 @@ def _jitter_targeted(ctx: TreatmentContext) -> Demonstrations:
     return result.demos
 
 
-@register_treatment("jitter_targeted_forced", "JC targeted (forced)")
+@register_treatment("jitter_targeted_forced", "JC targeted (forced)", by_default=False)
 def _jitter_targeted_forced(ctx: TreatmentContext) -> Demonstrations:
     """The targeted repair, written even where its do-no-harm check refuses it (measures it)."""
     from demosift.clean.jitter_targeted import TargetedJitterCorrection
