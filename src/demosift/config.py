@@ -37,11 +37,17 @@ class CliOption:
         The help text (names CLI options, never Python parameters).
     type
         The type the CLI parses when it differs from the field's (``list[str]`` for a tuple).
+    needs
+        When the option acts, in every command that has it: clauses that must all hold, each
+        alternatives joined by ``|``, an alternative a flag (given) or ``--flag=value``
+        (``("--jitter-detector=lead",)``). A user who types the option without them gets an
+        error (:func:`demosift.cli.options.check_needed`).
     """
 
     flags: tuple[str, ...]
     help: str
     type: Any = None
+    needs: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -49,11 +55,13 @@ class CliOption:
         return self.flags[0].split("/")[0].lstrip("-").replace("-", "_")
 
 
-def option(*flags: str, help: str, type: Any = None) -> dict[str, CliOption]:
+def option(
+    *flags: str, help: str, type: Any = None, needs: tuple[str, ...] = ()
+) -> dict[str, CliOption]:
     """Field metadata exposing the field as a CLI option: ``field(metadata=option(...))``."""
     if not flags:
         raise ValueError("an option needs at least one flag")
-    return {"cli": CliOption(tuple(flags), help, type)}
+    return {"cli": CliOption(tuple(flags), help, type, tuple(needs))}
 
 
 def cli_option(f: dataclasses.Field) -> CliOption | None:

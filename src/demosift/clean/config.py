@@ -360,6 +360,7 @@ class TargetedJitterConfig(Config):
             "--reaction-delay",
             help="With --jitter-detector lead: the operators' reaction delay in seconds "
             "(default 0.3).",
+            needs=("--jitter-detector=lead",),
         ),
     )
     check_alpha: float = field(
@@ -445,7 +446,9 @@ class CoherenceConfig(Config):
     n_neighbors: int = field(
         default=10,
         metadata=option(
-            "--cbf-neighbors", help="With --cbf-graph knn: episodes tested per episode."
+            "--cbf-neighbors",
+            help="With --cbf-graph knn: episodes tested per episode.",
+            needs=("--cbf-graph=knn",),
         ),
     )
 

@@ -225,10 +225,20 @@ def _print_and_plot(reports: list[Any], plots: Path | None, *, marked: bool = Fa
             _print_cbf_summary(report, marked)
         else:
             SUMMARIES[report.method](report)
-        if plots is not None and report.method in FIGURE_NAMES:
-            from demosift.plots import plot_report
+    _plot(reports, plots)
 
+
+def _plot(reports: list[Any], plots: Path | None) -> None:
+    """Each method's figure under ``plots`` (the first report of a method: ``--auto``'s round 1)."""
+    if plots is None:
+        return
+    from demosift.plots import plot_report
+
+    drawn: set[str] = set()
+    for report in reports:
+        if report.method in FIGURE_NAMES and report.method not in drawn:
             plot_report(report, plots / FIGURE_NAMES[report.method])
+            drawn.add(report.method)
 
 
 # ------------------------------------------------------------------------------ score
@@ -238,7 +248,6 @@ def score(
     output: Path = typer.Option(..., "-o", "--output", help="Scores file to write (.h5)."),
     plots: Path | None = plots_option("fig4_cv_error.png"),
     overwrite: bool = overwrite_option(),
-    control_hz: float | None = control_hz_option(),
     *,
     scoring: ScoringConfig,
     execution: ExecutionConfig,
@@ -248,7 +257,7 @@ def score(
     from demosift.data.io import load
 
     check_output(data, output, overwrite)
-    demos = with_control_hz(load(data), control_hz)
+    demos = load(data)  # no --control-hz: scoring never reads the control rate
     run = execution.method_arguments()  # its backend closes at the end (a Ray it started)
     with run["backend"], progress_bar("training fold policies") as progress:
         report = scoring.method(progress=progress, **run).score(demos)
@@ -258,7 +267,32 @@ def score(
 
 
 # ------------------------------------------------------------------------------ clean
+#: When ``clean``'s options act (:func:`demosift.cli.options.check_needed`): a configuration's
+#: options need its method, a flag's entry replaces its configuration's. Typing an option whose
+#: method does not run is an error naming what it needs, never silently ignored.
+CLEAN_NEEDS = {
+    "scoring": ("--lcc|--auto", "!--scores"),  # --scores: no training, the file's scores
+    "treatment": ("--lcc|--auto",),
+    "jitter": ("--jitter",),
+    "targeted": ("--jitter-targeted",),
+    "coherence": ("--cbf",),
+    "idle": ("--trim-idle",),
+    "autoclean": ("--auto",),
+    "execution": ("--lcc|--auto|--cbf", "!--scores|--cbf"),
+    "--threshold": ("--lcc",),  # --auto fits its own thresholds; --scores are thresholded again
+    "--treatment": ("--lcc",),  # --auto's treatment is --fallback
+    "--device": ("--lcc|--auto", "!--scores"),
+    "--exclude": ("--jitter|--jitter-targeted",),
+    "--jitter-first": ("--jitter|--jitter-targeted", "--lcc"),
+    "--scores": ("--lcc",),
+    "--save-scores": ("--lcc|--auto",),
+    "--plots": ("--lcc|--jitter|--cbf|--auto",),
+    "--control-hz": ("--jitter|--jitter-targeted",),  # the only methods that read the rate
+}
+
+
 @with_configs(
+    CLEAN_NEEDS,
     scoring=ScoringConfig,
     treatment=TreatmentConfig,
     jitter=JitterConfig,
@@ -310,7 +344,9 @@ def clean(
     save_scores: Path | None = typer.Option(
         None, "--save-scores", help="Also write the LCC scores file here."
     ),
-    plots: Path | None = plots_option("each method's figure (fig4/fig5/cbf PNGs)"),
+    plots: Path | None = plots_option(
+        "each method's figure (fig4/fig5/cbf PNGs: --lcc or --auto's round 1, --jitter, --cbf)"
+    ),
     overwrite: bool = overwrite_option(),
     trim_idle: bool = typer.Option(
         False,
@@ -369,16 +405,13 @@ def clean(
                 _print_auto_summary(report)
             elif report.method in SUMMARIES:
                 SUMMARIES[report.method](report)
+        _plot(result.reports, plots)
         console.print(
             f"wrote {output} ({result.demos.n_episodes} episodes, {result.demos.n_frames} frames)"
         )
         for path in write_keep_list(demos, result.demos, output, data):
             console.print(f"wrote {path}")
         return
-    if autoclean.budget is not None:
-        raise ConfigError(
-            "--budget belongs to --auto: demosift clean DATA -o OUT --auto --budget 0.1"
-        )
     if not (jitter_correct or jitter_targeted or lcc or cbf or trim_idle):
         raise ConfigError(
             "nothing to do: pass --auto (recommended), --jitter, --jitter-targeted, --lcc, "
@@ -386,8 +419,6 @@ def clean(
         )
     if jitter_correct and jitter_targeted:
         raise ConfigError("choose one of --jitter (the paper's filter) and --jitter-targeted")
-    if coherence.mark and not cbf:
-        raise ConfigError("--cbf-mark needs --cbf")
     check_output(data, output, overwrite)
     if lcc:
         treatment.check()

@@ -1,6 +1,7 @@
 """What ``score`` and ``clean`` do for users of other tools: control rate, keep lists.
 
-``--control-hz HZ`` sets (or overrides) the dataset's control rate before any method runs.
+``clean --control-hz HZ`` sets (or overrides) the dataset's control rate before any method
+runs (the jitter methods read it; ``score`` does not, so it has no such option).
 After ``clean`` writes its output, a run that dropped whole source episodes also writes
 ``OUT.keep.json`` and ``OUT.commands.txt`` (see :mod:`demosift.data.keep_lists`).
 """
@@ -15,8 +16,9 @@ import typer
 from demosift.errors import ConfigError
 
 CONTROL_HZ_HELP = (
-    "The control rate in Hz, when the dataset does not state it (or states it wrongly); "
-    "LeRobot's fps and robomimic's control_freq are read otherwise."
+    "With --jitter or --jitter-targeted (the methods that read it): the control rate in Hz, "
+    "when the dataset does not state it (or states it wrongly); LeRobot's fps and robomimic's "
+    "control_freq are read otherwise. OUT records it."
 )
 
 

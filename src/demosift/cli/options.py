@@ -13,7 +13,7 @@ import dataclasses
 import functools
 import inspect
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -23,13 +23,23 @@ from demosift.config import cli_option
 from demosift.errors import ConfigError
 
 
-def with_configs(**config_types: type) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+def with_configs(
+    needs: Mapping[str, tuple[str, ...]] | None = None, **config_types: type
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Decorate a typer command so that it takes configurations instead of loose options.
 
     ``@with_configs(scoring=ScoringConfig)`` on ``def score(data, ..., scoring)`` gives the
     command one option per CLI field of :class:`~demosift.clean.config.ScoringConfig` and calls
     it with ``scoring=ScoringConfig(...)`` built from them (validated by the dataclass).
+
+    ``needs`` says when options act (:func:`check_needed`): a configuration's keyword gives the
+    clauses every option of that configuration needs in this command
+    (``{"coherence": ("--cbf",)}``), a flag those of one option, in place of its
+    configurations' (``{"--jitter-first": ("--jitter|--jitter-targeted", "--lcc")}``). A
+    field's own ``needs`` (:func:`demosift.config.option`) holds as well. An option several
+    configurations share acts when any of them does.
     """
+    needs = dict(needs or {})
 
     def decorate(func: Callable[..., Any]) -> Callable[..., Any]:
         signature = inspect.signature(func)
@@ -37,6 +47,7 @@ def with_configs(**config_types: type) -> Callable[[Callable[..., Any]], Callabl
         added: dict[str, inspect.Parameter] = {}
         defaults: dict[str, Any] = {}
         targets: dict[str, list[tuple[str, str]]] = {}
+        rules: dict[str, list[tuple[str, ...]]] = {}  # option -> each consumer's clauses
         for keyword, cls in config_types.items():
             hints = typing.get_type_hints(cls)
             for f in dataclasses.fields(cls):
@@ -61,12 +72,18 @@ def with_configs(**config_types: type) -> Callable[[Callable[..., Any]], Callabl
                     )
                     defaults[opt.name] = default
                 targets.setdefault(opt.name, []).append((keyword, f.name))
+                rules.setdefault(opt.name, []).append(tuple(needs.get(keyword, ())) + opt.needs)
         clash = set(added) & {p.name for p in own}
         if clash:
             raise TypeError(f"{func.__name__} declares {sorted(clash)} twice")
+        overrides = {k: tuple(v) for k, v in needs.items() if k.startswith("-")}
+        unknown = set(needs) - set(overrides) - set(config_types)
+        if unknown:
+            raise TypeError(f"{func.__name__}: needs names no configuration {sorted(unknown)}")
 
         @functools.wraps(func)
-        def command(**kwargs: Any) -> Any:
+        def command(ctx: typer.Context, **kwargs: Any) -> Any:
+            check_needed(ctx, kwargs, rules, overrides)
             values: dict[str, dict[str, Any]] = {keyword: {} for keyword in config_types}
             for name, fields in targets.items():
                 value = kwargs.pop(name)
@@ -77,14 +94,93 @@ def with_configs(**config_types: type) -> Callable[[Callable[..., Any]], Callabl
             configs = {k: cls(**values[k]) for k, cls in config_types.items()}
             return func(**kwargs, **configs)
 
-        params = own + list(added.values())
+        context = inspect.Parameter("ctx", inspect.Parameter.KEYWORD_ONLY, annotation=typer.Context)
+        params = own + list(added.values()) + [context]
         command.__signature__ = signature.replace(parameters=params)  # type: ignore[attr-defined]
         annotations = {k: v for k, v in func.__annotations__.items() if k not in config_types}
-        annotations.update({p.name: p.annotation for p in added.values()})
+        annotations.update({p.name: p.annotation for p in added.values()}, ctx=typer.Context)
         command.__annotations__ = annotations
         return command
 
     return decorate
+
+
+def check_needed(
+    ctx: Any,
+    values: Mapping[str, Any],
+    rules: Mapping[str, list[tuple[str, ...]]],
+    overrides: Mapping[str, tuple[str, ...]] | None = None,
+) -> None:
+    """Refuse an option the user typed where it would not act (one error naming what it needs).
+
+    Only options given on the command line count (click's ``ParameterSource.COMMANDLINE``):
+    defaults never trip the check.
+
+    Parameters
+    ----------
+    ctx
+        The command's click context.
+    values
+        The command's parameter values by name.
+    rules
+        Option name -> one entry per consumer (a configuration that reads it), each a tuple
+        of clauses that must all hold; a clause is alternatives joined by ``|``, each a flag
+        that is set (true, or any value but None), ``--flag=value``, or ``!--flag`` (not
+        set). The option acts when
+        every clause of some consumer holds; an option without rules always acts.
+    overrides
+        Flag -> clauses, in place of that option's ``rules``.
+    """
+    params = {p.name: p for p in ctx.command.params}
+    by_flag = {f: p.name for p in ctx.command.params for f in (*p.opts, *p.secondary_opts)}
+    rules = dict(rules)
+    for flag, clauses in (overrides or {}).items():
+        if flag not in by_flag:
+            raise TypeError(f"{ctx.info_name} has no option {flag}")
+        rules[by_flag[flag]] = [clauses]
+
+    def holds(alternative: str) -> bool:
+        if alternative.startswith("!"):
+            return not holds(alternative[1:])
+        flag, _, wanted = alternative.partition("=")
+        value = values.get(by_flag[flag])
+        if wanted:
+            return str(value) == wanted
+        return value is not None and value is not False and value != [] and value != ()
+
+    def words(alternative: str) -> str:
+        return alternative.replace("=", " ").replace("!", "no ")
+
+    for name, consumers in rules.items():
+        source = ctx.get_parameter_source(name)
+        if source is None or source.name != "COMMANDLINE":
+            continue
+        unmet = [
+            [c for c in clauses if not any(holds(a) for a in c.split("|"))] for clauses in consumers
+        ]
+        if any(not u for u in unmet):
+            continue
+        flag = params[name].opts[0]
+        alternatives = [a for u in unmet for c in u for a in c.split("|")]
+        if all(a.startswith("!") for a in alternatives):  # only an option it cannot act beside
+            raise ConfigError(
+                f"{flag} has no effect with {_either([a[1:] for a in dict.fromkeys(alternatives)])}"
+                f"; drop {flag}"
+            )
+
+        def clause(c: str) -> str:  # positives first: "--cbf or no --scores"
+            return _either([words(a) for a in sorted(c.split("|"), key=lambda a: a[0] == "!")])
+
+        if all(len(u) == 1 for u in unmet):  # one clause each: any of their alternatives
+            needed = _either([words(a) for a in dict.fromkeys(alternatives)])
+        else:
+            needed = _either([", and ".join(clause(c) for c in u) for u in unmet])
+        raise ConfigError(f"{flag} needs {needed} (it has no effect otherwise; or drop {flag})")
+
+
+def _either(items: list[str]) -> str:
+    """``a``, ``a or b``, ``a, b or c``."""
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
 
 
 # ------------------------------------------------------------------ options of every data command
