@@ -204,3 +204,82 @@ def test_auto_clean_takes_the_option_from_the_scoring_settings():
         AutoClean(scorer_capacity="large").clean(planted("easy"))  # before any training
     with pytest.raises(ConfigError, match="--scorer-capacity"):
         ScoringConfig(scorer_capacity="wide")
+
+
+# ------------------------------------------------------------------------------ the saved choice
+def test_saved_scores_say_which_network_scored_each_group_and_can_reuse_it(tmp_path, monkeypatch):
+    from demosift.clean.base import IssueReport
+    from demosift.clean.scoring import CapacitySelection
+
+    monkeypatch.setattr(scoring, "SCORER_LADDER", (SMALL, BIG))
+    demos = planted("hard")
+    calls = []
+    kw = dict(n_folds=4, make_policy="mlp", treatment="none")
+    report = LowConfidenceCorrection(
+        scorer_capacity="auto", progress=lambda *a: calls.append(a), **kw
+    ).score(demos)
+    report.save(tmp_path / "s.h5")
+    info = IssueReport.load(tmp_path / "s.h5").info
+    # the chosen rung (64x64 / 600 steps), not the library default (500 steps)
+    assert info["train_kwargs"]["per_group"]["op0"]["iterations"] == 600
+    group = info["scorer_capacity"]["groups"]["op0"]
+    assert group["hidden_sizes"] == [64, 64] and group["iterations"] == 600
+    selection = CapacitySelection.from_info(info["scorer_capacity"])
+    assert selection.chosen("op0") == scoring.Candidate((64, 64), 600)
+    assert not info["scorer_capacity"]["reused"]
+    # reusing the saved choice scores with the same networks and trains no candidate
+    calls_again = []
+    again = LowConfidenceCorrection(
+        scorer_capacity=selection, progress=lambda *a: calls_again.append(a), **kw
+    ).score(demos)
+    np.testing.assert_array_equal(again.scores, report.scores)
+    assert again.info["scorer_capacity"]["reused"]
+    assert again.info["scorer_capacity"]["groups"]["op0"]["chosen_name"] == "64x64/600"
+    assert not [c for c in calls_again if c[2:] == (scoring.SELECTION_STAGE,)]
+    # the progress of the first run: one stage for the whole selection, one for the scoring,
+    # each with one total and a count that never goes back
+    stages: dict[str, list[tuple[int, int]]] = {}
+    for done, total, *stage in calls:
+        stages.setdefault(stage[0] if stage else "", []).append((done, total))
+    assert scoring.SELECTION_STAGE in stages and len(stages) == 2, list(stages)
+    for name, seq in stages.items():
+        assert len({t for _, t in seq}) == 1, (name, seq)
+        done = [d for d, _ in seq]
+        assert done == sorted(done) and done[-1] == seq[0][1], (name, seq)
+    # the selection trained both candidates on 2 folds: 2 x (600 + 600) model steps
+    assert stages[scoring.SELECTION_STAGE][0][1] == 2 * (600 + 600)
+
+
+def test_auto_clean_chooses_the_network_once_over_its_rounds(monkeypatch):
+    from demosift.clean.auto import AutoClean
+
+    monkeypatch.setattr(scoring, "SCORER_LADDER", (((8,), 60), ((16,), 60)))
+    demos = planted("easy", n_episodes=18, operators=2)
+    calls = []
+    method = AutoClean(
+        scorer_capacity="auto", n_folds=3, make_policy="mlp", max_rounds=3,
+        thresholds={"high": 1.2, "low": 0.8}, progress=lambda *a: calls.append(a),
+    )  # fmt: skip
+    result = method.clean(demos)
+    summary = result.reports[-1]
+    rounds = summary.info["rounds"]
+    assert len(rounds) == 3, rounds
+    assert [r["scorer_capacity"] for r in rounds] == ["selected", "reused", "reused"]
+    scored = [r for r in result.reports if r.method == "low_confidence"]
+    assert [r.info["scorer_capacity"]["reused"] for r in scored] == [False, True, True]
+    chosen = [
+        {g: c["chosen_name"] for g, c in r.info["scorer_capacity"]["groups"].items()}
+        for r in scored
+    ]
+    assert chosen[1] == chosen[2] == {g: chosen[0][g] for g in chosen[1]}
+    # and in the cleaned dataset's provenance (nested in the gap split's step when it split)
+    steps = [s for p in result.demos.provenance for s in [p, *p.get("rounds", [])]]
+    assert [s["scorer_capacity"] for s in steps if s["step"] == "auto_clean_scoring"] == [
+        "selected", "reused", "reused"
+    ]  # fmt: skip
+    # one selection stage in the progress, and the rounds' bar never goes back
+    selection = [c for c in calls if len(c) > 2 and c[2].endswith(scoring.SELECTION_STAGE)]
+    assert selection and {c[2] for c in selection} == {f"round 1/3: {scoring.SELECTION_STAGE}"}
+    rest = [c for c in calls if c not in selection]
+    assert len({t for _, t, *_ in rest}) == 1
+    assert [d for d, *_ in rest] == sorted(d for d, *_ in rest)

@@ -158,8 +158,10 @@ class AutoClean(CleaningMethod):
     backend, device
         Where the fold models train (:class:`~demosift.clean.confidence.LowConfidenceCorrection`).
     scorer_capacity
-        The fold models' network: ``"default"`` or ``"auto"`` (chosen per group and round from
-        the folds' held-out loss, :mod:`demosift.clean.scoring`).
+        The fold models' network: ``"default"`` or ``"auto"`` (chosen per group from the folds'
+        held-out loss, :mod:`demosift.clean.scoring`, in the first round, and reused by the
+        later rounds: ``info["rounds"][i]["scorer_capacity"]`` says ``"selected"`` or
+        ``"reused"``, and so does a provenance step ``auto_clean_scoring`` per round).
     """
 
     name = "auto"
@@ -262,7 +264,8 @@ class AutoClean(CleaningMethod):
         if self.fallback == "robot" and self.holdout_test_fold:
             pass  # robot needs held-out predictions; the test fold has none and is never treated
 
-    def _scorer(self, round_index: int | None = None) -> Any:
+    def _scorer(self, round_index: int | None = None, selection: Any = None) -> Any:
+        """Round ``round_index``'s scoring; ``selection``: an earlier round's scoring networks."""
         from demosift.clean.confidence import LowConfidenceCorrection
 
         return LowConfidenceCorrection(
@@ -279,7 +282,7 @@ class AutoClean(CleaningMethod):
             progress=self.progress if round_index is None else self._round_progress(round_index),
             backend=getattr(self, "_open_backend", None) or self.backend,
             device=self.device,
-            scorer_capacity=self.scorer_capacity,
+            scorer_capacity=self.scorer_capacity if selection is None else selection,
         )
 
     # ------------------------------------------------------------------ running
@@ -353,13 +356,28 @@ class AutoClean(CleaningMethod):
         queue_open = True
         history: list[tuple[int, int]] = []  # (asked, disagreed) per reviewed segment
         stop_reason = "round limit"
+        selection = None  # scorer_capacity="auto": the first round's networks, reused after
         for r in range(int(self.max_rounds)):
             if r == 0 and first_report is not None:
                 report = first_report
             else:
                 if r > 0 and getattr(self, "_scratch", None) is not None:
                     current = _reloaded(current, self._scratch / f"round{r + 1}.h5")
-                report = self._scorer(r).score(current)
+                report = self._scorer(r, selection).score(current)
+            capacity = report.info.get("scorer_capacity", {})
+            if self.scorer_capacity == "auto" and capacity.get("mode") == "auto":
+                # the same networks every round, as the same thresholds: the rounds then rescore
+                # cleaner data on one scale, and the candidates train once
+                if selection is None:
+                    from demosift.clean.scoring import CapacitySelection
+
+                    selection = CapacitySelection.from_info(capacity)
+                used = "reused" if capacity.get("reused") else "selected"
+                networks = {g: c["chosen_name"] for g, c in capacity.get("groups", {}).items()}
+                current = current.with_step(
+                    {"step": "auto_clean_scoring", "round": r + 1, "scorer_capacity": used,
+                     "networks": networks}
+                )  # fmt: skip
             rows_in = demos.rows_of(current.frame_ids)  # stable ids -> the input's rows
             scores = np.asarray(report.scores, dtype=np.float64)
             if r == 0:
@@ -394,6 +412,8 @@ class AutoClean(CleaningMethod):
                 "frames_newly_flagged": int(new.sum()),
                 "mean_score": float(np.nanmean(scores)),
             }
+            if self.scorer_capacity == "auto" and capacity.get("mode") == "auto":
+                round_info["scorer_capacity"] = used
             report.segments = segments
             report.arrays["segment"] = segment
             report.info["segment_thresholds"] = thresholds
@@ -687,6 +707,11 @@ class AutoClean(CleaningMethod):
         outer, rounds = self.progress, int(self.max_rounds)
 
         def update(done: int, total: int | None, stage: str = "") -> None:
+            from demosift.clean.scoring import SELECTION_STAGE
+
+            if stage == SELECTION_STAGE:  # round 1's choice of network: a stage of its own
+                outer(done, total, f"round {r + 1}/{rounds}: {stage}")
+                return
             if not total:
                 outer(done, total, f"round {r + 1}/{rounds}: {stage or 'training fold policies'}")
                 return

@@ -66,7 +66,7 @@ from demosift.clean.action_error import (
 )
 from demosift.clean.base import CleaningMethod, CleaningResult, Interval, IssueReport, Options
 from demosift.clean.corrections import dataset_fingerprint
-from demosift.clean.scoring import SCORER_CAPACITIES
+from demosift.clean.scoring import SCORER_CAPACITIES, CapacitySelection
 from demosift.clean.treatments import TREATMENTS
 from demosift.data.demonstrations import Demonstrations
 from demosift.errors import ConfigError, DatasetError, did_you_mean
@@ -263,7 +263,11 @@ class LowConfidenceCorrection(CleaningMethod):
         ``"default"`` (the library's network, :data:`~demosift.policies.config.DEFAULT_ITERATIONS`
         steps) or ``"auto"``: per group, the smallest network of a fixed ladder whose held-out
         loss on two folds is within one standard error of the lowest (the one-standard-error
-        rule, :mod:`demosift.clean.scoring`); the choice is in ``info["scorer_capacity"]``.
+        rule, :mod:`demosift.clean.scoring`); the choice is in ``info["scorer_capacity"]``
+        and each group's training settings in ``info["train_kwargs"]["per_group"]``. A
+        :class:`~demosift.clean.scoring.CapacitySelection` (an earlier run's,
+        ``CapacitySelection.from_info(report.info["scorer_capacity"])``) scores with its
+        networks again without selecting.
     """
 
     name = "low_confidence"
@@ -278,7 +282,7 @@ class LowConfidenceCorrection(CleaningMethod):
         "seed": [Interval(int, None, None)],
         "n_jobs": [Interval(int, 1, None), None],
         "progress": [callable, None],
-        "scorer_capacity": [Options(*SCORER_CAPACITIES)],
+        "scorer_capacity": [Options(*SCORER_CAPACITIES), CapacitySelection],
     }
 
     def __init__(
@@ -394,7 +398,7 @@ class LowConfidenceCorrection(CleaningMethod):
             backend=self.backend,
             device=self.device,
         )
-        selection, group_models = self._select_capacity(demos, make_policy, common)
+        selection, group_models = self._select_capacity(demos, make_policy, common, list(groups))
         cvp = cross_val_predict(demos, make_policy, group_models=group_models, **common)
         report = self.report_from_predictions(
             demos,
@@ -405,7 +409,12 @@ class LowConfidenceCorrection(CleaningMethod):
             group_names=list(cvp.group_names),
         )
         cv_info = cvp.info()
-        report.info["train_kwargs"] = cv_info.get("train", report.info["train_kwargs"])
+        networks = cv_info.get("group_models")
+        report.info["train_kwargs"] = (
+            cv_info.get("train", report.info["train_kwargs"])
+            if networks is None  # one network for every group; else each group's own
+            else {"per_group": {g: n["train"] for g, n in networks.items()}}
+        )
         report.info["cross_validation"] = cv_info
         report.info["scorer_capacity"] = (
             {"mode": "default"} if selection is None else selection.info()
@@ -413,15 +422,23 @@ class LowConfidenceCorrection(CleaningMethod):
         return report
 
     def _select_capacity(
-        self, demos: Demonstrations, make_policy: Any, common: dict[str, Any]
+        self, demos: Demonstrations, make_policy: Any, common: dict[str, Any], groups: list[Any]
     ) -> tuple[Any, dict | None]:
-        """``scorer_capacity="auto"``: each group's network (:mod:`demosift.clean.scoring`)."""
-        if self.scorer_capacity != "auto":
+        """``scorer_capacity="auto"``: each group's network (:mod:`demosift.clean.scoring`);
+        a given selection is reused for ``groups`` (nothing selected again).
+        """
+        if isinstance(self.scorer_capacity, CapacitySelection):
+            selection = self.scorer_capacity
+            selection = selection.reuse(groups) if selection.applied else selection
+        elif self.scorer_capacity != "auto":
             return None, None
-        from demosift.clean.scoring import select_capacity
+        else:
+            from demosift.clean.scoring import select_capacity
 
-        options = {k: v for k, v in common.items() if k not in ("groups",)}
-        selection = select_capacity(demos, make_policy=make_policy, groups=self.group_by, **options)
+            options = {k: v for k, v in common.items() if k not in ("groups",)}
+            selection = select_capacity(
+                demos, make_policy=make_policy, groups=self.group_by, **options
+            )
         if not selection.applied:
             return selection, None
         return selection, selection.group_models(self.train_kwargs)

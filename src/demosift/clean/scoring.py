@@ -19,6 +19,13 @@ policy recipe). ``scorer_capacity="auto"`` picks the network per scored group (o
    episode are not independent). Ties and near-ties so go to the smaller network.
 
 The chosen networks then score every fold (:func:`cross_val_predict` with ``group_models``).
+The report records each group's network (``info["scorer_capacity"]["groups"]``, read back by
+:meth:`CapacitySelection.from_info`); a selection passed as ``scorer_capacity`` is reused
+without training any candidate (``AutoClean``'s later rounds reuse round 1's).
+
+Progress: the whole selection is one stage, :data:`SELECTION_STAGE`, whose count runs once
+from 0 to the model steps of every candidate (the candidates one after another), before the
+scoring's own stage.
 
 The ladder varies the MLP's width and steps; other policies (the image ``ConvPolicy``, a
 callable ``make_policy``) have no ladder and keep their network (the report says so).
@@ -26,6 +33,7 @@ callable ``make_policy``) have no ladder and keep their network (the report says
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -35,9 +43,13 @@ import numpy as np
 
 from demosift.errors import ConfigError, DemosiftError, did_you_mean
 from demosift.policies.config import SCORER_LADDER, SCORER_SELECTION_FOLDS
+from demosift.progress import report
 
 SCORER_CAPACITIES = ("default", "auto")
 """``scorer_capacity`` values: the library's default network, or chosen per group."""
+
+SELECTION_STAGE = "choosing the scoring network"
+"""The progress stage of :func:`select_capacity` (every candidate's fold models)."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +63,10 @@ class Candidate:
     def name(self) -> str:
         """``"64x64/500"``."""
         return "x".join(str(h) for h in self.hidden_sizes) + f"/{self.iterations}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"hidden_sizes": [...], "iterations": n}`` (JSON-able)."""
+        return {"hidden_sizes": list(self.hidden_sizes), "iterations": int(self.iterations)}
 
     def factory(self) -> Callable[[Any], Any]:
         """``demos -> MLPPolicy`` of this width."""
@@ -189,6 +205,9 @@ class CapacitySelection:
         Wall time of the candidates' training and prediction.
     applied
         False when the policy has no ladder (the default network scores; ``reason`` says why).
+    reused
+        True when this selection was made before (an earlier round, a saved report) and
+        scores again without training any candidate.
     """
 
     candidates: list[Candidate]
@@ -198,10 +217,57 @@ class CapacitySelection:
     seconds: float
     applied: bool = True
     reason: str = ""
+    reused: bool = False
 
     def chosen(self, group: Any) -> Candidate:
         """The candidate that scores ``group``."""
         return self.candidates[self.choices[self.group_names.index(group)]["chosen"]]
+
+    def reuse(self, group_names: Sequence[Any] | None = None) -> CapacitySelection:
+        """The same choice, to score again without selecting (``reused``, no seconds spent).
+
+        ``group_names`` are the groups of the data scored now (a later round may have lost
+        one); they are matched to this selection's by their labels as strings (a saved report
+        stores strings), and each needs a recorded choice.
+        """
+        if group_names is None:
+            group_names = self.group_names
+        by_label = {str(g): c for g, c in zip(self.group_names, self.choices)}
+        missing = [g for g in group_names if str(g) not in by_label]
+        if missing:
+            raise ConfigError(
+                f"the scoring-network selection has no choice for group(s) {missing}; it chose "
+                f"for {list(by_label)}: select again (scorer_capacity='auto')"
+            )
+        return dataclasses.replace(
+            self,
+            group_names=list(group_names),
+            choices=[by_label[str(g)] for g in group_names],
+            seconds=0.0,
+            reused=True,
+        )
+
+    @classmethod
+    def from_info(cls, info: Mapping[str, Any]) -> CapacitySelection:
+        """The selection a report recorded (``report.info["scorer_capacity"]``), to reuse.
+
+        Group labels come back as the strings the report stores (an ``operator`` value).
+        """
+        if info.get("mode") != "auto":
+            raise ConfigError(
+                f"the report's scorer_capacity is {info.get('mode')!r}, not a selection to reuse"
+            )
+        if not info.get("applied", False):
+            return cls([], [], [], (), 0.0, applied=False, reason=info.get("reason", ""))
+        candidates = [
+            Candidate(tuple(c["hidden_sizes"]), int(c["iterations"])) for c in info["ladder"]
+        ]
+        groups = info["groups"]
+        choices = [
+            {k: v for k, v in c.items() if k not in ("chosen_name", "hidden_sizes", "iterations")}
+            for c in groups.values()
+        ]
+        return cls(candidates, list(groups), choices, tuple(info["folds"]), float(info["seconds"]))
 
     def group_models(self, train_kwargs: Mapping[str, Any] | None) -> dict[Any, tuple]:
         """``cross_val_predict(group_models=...)``: each group's chosen network."""
@@ -213,16 +279,22 @@ class CapacitySelection:
     def info(self) -> dict[str, Any]:
         """JSON-able record for a report's ``info["scorer_capacity"]``."""
         if not self.applied:
-            return {"mode": "auto", "applied": False, "reason": self.reason}
+            return {"mode": "auto", "applied": False, "reason": self.reason, "reused": self.reused}
         return {
             "mode": "auto",
             "applied": True,
+            "reused": self.reused,
             "rule": "one standard error (paired over held-out episodes), smallest network first",
             "candidates": [c.name for c in self.candidates],
+            "ladder": [c.to_dict() for c in self.candidates],
             "folds": list(self.folds),
             "seconds": self.seconds,
             "groups": {
-                str(g): {**c, "chosen_name": self.candidates[c["chosen"]].name}
+                str(g): {
+                    **c,
+                    "chosen_name": self.candidates[c["chosen"]].name,
+                    **self.candidates[c["chosen"]].to_dict(),
+                }
                 for g, c in zip(self.group_names, self.choices)
             },
         }
@@ -273,6 +345,7 @@ def select_capacity(
     if not 1 <= k <= int(n_folds):
         raise ConfigError(f"n_selection_folds must lie in 1..{n_folds}, got {k}")
     folds = tuple(range(k))
+    progress = cross_val_kwargs.pop("progress", None)
     start = time.perf_counter()
     runs = [
         cross_val_predict(
@@ -284,9 +357,10 @@ def select_capacity(
             holdout_test_fold=holdout_test_fold,
             train_kwargs=c.train_kwargs(train_kwargs),
             folds=folds,
+            progress=_one_stage(progress, ladder_, i),
             **cross_val_kwargs,
         )  # fmt: skip
-        for c in ladder_
+        for i, c in enumerate(ladder_)
     ]
     seconds = time.perf_counter() - start
     first = runs[0]
@@ -301,3 +375,23 @@ def select_capacity(
         choice.update(frames=int(len(rows)), episodes=int(len(np.unique(episode))))
         choices.append(choice)
     return CapacitySelection(ladder_, list(first.group_names), choices, folds, seconds)
+
+
+def _one_stage(progress: Any, candidates: list[Candidate], index: int) -> Any:
+    """Candidate ``index``'s fold-model progress as its stretch of one :data:`SELECTION_STAGE`.
+
+    Every candidate trains the same fold models (the same folds of the same groups) for its
+    own number of steps, so its work is ``jobs x iterations``: the first call's total gives
+    ``jobs``, and the stage's total is ``jobs`` times every candidate's steps.
+    """
+    if progress is None:
+        return None
+    steps = [int(c.iterations) for c in candidates]
+
+    def update(done: int, total: int | None, stage: str = "") -> None:
+        if not total:
+            return
+        jobs = int(total) // steps[index]
+        report(progress, jobs * sum(steps[:index]) + int(done), jobs * sum(steps), SELECTION_STAGE)
+
+    return update
