@@ -173,6 +173,15 @@ def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
     assert "--scorer-capacity" in capsys.readouterr().out
 
 
+def test_cli_iterations_beside_the_ladder_is_an_error_not_ignored(tmp_path, capsys):
+    path = planted("easy", n_episodes=8).save(tmp_path / "demos.npz")
+    args = ["score", path, "-o", tmp_path / "s.h5", "--folds", "2", "--policy", "mlp"]
+    assert run([*args, "--scorer-capacity", "auto", "--iterations", "50"]) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert "--iterations 50 would have no effect" in err and "--scorer-capacity" in err, err
+    assert not (tmp_path / "s.h5").exists()
+
+
 def test_cli_bad_scorer_capacity_is_one_line_naming_the_option_once(tmp_path, capsys):
     path = planted("easy", n_episodes=4).save(tmp_path / "demos.npz")
     assert run(["score", path, "-o", tmp_path / "s.h5", "--scorer-capacity", "Auto"]) == 2

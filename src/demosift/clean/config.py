@@ -122,8 +122,9 @@ class ScoringConfig(Config):
             help="The fold models' network: default (MLP 64x64, 500 steps) or auto (per "
             "group, the smallest network of a fixed ladder, 64x64/500, 128x128/1000, "
             "256x256/2000, whose held-out loss on two folds is within one standard error of "
-            "the lowest; state MLP only; the ladder sets the steps, --lr and --batch-size "
-            "still apply).",
+            "the lowest; state MLP only; the ladder sets the steps, so --iterations is refused, "
+            "--lr and --batch-size still apply; --auto chooses in its first round and keeps "
+            "that network).",
         ),
     )
 

@@ -341,6 +341,13 @@ def select_capacity(
             ladder_, [], [], (), 0.0, applied=False,
             reason=f"no ladder for policy {make_policy!r} (the state MLP only): default kept",
         )  # fmt: skip
+    steps = dict(train_kwargs or {}).get("iterations")
+    if steps is not None:  # the ladder sets the steps: they would be ignored
+        raise ConfigError(
+            "scorer_capacity='auto' trains each network of its ladder for the ladder's own "
+            f"steps, so iterations={steps} would have no effect: drop it, or use "
+            "scorer_capacity='default'"
+        )
     k = int(n_selection_folds)
     if not 1 <= k <= int(n_folds):
         raise ConfigError(f"n_selection_folds must lie in 1..{n_folds}, got {k}")
