@@ -166,3 +166,27 @@ def test_fetch_push_jitter_free_and_jittery_operators():
     _, flagged = _flags(jittery)
     _, split = _flags(jittery, flag_rule="split")
     assert (flagged & jitter).sum() >= 0.95 * (split & jitter).sum() > 0.3 * jitter.sum()
+
+
+def test_remnant_test_sees_through_controls_held_for_several_frames():
+    # teleop logged faster than the device updates: every control held (zero-order hold) for
+    # `hold` frames. The test reads the sequence of updates, so a held smooth trend stays
+    # smooth and held noise stays noisy, whatever the hold
+    rng = np.random.default_rng(0)
+    t = np.arange(800)
+    smooth = np.c_[np.sin(2 * np.pi * t / 200), np.cos(2 * np.pi * t / 280)]
+    noisy = smooth + 0.5 * rng.standard_normal(smooth.shape)
+    ends = [384, 800]  # a whole number of holds in the first episode
+    none = np.zeros(800, dtype=bool)
+    for hold in (2, 3, 4):
+        held = np.arange(800) // hold * hold  # each frame repeats its block's first control
+        quiet = remnant_test(smooth[held], ends, np.ones(2), none)
+        assert not quiet["remnant"] and quiet["steady_roughness"] < quiet["steady_cut"], hold
+        loud = remnant_test(noisy[held], ends, np.ones(2), none)
+        assert loud["remnant"], (hold, loud)
+        assert loud["steady_roughness"] == pytest.approx(np.sqrt(3), rel=0.15), hold
+        assert loud["held_frames"] == 800 - len(np.unique(held))
+    # controls that never change: no evidence either way, said so, not a 0 / 0
+    still = remnant_test(np.ones((800, 2)), ends, np.ones(2), none)
+    assert not still["remnant"] and still["evidence"] == "none"
+    assert np.isnan(still["steady_roughness"]) and still["held_frames"] == 798

@@ -418,6 +418,15 @@ def remnant_test(
     :func:`mixture_threshold` would split them all the same. Medians, so a few large increments
     (the switches) do not move either statistic.
 
+    **Held controls.** Teleoperation logged faster than the device updates repeats each control
+    for a few frames (a zero-order hold). The roughness is measured on the sequence of
+    *updates*: a frame whose control equals the frame's before it (exactly, in its episode) is
+    not an update and is left out, and an update is "upper" when any frame of its hold is.
+    Measured on the frames themselves, a hold makes the ratio an artefact of its length (a
+    smooth trend held for 2 or 3 frames gave 2.0, "jitter"; held noise for 4 frames or more
+    gave 0 / 0, "smooth"). Controls that never change give no evidence: ``evidence`` is
+    ``"none"``, both roughnesses NaN and ``remnant`` False (nothing to repair).
+
     Measured on the simulators' dev data (``benchmarks/bench_jitter_detection.py``): steady
     frames of their jitter-free operators (the expert's own controls) 0.18-0.23, of the same
     and the operators' data after the paper's 0.2 Hz / 2 Hz filter 0.24-0.43, of every simulated
@@ -441,42 +450,64 @@ def remnant_test(
     Returns
     -------
     dict
-        ``steady_roughness``, ``upper_roughness``, their cuts, ``remnant`` (bool: jitter is
-        there) and ``test``.
+        ``steady_roughness``, ``upper_roughness`` (0 when no update is upper), their cuts,
+        ``remnant`` (bool: jitter is there), ``held_frames`` (frames repeating the control
+        before them, left out), ``evidence`` (``"updates"``, or ``"none"`` when no update has
+        an update on both sides) and ``test``.
     """
     x = np.asarray(actions, dtype=np.float64)
     s = np.asarray(scale, dtype=np.float64)
     x = x / np.where(s > 0, s, 1.0)
     ends = np.asarray(episode_ends, dtype=np.int64)
-    n = len(x)
     episode = np.repeat(np.arange(len(ends)), ends - _starts(ends))
-    inside = np.zeros(n, dtype=bool)
-    inside[1:-1] = (episode[2:] == episode[1:-1]) & (episode[:-2] == episode[1:-1])
-    if not inside.any():
+    if not _inside(episode).any():
         raise DatasetError("no episode has 3 frames or more: no roughness to measure")
+    # the updates: a frame repeating the control before it (a zero-order hold) is none
+    held = np.zeros(len(x), dtype=bool)
+    held[1:] = (episode[1:] == episode[:-1]) & np.all(x[1:] == x[:-1], axis=1)
+    first = np.flatnonzero(~held)  # each update's first frame; its hold runs to the next
+    x, episode = x[first], episode[first]
+    flag = np.logical_or.reduceat(np.asarray(upper, dtype=bool), first)
+    inside = _inside(episode)
+    result: dict[str, Any] = {
+        "steady_cut": float(steady_cut),
+        "upper_cut": float(upper_cut),
+        "held_frames": int(held.sum()),
+        "test": "median |second difference| / median |step| of the steady and the upper "
+        "updates (held frames left out)",
+    }
+    if not inside.any():  # the controls (nearly) never change: nothing to measure
+        nan = float("nan")
+        return {**result, "steady_roughness": nan, "upper_roughness": nan, "remnant": False,
+                "evidence": "none"}  # fmt: skip
+    n = len(x)
     step = np.linalg.norm(np.diff(x, axis=0), axis=1)
     steps = np.zeros(n)
     second = np.zeros(n)
     steps[1:-1] = 0.5 * (step[1:] + step[:-1])
     second[1:-1] = np.linalg.norm(x[2:] - 2.0 * x[1:-1] + x[:-2], axis=1)
-    flag = np.asarray(upper, dtype=bool)
 
     def roughness(rows: np.ndarray) -> float:
         if not rows.any():
             return 0.0
-        typical = float(np.median(steps[rows]))
-        # frames that stay put carry no remnant
-        return float(np.median(second[rows])) / typical if typical > 0 else 0.0
+        # successive updates differ, so their typical step is positive
+        return float(np.median(second[rows])) / float(np.median(steps[rows]))
 
     steady, high = roughness(inside & ~flag), roughness(inside & flag)
     return {
+        **result,
         "steady_roughness": steady,
         "upper_roughness": high,
-        "steady_cut": float(steady_cut),
-        "upper_cut": float(upper_cut),
         "remnant": bool(steady >= steady_cut or high >= upper_cut),
-        "test": "median |second difference| / median |step| of the steady and the upper frames",
+        "evidence": "updates",
     }
+
+
+def _inside(episode: np.ndarray) -> np.ndarray:
+    """Rows whose neighbours on both sides belong to their episode."""
+    inside = np.zeros(len(episode), dtype=bool)
+    inside[1:-1] = (episode[2:] == episode[1:-1]) & (episode[:-2] == episode[1:-1])
+    return inside
 
 
 def mixture_threshold(scores: Any, seed: int = 0) -> dict[str, float]:

@@ -145,7 +145,11 @@ def _print_targeted_summary(report: Any) -> None:
             f"{detector}: {info.get('score', '')} (flags: {info.get('flag_rule', 'null')} rule)",
         )
     remnant = info.get("null", {}).get("remnant")
-    if remnant is not None and not remnant["remnant"]:
+    if remnant is not None and remnant.get("evidence") == "none":
+        table.add_row(
+            "jitter component", "no evidence: the controls (nearly) never change; nothing flagged"
+        )
+    elif remnant is not None and not remnant["remnant"]:
         table.add_row(
             "jitter component",
             f"none: the controls are smooth between their switches (roughness "
