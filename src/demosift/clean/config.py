@@ -452,8 +452,22 @@ class CoherenceConfig(Config):
             needs=("--cbf-graph=knn",),
         ),
     )
+    sensing: tuple[str, ...] = field(
+        default=("state",),
+        metadata=option(
+            "--cbf-key",
+            help="With --cbf: the observation(s) compared beside the actions (repeatable; "
+            "default state; an image key is reduced to its principal components, so "
+            "image-only data: --cbf-key image).",
+            type=list[str],
+        ),
+    )
 
     def __post_init__(self) -> None:
+        sensing = (self.sensing,) if isinstance(self.sensing, str) else tuple(self.sensing)
+        object.__setattr__(self, "sensing", sensing)
+        if not sensing:
+            raise ConfigError("--cbf-key needs at least one observation key")
         _choose("--cbf-graph", self.graph, ("all", "knn"))
         _choose("--cbf-rule", self.rule, tuple(CBF_RULES))
         from demosift.clean.coherence import STATISTICS
@@ -472,6 +486,7 @@ class CoherenceConfig(Config):
         from demosift.clean.coherence import CoherenceFilter
 
         params: dict[str, Any] = dict(
+            sensing=self.sensing[0] if len(self.sensing) == 1 else list(self.sensing),
             mode="mark" if self.mark else "drop",
             set_rule=CBF_RULES[self.rule],
             statistic=self.statistic,
@@ -481,3 +496,14 @@ class CoherenceConfig(Config):
         )
         params.update(changes)
         return CoherenceFilter(**params)
+
+    def check_keys(self, demos: Any) -> None:
+        """Fail, naming ``--cbf-key`` and the dataset's observations, when a key is not one."""
+        available = sorted(demos.observations)
+        for key in self.sensing:
+            if key not in demos.observations:
+                where = "" if demos.source is None else f" of {demos.source}"
+                raise ConfigError(
+                    f"--cbf-key {key}: no such observation{where}; available: "
+                    f"{', '.join(available) or 'none'}." + did_you_mean(key, available)
+                )

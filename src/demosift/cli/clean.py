@@ -427,6 +427,8 @@ def clean(
     if lcc:
         treatment.check()
     demos = with_control_hz(load(data), control_hz)
+    if cbf:
+        coherence.check_keys(demos)
     saved = None if scores is None or not lcc else IssueReport.load(scores)
     run = execution.method_arguments()  # one backend for every step, closed at the end
     bar = progress_bar("training fold policies", enabled=lcc and saved is None)
