@@ -241,6 +241,26 @@ class Remy2009Config:
         out["cbf"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.cbf.items()}
         return out
 
+    def nets_config(self, seed: int) -> Any:
+        """The per-axis networks' :class:`~demosift.experiments.remy2009_nets.AxisNetsConfig`
+        for data seed ``seed`` (every set of the run trains with it).
+        """
+        from demosift.experiments.remy2009_nets import AxisNetsConfig
+
+        return AxisNetsConfig(
+            n_hidden=self.n_hidden,
+            learning_rate=self.learning_rate,
+            tolerances=self.tolerances,
+            epochs=self.epochs,
+            batch_size=self.batch_size,
+            seed=seed,
+            grasp_rule=self.grasp_rule,
+            n_restarts=self.n_restarts,
+            select_by=self.select_by,
+            n_folds=self.n_folds,
+            combine=self.combine,
+        )
+
 
 @dataclass
 class Remy2009Results:
@@ -506,7 +526,7 @@ def run_remy2009(
         ``"seeds"``, ``"training"``, ``"rollouts"``).
     """
     from demosift.clean.coherence import CoherenceFilter
-    from demosift.experiments.remy2009_nets import AxisNets, AxisNetsConfig, rollout
+    from demosift.experiments.remy2009_nets import AxisNets, rollout
     from demosift.policies.runtime import torch_threads
     from demosift.sim.reach_grasp import sample_start, sample_target
     from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
@@ -636,21 +656,7 @@ def run_remy2009(
                     key = tuple(int(i) for i in episodes)
                     if key not in cache:
                         t0 = time.perf_counter()
-                        net = AxisNets(
-                            AxisNetsConfig(
-                                n_hidden=cfg.n_hidden,
-                                learning_rate=cfg.learning_rate,
-                                tolerances=cfg.tolerances,
-                                epochs=cfg.epochs,
-                                batch_size=cfg.batch_size,
-                                seed=seed,
-                                grasp_rule=cfg.grasp_rule,
-                                n_restarts=cfg.n_restarts,
-                                select_by=cfg.select_by,
-                                n_folds=cfg.n_folds,
-                                combine=cfg.combine,
-                            )
-                        )
+                        net = AxisNets(cfg.nets_config(seed))
                         fit = net.fit(demos.select(episodes))
                         timings["training"] += time.perf_counter() - t0
                         t0 = time.perf_counter()

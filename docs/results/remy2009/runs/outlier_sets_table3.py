@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 
 def main() -> None:
     from demosift.experiments.remy2009 import SETS, Remy2009Results
-    from demosift.experiments.remy2009_nets import AxisNets, AxisNetsConfig, rollout
+    from demosift.experiments.remy2009_nets import AxisNets, rollout
     from demosift.policies.runtime import torch_threads
     from demosift.sim.reach_grasp import sample_start, sample_target
     from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
@@ -53,21 +53,7 @@ def main() -> None:
                         demos = simulate_reach_grasp_demos(cfg.n_good, cfg.n_bad, seed=seed)
                     trajectories = demos.meta_column("trajectory")
                     episodes = np.flatnonzero(np.isin(trajectories, kept))
-                    net = AxisNets(
-                        AxisNetsConfig(
-                            n_hidden=cfg.n_hidden,
-                            learning_rate=cfg.learning_rate,
-                            tolerances=cfg.tolerances,
-                            epochs=cfg.epochs,
-                            batch_size=cfg.batch_size,
-                            seed=seed,
-                            grasp_rule=cfg.grasp_rule,
-                            n_restarts=cfg.n_restarts,
-                            select_by=cfg.select_by,
-                            n_folds=cfg.n_folds,
-                            combine=cfg.combine,
-                        )
-                    )
+                    net = AxisNets(cfg.nets_config(seed))  # the run's own networks
                     net.fit(demos.select(episodes))
                     rng = np.random.default_rng([seed, b, 2009])
                     targets = [sample_target(rng) for _ in range(cfg.rollouts)]
