@@ -19,3 +19,16 @@ def small_demos() -> Demonstrations:
 def state_demos() -> Demonstrations:
     """20 episodes of 30 frames, state only, 2 operators (no images)."""
     return make_demos(20, 30, n_operators=2, seed=4)
+
+
+@pytest.fixture
+def run_cli():
+    """``run_cli(args) -> exit code`` of ``demosift ARGS`` run in this process (main())."""
+    from demosift.cli import main
+
+    def run(args):
+        with pytest.raises(SystemExit) as exc:
+            main([str(a) for a in args])
+        return exc.value.code
+
+    return run

@@ -175,6 +175,9 @@ def test_reproduce_commands_share_the_protocol_options(tmp_path, capsys):
         capsys, "reproduce", "chuck2017", "--scale", "tiny", "--episodes", "2", "-o", str(tmp_path)
     )
     assert code == 2 and "--episodes (2) must be at least --folds + 1" in err
+    out = tmp_path / "remy"  # remy2009 reads its seeds with the same parser
+    code, _, err = run(capsys, "reproduce", "remy2009", "--seeds", "10,x", "-o", str(out))
+    assert code == 2 and "--seeds takes comma-separated int values" in err and not out.exists()
 
 
 def test_summary_counts_take_the_right_number():

@@ -3,15 +3,8 @@
 import numpy as np
 import pytest
 
-from demosift.cli import main
 from demosift.data import load
 from demosift.data.synthetic import make_demos
-
-
-def run(args):
-    with pytest.raises(SystemExit) as exc:
-        main([str(a) for a in args])
-    return exc.value.code
 
 
 @pytest.fixture
@@ -45,9 +38,11 @@ def path(tmp_path):
         (["--lcc", "--scores", "s.h5", "--device", "cpu"], ["has no effect with --scores"]),
     ],
 )
-def test_an_option_of_a_method_not_run_is_one_error_line(path, tmp_path, capsys, given, needed):
+def test_an_option_of_a_method_not_run_is_one_error_line(
+    path, tmp_path, capsys, given, needed, run_cli
+):
     out = tmp_path / "out.npz"
-    assert run(["clean", path, "-o", out, *given]) == 2
+    assert run_cli(["clean", path, "-o", out, *given]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err
     line = " ".join(err.split("(run with --debug")[0].split())
@@ -58,19 +53,19 @@ def test_an_option_of_a_method_not_run_is_one_error_line(path, tmp_path, capsys,
     assert not out.exists()
 
 
-def test_an_equals_form_and_a_short_run_of_defaults_still_work(path, tmp_path, capsys):
+def test_an_equals_form_and_a_short_run_of_defaults_still_work(path, tmp_path, capsys, run_cli):
     # defaults the user did not type (every option of every method) never trip the check
     out = tmp_path / "a.npz"
-    assert run(["clean", path, "-o", out, "--jitter"]) == 0
+    assert run_cli(["clean", path, "-o", out, "--jitter"]) == 0
     assert load(out).n_frames == 180
     # options of the method that runs are accepted, the equals form too
-    assert run(["clean", path, "-o", tmp_path / "b.npz", "--jitter", "--cutoff-hz=0.3"]) == 0
-    assert run(["clean", path, "-o", tmp_path / "c.npz", "--jitter", "--control-hz", "5"]) == 0
+    assert run_cli(["clean", path, "-o", tmp_path / "b.npz", "--jitter", "--cutoff-hz=0.3"]) == 0
+    assert run_cli(["clean", path, "-o", tmp_path / "c.npz", "--jitter", "--control-hz", "5"]) == 0
     assert load(tmp_path / "c.npz").control_hz == 5
     # a shared option acts when any of its methods runs
-    code = run(["clean", path, "-o", tmp_path / "d.npz", "--jitter-targeted", "--seed", "2"])
+    code = run_cli(["clean", path, "-o", tmp_path / "d.npz", "--jitter-targeted", "--seed", "2"])
     assert code == 0
-    code = run(
+    code = run_cli(
         ["clean", path, "-o", tmp_path / "e.npz", "--jitter-targeted",
          "--jitter-detector", "lead", "--reaction-delay", "0.5"]
     )  # fmt: skip
@@ -78,8 +73,8 @@ def test_an_equals_form_and_a_short_run_of_defaults_still_work(path, tmp_path, c
     capsys.readouterr()
 
 
-def test_score_has_no_option_that_never_acts(path, tmp_path, capsys):
+def test_score_has_no_option_that_never_acts(path, tmp_path, capsys, run_cli):
     # score does not read the control rate (only clean's jitter methods do)
-    assert run(["score", path, "-o", tmp_path / "s.h5", "--control-hz", "10"]) == 2
+    assert run_cli(["score", path, "-o", tmp_path / "s.h5", "--control-hz", "10"]) == 2
     assert "--control-hz" in capsys.readouterr().err
     assert not np.any([p.exists() for p in tmp_path.glob("s.h5")])

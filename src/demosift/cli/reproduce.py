@@ -22,7 +22,8 @@ def register(app: typer.Typer) -> None:
     app.add_typer(reproduce_app, name="reproduce")
 
 
-def _split(text: str | None, kind: type, flag: str) -> tuple | None:
+def split_values(text: str | None, kind: type, flag: str) -> tuple | None:
+    """``"1,2,3"`` -> ``(1, 2, 3)`` of ``kind``; one error naming ``flag`` for a bad value."""
     if text is None:
         return None
     try:
@@ -81,11 +82,11 @@ class ProtocolOptions(Config):
             "n_episodes": self.n_episodes,
             "n_test_states": self.n_test_states,
             "max_steps": self.max_steps,
-            "data_seeds": _split(self.data_seeds, int, "--data-seeds"),
-            "train_seeds": _split(self.train_seeds, int, "--train-seeds"),
+            "data_seeds": split_values(self.data_seeds, int, "--data-seeds"),
+            "train_seeds": split_values(self.train_seeds, int, "--train-seeds"),
             "iterations": self.iterations,
-            "treatments": _split(self.treatments, str.strip, "--treatments"),
-            "cutoff_sweep": _split(self.cutoff_sweep, float, "--cutoff-sweep"),
+            "treatments": split_values(self.treatments, str.strip, "--treatments"),
+            "cutoff_sweep": split_values(self.cutoff_sweep, float, "--cutoff-sweep"),
             "n_jobs": self.n_jobs,
         }
         return {k: v for k, v in values.items() if v is not None}

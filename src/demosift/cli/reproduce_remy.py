@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from demosift.cli.reproduce import reproduce_app
+from demosift.cli.reproduce import reproduce_app, split_values
 
 
 def register(app: typer.Typer) -> None:
@@ -43,7 +43,6 @@ def remy2009(
     """Reproduce Remy et al.: CBF on simulated reach-to-grasp demos, Tables I-III, figures."""
     from demosift.cli import console
     from demosift.cli.progress import progress_bar
-    from demosift.errors import ConfigError
     from demosift.experiments.remy2009 import Remy2009Config, run_remy2009
     from demosift.experiments.remy2009_report import table1, table3, write_remy2009_report
 
@@ -52,12 +51,8 @@ def remy2009(
     if quick:
         config = Remy2009Config.small()
     else:
-        try:
-            seed_list = tuple(int(s) for s in seeds.split(",") if s.strip())
-        except ValueError:
-            raise ConfigError(f"--seeds must be comma-separated integers, got {seeds!r}") from None
         config = Remy2009Config(
-            seeds=seed_list,
+            seeds=split_values(seeds, int, "--seeds"),
             rollouts=rollouts,
             epochs=epochs,
             n_restarts=restarts,
