@@ -33,6 +33,16 @@ def path(tmp_path):
         (["--auto", "--threshold", "q0.9"], ["--lcc"]),
         (["--auto", "--treatment", "robot"], ["--lcc"]),
         (["--trim-idle", "--plots", "figs"], ["--lcc", "--jitter", "--cbf", "--auto"]),
+        (["--lcc", "--treatment", "robot", "--oracle"], ["--treatment expert", "--auto"]),
+        (["--lcc", "--treatment", "remove", "--corrections", "c.json"], ["--treatment select"]),
+        (
+            ["--lcc", "--treatment", "robot", "--policy", "mlp", "--random-shift", "2"],
+            ["--policy conv"],
+        ),  # fmt: skip
+        (
+            ["--trim-idle", "--idle-tolerance", "0.1", "--idle-relative-tolerance", "0.2"],
+            ["has no effect with --idle-tolerance"],
+        ),  # fmt: skip
         # a scores file is treated again, not retrained: the training options do nothing
         (["--lcc", "--scores", "s.h5", "--folds", "5"], ["has no effect with --scores"]),
         (["--lcc", "--scores", "s.h5", "--device", "cpu"], ["has no effect with --scores"]),

@@ -103,6 +103,7 @@ class ScoringConfig(Config):
             help="Image policies: DrQ random-shift augmentation of up to this many pixels "
             "(default: the image side / 16, 4 at 64 x 64, measured to cut conv overfitting; "
             "0: none).",
+            needs=("--policy=auto|--policy=conv",),
         ),
     )
     holdout_test_fold: bool = field(

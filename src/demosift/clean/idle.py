@@ -247,6 +247,7 @@ class IdleConfig(Config):
             "--idle-relative-tolerance",
             help="Without --idle-tolerance: idle when every action is within this fraction of "
             "its dimension's 1-99% range of zero (default 0.01).",
+            needs=("!--idle-tolerance",),
         ),
     )
     controls: str = field(

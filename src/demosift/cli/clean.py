@@ -285,6 +285,9 @@ CLEAN_NEEDS = {
     "execution": ("--lcc|--auto|--cbf", "!--scores|--cbf"),
     "--threshold": ("--lcc",),  # --auto fits its own thresholds; --scores are thresholded again
     "--treatment": ("--lcc",),  # --auto's treatment is --fallback
+    # who corrects: the expert treatment's expert, select's reviewer, or --auto's --budget's
+    "--corrections": ("--lcc|--auto", "--treatment=expert|--treatment=select|--auto"),
+    "--oracle": ("--lcc|--auto", "--treatment=expert|--auto"),
     "--device": ("--lcc|--auto", "!--scores"),
     "--exclude": ("--jitter|--jitter-targeted",),
     "--jitter-first": ("--jitter|--jitter-targeted", "--lcc"),
