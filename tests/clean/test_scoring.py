@@ -292,3 +292,15 @@ def test_auto_clean_chooses_the_network_once_over_its_rounds(monkeypatch):
     rest = [c for c in calls if c not in selection]
     assert len({t for _, t, *_ in rest}) == 1
     assert [d for d, *_ in rest] == sorted(d for d, *_ in rest)
+
+
+def test_a_selection_without_ladder_is_reused_as_such():
+    from demosift.clean.scoring import CapacitySelection
+
+    sel = select_capacity(planted("easy"), make_policy="conv", candidates=[SMALL, BIG])
+    again = CapacitySelection.from_info(sel.info()).reuse(["op0"])
+    assert not again.applied and again.reused and again.info()["reused"]
+    with pytest.raises(ConfigError, match="no choice for group"):
+        CapacitySelection(scoring.ladder([SMALL]), ["op0"], [{"chosen": 0}], (0,), 1.0).reuse(
+            ["op1"]
+        )

@@ -428,8 +428,7 @@ class LowConfidenceCorrection(CleaningMethod):
         a given selection is reused for ``groups`` (nothing selected again).
         """
         if isinstance(self.scorer_capacity, CapacitySelection):
-            selection = self.scorer_capacity
-            selection = selection.reuse(groups) if selection.applied else selection
+            selection = self.scorer_capacity.reuse(groups)
         elif self.scorer_capacity != "auto":
             return None, None
         else:

@@ -230,6 +230,8 @@ class CapacitySelection:
         one); they are matched to this selection's by their labels as strings (a saved report
         stores strings), and each needs a recorded choice.
         """
+        if not self.applied:  # no ladder: the default network again
+            return dataclasses.replace(self, reused=True)
         if group_names is None:
             group_names = self.group_names
         by_label = {str(g): c for g, c in zip(self.group_names, self.choices)}

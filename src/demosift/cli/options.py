@@ -126,10 +126,10 @@ def check_needed(
         Option name -> one entry per consumer (a configuration that reads it), each a tuple
         of clauses that must all hold; a clause is alternatives joined by ``|``, each a flag
         that is set (true, or any value but None), ``--flag=value``, or ``!--flag`` (not
-        set). The option acts when
-        every clause of some consumer holds; an option without rules always acts.
+        set). The option acts when every clause of some consumer holds; an option without
+        rules always acts.
     overrides
-        Flag -> clauses, in place of that option's ``rules``.
+        Flag -> clauses, in place of all of that option's ``rules``.
     """
     params = {p.name: p for p in ctx.command.params}
     by_flag = {f: p.name for p in ctx.command.params for f in (*p.opts, *p.secondary_opts)}
