@@ -43,7 +43,10 @@ def test_clean_auto_removes_segments_and_says_what_it_did(data, tmp_path, capsys
     path, demos = data
     out = tmp_path / "auto.npz"
     scores = tmp_path / "auto_scores.h5"
-    assert run(["clean", path, "-o", out, "--auto", *FAST, "--save-scores", scores]) == 0
+    figures = tmp_path / "figures"
+    args = ["clean", path, "-o", out, "--auto", *FAST, "--save-scores", scores, "--plots", figures]
+    assert run(args) == 0
+    assert (figures / "fig4_cv_error.png").stat().st_size > 1000  # round 1's scores
     printed = capsys.readouterr().out
     assert "auto clean" in printed and f"{demos.n_frames} of {demos.n_frames}" in printed
     cleaned = load(out)
