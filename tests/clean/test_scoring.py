@@ -304,3 +304,12 @@ def test_a_selection_without_ladder_is_reused_as_such():
         CapacitySelection(scoring.ladder([SMALL]), ["op0"], [{"chosen": 0}], (0,), 1.0).reuse(
             ["op1"]
         )
+
+
+def test_cli_auto_clean_says_which_network_scored(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(scoring, "SCORER_LADDER", (((8,), 60), ((16,), 60)))
+    path = planted("easy", n_episodes=12).save(tmp_path / "demos.npz")
+    args = ["clean", path, "-o", tmp_path / "o.npz", "--auto", "--folds", "3", "--rounds", "1"]
+    assert run([*args, "--scorer-capacity", "auto", "--policy", "mlp"]) == 0
+    printed = " ".join(capsys.readouterr().out.split())
+    assert "scoring network" in printed and "op0 " in printed and "/60" in printed, printed

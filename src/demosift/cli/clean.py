@@ -71,16 +71,21 @@ def _print_lcc_summary(report: Any) -> None:
     for group, count in s.get("flagged_per_group", {}).items():
         if group != "None":
             table.add_row(f"  flagged, {report.info.get('group_by')} {group}", str(count))
-    capacity = report.info.get("scorer_capacity", {})
-    if capacity.get("mode") == "auto":  # --scorer-capacity auto: say which network scored
-        chosen = capacity.get("groups", {}).items()
-        table.add_row(
-            "scoring network",
-            ", ".join(f"{g} {c['chosen_name']}" for g, c in chosen) or capacity.get("reason", ""),
-        )
+    capacity = _scoring_network(report)
+    if capacity:
+        table.add_row("scoring network", capacity)
     if "treatment" in s:
         table.add_row("treatment", plain_text(s["treatment"]))
     console.print(table)
+
+
+def _scoring_network(report: Any) -> str:
+    """Which network scored each group under ``--scorer-capacity auto`` ("" otherwise)."""
+    capacity = report.info.get("scorer_capacity", {})
+    if capacity.get("mode") != "auto":
+        return ""
+    chosen = capacity.get("groups", {}).items()
+    return ", ".join(f"{g} {c['chosen_name']}" for g, c in chosen) or capacity.get("reason", "")
 
 
 def plain_text(value: Any) -> str:
@@ -407,9 +412,10 @@ def clean(
         result.demos.save(output, overwrite=overwrite)
         if save_scores is not None:
             next(r for r in result.reports if r.method == "auto").save(save_scores)
+        scored = next((r for r in result.reports if r.method == "low_confidence"), None)
         for report in result.reports:
             if report.method == "auto":
-                _print_auto_summary(report)
+                _print_auto_summary(report, scored)
             elif report.method in SUMMARIES:
                 SUMMARIES[report.method](report)
         _plot(result.reports, plots)
@@ -509,8 +515,10 @@ def _scores_of_input(report: Any, seen: Any, demos: Any) -> Any:
     return full
 
 
-def _print_auto_summary(report: Any) -> None:
-    """What ``clean --auto`` scored, flagged, asked and did, round by round."""
+def _print_auto_summary(report: Any, scored: Any = None) -> None:
+    """What ``clean --auto`` scored, flagged, asked and did, round by round (``scored``: round
+    1's scores report, which says which network scored under ``--scorer-capacity auto``).
+    """
     from rich.table import Table
 
     from demosift.cli import console
@@ -540,6 +548,9 @@ def _print_auto_summary(report: Any) -> None:
     ):
         if s.get(key):
             table.add_row(f"  {name}", str(s[key]))
+    network = "" if scored is None else _scoring_network(scored)
+    if network:
+        table.add_row("scoring network", f"{network} (chosen in round 1, kept by later rounds)")
     table.add_row("rounds", f"{s['rounds']} ({info.get('stop_reason')})")
     for r in info.get("rounds", []):
         table.add_row(
