@@ -313,3 +313,18 @@ def test_cli_auto_clean_says_which_network_scored(tmp_path, monkeypatch, capsys)
     assert run([*args, "--scorer-capacity", "auto", "--policy", "mlp"]) == 0
     printed = " ".join(capsys.readouterr().out.split())
     assert "scoring network" in printed and "op0 " in printed and "/60" in printed, printed
+
+
+def test_auto_clean_and_lcc_take_the_same_scoring_settings():
+    from demosift.clean.auto import AutoConfig
+    from demosift.clean.config import ScoringConfig
+
+    scoring_cfg = ScoringConfig(
+        n_folds=5, group_by="none", policy="mlp", iterations=70, lr=0.01, normalisation="box",
+        holdout_test_fold=True, seed=4, scorer_capacity="default",
+    )  # fmt: skip
+    lcc = scoring_cfg.method().get_params()
+    auto = AutoConfig().method(scoring_cfg).get_params()
+    shared = set(scoring_cfg.scoring_arguments())
+    assert {k: auto[k] for k in shared} == {k: lcc[k] for k in shared}
+    assert auto["train_kwargs"] == {"iterations": 70, "lr": 0.01} and auto["group_by"] is None

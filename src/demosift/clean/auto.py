@@ -917,14 +917,7 @@ class AutoConfig(Config):
             fallback=self.fallback,
             max_rounds=int(self.rounds),
             novel_episodes=bool(self.novel_episodes),
-            n_folds=scoring.n_folds,
-            group_by=scoring.group_by,
-            make_policy=scoring.policy,
-            train_kwargs=scoring.train_kwargs,
-            normalisation=scoring.normalisation,
-            holdout_test_fold=scoring.holdout_test_fold,
-            seed=scoring.seed,
-            scorer_capacity=scoring.scorer_capacity,
+            **scoring.scoring_arguments(),  # --threshold is not one: AutoClean fits its own
         )
         params.update(changes)
         return AutoClean(**params)

@@ -165,6 +165,21 @@ class ScoringConfig(Config):
         )
         return {k: v for k, v in values if v is not None}
 
+    def scoring_arguments(self) -> dict[str, Any]:
+        """The cross-validated scoring's arguments, the same for every method that scores
+        (:class:`~demosift.clean.LowConfidenceCorrection`, ``AutoClean``).
+        """
+        return dict(
+            n_folds=self.n_folds,
+            group_by=self.group_by,
+            make_policy=self.policy,
+            train_kwargs=self.train_kwargs,
+            normalisation=self.normalisation,
+            holdout_test_fold=self.holdout_test_fold,
+            seed=self.seed,
+            scorer_capacity=self.scorer_capacity,
+        )
+
     def method(self, **changes: Any) -> Any:
         """A :class:`~demosift.clean.LowConfidenceCorrection` with these settings.
 
@@ -173,16 +188,7 @@ class ScoringConfig(Config):
         from demosift.clean.confidence import LowConfidenceCorrection
 
         params: dict[str, Any] = dict(
-            n_folds=self.n_folds,
-            threshold=self.threshold_rule,
-            treatment="none",
-            group_by=self.group_by,
-            make_policy=self.policy,
-            train_kwargs=self.train_kwargs,
-            normalisation=self.normalisation,
-            holdout_test_fold=self.holdout_test_fold,
-            seed=self.seed,
-            scorer_capacity=self.scorer_capacity,
+            self.scoring_arguments(), threshold=self.threshold_rule, treatment="none"
         )
         params.update(changes)
         return LowConfidenceCorrection(**params)
