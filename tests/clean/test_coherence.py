@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from demosift.clean.base import IssueReport
 from demosift.clean.coherence import (
@@ -347,3 +349,143 @@ def test_outlier_rule_without_outliers_does_not_speak_of_a_connected_graph():
     assert "no episode is an outlier" in why and "connected" not in why
     # the paper's rule keeps its wording
     assert "connected" in choose_candidate_set([[0, 1, 2]], np.zeros((3, 3)))[1]
+
+
+# ------------------------------------------------------------- the gamma-null set rule
+def test_gamma_null_keeps_planted_clean_sets_whole_where_the_majority_rule_splits_them():
+    whole, dropped = 0, 0
+    for seed in range(10):
+        demos, _ = _reaches_with_extra_motions(n_good=12, n_bad=0, seed=seed)
+        report = CoherenceFilter(statistic="phase", set_rule="gamma_null").score(demos)
+        whole += not report.is_issue.any()
+        dropped += int(report.is_issue.sum())
+        majority = CoherenceFilter(statistic="phase", set_rule="majority").score(demos)
+        assert majority.is_issue.sum() >= 3  # the median threshold rejects half of all pairs
+    # family-wise alpha 0.05 per set; the planted goods' spread is not exactly Gamma
+    assert whole >= 8 and dropped <= 2
+
+
+def test_gamma_null_rejects_a_single_planted_incoherent_demo():
+    exact = 0
+    for seed in range(10):
+        demos, bad = _reaches_with_extra_motions(n_good=9, n_bad=1, seed=seed)
+        report = CoherenceFilter(statistic="phase", set_rule="gamma_null").score(demos)
+        assert report.is_issue[bad].all()
+        exact += np.flatnonzero(report.is_issue).tolist() == bad.tolist()
+        group = report.info["groups"][0]
+        rule = group["gamma_null"]
+        assert rule["alpha"] == 0.05 and rule["p_cut"] == pytest.approx(0.05 / 10)
+        p = report.arrays["null_p_value"]
+        assert np.array_equal(report.is_issue, p < rule["p_cut"])
+        assert np.array_equal(report.is_issue, report.scores > rule["score_cut"])
+    assert exact >= 9
+    assert report.info["set_rule"] == "gamma_null" and report.info["null_alpha"] == 0.05
+
+
+def test_gamma_null_on_the_simulated_reach_grasp_pilot_seeds():
+    # pilot seed 1 (never a report seed), behaviour 2: the outlier rule (median + 3 MAD) keeps a
+    # bad demonstration, the gamma-null rule rejects all three and keeps the nine good ones;
+    # seed 0, behaviour 1, the nine good ones alone: the majority rule drops four, the outlier
+    # rule one, the gamma-null rule none (docs/results/remy2009/runs/pilot/set_rules_pilot.txt:
+    # it drops good ones from 7 of the 20 pilot clean sets too)
+    from demosift.experiments.remy2009 import paper_cbf_filter_params
+    from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
+
+    params = {**paper_cbf_filter_params(), "statistic": "phase"}
+    demos = simulate_reach_grasp_demos(9, 3, seed=1)
+    b2 = demos.select(np.flatnonzero(demos.meta_column("behaviour") == 2))
+    bad = b2.meta_column("label") == "bad"
+    outlier = CoherenceFilter(**params, set_rule="outlier").score(b2)
+    gamma = CoherenceFilter(**params, set_rule="gamma_null").score(b2)
+    assert (~outlier.is_issue & bad).sum() == 1
+    assert np.array_equal(gamma.is_issue, bad)
+    demos = simulate_reach_grasp_demos(9, 3, seed=0)
+    b1 = demos.meta_column("behaviour") == 1
+    clean = demos.select(np.flatnonzero(b1 & (demos.meta_column("label") == "good")))
+    dropped = {
+        rule: int(CoherenceFilter(**params, set_rule=rule).score(clean).is_issue.sum())
+        for rule in ("majority", "outlier", "gamma_null")
+    }
+    assert dropped == {"majority": 4, "outlier": 1, "gamma_null": 0}
+
+
+def test_gamma_null_sets_pure_function():
+    from demosift.clean.coherence import gamma_null_sets, null_p_values
+
+    rng = np.random.default_rng(0)
+    points = np.r_[rng.gamma(20.0, 0.05, size=15), [6.0]]  # one far from the rest
+    d = np.abs(points[:, None] - points[None, :]) + 1.0
+    np.fill_diagonal(d, 0.0)
+    sets, info = gamma_null_sets(d, 0.05)
+    assert sets == [list(range(15)), [15]]
+    assert info["null"]["n"] == 16 and info["p_cut"] == pytest.approx(0.05 / 16)
+    assert gamma_null_sets(d, 1e-300)[0] == [list(range(16))]
+    # fewer than four episodes: no null to fit, kept whole
+    assert (
+        gamma_null_sets(d[:3, :3])[0] == [[0, 1, 2]]
+        and gamma_null_sets(d[:3, :3])[1]["null"] is None
+    )
+    p, null = null_p_values([1.0, 2.0, np.nan])
+    assert null is None and np.isnan(p).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(4, 15),
+    seed=st.integers(0, 2**16),
+    scale=st.floats(0.01, 100.0),
+    alpha=st.floats(1e-4, 0.5),
+)
+def test_gamma_null_sets_properties(n, seed, scale, alpha):
+    from demosift.clean.coherence import gamma_null_sets, mean_dissimilarity
+
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((n, 3)) * rng.gamma(1.0, 1.0, size=(n, 1))
+    d = np.linalg.norm(x[:, None] - x[None, :], axis=2)
+    sets, info = gamma_null_sets(d, alpha)
+    assert sorted(i for s in sets for i in s) == list(range(n))  # a partition
+    assert all(len(s) == 1 for s in sets[1:])
+    # the null's median is the scores' median: every episode at or below it is kept
+    score = mean_dissimilarity(d)
+    assert set(np.flatnonzero(score <= np.median(score)).tolist()) <= set(sets[0])
+    assert gamma_null_sets(d * scale, alpha)[0] == sets  # no units
+    assert set(gamma_null_sets(d, alpha / 10)[0][0]) >= set(sets[0])  # stricter: no more out
+
+
+def test_every_rule_reports_the_episode_null_p_value():
+    demos, bad = _reaches_with_extra_motions(seed=3)
+    for rule in ("components", "majority", "outlier", "gamma_null"):
+        report = CoherenceFilter(statistic="phase", set_rule=rule).score(demos)
+        p = report.arrays["null_p_value"]
+        assert p.shape == (12,) and np.all((p >= 0) & (p <= 1))
+        assert p[bad].max() < np.delete(p, bad).min()
+    small, _ = _reaches_with_extra_motions(n_good=2, n_bad=1, seed=3)
+    report = CoherenceFilter(statistic="phase", set_rule="gamma_null").score(small)
+    assert not report.is_issue.any() and np.isnan(report.arrays["null_p_value"]).all()
+    assert "no episode is an outlier" in report.info["groups"][0]["why"]
+    with pytest.raises(ConfigError, match="null_alpha"):
+        CoherenceFilter(set_rule="gamma_null", null_alpha=1.5).score(demos)
+
+
+def test_cli_cbf_rule_gamma_null(tmp_path, capsys):
+    from demosift.cli import main
+    from demosift.data import load
+
+    def run(*args):
+        with pytest.raises(SystemExit) as exc:
+            main([str(a) for a in args])
+        return exc.value.code
+
+    demos, bad = _reaches_with_extra_motions(n_good=9, n_bad=1, seed=2)
+    path = demos.save(tmp_path / "reaches.npz")
+    out = tmp_path / "kept.npz"
+    args = ("clean", path, "-o", out, "--cbf", "--cbf-statistic", "phase")
+    assert run(*args, "--cbf-rule", "gamma_null") == 0
+    kept = load(out)
+    assert [m["label"] for m in kept.episode_meta] == ["good"] * 9
+    assert kept.provenance[-1]["params"]["set_rule"] == "gamma_null"
+    capsys.readouterr()
+    assert run("clean", "--help") == 0
+    assert "gamma_null" in capsys.readouterr().out
+    assert run(*args, "--cbf-rule", "gamma-null") == 2
+    assert "gamma_null" in capsys.readouterr().err

@@ -12,10 +12,16 @@ from demosift.experiments.remy2009 import (
     PAPER_TABLE3,
     SETS,
     Remy2009Config,
+    Remy2009Results,
     run_remy2009,
     wilson_interval,
 )
-from demosift.experiments.remy2009_report import write_remy2009_report
+from demosift.experiments.remy2009_report import table1_phase, write_remy2009_report
+
+
+def table1_phase_text(results: Remy2009Results) -> str:
+    header, rows = table1_phase(results)
+    return " | ".join(header + [cell for row in rows for cell in row])
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +73,7 @@ def test_tables_and_report(small_results, tmp_path):
         assert small_results.runs[0]["sets"][SETS[b][3]]["trajectories"] == sorted(kept)
         # the phase distance's rules likewise; the trained set is the configured rule's
         phase = cbf["phase"]
-        assert set(phase["rules"]) == {"components", "majority", "outlier"}
+        assert set(phase["rules"]) == {"components", "majority", "outlier", "gamma_null"}
         for rule, entry in phase["rules"].items():
             kept = set(entry["kept"])
             assert entry["type_i"] == sum(labels[t] == "good" and t not in kept for t in labels)
@@ -102,6 +108,14 @@ def test_tables_and_report(small_results, tmp_path):
     assert again.table3() == small_results.table3()
     assert again.score_ranking() == small_results.score_ranking()
     write_remy2009_report(again, out, overwrite=True)
+    # results written before a rule was added still load and report the rules they have
+    for run in data["runs"]:
+        for entry in run["cbf"].values():
+            del entry["phase"]["rules"]["gamma_null"]
+    older = Remy2009Results.from_dict(data)
+    assert set(older.table1()[1]["phase"]) == {"components", "majority", "outlier"}
+    assert "gamma null" not in table1_phase_text(older)
+    assert "gamma null" in table1_phase_text(small_results)
 
 
 def test_same_config_same_results():

@@ -12,9 +12,11 @@ reported and can be trained on separately (:meth:`CoherenceFilter.split`).
 Beside the paper's statistic and rule (kept unchanged, the defaults): ``statistic="phase"``
 compares the episodes point by point at a common phase (:mod:`demosift.stats.phase`), which sees
 *when* an episode does what it does (the 2-D KS statistic sees only the distribution of its
-frames, and its p-values assume independent frames); ``set_rule="majority"`` and
-``set_rule="outlier"`` (median + ``outlier_k`` scaled MADs on the mean dissimilarity) form the
-sets so that one close neighbour cannot carry an incoherent episode in.
+frames, and its p-values assume independent frames); ``set_rule="majority"``,
+``set_rule="outlier"`` (median + ``outlier_k`` scaled MADs on the mean dissimilarity) and
+``set_rule="gamma_null"`` (the mean dissimilarity's p-value under a Gamma null fitted to the
+group's own episodes, at a family-wise level) form the sets so that one close neighbour cannot
+carry an incoherent episode in.
 
 Steps, and where each is configured
 -----------------------------------
@@ -51,7 +53,11 @@ less coherent with the rest); ``is_issue``: not in its group's kept set. ``array
 ``ks_statistic`` and ``p_value`` (E x E; NaN across groups; with ``statistic="phase"``
 ``phase_distance`` instead, and ``scores`` in its units, not in [0, 1]), ``adjacency`` (E x E
 bool, the graph; not what forms the sets under ``set_rule="outlier"``), ``candidate_set`` (E
-int, a global set id; sets are numbered largest first within each group), ``degree`` (E int).
+int, a global set id; sets are numbered largest first within each group), ``degree`` (E int),
+and three episode-level scores other steps can use: ``robust_z`` (of ``scores`` within the
+group), ``coherent_share`` (share of the group coherent with the episode under the graph) and
+``null_p_value`` (:func:`null_p_values` of ``scores`` within the group: the chance that a
+coherent episode of this group is as far from the others; NaN in groups of fewer than 4).
 ``info``: the rule, the threshold per group, the candidate sets, the kept sets and why, the
 reducers' explained variance, the sensing features used.
 """
@@ -78,6 +84,9 @@ __all__ = [
     "choose_candidate_set",
     "coherence_graph",
     "downsample_images",
+    "gamma_null_sets",
+    "mean_dissimilarity",
+    "null_p_values",
     "outlier_sets",
     "quantize",
     "reduce_to_1d",
@@ -265,11 +274,13 @@ def coherence_graph(
     return (statistic <= value) & off, value
 
 
-SET_RULES = ("components", "majority", "outlier")
+SET_RULES = ("components", "majority", "outlier", "gamma_null")
 """How candidate sets are formed: the paper's union of sets (connected components of the graph),
 :func:`demosift.stats.graph.majority_sets` (each member coherent with a majority of its set, so
-one close neighbour cannot carry an episode in), or :func:`outlier_sets` (no graph: every
-episode whose mean dissimilarity to the others is a robust outlier is set apart)."""
+one close neighbour cannot carry an episode in), :func:`outlier_sets` (no graph: every
+episode whose mean dissimilarity to the others is a robust outlier is set apart) or
+:func:`gamma_null_sets` (no graph: every episode whose mean dissimilarity is improbable under a
+null fitted to the group's own episodes, at a family-wise level)."""
 
 STATISTICS = ("ks2d", "phase")
 """The pairwise dissimilarity of episodes: the paper's 2-D KS statistic of the (sensing, action)
@@ -286,9 +297,84 @@ def outlier_sets(statistic: np.ndarray, k: float = 3.0) -> list[list[int]]:
     n = statistic.shape[0]
     if n < 3:  # no robust spread from fewer than three episodes
         return [list(range(n))] if n else []
-    score = np.nansum(np.where(np.eye(n, dtype=bool), 0.0, statistic), axis=1) / (n - 1)
-    flagged = robust_z(score) > k
+    flagged = robust_z(mean_dissimilarity(statistic)) > k
     return [np.flatnonzero(~flagged).tolist()] + [[int(i)] for i in np.flatnonzero(flagged)]
+
+
+def mean_dissimilarity(statistic: np.ndarray) -> np.ndarray:
+    """Each episode's mean ``statistic`` to the other episodes (E,); the diagonal is ignored."""
+    n = statistic.shape[0]
+    if n < 2:
+        return np.zeros(n)
+    return np.nansum(np.where(np.eye(n, dtype=bool), 0.0, statistic), axis=1) / (n - 1)
+
+
+GAMMA_NULL_MIN_EPISODES = 4
+"""Fewest episodes a group needs for :func:`null_p_values` (the null is fitted to their lower
+half: its median and lower quartile)."""
+
+
+def null_p_values(scores: Any) -> tuple[np.ndarray, dict[str, float] | None]:
+    """How improbable each episode's score is among its group's episodes.
+
+    A Gamma distribution is fitted to the **lower half** of the scores (their median and lower
+    quartile, :func:`demosift.stats.null.fit_gamma_null`: the fit the frame-level null rules
+    use) and stands for coherent episodes; each score's p-value is its upper-tail probability
+    under that null. The lower half barely moves while fewer than half the episodes are
+    incoherent, so the null describes the coherent ones whatever the others do.
+
+    Parameters
+    ----------
+    scores
+        (E,) scores >= 0, higher = less coherent (e.g. :func:`mean_dissimilarity`).
+
+    Returns
+    -------
+    p_values
+        (E,) in [0, 1]; all NaN with fewer than :data:`GAMMA_NULL_MIN_EPISODES` finite scores.
+    null
+        The fitted ``shape``, ``scale``, ``median`` and ``n``, or None when not fitted.
+    """
+    from demosift.stats.null import fit_gamma_null, null_survival
+
+    s = np.asarray(scores, dtype=np.float64).reshape(-1)
+    if np.isfinite(s).sum() < GAMMA_NULL_MIN_EPISODES:
+        return np.full(s.shape, np.nan), None
+    null = fit_gamma_null(s)
+    return null_survival(null, s), null
+
+
+def gamma_null_sets(
+    statistic: np.ndarray, alpha: float = 0.05
+) -> tuple[list[list[int]], dict[str, Any]]:
+    """Set apart every episode whose mean dissimilarity is improbable among its group's episodes.
+
+    Each episode's score is its :func:`mean_dissimilarity`; :func:`null_p_values` gives its
+    p-value under a Gamma null fitted to the lower half of the scores, and an episode is set
+    apart when its p-value is below ``alpha / E`` (Bonferroni over the E episodes): a group of
+    coherent episodes that follows the null loses any of them with probability at most
+    ``alpha``. Groups of fewer than :data:`GAMMA_NULL_MIN_EPISODES` episodes are kept whole.
+
+    Returns
+    -------
+    sets
+        The first set holds every other episode; each one set apart is a set of its own.
+    info
+        ``null`` (the fitted Gamma, or None), ``alpha``, ``p_cut`` (= alpha / E) and
+        ``score_cut`` (the score above which an episode is set apart; None when not fitted).
+    """
+    from demosift.stats.null import null_quantile
+
+    n = statistic.shape[0]
+    p, null = null_p_values(mean_dissimilarity(statistic))
+    info: dict[str, Any] = {"null": null, "alpha": alpha, "p_cut": None, "score_cut": None}
+    if null is None:
+        return ([list(range(n))] if n else []), info
+    info["p_cut"] = alpha / n
+    info["score_cut"] = null_quantile(null, alpha / n)
+    flagged = p < alpha / n
+    sets = [np.flatnonzero(~flagged).tolist()] + [[int(i)] for i in np.flatnonzero(flagged)]
+    return sets, info
 
 
 def candidate_sets(
@@ -296,13 +382,15 @@ def candidate_sets(
     rule: str = "components",
     statistic: np.ndarray | None = None,
     outlier_k: float = 3.0,
+    null_alpha: float = 0.05,
 ) -> list[list[int]]:
     """The candidate sets (largest first, each sorted) by ``rule``.
 
     ``"components"``: connected components of the graph (the paper); ``"majority"``: every
     member coherent with a majority of its set (ties broken by the mean ``statistic`` to the
-    set); ``"outlier"``: :func:`outlier_sets` of ``statistic`` with ``k = outlier_k`` (the
-    graph is not used).
+    set); ``"outlier"``: :func:`outlier_sets` of ``statistic`` with ``k = outlier_k``;
+    ``"gamma_null"``: :func:`gamma_null_sets` of ``statistic`` at family-wise ``null_alpha``
+    (neither uses the graph).
     """
     if rule == "components":
         return components_from_adjacency(adjacency)
@@ -312,6 +400,10 @@ def candidate_sets(
         if statistic is None:
             raise ConfigError("set_rule='outlier' needs the pairwise statistic")
         return outlier_sets(statistic, outlier_k)
+    if rule == "gamma_null":
+        if statistic is None:
+            raise ConfigError("set_rule='gamma_null' needs the pairwise statistic")
+        return gamma_null_sets(statistic, null_alpha)[0]
     raise ConfigError(
         f"unknown set rule {rule!r}; use one of {SET_RULES}." + did_you_mean(str(rule), SET_RULES)
     )
@@ -344,7 +436,7 @@ def choose_candidate_set(
     under ``"outlier"`` speaks of outliers, not of a connected graph).
     """
     n = statistic.shape[0]
-    if rule == "outlier" and len(sets) == 1:
+    if rule in ("outlier", "gamma_null") and len(sets) == 1:
         return 0, f"the only candidate set ({len(sets[0])} episodes): no episode is an outlier"
 
     def coherence(s):
@@ -462,7 +554,11 @@ class CoherenceFilter(CleaningMethod):
         "sets replaced by their union") or ``"majority"`` (every member coherent with a majority
         of its set; see :func:`demosift.stats.graph.majority_sets`) or ``"outlier"`` (no
         graph: the episodes whose mean dissimilarity to the others exceeds the median by more
-        than ``outlier_k`` scaled MADs are set apart, :func:`outlier_sets`).
+        than ``outlier_k`` scaled MADs are set apart, :func:`outlier_sets`) or
+        ``"gamma_null"`` (no graph: an episode is set apart when its mean dissimilarity's
+        p-value under a Gamma fitted to the lower half of its group's mean dissimilarities is
+        below ``null_alpha / E``, :func:`gamma_null_sets`; a group of coherent episodes loses
+        any of them with probability about ``null_alpha``).
     group_by
         Episode-metadata key: run the filter separately within each group (e.g. per behaviour or
         per task) and keep the largest set of each. None = one group.
@@ -505,6 +601,9 @@ class CoherenceFilter(CleaningMethod):
     outlier_k
         Robust z above which ``set_rule="outlier"`` sets an episode apart (3, fixed a priori,
         not tuned on any result).
+    null_alpha
+        Family-wise level of ``set_rule="gamma_null"`` (0.05, fixed a priori: the chance that
+        a group of coherent episodes loses any of them under the null).
 
     References
     ----------
@@ -523,6 +622,7 @@ class CoherenceFilter(CleaningMethod):
         "n_phase_points": [Interval(int, 2, None)],
         "set_rule": [Options(*SET_RULES)],
         "outlier_k": [Interval(float, 0, None)],
+        "null_alpha": [Interval(float, 0, 1, closed="neither")],
         "group_by": [str, None],
         "mode": [Options("drop", "mark")],
         "filter_key": [str],
@@ -544,7 +644,7 @@ class CoherenceFilter(CleaningMethod):
         levels: tuple[int, int] | None = None,
         threshold: Literal["median", "alpha"] | float = "median",
         alpha: float = 0.05,
-        set_rule: Literal["components", "majority", "outlier"] = "components",
+        set_rule: Literal["components", "majority", "outlier", "gamma_null"] = "components",
         group_by: str | None = None,
         mode: Literal["drop", "mark"] = "drop",
         filter_key: str = "coherent",
@@ -556,6 +656,7 @@ class CoherenceFilter(CleaningMethod):
         statistic: Literal["ks2d", "phase"] = "ks2d",
         n_phase_points: int = 50,
         outlier_k: float = 3.0,
+        null_alpha: float = 0.05,
     ) -> None:
         self.sensing = sensing
         self.sensing_columns = sensing_columns
@@ -579,6 +680,7 @@ class CoherenceFilter(CleaningMethod):
         self.statistic = statistic
         self.n_phase_points = n_phase_points
         self.outlier_k = outlier_k
+        self.null_alpha = null_alpha
 
     # ---------------------------------------------------------------- features
     def _check_params(self) -> None:  # the rest is declared in _parameter_constraints
@@ -761,12 +863,18 @@ class CoherenceFilter(CleaningMethod):
         scores = np.zeros(n)
         z = np.zeros(n)
         share = np.zeros(n)
+        null_p = np.full(n, np.nan)
         found = GroupSets(n)
         for value, members in groups.items():
             sub = demos if self.group_by is None else demos.select(members)
             d, p, feat_info = self.pairwise(sub, backend)
             adj, thr = coherence_graph(d, p, self.threshold, self.alpha)
-            sets = candidate_sets(adj, self.set_rule, d, self.outlier_k)
+            extra: dict[str, Any] = {}
+            if self.set_rule == "gamma_null":
+                sets, extra = gamma_null_sets(d, self.null_alpha)
+                extra = {"gamma_null": extra}
+            else:
+                sets = candidate_sets(adj, self.set_rule, d, self.outlier_k)
             best, why = choose_candidate_set(sets, d, self.set_rule)
             ix = np.ix_(members, members)
             stat[ix], adjacency[ix] = d, adj
@@ -776,7 +884,8 @@ class CoherenceFilter(CleaningMethod):
             scores[members] = d.sum(axis=1) / max(m - 1, 1)
             z[members] = robust_z(scores[members])
             share[members] = adj.sum(axis=1) / max(m - 1, 1)
-            found.add(value, members, sets, best, why, thr, int(adj.sum() // 2), feat_info)
+            null_p[members] = null_p_values(scores[members])[0]
+            found.add(value, members, sets, best, why, thr, int(adj.sum() // 2), feat_info, **extra)
         phase = self.statistic == "phase"
         what = "distance at a common phase" if phase else "2-D KS D"
         info = self.report_info(
@@ -786,6 +895,7 @@ class CoherenceFilter(CleaningMethod):
             statistic=self.statistic,
             n_phase_points=self.n_phase_points if phase else None,
             outlier_k=self.outlier_k if self.set_rule == "outlier" else None,
+            null_alpha=self.null_alpha if self.set_rule == "gamma_null" else None,
         )
         set_id, kept = found.set_id, found.kept
         matrices = {"phase_distance": stat} if phase else {"ks_statistic": stat, "p_value": pval}
@@ -802,6 +912,7 @@ class CoherenceFilter(CleaningMethod):
                 "degree": adjacency.sum(axis=1).astype(np.int64),
                 "robust_z": z,
                 "coherent_share": share,
+                "null_p_value": null_p,
             },
             summary=found.summary(),
         )

@@ -400,7 +400,12 @@ class TargetedJitterConfig(Config):
         return TargetedJitterCorrection(**params)
 
 
-CBF_RULES = {"median": "components", "majority": "majority", "outlier": "outlier"}
+CBF_RULES = {
+    "median": "components",
+    "majority": "majority",
+    "outlier": "outlier",
+    "gamma_null": "gamma_null",
+}
 """``--cbf-rule`` -> :class:`~demosift.clean.CoherenceFilter` ``set_rule``."""
 
 
@@ -421,7 +426,11 @@ class CoherenceConfig(Config):
             help="median: the paper's rule (pairs at or below the median D are coherent; "
             "sets are joined through any shared episode); majority: each episode must be "
             "coherent with a majority of its set; outlier: no graph, an episode is dropped "
-            "when its mean dissimilarity to the others exceeds the median by 3 scaled MADs.",
+            "when its mean dissimilarity to the others exceeds the median by 3 scaled MADs; "
+            "gamma_null: no graph, an episode is dropped when its mean dissimilarity is "
+            "improbable (p < 0.05 / episodes) under a Gamma fitted to the lower half of the "
+            "episodes' mean dissimilarities (keeps clean data whole more often; "
+            "docs/results/remy2009).",
         ),
     )
     statistic: str = field(

@@ -105,9 +105,10 @@ PAPER_EQUIVALENT = {
     "CBF1-P": "A",
     "E-P": "E",
 }
-PHASE_RULES = ("components", "majority", "outlier")
+PHASE_RULES = ("components", "majority", "outlier", "gamma_null")
 """The set rules Table I reports for the phase distance (the paper's, the majority, the robust
-outlier rule at k = 3)."""
+outlier rule at k = 3, the Gamma null at family-wise 0.05). Results written before a rule was
+added lack it; :meth:`Remy2009Results.table1` reports the rules every run has."""
 
 
 def paper_cbf_filter_params() -> dict[str, Any]:
@@ -293,6 +294,7 @@ class Remy2009Results:
                         [c["phase"]["rules"][rule]["type_ii"] for c in cbf],
                     )
                     for rule in PHASE_RULES
+                    if all(rule in c["phase"]["rules"] for c in cbf)
                 }
             out[b] = row
         return out

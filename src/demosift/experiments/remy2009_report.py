@@ -94,8 +94,10 @@ PHASE_TEXT = (
     "demonstration's camera features and actions resampled to 50 instants of its own duration, "
     "the root mean square difference at a common phase) in place of the 2-D KS statistic, under "
     "the paper's rule (pairs at or below the median distance, sets = connected components), the "
-    "majority rule, and the robust outlier rule (mean distance above the median by more than 3 "
-    "scaled MADs). The rule trained on (`CBF1-P`, `E-P`) is marked; it was chosen on the pilot "
+    "majority rule, the robust outlier rule (mean distance above the median by more than 3 "
+    "scaled MADs) and, in runs that have it, the Gamma-null rule (mean distance improbable, "
+    "p < 0.05 / 12, under a Gamma fitted to the lower half of the mean distances). The rule "
+    "trained on (`CBF1-P`, `E-P`) is marked; it was chosen on the pilot "
     "seeds 0-9 before these seeds were run."
 )
 
@@ -116,7 +118,8 @@ def table1_phase(results: Remy2009Results) -> Table | None:
         "seeds with Type I 0 and Type II <= 1",
     ]
     names = {"components": "paper's (median, components)", "majority": "majority",
-             "outlier": "outlier (median + 3 MAD)"}  # fmt: skip
+             "outlier": "outlier (median + 3 MAD)",
+             "gamma_null": "gamma null (p < 0.05 / E)"}  # fmt: skip
     rows = []
     for b in (1, 2):
         for rule, m in t[b]["phase"].items():

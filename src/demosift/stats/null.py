@@ -75,3 +75,15 @@ def null_quantile(null: dict[str, float], p: float) -> float:
     if null["scale"] <= 0:
         return 0.0
     return float(stats.gamma.isf(p, null["shape"], scale=null["scale"]))
+
+
+def null_survival(null: dict[str, float], scores: Any) -> np.ndarray:
+    """Each score's upper-tail probability under a fitted null (the chance a correct item
+    scores at least this high); NaN stays NaN, and a degenerate null gives 1 at 0, else 0.
+    """
+    from scipy import stats
+
+    s = np.asarray(scores, dtype=np.float64)
+    if null["scale"] <= 0:
+        return np.where(np.isnan(s), np.nan, np.where(s <= 0, 1.0, 0.0))
+    return stats.gamma.sf(s, null["shape"], scale=null["scale"])
