@@ -15,8 +15,9 @@ Every rule's constant was fixed before this script was first run, none tuned on 
 ``alpha = 0.05`` is the family-wise chance that a clean set of E demonstrations loses any of
 them under the rule's stated null; ``k = 3`` is the existing outlier rule's. The rules:
 
-- ``majority``, ``outlier``: the library's (median graph + majority; median + 3 MAD of the mean
-  distance), for reference.
+- ``components``, ``majority``, ``outlier``: the library's (the paper's median graph and its
+  connected components; the same graph + majority; median + 3 MAD of the mean distance), for
+  reference (``components`` added to the table after the choice, for the report).
 - ``esd``: Rosner's (1983) generalized ESD test, one-sided, on the mean distance to the others
   (null: the scores are normal; up to (E - 1) // 2 outliers, at family-wise alpha).
 - ``esd_rescore``: the same, but after each removal every remaining demonstration's score is its
@@ -113,7 +114,7 @@ def rule_kept(name: str, d: np.ndarray) -> np.ndarray:
     e = len(d)
     kept = np.ones(e, bool)
     score = mean_distance(d, np.arange(e))
-    if name in ("majority", "outlier"):
+    if name in ("components", "majority", "outlier"):
         adj, _ = coherence_graph(d, None, "median")
         sets = candidate_sets(adj, name, d, K)
         best, _ = choose_candidate_set(sets, d, name)
@@ -183,6 +184,7 @@ def rule_kept(name: str, d: np.ndarray) -> np.ndarray:
 
 
 RULES = (
+    "components",
     "majority",
     "outlier",
     "esd",
