@@ -45,7 +45,7 @@ both behaviours on the phase distance (majority, outlier, gamma_null), gamma_nul
 bad demonstrations (Type II 0.0 / 0.1, exact splits 10 and 9; outlier 0.1 / 0.4, 9 and 6) and
 drops 0.4 / 0.4 of 9 from clean sets (outlier 0.4 / 0.0, majority 3.3 / 2.7). Type II was weighed
 above the clean-set drops because one bad demonstration left in a set of nine cost this learner
-27-71 points of grasp success and one good one dropped 4 (``runs/outlier_sets_table3.py``).
+27-71 points of grasp success and one good one dropped 3.5 (``runs/outlier_sets_table3.py``).
 """
 
 from __future__ import annotations
