@@ -459,6 +459,11 @@ def test_every_rule_reports_the_episode_null_p_value():
         p = report.arrays["null_p_value"]
         assert p.shape == (12,) and np.all((p >= 0) & (p <= 1))
         assert p[bad].max() < np.delete(p, bad).min()
+    # other steps read it through the issue contract: a column keyed on the episode ids
+    table = report.to_table()
+    assert table.column_names[:3] == ["episode_id", "score", "is_issue"]
+    assert np.array_equal(table["episode_id"].to_numpy(), demos.episode_ids)
+    assert np.allclose(table["null_p_value"].to_numpy(), p)
     small, _ = _reaches_with_extra_motions(n_good=2, n_bad=1, seed=3)
     report = CoherenceFilter(statistic="phase", set_rule="gamma_null").score(small)
     assert not report.is_issue.any() and np.isnan(report.arrays["null_p_value"]).all()
