@@ -103,6 +103,7 @@ class ScoringConfig(Config):
             help="Image policies: DrQ random-shift augmentation of up to this many pixels "
             "(default: the image side / 16, 4 at 64 x 64, measured to cut conv overfitting; "
             "0: none).",
+            needs=("--policy=auto|--policy=conv",),
         ),
     )
     holdout_test_fold: bool = field(
@@ -122,8 +123,9 @@ class ScoringConfig(Config):
             help="The fold models' network: default (MLP 64x64, 500 steps) or auto (per "
             "group, the smallest network of a fixed ladder, 64x64/500, 128x128/1000, "
             "256x256/2000, whose held-out loss on two folds is within one standard error of "
-            "the lowest; state MLP only; the ladder sets the steps, --lr and --batch-size "
-            "still apply).",
+            "the lowest; state MLP only; the ladder sets the steps, so --iterations is refused, "
+            "--lr and --batch-size still apply; --auto chooses in its first round and keeps "
+            "that network).",
         ),
     )
 
@@ -163,6 +165,21 @@ class ScoringConfig(Config):
         )
         return {k: v for k, v in values if v is not None}
 
+    def scoring_arguments(self) -> dict[str, Any]:
+        """The cross-validated scoring's arguments, the same for every method that scores
+        (:class:`~demosift.clean.LowConfidenceCorrection`, ``AutoClean``).
+        """
+        return dict(
+            n_folds=self.n_folds,
+            group_by=self.group_by,
+            make_policy=self.policy,
+            train_kwargs=self.train_kwargs,
+            normalisation=self.normalisation,
+            holdout_test_fold=self.holdout_test_fold,
+            seed=self.seed,
+            scorer_capacity=self.scorer_capacity,
+        )
+
     def method(self, **changes: Any) -> Any:
         """A :class:`~demosift.clean.LowConfidenceCorrection` with these settings.
 
@@ -171,16 +188,7 @@ class ScoringConfig(Config):
         from demosift.clean.confidence import LowConfidenceCorrection
 
         params: dict[str, Any] = dict(
-            n_folds=self.n_folds,
-            threshold=self.threshold_rule,
-            treatment="none",
-            group_by=self.group_by,
-            make_policy=self.policy,
-            train_kwargs=self.train_kwargs,
-            normalisation=self.normalisation,
-            holdout_test_fold=self.holdout_test_fold,
-            seed=self.seed,
-            scorer_capacity=self.scorer_capacity,
+            self.scoring_arguments(), threshold=self.threshold_rule, treatment="none"
         )
         params.update(changes)
         return LowConfidenceCorrection(**params)
@@ -360,6 +368,7 @@ class TargetedJitterConfig(Config):
             "--reaction-delay",
             help="With --jitter-detector lead: the operators' reaction delay in seconds "
             "(default 0.3).",
+            needs=("--jitter-detector=lead",),
         ),
     )
     check_alpha: float = field(
@@ -454,11 +463,27 @@ class CoherenceConfig(Config):
     n_neighbors: int = field(
         default=10,
         metadata=option(
-            "--cbf-neighbors", help="With --cbf-graph knn: episodes tested per episode."
+            "--cbf-neighbors",
+            help="With --cbf-graph knn: episodes tested per episode.",
+            needs=("--cbf-graph=knn",),
+        ),
+    )
+    sensing: tuple[str, ...] = field(
+        default=("state",),
+        metadata=option(
+            "--cbf-key",
+            help="With --cbf: the observation(s) compared beside the actions (repeatable; "
+            "default state; an image key is reduced to its principal components, so "
+            "image-only data: --cbf-key image).",
+            type=list[str],
         ),
     )
 
     def __post_init__(self) -> None:
+        sensing = (self.sensing,) if isinstance(self.sensing, str) else tuple(self.sensing)
+        object.__setattr__(self, "sensing", sensing)
+        if not sensing:
+            raise ConfigError("--cbf-key needs at least one observation key")
         _choose("--cbf-graph", self.graph, ("all", "knn"))
         _choose("--cbf-rule", self.rule, tuple(CBF_RULES))
         from demosift.clean.coherence import STATISTICS
@@ -477,6 +502,7 @@ class CoherenceConfig(Config):
         from demosift.clean.coherence import CoherenceFilter
 
         params: dict[str, Any] = dict(
+            sensing=self.sensing[0] if len(self.sensing) == 1 else list(self.sensing),
             mode="mark" if self.mark else "drop",
             set_rule=CBF_RULES[self.rule],
             statistic=self.statistic,
@@ -486,3 +512,14 @@ class CoherenceConfig(Config):
         )
         params.update(changes)
         return CoherenceFilter(**params)
+
+    def check_keys(self, demos: Any) -> None:
+        """Fail, naming ``--cbf-key`` and the dataset's observations, when a key is not one."""
+        available = sorted(demos.observations)
+        for key in self.sensing:
+            if key not in demos.observations:
+                where = "" if demos.source is None else f" of {demos.source}"
+                raise ConfigError(
+                    f"--cbf-key {key}: no such observation{where}; available: "
+                    f"{', '.join(available) or 'none'}." + did_you_mean(key, available)
+                )

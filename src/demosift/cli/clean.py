@@ -71,16 +71,21 @@ def _print_lcc_summary(report: Any) -> None:
     for group, count in s.get("flagged_per_group", {}).items():
         if group != "None":
             table.add_row(f"  flagged, {report.info.get('group_by')} {group}", str(count))
-    capacity = report.info.get("scorer_capacity", {})
-    if capacity.get("mode") == "auto":  # --scorer-capacity auto: say which network scored
-        chosen = capacity.get("groups", {}).items()
-        table.add_row(
-            "scoring network",
-            ", ".join(f"{g} {c['chosen_name']}" for g, c in chosen) or capacity.get("reason", ""),
-        )
+    capacity = _scoring_network(report)
+    if capacity:
+        table.add_row("scoring network", capacity)
     if "treatment" in s:
         table.add_row("treatment", plain_text(s["treatment"]))
     console.print(table)
+
+
+def _scoring_network(report: Any) -> str:
+    """Which network scored each group under ``--scorer-capacity auto`` ("" otherwise)."""
+    capacity = report.info.get("scorer_capacity", {})
+    if capacity.get("mode") != "auto":
+        return ""
+    chosen = capacity.get("groups", {}).items()
+    return ", ".join(f"{g} {c['chosen_name']}" for g, c in chosen) or capacity.get("reason", "")
 
 
 def plain_text(value: Any) -> str:
@@ -145,7 +150,11 @@ def _print_targeted_summary(report: Any) -> None:
             f"{detector}: {info.get('score', '')} (flags: {info.get('flag_rule', 'null')} rule)",
         )
     remnant = info.get("null", {}).get("remnant")
-    if remnant is not None and not remnant["remnant"]:
+    if remnant is not None and remnant.get("evidence") == "none":
+        table.add_row(
+            "jitter component", "no evidence: the controls (nearly) never change; nothing flagged"
+        )
+    elif remnant is not None and not remnant["remnant"]:
         table.add_row(
             "jitter component",
             f"none: the controls are smooth between their switches (roughness "
@@ -225,10 +234,20 @@ def _print_and_plot(reports: list[Any], plots: Path | None, *, marked: bool = Fa
             _print_cbf_summary(report, marked)
         else:
             SUMMARIES[report.method](report)
-        if plots is not None and report.method in FIGURE_NAMES:
-            from demosift.plots import plot_report
+    _plot(reports, plots)
 
+
+def _plot(reports: list[Any], plots: Path | None) -> None:
+    """Each method's figure under ``plots`` (the first report of a method: ``--auto``'s round 1)."""
+    if plots is None:
+        return
+    from demosift.plots import plot_report
+
+    drawn: set[str] = set()
+    for report in reports:
+        if report.method in FIGURE_NAMES and report.method not in drawn:
             plot_report(report, plots / FIGURE_NAMES[report.method])
+            drawn.add(report.method)
 
 
 # ------------------------------------------------------------------------------ score
@@ -238,7 +257,6 @@ def score(
     output: Path = typer.Option(..., "-o", "--output", help="Scores file to write (.h5)."),
     plots: Path | None = plots_option("fig4_cv_error.png"),
     overwrite: bool = overwrite_option(),
-    control_hz: float | None = control_hz_option(),
     *,
     scoring: ScoringConfig,
     execution: ExecutionConfig,
@@ -248,7 +266,7 @@ def score(
     from demosift.data.io import load
 
     check_output(data, output, overwrite)
-    demos = with_control_hz(load(data), control_hz)
+    demos = load(data)  # no --control-hz: scoring never reads the control rate
     run = execution.method_arguments()  # its backend closes at the end (a Ray it started)
     with run["backend"], progress_bar("training fold policies") as progress:
         report = scoring.method(progress=progress, **run).score(demos)
@@ -258,7 +276,35 @@ def score(
 
 
 # ------------------------------------------------------------------------------ clean
+#: When ``clean``'s options act (:func:`demosift.cli.options.check_needed`): a configuration's
+#: options need its method, a flag's entry replaces its configuration's. Typing an option whose
+#: method does not run is an error naming what it needs, never silently ignored.
+CLEAN_NEEDS = {
+    "scoring": ("--lcc|--auto", "!--scores"),  # --scores: no training, the file's scores
+    "treatment": ("--lcc|--auto",),
+    "jitter": ("--jitter",),
+    "targeted": ("--jitter-targeted",),
+    "coherence": ("--cbf",),
+    "idle": ("--trim-idle",),
+    "autoclean": ("--auto",),
+    "execution": ("--lcc|--auto|--cbf", "!--scores|--cbf"),
+    "--threshold": ("--lcc",),  # --auto fits its own thresholds; --scores are thresholded again
+    "--treatment": ("--lcc",),  # --auto's treatment is --fallback
+    # who corrects: the expert treatment's expert, select's reviewer, or --auto's --budget's
+    "--corrections": ("--lcc|--auto", "--treatment=expert|--treatment=select|--auto"),
+    "--oracle": ("--lcc|--auto", "--treatment=expert|--auto"),
+    "--device": ("--lcc|--auto", "!--scores"),
+    "--exclude": ("--jitter|--jitter-targeted",),
+    "--jitter-first": ("--jitter|--jitter-targeted", "--lcc"),
+    "--scores": ("--lcc",),
+    "--save-scores": ("--lcc|--auto",),
+    "--plots": ("--lcc|--jitter|--cbf|--auto",),
+    "--control-hz": ("--jitter|--jitter-targeted",),  # the only methods that read the rate
+}
+
+
 @with_configs(
+    CLEAN_NEEDS,
     scoring=ScoringConfig,
     treatment=TreatmentConfig,
     jitter=JitterConfig,
@@ -310,7 +356,9 @@ def clean(
     save_scores: Path | None = typer.Option(
         None, "--save-scores", help="Also write the LCC scores file here."
     ),
-    plots: Path | None = plots_option("each method's figure (fig4/fig5/cbf PNGs)"),
+    plots: Path | None = plots_option(
+        "each method's figure (fig4/fig5/cbf PNGs: --lcc or --auto's round 1, --jitter, --cbf)"
+    ),
     overwrite: bool = overwrite_option(),
     trim_idle: bool = typer.Option(
         False,
@@ -364,21 +412,19 @@ def clean(
         result.demos.save(output, overwrite=overwrite)
         if save_scores is not None:
             next(r for r in result.reports if r.method == "auto").save(save_scores)
+        scored = next((r for r in result.reports if r.method == "low_confidence"), None)
         for report in result.reports:
             if report.method == "auto":
-                _print_auto_summary(report)
+                _print_auto_summary(report, scored)
             elif report.method in SUMMARIES:
                 SUMMARIES[report.method](report)
+        _plot(result.reports, plots)
         console.print(
             f"wrote {output} ({result.demos.n_episodes} episodes, {result.demos.n_frames} frames)"
         )
         for path in write_keep_list(demos, result.demos, output, data):
             console.print(f"wrote {path}")
         return
-    if autoclean.budget is not None:
-        raise ConfigError(
-            "--budget belongs to --auto: demosift clean DATA -o OUT --auto --budget 0.1"
-        )
     if not (jitter_correct or jitter_targeted or lcc or cbf or trim_idle):
         raise ConfigError(
             "nothing to do: pass --auto (recommended), --jitter, --jitter-targeted, --lcc, "
@@ -386,12 +432,12 @@ def clean(
         )
     if jitter_correct and jitter_targeted:
         raise ConfigError("choose one of --jitter (the paper's filter) and --jitter-targeted")
-    if coherence.mark and not cbf:
-        raise ConfigError("--cbf-mark needs --cbf")
     check_output(data, output, overwrite)
     if lcc:
         treatment.check()
     demos = with_control_hz(load(data), control_hz)
+    if cbf:
+        coherence.check_keys(demos)
     saved = None if scores is None or not lcc else IssueReport.load(scores)
     run = execution.method_arguments()  # one backend for every step, closed at the end
     bar = progress_bar("training fold policies", enabled=lcc and saved is None)
@@ -469,8 +515,10 @@ def _scores_of_input(report: Any, seen: Any, demos: Any) -> Any:
     return full
 
 
-def _print_auto_summary(report: Any) -> None:
-    """What ``clean --auto`` scored, flagged, asked and did, round by round."""
+def _print_auto_summary(report: Any, scored: Any = None) -> None:
+    """What ``clean --auto`` scored, flagged, asked and did, round by round (``scored``: round
+    1's scores report, which says which network scored under ``--scorer-capacity auto``).
+    """
     from rich.table import Table
 
     from demosift.cli import console
@@ -500,6 +548,9 @@ def _print_auto_summary(report: Any) -> None:
     ):
         if s.get(key):
             table.add_row(f"  {name}", str(s[key]))
+    network = "" if scored is None else _scoring_network(scored)
+    if network:
+        table.add_row("scoring network", f"{network} (chosen in round 1, kept by later rounds)")
     table.add_row("rounds", f"{s['rounds']} ({info.get('stop_reason')})")
     for r in info.get("rounds", []):
         table.add_row(
