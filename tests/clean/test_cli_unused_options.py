@@ -46,6 +46,8 @@ def path(tmp_path):
         # a scores file is treated again, not retrained: the training options do nothing
         (["--lcc", "--scores", "s.h5", "--folds", "5"], ["has no effect with --scores"]),
         (["--lcc", "--scores", "s.h5", "--device", "cpu"], ["has no effect with --scores"]),
+        # what would make it act is named first, what stops it after
+        (["--lcc", "--scores", "s.h5", "--backend", "ray"], ["needs --cbf or no --scores"]),
     ],
 )
 def test_an_option_of_a_method_not_run_is_one_error_line(

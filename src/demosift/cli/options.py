@@ -172,7 +172,8 @@ def check_needed(
             return _either([words(a) for a in sorted(c.split("|"), key=lambda a: a[0] == "!")])
 
         if all(len(u) == 1 for u in unmet):  # one clause each: any of their alternatives
-            needed = _either([words(a) for a in dict.fromkeys(alternatives)])
+            positives_first = sorted(dict.fromkeys(alternatives), key=lambda a: a[0] == "!")
+            needed = _either([words(a) for a in positives_first])
         else:
             needed = _either([", and ".join(clause(c) for c in u) for u in unmet])
         raise ConfigError(f"{flag} needs {needed} (it has no effect otherwise; or drop {flag})")
