@@ -10,7 +10,8 @@
    exceeds it with probability ``seed_p`` = 1%) and the growth threshold ``low``
    (``grow_p`` = 20%) (:func:`demosift.clean.segments.null_thresholds`).
 3. **Episodes** whose median frame score exceeds ``high`` are dropped whole
-   (:mod:`demosift.clean.episodes`).
+   (:mod:`demosift.clean.episodes`); in round 1, optionally also those whose states are novel
+   (``novel_episodes``) or that are incoherent with their group (``coherent_episodes``).
 4. **Segments**: seeded above ``high``, grown over the neighbours while above ``low``, at most
    ``max_grow`` frames beyond a seed (:func:`demosift.clean.segments.hysteresis_segments`).
 5. **Expert queue** (when an expert is given), segments in order of their mean score. By
@@ -126,6 +127,12 @@ class AutoClean(CleaningMethod):
         (:func:`demosift.clean.episodes.novel_episodes` on the ``state`` observation, compared
         across ``group_by`` groups): demonstrations of the wrong goal, which the policy error
         can miss. Default False (measured on planted bad episodes, not yet on rollouts).
+    coherent_episodes
+        Also drop, in round 1, the episodes incoherent with the rest of their ``group_by``
+        group (:func:`demosift.clean.episodes.incoherent_episodes`: the phase distance of the
+        ``state`` observation and actions, a Gamma null over the group's episodes at a
+        family-wise 5%): a demonstration that does something else throughout. Nothing is
+        trained. Default False (docs/results/episode-rules: detection measured, no rollouts).
     extend
         Let the expert's disagreement at a segment's edge grow the segment (default True).
     expert_answers
@@ -176,6 +183,7 @@ class AutoClean(CleaningMethod):
         max_grow: int | None = DEFAULT_MAX_GROW,
         drop_episodes: bool = True,
         novel_episodes: bool = False,
+        coherent_episodes: bool = False,
         extend: bool = True,
         expert_answers: str = "edges",
         queue_order: str = "score",
@@ -207,6 +215,7 @@ class AutoClean(CleaningMethod):
         self.max_grow = max_grow
         self.drop_episodes = drop_episodes
         self.novel_episodes = novel_episodes
+        self.coherent_episodes = coherent_episodes
         self.extend = extend
         self.expert_answers = expert_answers
         self.queue_order = queue_order
@@ -371,11 +380,19 @@ class AutoClean(CleaningMethod):
             exclude = answered[rows_in]
             # episodes wrong throughout
             drop_ep = np.zeros(current.n_episodes, dtype=bool)
+            dropped_by: dict[str, list[int]] = {}  # rule -> stable ids of the episodes it drops
             if self.drop_episodes:
                 ep_score = episode_scores(np.where(exclude, np.nan, scores), current.episode_ends)
                 drop_ep = bad_episodes(ep_score, high)
+                dropped_by["median_error"] = current.episode_ids[drop_ep].tolist()
             if self.novel_episodes and r == 0:
-                drop_ep |= self._novel(current)
+                novel = self._novel(current)
+                dropped_by["novel"] = current.episode_ids[novel].tolist()
+                drop_ep |= novel
+            if self.coherent_episodes and r == 0:
+                incoherent = self._incoherent(current, scores)
+                dropped_by["incoherent"] = current.episode_ids[incoherent].tolist()
+                drop_ep |= incoherent
             in_dropped = drop_ep[current.episode_index]
             segments, segment = hysteresis_segments(
                 scores, current.episode_ends, high, low, max_grow=self.max_grow,
@@ -390,6 +407,7 @@ class AutoClean(CleaningMethod):
                 "segments": int(len(segments)),
                 "frames_in_segments": int((segment >= 0).sum()),
                 "episodes_dropped": int(drop_ep.sum()),
+                "episodes_dropped_by": dropped_by,
                 "frames_flagged": int(flagged.sum()),
                 "frames_newly_flagged": int(new.sum()),
                 "mean_score": float(np.nanmean(scores)),
@@ -675,6 +693,27 @@ class AutoClean(CleaningMethod):
         novelty = state_novelty(demos.observations["state"], demos.episode_ends, groups)
         return novel_episodes(novelty, demos.episode_ends)
 
+    def _incoherent(self, demos: Demonstrations, scores: np.ndarray) -> np.ndarray:
+        """Episodes of ``demos`` incoherent with their group (see ``coherent_episodes``).
+
+        Every episode takes part in the comparison; only scored ones (with a finite frame
+        score: not the held-out test fold) can be dropped.
+        """
+        from demosift.clean.episodes import incoherent_episodes
+
+        if "state" not in demos.observations:
+            raise ConfigError(
+                "coherent_episodes needs a 'state' observation; this dataset has "
+                f"{sorted(demos.observations)}"
+            )
+        group_by = None
+        if self.group_by and all(self.group_by in m for m in demos.episode_meta):
+            group_by = self.group_by
+        drop, _ = incoherent_episodes(demos, group_by=group_by)
+        scored = np.zeros(demos.n_episodes, dtype=bool)
+        scored[np.unique(demos.episode_index[np.isfinite(scores)])] = True
+        return drop & scored
+
     def _round_progress(self, r: int) -> Callable[..., None] | None:
         """Round ``r``'s scoring progress as a stretch of one bar across every round.
 
@@ -769,6 +808,7 @@ class AutoClean(CleaningMethod):
                 "queue_order": self.queue_order,
                 "drop_episodes": bool(self.drop_episodes),
                 "novel_episodes": bool(self.novel_episodes),
+                "coherent_episodes": bool(self.coherent_episodes),
                 "rounds": rounds,
                 "stop_reason": stop_reason,
                 "treatment_codes": TREATMENT_CODES,
@@ -866,6 +906,16 @@ class AutoConfig(Config):
         ),
     )
 
+    coherent_episodes: bool = field(
+        default=False,
+        metadata=option(
+            "--coherent-episodes",
+            help="With --auto: also drop, in round 1, whole demonstrations incoherent with the "
+            "rest of their --group-by group (phase distance of state and actions, Gamma null, "
+            "family-wise 5%; nothing trained; docs/results/episode-rules).",
+        ),
+    )
+
     def __post_init__(self) -> None:
         _parse_budget(self.budget)
         if self.fallback not in FALLBACKS:
@@ -892,6 +942,7 @@ class AutoConfig(Config):
             fallback=self.fallback,
             max_rounds=int(self.rounds),
             novel_episodes=bool(self.novel_episodes),
+            coherent_episodes=bool(self.coherent_episodes),
             n_folds=scoring.n_folds,
             group_by=scoring.group_by,
             make_policy=scoring.policy,

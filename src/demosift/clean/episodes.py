@@ -107,3 +107,39 @@ def novel_episodes(novelty: Any, episode_ends: Any, *, p: float = 0.01) -> np.nd
         return np.zeros(len(np.asarray(episode_ends).reshape(-1)), dtype=bool)
     threshold = null_quantile(fit_gamma_null(v[np.isfinite(v)]), p)
     return bad_episodes(episode_scores(v, episode_ends), threshold)
+
+
+def incoherent_episodes(
+    demos: Any,
+    *,
+    group_by: str | None = None,
+    sensing: str = "state",
+    null_alpha: float = 0.05,
+) -> tuple[np.ndarray, Any]:
+    """E bool: episodes incoherent with the rest of their group, and the coherence report.
+
+    :class:`~demosift.clean.coherence.CoherenceFilter` with ``statistic="phase"`` (each episode's
+    ``sensing`` observation and actions resampled to a common phase) and
+    ``set_rule="gamma_null"``: an episode goes when its mean phase distance to the other
+    episodes of its ``group_by`` group is improbable (p < ``null_alpha`` / E, family-wise)
+    under a Gamma fitted to the lower half of the group's mean distances. A demonstration of
+    the wrong goal does something else at every phase, which the policy error can miss. Groups
+    of fewer than 4 episodes are kept whole. Nothing is trained: a second or so per group of 60.
+
+    Returns
+    -------
+    drop
+        (E,) bool, the episodes the rule sets apart.
+    report
+        The coherence report (episode level; ``arrays["null_p_value"]`` per episode).
+    """
+    from demosift.clean.coherence import CoherenceFilter
+
+    report = CoherenceFilter(
+        sensing=sensing,
+        statistic="phase",
+        set_rule="gamma_null",
+        null_alpha=null_alpha,
+        group_by=group_by,
+    ).score(demos)
+    return np.asarray(report.is_issue, dtype=bool), report

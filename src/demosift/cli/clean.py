@@ -500,6 +500,9 @@ def _print_auto_summary(report: Any) -> None:
     ):
         if s.get(key):
             table.add_row(f"  {name}", str(s[key]))
+    rule_names = {"median_error": "median error", "novel": "novel states"}
+    for rule, ids in (info.get("rounds") or [{}])[0].get("episodes_dropped_by", {}).items():
+        table.add_row(f"  episodes dropped ({rule_names.get(rule, rule)})", str(len(ids)))
     table.add_row("rounds", f"{s['rounds']} ({info.get('stop_reason')})")
     for r in info.get("rounds", []):
         table.add_row(

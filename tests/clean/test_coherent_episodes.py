@@ -1,0 +1,76 @@
+"""The coherence episode rule: ``incoherent_episodes`` and ``clean --auto --coherent-episodes``."""
+
+import numpy as np
+import pytest
+
+from demosift.clean.base import IssueReport
+from demosift.clean.episodes import incoherent_episodes
+from demosift.cli import main
+from demosift.data import load
+from demosift.data.demonstrations import Demonstrations
+
+PLANTED = (3, 10, 17)
+
+
+def _paths(n_episodes=24, length=25, planted=PLANTED, seed=0):
+    """Three operators follow one path with noise; each planted episode heads elsewhere."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, length)
+    states, actions = [], []
+    for i in range(n_episodes):
+        path = np.stack([t, t**2, np.zeros_like(t), np.sin(3 * t)], axis=1)
+        if i in planted:  # a misread goal: another direction from start to end
+            path[:, 2] = 1.5 * (t + 0.3) * (-1) ** i
+        states.append(path + rng.normal(0, 0.05, path.shape))
+        step = np.diff(path[:, 1:3], axis=0, append=path[-1:, 1:3])
+        actions.append(np.tanh(step * 20) + rng.normal(0, 0.02, (length, 2)))
+    return Demonstrations(
+        actions=np.concatenate(actions).astype(np.float32),
+        episode_ends=np.cumsum([length] * n_episodes),
+        observations={"state": np.concatenate(states).astype(np.float32)},
+        episode_meta=[{"operator": f"op{i % 3}"} for i in range(n_episodes)],
+    )
+
+
+@pytest.mark.parametrize("group_by", ["operator", None])
+def test_the_coherence_rule_drops_the_episodes_that_did_something_else(group_by):
+    drop, report = incoherent_episodes(_paths(), group_by=group_by)
+    assert set(np.flatnonzero(drop)) == set(PLANTED)
+    p = report.arrays["null_p_value"]  # the score other steps read, one per episode
+    assert p.shape == (24,) and p[list(PLANTED)].max() < np.delete(p, PLANTED).min()
+
+
+def test_the_coherence_rule_rarely_drops_from_a_dataset_where_everybody_did_the_same():
+    # family-wise 5% per group: 10 datasets of 3 groups should lose about 1.5 episodes in all
+    lost = [
+        int(incoherent_episodes(_paths(planted=(), seed=s), group_by="operator")[0].sum())
+        for s in range(10)
+    ]
+    assert sum(lost) <= 3 and max(lost) <= 1
+
+
+def run(args):
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in args])
+    return exc.value.code
+
+
+def test_clean_auto_coherent_episodes_drops_them_and_records_which(tmp_path, capsys):
+    path = _paths().save(tmp_path / "paths.npz")
+    args = ["clean", path, "--auto", "--folds", "3", "--iterations", "40", "--rounds", "1"]
+    assert run([*args, "-o", tmp_path / "plain.npz", "--save-scores", tmp_path / "p.h5"]) == 0
+    coherent = ["-o", tmp_path / "coh.npz", "--save-scores", tmp_path / "c.h5"]
+    assert run([*args, *coherent, "--coherent-episodes"]) == 0
+    printed = capsys.readouterr().out
+    assert "incoherent" in printed
+    kept_sources = {int(i) // 25 for i in load(tmp_path / "coh.npz").frame_ids}
+    assert kept_sources.isdisjoint(PLANTED)
+    plain = IssueReport.load(tmp_path / "p.h5")
+    report = IssueReport.load(tmp_path / "c.h5")
+    assert report.info["coherent_episodes"] and not plain.info["coherent_episodes"]
+    by = report.info["rounds"][0]["episodes_dropped_by"]
+    assert sorted(by["incoherent"]) == list(PLANTED)  # stable episode ids
+    assert "incoherent" not in plain.info["rounds"][0]["episodes_dropped_by"]
+    code = report.info["treatment_codes"]["episode_dropped"]
+    planted_rows = np.concatenate([np.arange(25 * e, 25 * e + 25) for e in PLANTED])
+    assert (report.arrays["treatment"][planted_rows] == code).all()
