@@ -10,6 +10,8 @@ and applies, with no policy trained:
   :func:`demosift.clean.episodes.incoherent_episodes` (``CoherenceFilter(statistic="phase",
   set_rule="gamma_null")`` on the ``state`` observation) within each operator (what the
   pipeline cleans per group) and, for comparison, pooled over operators;
+- the same coherence rule within each initial state (``group_by="index"``: the operators'
+  demonstrations of one start compared with each other; not an ``AutoClean`` option);
 - the state-novelty rule (``novel_episodes=True``), pooled over operators as the pipeline
   applies it.
 
@@ -104,11 +106,18 @@ def main(argv: list[str]) -> None:
     p_values = np.asarray(report.arrays["null_p_value"])
     t_coh = time.time() - t0
     pooled = incoherent_episodes(demos, group_by=None)[0]
+    # every operator demonstrated the same starts: the episodes of one start compared
+    per_start = incoherent_episodes(demos, group_by="index")[0]
     novel = novel_episodes(
         state_novelty(demos.observations["state"], demos.episode_ends, list(operators)),
         demos.episode_ends,
     )
-    rules = {"coherence_per_operator": per_operator, "coherence_pooled": pooled, "novelty": novel}
+    rules = {
+        "coherence_per_operator": per_operator,
+        "coherence_pooled": pooled,
+        "coherence_per_start": per_start,
+        "novelty": novel,
+    }
     # what the good episodes a rule drops look like: their share of labelled mistake frames
     ends = np.r_[0, demos.episode_ends]
     if "mistake" in demos.annotations:

@@ -706,10 +706,7 @@ class AutoClean(CleaningMethod):
                 "coherent_episodes needs a 'state' observation; this dataset has "
                 f"{sorted(demos.observations)}"
             )
-        group_by = None
-        if self.group_by and all(self.group_by in m for m in demos.episode_meta):
-            group_by = self.group_by
-        drop, _ = incoherent_episodes(demos, group_by=group_by)
+        drop, _ = incoherent_episodes(demos, group_by=self.group_by)
         scored = np.zeros(demos.n_episodes, dtype=bool)
         scored[np.unique(demos.episode_index[np.isfinite(scores)])] = True
         return drop & scored

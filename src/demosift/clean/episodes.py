@@ -124,17 +124,24 @@ def incoherent_episodes(
     episodes of its ``group_by`` group is improbable (p < ``null_alpha`` / E, family-wise)
     under a Gamma fitted to the lower half of the group's mean distances. A demonstration of
     the wrong goal does something else at every phase, which the policy error can miss. Groups
-    of fewer than 4 episodes are kept whole. Nothing is trained: a second or so per group of 60.
+    of fewer than 4 episodes are kept whole; without ``group_by`` in every episode's meta the
+    episodes are compared as one group. Nothing is trained: a second or so per group of 60.
 
     Returns
     -------
     drop
         (E,) bool, the episodes the rule sets apart.
     report
-        The coherence report (episode level; ``arrays["null_p_value"]`` per episode).
+        The coherence report (episode level, keyed on episode ids; ``arrays["null_p_value"]``
+        per episode; ``info`` names the dataset by path and fingerprint, as a scores file does).
     """
-    from demosift.clean.coherence import CoherenceFilter
+    from pathlib import Path
 
+    from demosift.clean.coherence import CoherenceFilter
+    from demosift.clean.corrections import dataset_fingerprint
+
+    if group_by is not None and not all(group_by in m for m in demos.episode_meta):
+        group_by = None
     report = CoherenceFilter(
         sensing=sensing,
         statistic="phase",
@@ -142,4 +149,8 @@ def incoherent_episodes(
         null_alpha=null_alpha,
         group_by=group_by,
     ).score(demos)
+    report.info["dataset_fingerprint"] = dataset_fingerprint(demos)
+    source = None if demos.source is None else str(Path(demos.source).resolve())
+    report.info["dataset_path"] = source
+    report.info["episode_rule"] = "incoherent_episodes"
     return np.asarray(report.is_issue, dtype=bool), report

@@ -239,6 +239,14 @@ def score(
     plots: Path | None = plots_option("fig4_cv_error.png"),
     overwrite: bool = overwrite_option(),
     control_hz: float | None = control_hz_option(),
+    method: str = typer.Option(
+        "lcc",
+        "--method",
+        help="lcc: every frame's low-confidence score (default); coherence: each episode's "
+        "coherence with the rest of its --group-by group (the rule of clean --auto "
+        "--coherent-episodes; nothing trained), for `demosift review SCORES --episode-scores "
+        "FILE`.",
+    ),
     *,
     scoring: ScoringConfig,
     execution: ExecutionConfig,
@@ -246,9 +254,25 @@ def score(
     """Cross-validate a policy and write every frame's low-confidence score (no repair)."""
     from demosift.cli import console
     from demosift.data.io import load
+    from demosift.errors import did_you_mean
 
+    if method not in ("lcc", "coherence"):
+        raise ConfigError(
+            f"--method must be lcc or coherence, got {method!r}."
+            + did_you_mean(method, ["lcc", "coherence"])
+        )
+    if method == "coherence" and plots is not None:
+        raise ConfigError("--plots draws the low-confidence figure; drop it for --method coherence")
     check_output(data, output, overwrite)
     demos = with_control_hz(load(data), control_hz)
+    if method == "coherence":  # episode-level, no fold policies
+        from demosift.clean.episodes import incoherent_episodes
+
+        _, report = incoherent_episodes(demos, group_by=scoring.group_by)
+        report.save(output)
+        _print_cbf_summary(report, marked=True)
+        console.print(f"wrote {output}")
+        return
     run = execution.method_arguments()  # its backend closes at the end (a Ray it started)
     with run["backend"], progress_bar("training fold policies") as progress:
         report = scoring.method(progress=progress, **run).score(demos)

@@ -55,6 +55,12 @@ def review(
         help="For a dataset without a scores file: share of highest-error frames to review.",
     ),
     open_browser: bool = typer.Option(False, "--open", help="Open the page in a web browser."),
+    episode_scores: Path | None = typer.Option(
+        None,
+        "--episode-scores",
+        help="An episode-level report (`demosift score DATA --method coherence`): the episodes "
+        "it flags are reviewed first, each as one whole-episode item.",
+    ),
 ) -> None:
     """Review low-confidence frames in the browser; corrections are saved as you make them.
 
@@ -83,7 +89,12 @@ def review(
     from demosift.review.server import serve
 
     session = ReviewSession.open(
-        path, corrections=corrections, data=data, reviewer=reviewer, top_fraction=top_fraction
+        path,
+        corrections=corrections,
+        data=data,
+        reviewer=reviewer,
+        top_fraction=top_fraction,
+        episode_scores=episode_scores,
     )
 
     def ready(url: str) -> None:
@@ -93,6 +104,13 @@ def review(
             highlight=False,
         )
         console.print(f"corrections are saved to {session.corrections_path}", highlight=False)
+        if session.episodes is not None:
+            n_whole = int(session.episodes.flagged.sum())
+            console.print(
+                f"{n_whole} whole episode(s) flagged by the {session.episodes.method} report "
+                "come first",
+                highlight=False,
+            )
         if host.strip("[]") not in ("127.0.0.1", "localhost", "::1"):
             console.print(
                 f"warning: listening on {host}: whoever reaches this machine can read the "

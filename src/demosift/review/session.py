@@ -15,8 +15,13 @@ A :class:`ReviewSession` joins three things:
 The review queue is a list of **items**, highest score first: the report's segments (contiguous
 runs of suspect frames inside one episode, ``IssueReport.segments``: episode, start, stop,
 score) and the flagged frames outside any segment, one item each. A report without segments
-gives one item per flagged frame. The reviewer decides per frame (a segment's decision is one
-correction per frame of it), so the corrections file stays per frame. Frames are named by flat
+gives one item per flagged frame. With an **episode-level report** beside the scores
+(:func:`episode_flags_from_report`, e.g. ``demosift score DATA --method coherence``), each
+episode it flags is one whole-episode item (kind ``"episode"``, its score the report's),
+queued before every other item, the most improbable first (``null_p_value`` when the report has
+one, else the highest score); the segments and flagged frames inside it are part of it.
+The reviewer decides per frame (a segment's decision is one correction per frame of it), so
+the corrections file stays per frame. Frames are named by flat
 ``row`` on the wire and by ``(episode, frame)`` in the corrections file. Every method validates
 its input and raises :class:`ReviewRequestError` (with an HTTP status) rather than writing
 anything doubtful.
@@ -99,6 +104,70 @@ class ReviewInputs:
     fold: np.ndarray | None = None
     info: dict[str, Any] | None = None
     segments: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class EpisodeFlags:
+    """An episode-level report's verdict on every episode of the reviewed dataset.
+
+    Attributes
+    ----------
+    flagged
+        E booleans: the episodes the report flags (``is_issue``), reviewed first, whole.
+    score
+        E floats, the report's ``scores`` (the coherence report: mean distance to the group).
+    p_value
+        E floats, the report's ``arrays["null_p_value"]`` (NaN when it has none).
+    method
+        The report's method name (``"coherence"``).
+    """
+
+    flagged: np.ndarray
+    score: np.ndarray
+    p_value: np.ndarray
+    method: str
+
+
+def episode_flags_from_report(
+    report: IssueReport, demos: Demonstrations, path: str | Path
+) -> EpisodeFlags:
+    """Take an episode-level report (read from ``path``) for ``demos``, joined on episode ids.
+
+    Raises :class:`~demosift.errors.FormatError` for a frame-level report and
+    :class:`~demosift.errors.DatasetError` when it scored another dataset.
+    """
+    path = Path(path)
+    if report.level != "episode":
+        raise FormatError(
+            f"--episode-scores needs an episode-level report (e.g. `demosift score DATA "
+            f"--method coherence`); this is a {report.method!r} report at {report.level!r} level",
+            path=path,
+        )
+    expected = report.info.get("dataset_fingerprint")
+    if expected and expected != dataset_fingerprint(demos):
+        raise DatasetError(
+            f"the episode scores were computed on a different dataset (fingerprint {expected}, "
+            f"{demos.source} has {dataset_fingerprint(demos)}); score this dataset with "
+            "`demosift score DATA --method coherence`",
+            path=path,
+        )
+    if report.ids is None:
+        if len(report.scores) != demos.n_episodes:
+            raise DatasetError(
+                f"the episode scores cover {len(report.scores)} episodes, the dataset has "
+                f"{demos.n_episodes}",
+                path=path,
+            )
+        mine = report
+    else:
+        mine = report.for_ids(demos.episode_ids, source=path)
+    p = mine.arrays.get("null_p_value")
+    return EpisodeFlags(
+        flagged=np.asarray(mine.is_issue, dtype=bool),
+        score=np.asarray(mine.scores, dtype=np.float64),
+        p_value=np.full(demos.n_episodes, np.nan) if p is None else np.asarray(p, np.float64),
+        method=str(report.method),
+    )
 
 
 def is_scores_file(path: str | Path) -> bool:
@@ -310,6 +379,9 @@ class ReviewSession:
         Name stored with every correction.
     title
         Shown in the page header (defaults to the dataset's file name).
+    episodes
+        An episode-level report's flags (:func:`episode_flags_from_report`): the flagged
+        episodes are queued first, each as one whole-episode item.
     """
 
     def __init__(
@@ -320,9 +392,11 @@ class ReviewSession:
         *,
         reviewer: str = "",
         title: str | None = None,
+        episodes: EpisodeFlags | None = None,
     ) -> None:
         self.demos = demos
         self.inputs = inputs
+        self.episodes = episodes
         self.reviewer = reviewer
         self.title = title or Path(demos.source or "dataset").name
         self.corrections_path = Path(corrections_path)
@@ -354,22 +428,42 @@ class ReviewSession:
         self.segments = (
             np.zeros(0, dtype=SEGMENT_DTYPE) if segments is None else np.asarray(segments)
         )
+        # whole episodes an episode-level report flags: one item each, first, the rest of
+        # the queue inside them folded into them
+        flagged_ep = np.zeros(self.demos.n_episodes, dtype=bool)
+        if self.episodes is not None:
+            flagged_ep = self.episodes.flagged
+        in_flagged = flagged_ep[self.episode_of]
+        self.segments = self.segments[~flagged_ep[self.segments["episode"]]]
         in_segment = np.zeros(n, dtype=bool)
         for start, stop in zip(self.segments["start"].tolist(), self.segments["stop"].tolist()):
             in_segment[start:stop] = True
-        loose = np.flatnonzero(self.inputs.is_issue & ~in_segment)
+        loose = np.flatnonzero(self.inputs.is_issue & ~in_segment & ~in_flagged)
+        whole = np.flatnonzero(flagged_ep)
         seg_score = np.where(np.isfinite(self.segments["score"]), self.segments["score"], -np.inf)
         starts = np.concatenate([self.segments["start"], loose]).astype(np.int64)
         stops = np.concatenate([self.segments["stop"], loose + 1]).astype(np.int64)
         item_scores = np.concatenate([seg_score, scores[loose]])
         kind = np.array(["segment"] * len(self.segments) + ["frame"] * len(loose), dtype=object)
         by = np.lexsort((starts, -item_scores))
-        self.item_kind = kind[by]
-        self.item_start, self.item_stop = starts[by], stops[by]
-        self.item_score = np.concatenate([self.segments["score"], self.inputs.scores[loose]])[by]
-        self.item_segment = np.concatenate(
-            [np.arange(len(self.segments)), np.full(len(loose), -1)]
-        )[by].astype(np.int64)
+        raw_scores = np.concatenate([self.segments["score"], self.inputs.scores[loose]])
+        segment_index = np.r_[np.arange(len(self.segments)), np.full(len(loose), -1)]
+        if whole.size:  # the most improbable episode first (lowest p, then highest score)
+            ep = self.episodes
+            p = np.where(np.isfinite(ep.p_value[whole]), ep.p_value[whole], np.inf)
+            s = np.where(np.isfinite(ep.score[whole]), ep.score[whole], -np.inf)
+            whole = whole[np.lexsort((whole, -s, p))]
+        self.item_kind = np.concatenate([np.array(["episode"] * whole.size, object), kind[by]])
+        self.item_start = np.concatenate([self.starts[whole], starts[by]]).astype(np.int64)
+        self.item_stop = np.concatenate(
+            [self.starts[whole] + self.demos.episode_lengths[whole], stops[by]]
+        ).astype(np.int64)
+        ep_scores = self.episodes.score[whole] if whole.size else np.zeros(0)
+        self.item_score = np.concatenate([ep_scores, raw_scores[by]])
+        self.item_segment = np.concatenate([np.full(whole.size, -1), segment_index[by]]).astype(
+            np.int64
+        )
+        by = np.arange(len(self.item_start))
         lengths = self.item_stop - self.item_start
         self.item_offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
         self.order = (
@@ -390,6 +484,7 @@ class ReviewSession:
         data: str | Path | None = None,
         reviewer: str = "",
         top_fraction: float = DEFAULT_TOP_FRACTION,
+        episode_scores: str | Path | None = None,
     ) -> ReviewSession:
         """Open a scores file or a scored dataset for review.
 
@@ -406,6 +501,9 @@ class ReviewSession:
             Name stored with every correction.
         top_fraction
             For a dataset without a decision: the share of highest-error frames to flag.
+        episode_scores
+            An episode-level report (``demosift score DATA --method coherence``) whose flagged
+            episodes are reviewed first, whole.
         """
         from demosift.data.io import load
 
@@ -423,12 +521,24 @@ class ReviewSession:
         else:
             demos = load(path)
             inputs = inputs_from_annotations(demos, top_fraction=top_fraction)
+        episodes = None
+        if episode_scores is not None:
+            episode_scores = Path(episode_scores)
+            if not is_scores_file(episode_scores):
+                raise FormatError(
+                    "--episode-scores is not a scores file (make one with `demosift score DATA "
+                    "--method coherence`)",
+                    path=episode_scores,
+                )
+            found = IssueReport.load(episode_scores)
+            episodes = episode_flags_from_report(found, demos, episode_scores)
         return cls(
             demos,
             inputs,
             corrections if corrections is not None else default_corrections_path(path),
             reviewer=reviewer,
             title=path.name,
+            episodes=episodes,
         )
 
     def close(self) -> None:
@@ -497,6 +607,7 @@ class ReviewSession:
             "n_flagged": self.n_flagged,
             "n_items": self.n_items,
             "n_segments": len(self.segments),
+            "n_episode_items": int(np.count_nonzero(self.item_kind == "episode")),
             **self.progress(),
             "action_dim": demos.action_dim,
             "action_names": demos.action_names,
@@ -562,6 +673,17 @@ class ReviewSession:
             "start": start - first,
             "stop": stop - first,
             "score": _round_or_none(self.item_score[index]),
+            **self._episode_item_facts(index),
+        }
+
+    def _episode_item_facts(self, index: int) -> dict[str, Any]:
+        """For a whole-episode item: which report flagged it and its p-value."""
+        if self.item_kind[index] != "episode" or self.episodes is None:
+            return {}
+        episode = int(self.episode_of[self.item_start[index]])
+        return {
+            "flagged_by": self.episodes.method,
+            "p_value": _finite_or_none(self.episodes.p_value[episode]),
         }
 
     def flagged_page(self, offset: int = 0, limit: int = 500) -> dict[str, Any]:
@@ -593,7 +715,7 @@ class ReviewSession:
         first = int(self.starts[episode])
         index = int(self.item_of[row])
         item = self.item(index) if index >= 0 else None
-        if item is not None and item["kind"] == "segment":
+        if item is not None and item["kind"] in ("segment", "episode"):
             # the segment's frames and two on each side (its extent may be wrong), or a
             # window round this frame when the segment is longer than the strip
             lo, hi = max(0, item["start"] - 2), min(length, item["stop"] + 2)

@@ -163,7 +163,10 @@
 
   // ------------------------------------------------------------------ the queue
   const nItems = () => Q.kind.length;
-  const isSegment = (i) => Q.kind[i] === "segment";
+  // a segment or a whole episode (flagged by --episode-scores): decided together
+  const isRun = (kind) => kind === "segment" || kind === "episode";
+  const KIND_WORD = { segment: "segment", episode: "whole episode" };
+  const isSegment = (i) => isRun(Q.kind[i]);
   const itemRows = (i) => {
     const rows = [];
     for (let r = Q.start_row[i]; r < Q.stop_row[i]; r++) rows.push(r);
@@ -243,9 +246,14 @@
       ["episode", `${f.episode}${f.meta.operator ? ` (${f.meta.operator})` : ""}`],
       ["frame", `${f.frame} of ${f.episode_length}`],
     ];
-    if (item && item.kind === "segment") {
-      rows.push(["segment", `frames ${item.start}–${item.stop - 1} (${item.stop - item.start})`]);
-      rows.push(["segment score", item.score === null ? "—" : item.score.toFixed(4)]);
+    if (item && isRun(item.kind)) {
+      const word = KIND_WORD[item.kind];
+      rows.push([word, `frames ${item.start}–${item.stop - 1} (${item.stop - item.start})`]);
+      rows.push([`${word} score`, item.score === null ? "—" : item.score.toFixed(4)]);
+      if (item.kind === "episode") {
+        rows.push(["flagged by", item.flagged_by || "—"]);
+        rows.push(["p-value", item.p_value == null ? "—" : item.p_value.toExponential(2)]);
+      }
     }
     rows.push(
       ["queue", item ? `#${item.index + 1} of ${nItems()}` : "not flagged"],
@@ -266,7 +274,7 @@
   function drawStrip() {
     const strip = $("strip");
     strip.replaceChildren();
-    const seg = current.item && current.item.kind === "segment";
+    const seg = current.item && isRun(current.item.kind);
     strip.classList.toggle("segment", Boolean(seg));
     for (const n of current.neighbours) {
       const div = document.createElement("div");
@@ -294,8 +302,9 @@
     $("btn-remove").textContent = seg ? "remove (⇧R)" : "remove (R)";
     if (seg) {
       const it = current.item;
-      $("segment-title").textContent =
-        `segment: frames ${it.start}–${it.stop - 1} of episode ${it.episode} (${it.stop - it.start} frames, score ${it.score === null ? "—" : it.score.toFixed(3)})`;
+      $("segment-title").textContent = it.kind === "episode"
+        ? `whole episode ${it.episode}, flagged by the ${it.flagged_by} report (${it.stop - it.start} frames, p ${it.p_value == null ? "—" : it.p_value.toExponential(2)})`
+        : `segment: frames ${it.start}–${it.stop - 1} of episode ${it.episode} (${it.stop - it.start} frames, score ${it.score === null ? "—" : it.score.toFixed(3)})`;
     }
   }
 
@@ -414,7 +423,7 @@
         const rank = document.createElement("span"); rank.className = "rank"; rank.textContent = `${i + 1}`;
         const where = document.createElement("span"); where.className = "where";
         where.textContent = seg
-          ? `ep ${Q.episode[i]} · t ${Q.start[i]}–${Q.stop[i] - 1}`
+          ? `ep ${Q.episode[i]} · ${Q.kind[i] === "episode" ? "whole" : `t ${Q.start[i]}–${Q.stop[i] - 1}`}`
           : `ep ${Q.episode[i]} · t ${Q.start[i]}`;
         const score = document.createElement("span"); score.className = "score";
         score.textContent = Q.score[i] === null ? "—" : Q.score[i].toFixed(3);
@@ -477,7 +486,7 @@
     const item = frame.item;
     let title = `episode ${frame.episode} · frame ${frame.frame}`;
     if (!item) title += " · not flagged";
-    else if (item.kind === "segment") title += ` · segment t ${item.start}–${item.stop - 1} · #${item.index + 1} of ${nItems()}`;
+    else if (isRun(item.kind)) title += ` · ${KIND_WORD[item.kind]} t ${item.start}–${item.stop - 1} · #${item.index + 1} of ${nItems()}`;
     else title += ` · #${item.index + 1} of ${nItems()}`;
     $("frame-title").textContent = title;
     drawFacts();
@@ -758,7 +767,7 @@
   }
 
   function segmentRows() {   // the frames of the segment shown, with their controls
-    if (!current || !current.item || current.item.kind !== "segment") return null;
+    if (!current || !current.item || !isRun(current.item.kind)) return null;
     return current.neighbours.filter((n) => n.in_item).map((n) => ({
       row: n.row, episode: current.episode, frame: n.frame, demonstrated: n.demonstrated, policy: n.policy,
     }));
