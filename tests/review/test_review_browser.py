@@ -556,3 +556,43 @@ def test_segments_are_reviewed_in_the_browser(browser, tmp_path):
         page.close()
     finally:
         server.stop()
+
+
+def test_whole_episodes_flagged_by_coherence_come_first_in_the_browser(browser, tmp_path):
+    from test_review_episodes import LENGTH, wrong_goal_demos
+
+    from demosift.cli import main
+
+    data = wrong_goal_demos().save(tmp_path / "demos.npz")
+    scores, coherence = tmp_path / "scores.h5", tmp_path / "coherence.h5"
+    for args in (
+        ["score", data, "-o", scores, "--folds", "3", "--iterations", "40"],
+        ["score", data, "-o", coherence, "--method", "coherence"],
+    ):
+        with pytest.raises(SystemExit) as exc:
+            main([str(a) for a in args])
+        assert exc.value.code == 0
+    from demosift.clean.base import IssueReport
+
+    p = IssueReport.load(coherence).arrays["null_p_value"]
+    first, second = np.argsort(p)[:2]  # the two planted episodes, most improbable first
+    server = ReviewServer(str(scores), "--episode-scores", str(coherence))
+    db = default_corrections_path(scores)
+    try:
+        page, errors = open_page(browser, server.url)
+        wait_item(page, 0, ".where", f"ep {first} · whole")
+        wait_item(page, 1, ".where", f"ep {second} · whole")
+        assert page.evaluate("window.__review.currentRow()") == first * LENGTH
+        title = page.locator("#segment-title").inner_text()
+        assert f"whole episode {first}, flagged by the coherence report" in title
+        assert page.locator("#strip .thumb.in-item").count() == LENGTH
+        page.keyboard.press("r")  # the whole episode removed, frame by frame
+        wait_js(page, f"window.__review.currentRow() === {second * LENGTH}")
+        wait_saved(page)
+        got = stored(db)
+        assert sorted(got) == [(int(first), t) for t in range(LENGTH)]
+        assert set(got.values()) == {("remove", None)}
+        assert errors == []
+        page.close()
+    finally:
+        server.stop()
