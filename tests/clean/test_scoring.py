@@ -173,6 +173,15 @@ def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
     assert "--scorer-capacity" in capsys.readouterr().out
 
 
+def test_cli_iterations_beside_the_ladder_is_an_error_not_ignored(tmp_path, capsys):
+    path = planted("easy", n_episodes=8).save(tmp_path / "demos.npz")
+    args = ["score", path, "-o", tmp_path / "s.h5", "--folds", "2", "--policy", "mlp"]
+    assert run([*args, "--scorer-capacity", "auto", "--iterations", "50"]) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert "--iterations 50 would have no effect" in err and "--scorer-capacity" in err, err
+    assert not (tmp_path / "s.h5").exists()
+
+
 def test_cli_bad_scorer_capacity_is_one_line_naming_the_option_once(tmp_path, capsys):
     path = planted("easy", n_episodes=4).save(tmp_path / "demos.npz")
     assert run(["score", path, "-o", tmp_path / "s.h5", "--scorer-capacity", "Auto"]) == 2
@@ -204,3 +213,118 @@ def test_auto_clean_takes_the_option_from_the_scoring_settings():
         AutoClean(scorer_capacity="large").clean(planted("easy"))  # before any training
     with pytest.raises(ConfigError, match="--scorer-capacity"):
         ScoringConfig(scorer_capacity="wide")
+
+
+# ------------------------------------------------------------------------------ the saved choice
+def test_saved_scores_say_which_network_scored_each_group_and_can_reuse_it(tmp_path, monkeypatch):
+    from demosift.clean.base import IssueReport
+    from demosift.clean.scoring import CapacitySelection
+
+    monkeypatch.setattr(scoring, "SCORER_LADDER", (SMALL, BIG))
+    demos = planted("hard")
+    calls = []
+    kw = dict(n_folds=4, make_policy="mlp", treatment="none")
+    report = LowConfidenceCorrection(
+        scorer_capacity="auto", progress=lambda *a: calls.append(a), **kw
+    ).score(demos)
+    report.save(tmp_path / "s.h5")
+    info = IssueReport.load(tmp_path / "s.h5").info
+    # the chosen rung (64x64 / 600 steps), not the library default (500 steps)
+    assert info["train_kwargs"]["per_group"]["op0"]["iterations"] == 600
+    group = info["scorer_capacity"]["groups"]["op0"]
+    assert group["hidden_sizes"] == [64, 64] and group["iterations"] == 600
+    selection = CapacitySelection.from_info(info["scorer_capacity"])
+    assert selection.chosen("op0") == scoring.Candidate((64, 64), 600)
+    assert not info["scorer_capacity"]["reused"]
+    # reusing the saved choice scores with the same networks and trains no candidate
+    calls_again = []
+    again = LowConfidenceCorrection(
+        scorer_capacity=selection, progress=lambda *a: calls_again.append(a), **kw
+    ).score(demos)
+    np.testing.assert_array_equal(again.scores, report.scores)
+    assert again.info["scorer_capacity"]["reused"]
+    assert again.info["scorer_capacity"]["groups"]["op0"]["chosen_name"] == "64x64/600"
+    assert not [c for c in calls_again if c[2:] == (scoring.SELECTION_STAGE,)]
+    # the progress of the first run: one stage for the whole selection, one for the scoring,
+    # each with one total and a count that never goes back
+    stages: dict[str, list[tuple[int, int]]] = {}
+    for done, total, *stage in calls:
+        stages.setdefault(stage[0] if stage else "", []).append((done, total))
+    assert scoring.SELECTION_STAGE in stages and len(stages) == 2, list(stages)
+    for name, seq in stages.items():
+        assert len({t for _, t in seq}) == 1, (name, seq)
+        done = [d for d, _ in seq]
+        assert done == sorted(done) and done[-1] == seq[0][1], (name, seq)
+    # the selection trained both candidates on 2 folds: 2 x (600 + 600) model steps
+    assert stages[scoring.SELECTION_STAGE][0][1] == 2 * (600 + 600)
+
+
+def test_auto_clean_chooses_the_network_once_over_its_rounds(monkeypatch):
+    from demosift.clean.auto import AutoClean
+
+    monkeypatch.setattr(scoring, "SCORER_LADDER", (((8,), 60), ((16,), 60)))
+    demos = planted("easy", n_episodes=18, operators=2)
+    calls = []
+    method = AutoClean(
+        scorer_capacity="auto", n_folds=3, make_policy="mlp", max_rounds=3,
+        thresholds={"high": 1.2, "low": 0.8}, progress=lambda *a: calls.append(a),
+    )  # fmt: skip
+    result = method.clean(demos)
+    summary = result.reports[-1]
+    rounds = summary.info["rounds"]
+    assert len(rounds) == 3, rounds
+    assert [r["scorer_capacity"] for r in rounds] == ["selected", "reused", "reused"]
+    scored = [r for r in result.reports if r.method == "low_confidence"]
+    assert [r.info["scorer_capacity"]["reused"] for r in scored] == [False, True, True]
+    chosen = [
+        {g: c["chosen_name"] for g, c in r.info["scorer_capacity"]["groups"].items()}
+        for r in scored
+    ]
+    assert chosen[1] == chosen[2] == {g: chosen[0][g] for g in chosen[1]}
+    # and in the cleaned dataset's provenance (nested in the gap split's step when it split)
+    steps = [s for p in result.demos.provenance for s in [p, *p.get("rounds", [])]]
+    assert [s["scorer_capacity"] for s in steps if s["step"] == "auto_clean_scoring"] == [
+        "selected", "reused", "reused"
+    ]  # fmt: skip
+    # one selection stage in the progress, and the rounds' bar never goes back
+    selection = [c for c in calls if len(c) > 2 and c[2].endswith(scoring.SELECTION_STAGE)]
+    assert selection and {c[2] for c in selection} == {f"round 1/3: {scoring.SELECTION_STAGE}"}
+    rest = [c for c in calls if c not in selection]
+    assert len({t for _, t, *_ in rest}) == 1
+    assert [d for d, *_ in rest] == sorted(d for d, *_ in rest)
+
+
+def test_a_selection_without_ladder_is_reused_as_such():
+    from demosift.clean.scoring import CapacitySelection
+
+    sel = select_capacity(planted("easy"), make_policy="conv", candidates=[SMALL, BIG])
+    again = CapacitySelection.from_info(sel.info()).reuse(["op0"])
+    assert not again.applied and again.reused and again.info()["reused"]
+    with pytest.raises(ConfigError, match="no choice for group"):
+        CapacitySelection(scoring.ladder([SMALL]), ["op0"], [{"chosen": 0}], (0,), 1.0).reuse(
+            ["op1"]
+        )
+
+
+def test_cli_auto_clean_says_which_network_scored(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(scoring, "SCORER_LADDER", (((8,), 60), ((16,), 60)))
+    path = planted("easy", n_episodes=12).save(tmp_path / "demos.npz")
+    args = ["clean", path, "-o", tmp_path / "o.npz", "--auto", "--folds", "3", "--rounds", "1"]
+    assert run([*args, "--scorer-capacity", "auto", "--policy", "mlp"]) == 0
+    printed = " ".join(capsys.readouterr().out.split())
+    assert "scoring network" in printed and "op0 " in printed and "/60" in printed, printed
+
+
+def test_auto_clean_and_lcc_take_the_same_scoring_settings():
+    from demosift.clean.auto import AutoConfig
+    from demosift.clean.config import ScoringConfig
+
+    scoring_cfg = ScoringConfig(
+        n_folds=5, group_by="none", policy="mlp", iterations=70, lr=0.01, normalisation="box",
+        holdout_test_fold=True, seed=4, scorer_capacity="default",
+    )  # fmt: skip
+    lcc = scoring_cfg.method().get_params()
+    auto = AutoConfig().method(scoring_cfg).get_params()
+    shared = set(scoring_cfg.scoring_arguments())
+    assert {k: auto[k] for k in shared} == {k: lcc[k] for k in shared}
+    assert auto["train_kwargs"] == {"iterations": 70, "lr": 0.01} and auto["group_by"] is None
