@@ -257,6 +257,14 @@ def score(
     output: Path = typer.Option(..., "-o", "--output", help="Scores file to write (.h5)."),
     plots: Path | None = plots_option("fig4_cv_error.png"),
     overwrite: bool = overwrite_option(),
+    method: str = typer.Option(
+        "lcc",
+        "--method",
+        help="lcc: every frame's low-confidence score (default); coherence: each episode's "
+        "coherence with the rest of its --group-by group (the rule of clean --auto "
+        "--coherent-episodes; nothing trained), for `demosift review SCORES --episode-scores "
+        "FILE`.",
+    ),
     *,
     scoring: ScoringConfig,
     execution: ExecutionConfig,
@@ -264,9 +272,25 @@ def score(
     """Cross-validate a policy and write every frame's low-confidence score (no repair)."""
     from demosift.cli import console
     from demosift.data.io import load
+    from demosift.errors import did_you_mean
 
+    if method not in ("lcc", "coherence"):
+        raise ConfigError(
+            f"--method must be lcc or coherence, got {method!r}."
+            + did_you_mean(method, ["lcc", "coherence"])
+        )
+    if method == "coherence" and plots is not None:
+        raise ConfigError("--plots draws the low-confidence figure; drop it for --method coherence")
     check_output(data, output, overwrite)
     demos = load(data)  # no --control-hz: scoring never reads the control rate
+    if method == "coherence":  # episode-level, no fold policies
+        from demosift.clean.episodes import incoherent_episodes
+
+        _, report = incoherent_episodes(demos, group_by=scoring.group_by)
+        report.save(output)
+        _print_cbf_summary(report, marked=True)
+        console.print(f"wrote {output}")
+        return
     run = execution.method_arguments()  # its backend closes at the end (a Ray it started)
     with run["backend"], progress_bar("training fold policies") as progress:
         report = scoring.method(progress=progress, **run).score(demos)
@@ -548,6 +572,9 @@ def _print_auto_summary(report: Any, scored: Any = None) -> None:
     ):
         if s.get(key):
             table.add_row(f"  {name}", str(s[key]))
+    rule_names = {"median_error": "median error", "novel": "novel states"}
+    for rule, ids in (info.get("rounds") or [{}])[0].get("episodes_dropped_by", {}).items():
+        table.add_row(f"  episodes dropped ({rule_names.get(rule, rule)})", str(len(ids)))
     network = "" if scored is None else _scoring_network(scored)
     if network:
         table.add_row("scoring network", f"{network} (chosen in round 1, kept by later rounds)")
