@@ -74,3 +74,40 @@ def test_clean_auto_coherent_episodes_drops_them_and_records_which(tmp_path, cap
     code = report.info["treatment_codes"]["episode_dropped"]
     planted_rows = np.concatenate([np.arange(25 * e, 25 * e + 25) for e in PLANTED])
     assert (report.arrays["treatment"][planted_rows] == code).all()
+
+
+@pytest.mark.parametrize("rule", ["novel_episodes", "coherent_episodes"])
+def test_an_episode_rule_without_a_state_observation_fails_before_any_training(rule, monkeypatch):
+    from demosift.clean.auto import AutoClean
+    from demosift.clean.confidence import LowConfidenceCorrection
+    from demosift.errors import ConfigError
+
+    demos = _paths()
+    images = Demonstrations(
+        actions=demos.actions,
+        episode_ends=demos.episode_ends,
+        observations={"image": np.zeros((demos.n_frames, 8, 8, 3), np.uint8)},
+        episode_meta=demos.episode_meta,
+    )
+
+    def trained(*args, **kwargs):
+        raise AssertionError("round 1 trained its fold models before the data was checked")
+
+    monkeypatch.setattr(LowConfidenceCorrection, "score", trained)
+    with pytest.raises(ConfigError, match=f"{rule} needs a 'state' observation"):
+        AutoClean(n_folds=3, **{rule: True}).clean(images)
+
+
+def test_score_method_coherence_refuses_the_training_options_it_would_ignore(tmp_path, capsys):
+    path = _paths().save(tmp_path / "paths.npz")
+    out = tmp_path / "coherence.h5"
+    for given in (["--folds", "3"], ["--scorer-capacity", "auto"], ["--backend", "local"]):
+        assert run(["score", path, "-o", out, "--method", "coherence", *given]) == 2
+        err = capsys.readouterr().err
+        assert f"error: {given[0]} needs --method lcc" in " ".join(err.split()), err
+        assert not out.exists()
+    # the groups it compares within are its own option
+    assert run(["score", path, "-o", out, "--method", "coherence", "--group-by", "none"]) == 0
+    report = IssueReport.load(out)
+    assert report.info["group_by"] is None
+    assert set(np.flatnonzero(report.is_issue)) == set(PLANTED)

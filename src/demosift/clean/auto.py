@@ -328,6 +328,7 @@ class AutoClean(CleaningMethod):
             file, or scores pooled over a larger dataset); later rounds rescore.
         """
         self._check()
+        self._check_data(demos)  # before round 1's training, not after it
         if isinstance(self.backend, str) and self.backend == "local":
             return self._clean(demos, first_report)
         from demosift.backends import opened_backend
@@ -341,6 +342,17 @@ class AutoClean(CleaningMethod):
                 return self._clean(demos, first_report)
             finally:
                 self._open_backend = self._scratch = None
+
+    def _check_data(self, demos: Demonstrations) -> None:
+        """The round-1 episode rules that read the ``state`` observation need one."""
+        if "state" in demos.observations:
+            return
+        for rule in ("novel_episodes", "coherent_episodes"):
+            if getattr(self, rule):
+                raise ConfigError(
+                    f"{rule} needs a 'state' observation; this dataset has "
+                    f"{sorted(demos.observations)}"
+                )
 
     def _clean(self, demos: Demonstrations, first_report: IssueReport | None) -> CleaningResult:
         """:meth:`clean`'s rounds (the backend, when not local, already open)."""
@@ -702,11 +714,6 @@ class AutoClean(CleaningMethod):
         """Episodes of ``demos`` far from every other group's states (see ``novel_episodes``)."""
         from demosift.clean.episodes import novel_episodes, state_novelty
 
-        if "state" not in demos.observations:
-            raise ConfigError(
-                "novel_episodes needs a 'state' observation; this dataset has "
-                f"{sorted(demos.observations)}"
-            )
         groups = None
         if self.group_by and all(self.group_by in m for m in demos.episode_meta):
             groups = [m[self.group_by] for m in demos.episode_meta]
@@ -721,11 +728,6 @@ class AutoClean(CleaningMethod):
         """
         from demosift.clean.episodes import incoherent_episodes
 
-        if "state" not in demos.observations:
-            raise ConfigError(
-                "coherent_episodes needs a 'state' observation; this dataset has "
-                f"{sorted(demos.observations)}"
-            )
         drop, _ = incoherent_episodes(demos, group_by=self.group_by)
         scored = np.zeros(demos.n_episodes, dtype=bool)
         scored[np.unique(demos.episode_index[np.isfinite(scores)])] = True

@@ -251,7 +251,13 @@ def _plot(reports: list[Any], plots: Path | None) -> None:
 
 
 # ------------------------------------------------------------------------------ score
-@with_configs(scoring=ScoringConfig, execution=ExecutionConfig)
+#: When ``score``'s options act (:func:`demosift.cli.options.check_needed`): ``--method
+#: coherence`` trains nothing and runs in this process, so of the scoring and execution options
+#: only ``--group-by`` (the groups it compares within) acts there.
+SCORE_NEEDS = {"scoring": ("--method=lcc",), "execution": ("--method=lcc",), "--group-by": ()}
+
+
+@with_configs(SCORE_NEEDS, scoring=ScoringConfig, execution=ExecutionConfig)
 def score(
     data: Path = data_argument(),
     output: Path = typer.Option(..., "-o", "--output", help="Scores file to write (.h5)."),
