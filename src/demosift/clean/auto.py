@@ -168,7 +168,8 @@ class AutoClean(CleaningMethod):
         The fold models' network: ``"default"`` or ``"auto"`` (chosen per group from the folds'
         held-out loss, :mod:`demosift.clean.scoring`, in the first round, and reused by the
         later rounds: ``info["rounds"][i]["scorer_capacity"]`` says ``"selected"`` or
-        ``"reused"``, and so does a provenance step ``auto_clean_scoring`` per round).
+        ``"reused"``, and so does a provenance record ``auto_clean_scoring`` per round:
+        nested in the ``rounds`` of the step that split the episodes at the gaps, when one did).
     """
 
     name = "auto"

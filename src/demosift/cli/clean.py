@@ -275,7 +275,10 @@ def score(
     scoring: ScoringConfig,
     execution: ExecutionConfig,
 ) -> None:
-    """Cross-validate a policy and write every frame's low-confidence score (no repair)."""
+    """Write a scores file, repairing nothing: every frame's low-confidence score from a
+    cross-validated policy (``--method lcc``), or every episode's coherence score and null
+    p-value (``--method coherence``, nothing trained).
+    """
     from demosift.cli import console
     from demosift.data.io import load
     from demosift.errors import did_you_mean
