@@ -1,5 +1,7 @@
 """`demosift clean --auto` and the every-frame defaults of `score` / `clean` on small files."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -51,6 +53,10 @@ def test_clean_auto_removes_segments_and_says_what_it_did(data, tmp_path, capsys
     assert "auto clean" in printed and f"{demos.n_frames} of {demos.n_frames}" in printed
     cleaned = load(out)
     report = IssueReport.load(scores)
+    # one decision, one count: no round's own low-confidence table beside auto's
+    assert "low-confidence scores" not in printed and printed.count("frames flagged") == 1
+    shown = re.search(r"frames flagged, all rounds\W+(\d+) \(", printed)
+    assert shown and int(shown[1]) == report.summary["frames_flagged"]
     assert report.method == "auto" and len(report.segments) > 0
     assert cleaned.n_frames == demos.n_frames - report.summary["frames_removed"]
     assert any(p.get("step") == "keep_frames" for p in cleaned.provenance)

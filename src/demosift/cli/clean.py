@@ -449,7 +449,10 @@ def clean(
         for report in result.reports:
             if report.method == "auto":
                 _print_auto_summary(report, scored)
-            elif report.method in SUMMARIES:
+            elif report.method != "low_confidence" and report.method in SUMMARIES:
+                # each round's scores report is auto's input, not its decision: its own
+                # threshold flags other frames, so its table would print a second, different
+                # "frames flagged"; the auto table says what every round flagged, asked, removed
                 SUMMARIES[report.method](report)
         _plot(result.reports, plots)
         console.print(
@@ -566,7 +569,7 @@ def _print_auto_summary(report: Any, scored: Any = None) -> None:
         "(normalised error; null fitted on the lower half of the scores)",
     )
     table.add_row(
-        "frames flagged",
+        "frames flagged, all rounds",
         f"{s['frames_flagged']} ({100 * s['flagged_share']:.2f}%) in {s['segments']} segments",
     )
     table.add_row("expert queries", f"{s['queries']} ({100 * s['query_share']:.2f}% of frames)")
