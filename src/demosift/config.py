@@ -51,7 +51,7 @@ class CliOption:
 
     @property
     def name(self) -> str:
-        """The Python name of the option (``--no-test-fold`` in ``--a/--b`` counts as ``a``)."""
+        """The Python name of the option, from its first flag (``--a/--no-b`` is ``a``)."""
         return self.flags[0].split("/")[0].lstrip("-").replace("-", "_")
 
 

@@ -24,6 +24,9 @@ def path(tmp_path):
         (["--trim-idle", "--control-hz", "10"], ["--jitter", "--jitter-targeted"]),
         (["--jitter", "--folds", "3"], ["--lcc", "--auto"]),
         (["--jitter", "--rounds", "2"], ["--auto"]),
+        # the flag as typed: --no-test-fold is --holdout-test-fold's off switch
+        (["--jitter", "--no-test-fold"], ["--lcc", "--auto"]),
+        (["--jitter", "--holdout-test-fold"], ["--lcc", "--auto"]),
         (["--jitter", "--idle-side", "start"], ["--trim-idle"]),
         (["--jitter", "--seed", "3"], ["--lcc", "--auto", "--jitter-targeted", "--cbf"]),
         (["--lcc", "--treatment", "robot", "--cutoff-hz", "0.3"], ["--jitter"]),

@@ -160,7 +160,7 @@ def check_needed(
         ]
         if any(not u for u in unmet):
             continue
-        flag = params[name].opts[0]
+        flag = _typed_flag(params[name], values.get(name))
         alternatives = [a for u in unmet for c in u for a in c.split("|")]
         if all(a.startswith("!") for a in alternatives):  # only an option it cannot act beside
             raise ConfigError(
@@ -177,6 +177,15 @@ def check_needed(
         else:
             needed = _either([", and ".join(clause(c) for c in u) for u in unmet])
         raise ConfigError(f"{flag} needs {needed} (it has no effect otherwise; or drop {flag})")
+
+
+def _typed_flag(param: Any, value: Any) -> str:
+    """The flag the user typed: ``--no-test-fold`` (a false ``--holdout-test-fold/--no-test-fold``
+    flag) is named as typed, not as the option's first flag.
+    """
+    if value is False and getattr(param, "secondary_opts", None):
+        return param.secondary_opts[0]
+    return param.opts[0]
 
 
 def _either(items: list[str]) -> str:
