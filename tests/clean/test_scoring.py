@@ -121,6 +121,46 @@ def test_folds_subset_trains_the_same_fold_models():
         cross_val_predict(demos, "mlp", folds=[4], **kw)
 
 
+def _one_stage_each(calls):
+    """The (done, total) calls of each stage, and check each: one total, never back, ends there."""
+    stages: dict[str, list[tuple[int, int]]] = {}
+    for done, total, *stage in calls:
+        stages.setdefault(stage[0] if stage else "", []).append((done, total))
+    for name, seq in stages.items():
+        assert len({t for _, t in seq}) == 1, (name, seq)
+        done = [d for d, _ in seq]
+        assert done == sorted(done) and done[-1] == seq[0][1], (name, seq)
+    return stages
+
+
+def test_selection_progress_holds_whatever_units_the_fold_models_report(monkeypatch):
+    import demosift.policies
+
+    demos = planted("easy", n_episodes=12, operators=2)
+    candidates = [((8,), 20), ((16,), 50)]
+    # the real path: several tasks per candidate (one fold model each), counted in model steps
+    calls = []
+    select_capacity(demos, candidates=candidates, n_folds=3, max_ensemble=1,
+                    progress=lambda *a: calls.append(a))  # fmt: skip
+    stages = _one_stage_each(calls)
+    assert list(stages) == [scoring.SELECTION_STAGE]
+    assert stages[scoring.SELECTION_STAGE][0][1] == 2 * 2 * (20 + 50)  # 2 groups x 2 folds
+    # fold models reporting in other units (a share in percent, once each) keep the stage whole
+    real = demosift.policies.cross_val_predict
+
+    def in_percent(*args, progress=None, **kwargs):
+        seen = []
+        out = real(*args, progress=lambda d, t, *s: seen.append(round(100 * d / t)), **kwargs)
+        for p in seen:
+            progress(p, 100)
+        return out
+
+    monkeypatch.setattr(demosift.policies, "cross_val_predict", in_percent)
+    calls = []
+    select_capacity(demos, candidates=candidates, n_folds=3, progress=lambda *a: calls.append(a))
+    assert list(_one_stage_each(calls)) == [scoring.SELECTION_STAGE]
+
+
 # ------------------------------------------------------------------------------ the method
 def test_lcc_auto_scores_with_the_chosen_networks(monkeypatch):
     # a ladder of the default network alone: the group_models path must give the default's
@@ -247,14 +287,8 @@ def test_saved_scores_say_which_network_scored_each_group_and_can_reuse_it(tmp_p
     assert not [c for c in calls_again if c[2:] == (scoring.SELECTION_STAGE,)]
     # the progress of the first run: one stage for the whole selection, one for the scoring,
     # each with one total and a count that never goes back
-    stages: dict[str, list[tuple[int, int]]] = {}
-    for done, total, *stage in calls:
-        stages.setdefault(stage[0] if stage else "", []).append((done, total))
+    stages = _one_stage_each(calls)
     assert scoring.SELECTION_STAGE in stages and len(stages) == 2, list(stages)
-    for name, seq in stages.items():
-        assert len({t for _, t in seq}) == 1, (name, seq)
-        done = [d for d, _ in seq]
-        assert done == sorted(done) and done[-1] == seq[0][1], (name, seq)
     # the selection trained both candidates on 2 folds: 2 x (600 + 600) model steps
     assert stages[scoring.SELECTION_STAGE][0][1] == 2 * (600 + 600)
 

@@ -23,9 +23,9 @@ The report records each group's network (``info["scorer_capacity"]["groups"]``, 
 :meth:`CapacitySelection.from_info`); a selection passed as ``scorer_capacity`` is reused
 without training any candidate (``AutoClean``'s later rounds reuse round 1's).
 
-Progress: the whole selection is one stage, :data:`SELECTION_STAGE`, whose count runs once
-from 0 to the model steps of every candidate (the candidates one after another), before the
-scoring's own stage.
+Progress: the whole selection is one stage, :data:`SELECTION_STAGE`, whose count runs once,
+never going back, from 0 to the model steps of every candidate (the candidates one after
+another) and ends at its total, before the scoring's own stage.
 
 The ladder varies the MLP's width and steps; other policies (the image ``ConvPolicy``, a
 callable ``make_policy``) have no ladder and keep their network (the report says so).
@@ -354,7 +354,7 @@ def select_capacity(
     if not 1 <= k <= int(n_folds):
         raise ConfigError(f"n_selection_folds must lie in 1..{n_folds}, got {k}")
     folds = tuple(range(k))
-    progress = cross_val_kwargs.pop("progress", None)
+    progress = _SelectionProgress(cross_val_kwargs.pop("progress", None), ladder_)
     start = time.perf_counter()
     runs = [
         cross_val_predict(
@@ -366,12 +366,13 @@ def select_capacity(
             holdout_test_fold=holdout_test_fold,
             train_kwargs=c.train_kwargs(train_kwargs),
             folds=folds,
-            progress=_one_stage(progress, ladder_, i),
+            progress=progress.candidate(i),
             **cross_val_kwargs,
         )  # fmt: skip
         for i, c in enumerate(ladder_)
     ]
     seconds = time.perf_counter() - start
+    progress.finish()
     first = runs[0]
     frame_group = first.episode_group[demos.episode_index]
     compared = np.isin(first.frame_fold, folds)
@@ -386,21 +387,42 @@ def select_capacity(
     return CapacitySelection(ladder_, list(first.group_names), choices, folds, seconds)
 
 
-def _one_stage(progress: Any, candidates: list[Candidate], index: int) -> Any:
-    """Candidate ``index``'s fold-model progress as its stretch of one :data:`SELECTION_STAGE`.
+class _SelectionProgress:
+    """Every candidate's fold-model progress as one :data:`SELECTION_STAGE` that never goes back.
 
-    Every candidate trains the same fold models (the same folds of the same groups) for its
-    own number of steps, so its work is ``jobs x iterations``: the first call's total gives
-    ``jobs``, and the stage's total is ``jobs`` times every candidate's steps.
+    Candidate ``i`` fills the stretch of the stage its steps weigh (``steps[i] / sum(steps)``),
+    as far as the share ``done / total`` its own calls report: nothing is assumed of their
+    units. The stage's total comes from the first call: ``cross_val_predict`` counts model
+    steps (``jobs x steps[i]``), so it is ``jobs x sum(steps)`` and the counts are model steps.
+    The count is kept from going back, and :meth:`finish` ends the stage at its total.
     """
-    if progress is None:
-        return None
-    steps = [int(c.iterations) for c in candidates]
 
-    def update(done: int, total: int | None, stage: str = "") -> None:
-        if not total:
-            return
-        jobs = int(total) // steps[index]
-        report(progress, jobs * sum(steps[:index]) + int(done), jobs * sum(steps), SELECTION_STAGE)
+    def __init__(self, progress: Any, candidates: list[Candidate]) -> None:
+        self.progress = progress
+        self.steps = [int(c.iterations) for c in candidates]
+        self.total: int | None = None
+        self.done = 0
 
-    return update
+    def candidate(self, index: int) -> Any:
+        """Candidate ``index``'s ``progress(done, total, stage)`` (None without a progress)."""
+        if self.progress is None:
+            return None
+        steps, before = self.steps, sum(self.steps[:index])
+
+        def update(done: int, total: int | None, stage: str = "") -> None:
+            if not total:
+                return
+            if self.total is None:
+                self.total = max(1, round(int(total) * sum(steps) / steps[index]))
+            share = min(max(float(done) / float(total), 0.0), 1.0)
+            count = round(self.total * (before + share * steps[index]) / sum(steps))
+            self.done = max(self.done, min(int(count), self.total))
+            report(self.progress, self.done, self.total, SELECTION_STAGE)
+
+        return update
+
+    def finish(self) -> None:
+        """The stage at its total (whatever the candidates' calls reached)."""
+        if self.total is not None and self.done < self.total:
+            self.done = self.total
+            report(self.progress, self.done, self.total, SELECTION_STAGE)
