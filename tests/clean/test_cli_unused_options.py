@@ -93,3 +93,32 @@ def test_score_has_no_option_that_never_acts(path, tmp_path, capsys, run_cli):
     assert run_cli(["score", path, "-o", tmp_path / "s.h5", "--control-hz", "10"]) == 2
     assert "--control-hz" in capsys.readouterr().err
     assert not np.any([p.exists() for p in tmp_path.glob("s.h5")])
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["score"],
+        ["clean", "--lcc", "--treatment", "robot"],
+        ["clean", "--auto"],
+    ],
+)
+def test_random_shift_on_data_without_images_is_one_error_line(
+    path, tmp_path, capsys, run_cli, command
+):
+    # --policy auto (the default) scores state-only data with the MLP: no image to shift
+    out = tmp_path / ("out.h5" if command[0] == "score" else "out.npz")
+    args = [command[0], path, "-o", out, *command[1:], "--random-shift", "2"]
+    assert run_cli(args) == 2
+    err = capsys.readouterr().err
+    line = " ".join(err.split("(run with --debug")[0].split())
+    assert line.startswith("error: --random-shift shifts images"), line
+    assert "no 'image' observation" in line and str(path) in line and "drop --random-shift" in line
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_random_shift_acts_on_image_data_with_the_auto_policy(tmp_path, capsys, run_cli):
+    images = make_demos(6, 10, image_size=16, seed=0).save(tmp_path / "images.npz")
+    args = ["score", images, "-o", tmp_path / "s.h5", "--folds", "2", "--iterations", "2"]
+    assert run_cli([*args, "--group-by", "none", "--random-shift", "1"]) == 0
+    capsys.readouterr()

@@ -102,7 +102,8 @@ class ScoringConfig(Config):
             "--random-shift",
             help="Image policies: DrQ random-shift augmentation of up to this many pixels "
             "(default: the image side / 16, 4 at 64 x 64, measured to cut conv overfitting; "
-            "0: none).",
+            "0: none); an error on data without an 'image' observation (--policy auto scores "
+            "it with the state MLP).",
             needs=("--policy=auto|--policy=conv",),
         ),
     )
@@ -146,6 +147,25 @@ class ScoringConfig(Config):
                 as_threshold_rule(self.threshold)
             except ConfigError as exc:
                 raise ConfigError(f"--threshold {self.threshold}: {exc}") from None
+
+    def check_data(self, demos: Any) -> None:
+        """Fail before any training when a setting cannot act on ``demos``.
+
+        ``--random-shift`` shifts images: it acts only when the scoring policy is the image
+        policy, which ``--policy auto`` picks for data with an ``image`` observation only.
+        """
+        if self.random_shift is None:
+            return
+        from demosift.policies.factory import resolve_kind
+
+        if resolve_kind(self.policy, demos) != "conv":
+            where = "" if demos.source is None else f" {demos.source}"
+            raise ConfigError(
+                f"--random-shift shifts images, but the dataset{where} has no 'image' "
+                f"observation ({', '.join(sorted(demos.observations))}), so --policy "
+                f"{self.policy} scores with the state MLP and nothing would shift; drop "
+                "--random-shift"
+            )
 
     @property
     def threshold_rule(self) -> Any:

@@ -300,6 +300,7 @@ def score(
         _print_cbf_summary(report, marked=True)
         console.print(f"wrote {output}")
         return
+    scoring.check_data(demos)
     run = execution.method_arguments()  # its backend closes at the end (a Ray it started)
     with run["backend"], progress_bar("training fold policies") as progress:
         report = scoring.method(progress=progress, **run).score(demos)
@@ -429,6 +430,7 @@ def clean(
             raise ConfigError("--auto runs its own scoring; drop --lcc, --cbf and --scores")
         check_output(data, output, overwrite)
         demos = with_control_hz(load(data), control_hz)
+        scoring.check_data(demos)
         expert = None
         if treatment.corrections is not None or treatment.oracle:
             expert = treatment._expert(demos)
@@ -474,6 +476,8 @@ def clean(
     demos = with_control_hz(load(data), control_hz)
     if cbf:
         coherence.check_keys(demos)
+    if lcc and scores is None:
+        scoring.check_data(demos)
     saved = None if scores is None or not lcc else IssueReport.load(scores)
     run = execution.method_arguments()  # one backend for every step, closed at the end
     bar = progress_bar("training fold policies", enabled=lcc and saved is None)
