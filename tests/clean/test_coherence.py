@@ -472,6 +472,24 @@ def test_every_rule_reports_the_episode_null_p_value():
         CoherenceFilter(set_rule="gamma_null", null_alpha=1.5).score(demos)
 
 
+@pytest.mark.parametrize("rule", ["components", "majority", "outlier", "gamma_null"])
+def test_each_groups_mean_dissimilarity_is_computed_once_and_is_the_score(monkeypatch, rule):
+    import demosift.clean.coherence as coherence
+
+    one, _ = _reaches_with_extra_motions(seed=3)
+    meta = [{**m, "half": i % 2} for i, m in enumerate(one.episode_meta)]
+    demos = Demonstrations(one.actions, one.episode_ends, one.observations, episode_meta=meta)
+    calls = []
+    real = coherence.mean_dissimilarity
+    monkeypatch.setattr(coherence, "mean_dissimilarity", lambda d: calls.append(d.shape) or real(d))
+    report = CoherenceFilter(statistic="phase", set_rule=rule, group_by="half").score(demos)
+    assert calls == [(6, 6), (6, 6)]  # once per group: the score and the rule's input
+    for half in (0, 1):
+        members = np.arange(half, demos.n_episodes, 2)
+        block = report.arrays["phase_distance"][np.ix_(members, members)]
+        np.testing.assert_array_equal(report.scores[members], real(block))
+
+
 def test_cli_cbf_rule_gamma_null(tmp_path, capsys):
     from demosift.cli import main
     from demosift.data import load

@@ -287,17 +287,25 @@ STATISTICS = ("ks2d", "phase")
 point sets, or the distance at a common phase (:func:`demosift.stats.phase.phase_distances`)."""
 
 
-def outlier_sets(statistic: np.ndarray, k: float = 3.0) -> list[list[int]]:
+def outlier_sets(
+    statistic: np.ndarray, k: float = 3.0, *, mean_d: np.ndarray | None = None
+) -> list[list[int]]:
     """Set apart every episode whose mean dissimilarity to the others is a robust outlier.
 
-    An episode's score is its mean ``statistic`` to the other episodes; it is an outlier when
-    its :func:`robust_z` exceeds ``k`` (median + k scaled MADs: about 0.1% of normal scores
-    for k = 3). The first set holds every other episode; each outlier is a set of its own.
+    An episode's score is its mean ``statistic`` to the other episodes (``mean_d``, its
+    :func:`mean_dissimilarity`, when already computed); it is an outlier when its
+    :func:`robust_z` exceeds ``k`` (median + k scaled MADs: about 0.1% of normal scores for
+    k = 3). The first set holds every other episode; each outlier is a set of its own.
     """
     n = statistic.shape[0]
     if n < 3:  # no robust spread from fewer than three episodes
         return [list(range(n))] if n else []
-    flagged = robust_z(mean_dissimilarity(statistic)) > k
+    flagged = robust_z(mean_dissimilarity(statistic) if mean_d is None else mean_d) > k
+    return _set_apart(flagged)
+
+
+def _set_apart(flagged: np.ndarray) -> list[list[int]]:
+    """Every unflagged episode in the first set, each flagged one in a set of its own."""
     return [np.flatnonzero(~flagged).tolist()] + [[int(i)] for i in np.flatnonzero(flagged)]
 
 
@@ -345,11 +353,12 @@ def null_p_values(scores: Any) -> tuple[np.ndarray, dict[str, float] | None]:
 
 
 def gamma_null_sets(
-    statistic: np.ndarray, alpha: float = 0.05
+    statistic: np.ndarray, alpha: float = 0.05, *, mean_d: np.ndarray | None = None
 ) -> tuple[list[list[int]], dict[str, Any]]:
     """Set apart every episode whose mean dissimilarity is improbable among its group's episodes.
 
-    Each episode's score is its :func:`mean_dissimilarity`; :func:`null_p_values` gives its
+    Each episode's score is its :func:`mean_dissimilarity` (``mean_d`` when already computed);
+    :func:`null_p_values` gives its
     p-value under a Gamma null fitted to the lower half of the scores, and an episode is set
     apart when its p-value is below ``alpha / E`` (Bonferroni over the E episodes): a group of
     coherent episodes that follows the null loses any of them with probability at most
@@ -366,15 +375,13 @@ def gamma_null_sets(
     from demosift.stats.null import null_quantile
 
     n = statistic.shape[0]
-    p, null = null_p_values(mean_dissimilarity(statistic))
+    p, null = null_p_values(mean_dissimilarity(statistic) if mean_d is None else mean_d)
     info: dict[str, Any] = {"null": null, "alpha": alpha, "p_cut": None, "score_cut": None}
     if null is None:
         return ([list(range(n))] if n else []), info
     info["p_cut"] = alpha / n
     info["score_cut"] = null_quantile(null, alpha / n)
-    flagged = p < alpha / n
-    sets = [np.flatnonzero(~flagged).tolist()] + [[int(i)] for i in np.flatnonzero(flagged)]
-    return sets, info
+    return _set_apart(p < alpha / n), info
 
 
 def candidate_sets(
@@ -383,6 +390,8 @@ def candidate_sets(
     statistic: np.ndarray | None = None,
     outlier_k: float = 3.0,
     null_alpha: float = 0.05,
+    *,
+    mean_d: np.ndarray | None = None,
 ) -> list[list[int]]:
     """The candidate sets (largest first, each sorted) by ``rule``.
 
@@ -390,7 +399,8 @@ def candidate_sets(
     member coherent with a majority of its set (ties broken by the mean ``statistic`` to the
     set); ``"outlier"``: :func:`outlier_sets` of ``statistic`` with ``k = outlier_k``;
     ``"gamma_null"``: :func:`gamma_null_sets` of ``statistic`` at family-wise ``null_alpha``
-    (neither uses the graph).
+    (neither uses the graph; ``mean_d``: the statistic's :func:`mean_dissimilarity` when
+    already computed).
     """
     if rule == "components":
         return components_from_adjacency(adjacency)
@@ -399,11 +409,11 @@ def candidate_sets(
     if rule == "outlier":
         if statistic is None:
             raise ConfigError("set_rule='outlier' needs the pairwise statistic")
-        return outlier_sets(statistic, outlier_k)
+        return outlier_sets(statistic, outlier_k, mean_d=mean_d)
     if rule == "gamma_null":
         if statistic is None:
             raise ConfigError("set_rule='gamma_null' needs the pairwise statistic")
-        return gamma_null_sets(statistic, null_alpha)[0]
+        return gamma_null_sets(statistic, null_alpha, mean_d=mean_d)[0]
     raise ConfigError(
         f"unknown set rule {rule!r}; use one of {SET_RULES}." + did_you_mean(str(rule), SET_RULES)
     )
@@ -869,19 +879,20 @@ class CoherenceFilter(CleaningMethod):
             sub = demos if self.group_by is None else demos.select(members)
             d, p, feat_info = self.pairwise(sub, backend)
             adj, thr = coherence_graph(d, p, self.threshold, self.alpha)
+            mean_d = mean_dissimilarity(d)  # the score, and what the set rules read
             extra: dict[str, Any] = {}
             if self.set_rule == "gamma_null":
-                sets, extra = gamma_null_sets(d, self.null_alpha)
+                sets, extra = gamma_null_sets(d, self.null_alpha, mean_d=mean_d)
                 extra = {"gamma_null": extra}
             else:
-                sets = candidate_sets(adj, self.set_rule, d, self.outlier_k)
+                sets = candidate_sets(adj, self.set_rule, d, self.outlier_k, mean_d=mean_d)
             best, why = choose_candidate_set(sets, d, self.set_rule)
             ix = np.ix_(members, members)
             stat[ix], adjacency[ix] = d, adj
             if p is not None:
                 pval[ix] = p
             m = len(members)
-            scores[members] = d.sum(axis=1) / max(m - 1, 1)
+            scores[members] = mean_d
             z[members] = robust_z(scores[members])
             share[members] = adj.sum(axis=1) / max(m - 1, 1)
             null_p[members] = null_p_values(scores[members])[0]
