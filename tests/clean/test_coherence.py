@@ -490,6 +490,18 @@ def test_each_groups_mean_dissimilarity_is_computed_once_and_is_the_score(monkey
         np.testing.assert_array_equal(report.scores[members], real(block))
 
 
+def test_the_knn_graph_reports_the_episode_null_p_value_too():
+    from demosift.clean.coherence import null_p_values
+
+    demos, bad = _two_behaviours()
+    report = CoherenceFilter(graph="knn", n_neighbors=3, n_jobs=1).score(demos)
+    p = report.arrays["null_p_value"]  # the review app and the episode rules read it
+    assert p.shape == (12,) and np.all((p >= 0) & (p <= 1))
+    np.testing.assert_array_equal(p, null_p_values(report.scores)[0])  # of its own scores
+    assert p[bad].max() < np.delete(p, bad).min()
+    assert np.allclose(report.to_table()["null_p_value"].to_numpy(), p)
+
+
 def test_cli_cbf_rule_gamma_null(tmp_path, capsys):
     from demosift.cli import main
     from demosift.data import load

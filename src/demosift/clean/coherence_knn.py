@@ -11,7 +11,11 @@ hold the tested pairs instead of E x E matrices: ``pair_first`` / ``pair_second`
 positions), ``pair_statistic``, ``pair_p_value``, ``pair_edge``, plus ``candidate_set`` and
 ``degree`` per episode; ``scores`` are each episode's mean D over its tested pairs (lower than
 the all-pairs mean, whose partners include every dissimilar episode; compare scores within one
-run only). ``info["groups"][g]["graph"]`` says how many pairs of each kind were tested.
+run only), and ``null_p_value`` as the all-pairs report's: how improbable each score is under
+a Gamma null fitted to the lower half of its group's scores
+(:func:`~demosift.clean.coherence.null_p_values`; NaN in groups of fewer than
+:data:`~demosift.clean.coherence.GAMMA_NULL_MIN_EPISODES`), here of the tested-pairs scores.
+``info["groups"][g]["graph"]`` says how many pairs of each kind were tested.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from demosift.clean.base import IssueReport
-from demosift.clean.coherence import GroupSets
+from demosift.clean.coherence import GroupSets, null_p_values
 from demosift.stats.ks_graph import choose_sparse_set, knn_coherence_graph
 
 
@@ -34,6 +38,7 @@ def score_knn(method: Any, demos: Any, backend: Any = None) -> IssueReport:
     groups = method.groups_of(demos)
     scores = np.zeros(n)
     degree = np.zeros(n, np.int64)
+    null_p = np.full(n, np.nan)
     pair_parts: list[tuple[np.ndarray, ...]] = []
     found = GroupSets(n)
     for value, members in groups.items():
@@ -51,6 +56,7 @@ def score_knn(method: Any, demos: Any, backend: Any = None) -> IssueReport:
         best, why = choose_sparse_set(graph)
         scores[members] = graph.scores
         degree[members] = graph.degree
+        null_p[members] = null_p_values(graph.scores)[0]
         pair_parts.append(
             (
                 members[graph.first],
@@ -88,6 +94,7 @@ def score_knn(method: Any, demos: Any, backend: Any = None) -> IssueReport:
             "pair_edge": edge,
             "candidate_set": set_id,
             "degree": degree,
+            "null_p_value": null_p,
         },
         summary={**found.summary(), "pairs_tested": int(len(first))},
     )
