@@ -8,6 +8,8 @@ from demosift.clean.episodes import incoherent_episodes
 from demosift.cli import main
 from demosift.data import load
 from demosift.data.demonstrations import Demonstrations
+from demosift.data.validation import DatasetWarning
+from demosift.errors import ConfigError
 
 PLANTED = (3, 10, 17)
 
@@ -111,3 +113,50 @@ def test_score_method_coherence_refuses_the_training_options_it_would_ignore(tmp
     report = IssueReport.load(out)
     assert report.info["group_by"] is None
     assert set(np.flatnonzero(report.is_issue)) == set(PLANTED)
+
+
+def _line(err):
+    return " ".join(err.split("(run with --debug")[0].split())
+
+
+def test_score_method_coherence_refuses_a_group_by_key_no_episode_has(tmp_path, capsys):
+    path = _paths().save(tmp_path / "paths.npz")
+    out = tmp_path / "coherence.h5"
+    assert run(["score", path, "-o", out, "--method", "coherence", "--group-by", "operatr"]) == 2
+    line = _line(capsys.readouterr().err)
+    assert line.startswith("error: --group-by 'operatr': no episode has"), line
+    assert "keys: index, operator" in line and "--group-by none" in line, line
+    assert "Did you mean 'operator'" in line and not out.exists()
+    with pytest.raises(ConfigError, match="group_by='operatr'"):  # the library says so too
+        incoherent_episodes(_paths(), group_by="operatr")
+    # only some episodes have it: those without form one more group, and a warning says so
+    demos = _paths()
+    partial = Demonstrations(
+        demos.actions, demos.episode_ends, demos.observations,
+        episode_meta=[m if i % 2 else {} for i, m in enumerate(demos.episode_meta)],
+    )  # fmt: skip
+    with pytest.warns(DatasetWarning, match="12 of 24 episodes .* one more group"):
+        _, report = incoherent_episodes(partial, group_by="operator")
+    assert len(report.info["groups"]) == 4  # op0, op1, op2 and the episodes without one
+
+
+def test_score_method_coherence_compares_the_observation_cbf_key_names(tmp_path, capsys):
+    demos = _paths()
+    pose = Demonstrations(  # no 'state': the sensing observation has another name
+        demos.actions, demos.episode_ends, {"pose": demos.observations["state"]},
+        episode_meta=demos.episode_meta,
+    )  # fmt: skip
+    path = pose.save(tmp_path / "pose.npz")
+    out = tmp_path / "coherence.h5"
+    assert run(["score", path, "-o", out, "--method", "coherence"]) == 2
+    line = _line(capsys.readouterr().err)
+    assert line.startswith("error: --cbf-key 'state': no such observation"), line
+    assert "available: pose" in line and str(path) in line and not out.exists()
+    assert run(["score", path, "-o", out, "--method", "coherence", "--cbf-key", "pose"]) == 0
+    capsys.readouterr()
+    report = IssueReport.load(out)
+    assert set(np.flatnonzero(report.is_issue)) == set(PLANTED)
+    assert report.info["groups"][0]["sensing_features"][0].startswith("pose")
+    # the low-confidence scores never read it
+    assert run(["score", path, "-o", out, "--cbf-key", "pose"]) == 2
+    assert "--cbf-key needs --method coherence" in _line(capsys.readouterr().err)

@@ -20,9 +20,12 @@ the rule means the same on any task; on data whose mistakes are short runs it dr
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from demosift.errors import ConfigError, did_you_mean
 
 
 def episode_scores(scores: Any, episode_ends: Any) -> np.ndarray:
@@ -113,7 +116,7 @@ def incoherent_episodes(
     demos: Any,
     *,
     group_by: str | None = None,
-    sensing: str = "state",
+    sensing: str | Sequence[str] = "state",
     null_alpha: float = 0.05,
 ) -> tuple[np.ndarray, Any]:
     """E bool: episodes incoherent with the rest of their group, and the coherence report.
@@ -124,8 +127,11 @@ def incoherent_episodes(
     episodes of its ``group_by`` group is improbable (p < ``null_alpha`` / E, family-wise)
     under a Gamma fitted to the lower half of the group's mean distances. A demonstration of
     the wrong goal does something else at every phase, which the policy error can miss. Groups
-    of fewer than 4 episodes are kept whole; without ``group_by`` in every episode's meta the
-    episodes are compared as one group. Nothing is trained: a second or so per group of 60.
+    of fewer than 4 episodes are kept whole. A ``group_by`` key that no episode's meta has is a
+    :class:`~demosift.errors.ConfigError` naming the keys there are; episodes that leave it
+    unset are compared together as one more group, with a ``DatasetWarning`` (as the
+    low-confidence scores group them). ``sensing`` names the observation(s) compared beside
+    the actions (each must exist). Nothing is trained: a second or so per group of 60.
 
     Returns
     -------
@@ -140,8 +146,17 @@ def incoherent_episodes(
     from demosift.clean.coherence import CoherenceFilter
     from demosift.clean.corrections import dataset_fingerprint
 
-    if group_by is not None and not all(group_by in m for m in demos.episode_meta):
-        group_by = None
+    keys = [sensing] if isinstance(sensing, str) else list(sensing)
+    missing = [k for k in keys if k not in demos.observations]
+    if missing:
+        available = sorted(demos.observations)
+        where = "" if demos.source is None else f" of {demos.source}"
+        raise ConfigError(
+            f"sensing={missing[0]!r}: no such observation{where}; available: "
+            f"{', '.join(available) or 'none'}." + did_you_mean(missing[0], available)
+        )
+    if group_by is not None:
+        _check_group_key(demos, group_by)
     report = CoherenceFilter(
         sensing=sensing,
         statistic="phase",
@@ -154,3 +169,29 @@ def incoherent_episodes(
     report.info["dataset_path"] = source
     report.info["episode_rule"] = "incoherent_episodes"
     return np.asarray(report.is_issue, dtype=bool), report
+
+
+def _check_group_key(demos: Any, group_by: str) -> None:
+    """Fail when no episode's meta has ``group_by``; warn when some leave it unset."""
+    if not any(group_by in m for m in demos.episode_meta):
+        meta_keys = sorted({k for m in demos.episode_meta for k in m})
+        raise ConfigError(
+            f"group_by={group_by!r}: no episode has this metadata key (keys: "
+            f"{', '.join(meta_keys) or 'none'}); pass group_by=None to compare every "
+            "episode as one group." + did_you_mean(group_by, meta_keys)
+        )
+    unset = sum(m.get(group_by) is None for m in demos.episode_meta)
+    if unset:
+        import warnings
+
+        from demosift.data.validation import DatasetWarning
+
+        alone = unset == demos.n_episodes
+        warnings.warn(
+            f"{unset} of {demos.n_episodes} episodes have no {group_by!r} metadata; "
+            + ("every episode is" if alone else "they are")
+            + f" compared together as one {'' if alone else 'more '}group instead of per "
+            f"{group_by}. Pass group_by=None to compare every episode as one group on purpose.",
+            DatasetWarning,
+            stacklevel=3,
+        )

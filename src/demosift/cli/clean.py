@@ -253,8 +253,14 @@ def _plot(reports: list[Any], plots: Path | None) -> None:
 # ------------------------------------------------------------------------------ score
 #: When ``score``'s options act (:func:`demosift.cli.options.check_needed`): ``--method
 #: coherence`` trains nothing and runs in this process, so of the scoring and execution options
-#: only ``--group-by`` (the groups it compares within) acts there.
-SCORE_NEEDS = {"scoring": ("--method=lcc",), "execution": ("--method=lcc",), "--group-by": ()}
+#: only ``--group-by`` (the groups it compares within) acts there; ``--cbf-key`` (the
+#: observations it compares) acts only there.
+SCORE_NEEDS = {
+    "scoring": ("--method=lcc",),
+    "execution": ("--method=lcc",),
+    "--group-by": (),
+    "--cbf-key": ("--method=coherence",),
+}
 
 
 @with_configs(SCORE_NEEDS, scoring=ScoringConfig, execution=ExecutionConfig)
@@ -270,6 +276,12 @@ def score(
         "coherence with the rest of its --group-by group (the rule of clean --auto "
         "--coherent-episodes; nothing trained), for `demosift review SCORES --episode-scores "
         "FILE`.",
+    ),
+    cbf_key: list[str] | None = typer.Option(
+        None,
+        "--cbf-key",
+        help="With --method coherence: the observation(s) compared beside the actions "
+        "(repeatable; default state; as clean --cbf --cbf-key).",
     ),
     *,
     scoring: ScoringConfig,
@@ -295,7 +307,10 @@ def score(
     if method == "coherence":  # episode-level, no fold policies
         from demosift.clean.episodes import incoherent_episodes
 
-        _, report = incoherent_episodes(demos, group_by=scoring.group_by)
+        keys = cbf_key or ["state"]
+        _, report = incoherent_episodes(
+            demos, group_by=scoring.group_by, sensing=keys[0] if len(keys) == 1 else keys
+        )
         report.save(output)
         _print_cbf_summary(report, marked=True)
         console.print(f"wrote {output}")
