@@ -58,7 +58,11 @@ Bad episodes (off by default)
 change) is the probability per episode that the operator **misreads the goal** and pushes the
 block toward another place for the whole episode (:func:`with_wrong_goal`), as part
 extraction's operators may misread which part to extract: a demonstration wrong from start to
-end, the planted bad episode of the episode rule.
+end, the planted bad episode of the episode rule (:mod:`demosift.clean.episodes`). The operator
+approaches, lines up behind and pushes the block toward a goal :data:`WRONG_GOAL_TURN_DEG` off
+the true one, still through the steering model and still making the error modes; its frames are
+labelled against the true goal like every other frame (``obstructive`` where they deviate), and
+the episode's ``events`` record ``{"mode": "wrong_goal", "start": 0, "turn_deg": angle}``.
 
 Labels
 ------
@@ -90,7 +94,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
@@ -123,9 +127,11 @@ from demosift.sim.teleop import (
     SteeringProfile,
     assemble_demonstrations,
     check_simulation,
+    radial_dead_zone,
     run_episode,
     simulate_operators,
 )
+from demosift.sim.teleop import with_wrong_goal as with_wrong_goal  # the module docstring's
 
 LABEL_TOLERANCE = 0.25
 """Deviation (action units, Euclidean) above which a frame is labelled as a mistake: a quarter
@@ -184,22 +190,17 @@ class PushOperatorProfile(SteeringProfile):
     mistake_steps: tuple[int, int] = (6, 15)
     p_wrong_goal: float = 0.0
 
+    error_modes = ERROR_MODES
+
     def __post_init__(self) -> None:
-        super().__post_init__()
+        super().__post_init__()  # gain, the error modes' probabilities, dead zone, wrong goal
         if not 0 <= self.delay < HISTORY_SECONDS - 2 * STEP_SECONDS:
             raise ConfigError(f"{self.name}: delay must lie in [0, 0.5) s, got {self.delay}")
         if not self.neuromotor_lag > 0:
             raise ConfigError(f"{self.name}: neuromotor_lag must be positive")
-        for mode in ERROR_MODES:
-            if not 0 <= self.mode_probability(mode) <= 1:
-                raise ConfigError(f"{self.name}: p_{mode} must be a probability")
-        if not 0 <= self.dead_zone < 1:
-            raise ConfigError(f"{self.name}: dead_zone must lie in [0, 1)")
         lo, hi = self.mistake_steps
         if not 1 <= lo <= hi:
             raise ConfigError(f"{self.name}: mistake_steps must be 1 <= low <= high")
-        if not 0 <= self.p_wrong_goal <= 1:
-            raise ConfigError(f"{self.name}: p_wrong_goal must be a probability")
 
 
 PUSH_OPERATOR_PROFILES: tuple[PushOperatorProfile, ...] = (
@@ -263,22 +264,6 @@ WRONG_GOAL_TURN_DEG = (90.0, 270.0)
 least a quarter turn off the true push direction, at the same push distance)."""
 
 
-def with_wrong_goal(
-    profiles: Sequence[PushOperatorProfile], p_wrong_goal: float
-) -> tuple[PushOperatorProfile, ...]:
-    """``profiles`` whose operators misread the goal in a share ``p_wrong_goal`` of episodes.
-
-    Such an episode is wrong from start to end: the operator approaches, lines up behind and
-    pushes the block toward a goal :data:`WRONG_GOAL_TURN_DEG` off the true one, still through
-    the steering model and still making the error modes; its frames are labelled against the
-    true goal like every other frame (``obstructive`` where they deviate), and the episode's
-    ``events`` record ``{"mode": "wrong_goal", "start": 0, "turn_deg": angle}``. The planted
-    bad episode the episode rule (:mod:`demosift.clean.episodes`) is measured on; off (0) for
-    every profile of :data:`PUSH_OPERATOR_PROFILES`, so their data do not change.
-    """
-    return tuple(replace(p, p_wrong_goal=float(p_wrong_goal)) for p in profiles)
-
-
 def wrong_goal_state(state: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
     """``state`` with the goal at ``goal_xy``: the scene as the misreading person plans it."""
     out = np.array(state, dtype=np.float64, copy=True)
@@ -288,12 +273,14 @@ def wrong_goal_state(state: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
 
 
 def apply_dead_zone(command: np.ndarray, dead_zone: float) -> np.ndarray:
-    """Radial scaled dead zone: zero inside ``dead_zone``, rescaled to [0, 1] outside."""
-    c = np.asarray(command, dtype=np.float64)
-    norm = float(np.linalg.norm(c))
-    if norm <= dead_zone:
-        return np.zeros_like(c)
-    return c * (min((norm - dead_zone) / (1.0 - dead_zone), 1.0) / norm)
+    """Radial scaled dead zone of the controller (``numpy.linalg.norm``): zero inside
+    ``dead_zone``, rescaled to [0, 1] outside (:func:`demosift.sim.teleop.radial_dead_zone`).
+    """
+    return radial_dead_zone(command, dead_zone, _controller_norm)
+
+
+def _controller_norm(command: np.ndarray) -> float:
+    return float(np.linalg.norm(command))
 
 
 _Mode = ErrorMode  # the active error mode (its fields in demosift.sim.teleop)
@@ -359,9 +346,7 @@ class PushOperator(SimulatedOperatorBase):
         lag_steps = self.profile.delay / STEP_SECONDS
         whole = int(lag_steps)
         frac = lag_steps - whole
-        h = self._history
-        newer = h[max(len(h) - 1 - whole, 0)]
-        older = h[max(len(h) - 2 - whole, 0)]
+        older, newer = self._states_around(whole)
         return newer + frac * (older - newer)
 
     def _follow(self, plan) -> None:
@@ -439,13 +424,10 @@ class PushOperator(SimulatedOperatorBase):
 
     # ------------------------------------------------------------ the controller
     def _norm(self, command: np.ndarray) -> float:
-        return float(np.linalg.norm(command))
+        return _controller_norm(command)
 
     def _gate(self, command: np.ndarray) -> np.ndarray:
         return clip_to_ball(command)
-
-    def _dead_zone(self, command: np.ndarray, dead_zone: float) -> np.ndarray:
-        return apply_dead_zone(command, dead_zone)
 
     def _deviation(self, difference: np.ndarray) -> float:
         return float(np.linalg.norm(difference))

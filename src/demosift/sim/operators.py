@@ -95,7 +95,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
@@ -123,9 +123,11 @@ from demosift.sim.teleop import (
     SteeringProfile,
     assemble_demonstrations,
     check_simulation,
+    radial_dead_zone,
     simulate_operators,
 )
 from demosift.sim.teleop import run_episode as run_episode  # re-exported: its old home
+from demosift.sim.teleop import with_wrong_goal as with_wrong_goal  # the module docstring's
 
 ENV_ID = "demosift/PartExtraction-v0"
 XINPUT_RIGHT_DEAD_ZONE = 8689 / 32767
@@ -181,17 +183,12 @@ class OperatorProfile(SteeringProfile):
     backtrack_steps: tuple[int, int] = (3, 6)
     p_wrong_goal: float = 0.0
 
+    error_modes = ERROR_MODES
+
     def __post_init__(self) -> None:
-        super().__post_init__()
+        super().__post_init__()  # gain, the error modes' probabilities, dead zone, wrong goal
         if not 0 <= self.delay < 2 * STEP_SECONDS:
             raise ConfigError(f"{self.name}: delay must lie in [0, 0.7) s, got {self.delay}")
-        for key in ("p_overshoot_extension", "p_overshoot_rotation", "p_early_sweep"):
-            if not 0 <= getattr(self, key) <= 1:
-                raise ConfigError(f"{self.name}: {key} must be a probability")
-        if not 0 <= self.p_backtrack <= 1 or not 0 <= self.dead_zone < 1:
-            raise ConfigError(f"{self.name}: p_backtrack / dead_zone out of range")
-        if not 0 <= self.p_wrong_goal <= 1:
-            raise ConfigError(f"{self.name}: p_wrong_goal must be a probability")
 
 
 OPERATOR_PROFILES: tuple[OperatorProfile, ...] = (
@@ -247,16 +244,6 @@ OPERATOR_PROFILES: tuple[OperatorProfile, ...] = (
 """The eight operator profiles, from most to least skilled (roughly)."""
 
 
-def with_wrong_goal(
-    profiles: Sequence[OperatorProfile], p_wrong_goal: float
-) -> tuple[OperatorProfile, ...]:
-    """``profiles`` whose operators misread the goal in a share ``p_wrong_goal`` of episodes.
-
-    The bad-episode mode of the module docstring; everything else about each person stays.
-    """
-    return tuple(replace(p, p_wrong_goal=float(p_wrong_goal)) for p in profiles)
-
-
 def wrong_goal_state(state: np.ndarray, slot: int) -> np.ndarray:
     """``state`` with part ``slot`` and part 0 swapped: the scene as a person misreading the
     goal plans it (the expert always extracts slot 0).
@@ -268,12 +255,14 @@ def wrong_goal_state(state: np.ndarray, slot: int) -> np.ndarray:
 
 
 def apply_dead_zone(stick: np.ndarray, dead_zone: float) -> np.ndarray:
-    """Radial scaled dead zone: zero inside ``dead_zone``, rescaled to [0, 1] outside."""
-    norm = math.hypot(float(stick[0]), float(stick[1]))
-    if norm <= dead_zone:
-        return np.zeros(2)
-    scale = min((norm - dead_zone) / (1.0 - dead_zone), 1.0) / norm
-    return np.asarray(stick, dtype=np.float64) * scale
+    """Radial scaled dead zone of the stick (``math.hypot``): zero inside ``dead_zone``,
+    rescaled to [0, 1] outside (:func:`demosift.sim.teleop.radial_dead_zone`).
+    """
+    return radial_dead_zone(stick, dead_zone, _stick_norm)
+
+
+def _stick_norm(stick: np.ndarray) -> float:
+    return math.hypot(*stick)
 
 
 def step_response(elapsed: float, natural_frequency: float = PD_NATURAL_FREQUENCY) -> float:
@@ -330,9 +319,7 @@ class SimulatedOperator(SimulatedOperatorBase):
         delay = self.profile.delay
         whole = int(delay // STEP_SECONDS)
         frac = delay - whole * STEP_SECONDS
-        h = self._history
-        newer = h[max(len(h) - 1 - whole, 0)]
-        older = h[max(len(h) - 2 - whole, 0)]
+        older, newer = self._states_around(whole)
         if frac == 0.0:
             return newer
         w = step_response(STEP_SECONDS - frac)
@@ -397,13 +384,10 @@ class SimulatedOperator(SimulatedOperatorBase):
 
     # ------------------------------------------------------------ the stick
     def _norm(self, command: np.ndarray) -> float:
-        return math.hypot(*command)
+        return _stick_norm(command)
 
     def _gate(self, command: np.ndarray) -> np.ndarray:
         return clip_to_disc(command)
-
-    def _dead_zone(self, command: np.ndarray, dead_zone: float) -> np.ndarray:
-        return apply_dead_zone(command, dead_zone)
 
     def _deviation(self, difference: np.ndarray) -> float:
         return float(np.hypot(*difference))

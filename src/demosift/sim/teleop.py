@@ -5,11 +5,13 @@ Each task models its own person (:mod:`demosift.sim.operators` for part extracti
 make and when, and their device. This module holds what is the same for every task, so that a
 change to the human model reaches both simulators at once:
 
-- :class:`SteeringProfile`: the fields, checks and methods every operator profile starts with;
+- :class:`SteeringProfile`: the fields, checks and methods every operator profile starts with,
+  and :func:`with_wrong_goal` (the same profiles misreading the goal in a share of episodes);
 - :class:`ErrorMode` and :meth:`SimulatedOperatorBase.mode_step`: an active misaligned intention
   and its bookkeeping (a backtrack's wrong move, then the same moves undone in reverse order);
 - :class:`SimulatedOperatorBase`: one step of the crossover-model operator (perceive late, plan,
-  maybe start an error mode, remnant noise, gain, device gate, neuromotor lag, dead zone, label);
+  maybe start an error mode, remnant noise, gain, device gate, neuromotor lag, dead zone, label),
+  and :func:`radial_dead_zone` (the device's dead zone, under the task's own norm);
 - :func:`run_episode`, :func:`simulate_operators`, :func:`assemble_demonstrations`: one
   recorded demonstration, every operator over every start (seeded per episode, in chunks, on
   joblib workers) and the resulting :class:`~demosift.data.demonstrations.Demonstrations`.
@@ -24,8 +26,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import asdict, dataclass, replace
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -36,13 +38,16 @@ from demosift.errors import ConfigError
 #: Episodes one simulation task records (one operator, consecutive starts).
 CHUNK_EPISODES = 10
 
+P = TypeVar("P", bound="SteeringProfile")
+
 
 @dataclass(frozen=True)
 class SteeringProfile:
     """What every task's operator profile starts with: who, and how they steer.
 
     A task's profile (a frozen dataclass too) adds its error modes' probabilities
-    ``p_<mode>``, their sizes, the device's ``dead_zone`` and ``p_wrong_goal``.
+    ``p_<mode>`` (their names in :attr:`error_modes`), their sizes, the device's ``dead_zone``
+    and ``p_wrong_goal``; :meth:`__post_init__` checks those that every task has.
 
     Attributes
     ----------
@@ -66,9 +71,19 @@ class SteeringProfile:
     observation_noise: float
     motor_noise: float
 
+    error_modes: ClassVar[tuple[str, ...]] = ()
+    """The task's error modes, each with a probability field ``p_<mode>``."""
+
     def __post_init__(self) -> None:
         if not 0 < self.gain < 3:
             raise ConfigError(f"{self.name}: gain must lie in (0, 3), got {self.gain}")
+        for mode in self.error_modes:
+            if not 0 <= self.mode_probability(mode) <= 1:
+                raise ConfigError(f"{self.name}: p_{mode} must be a probability")
+        if not 0 <= getattr(self, "dead_zone", 0.0) < 1:
+            raise ConfigError(f"{self.name}: dead_zone must lie in [0, 1)")
+        if not 0 <= getattr(self, "p_wrong_goal", 0.0) <= 1:
+            raise ConfigError(f"{self.name}: p_wrong_goal must be a probability")
 
     def mode_probability(self, mode: str) -> float:
         """Probability per episode of error mode ``mode``."""
@@ -80,6 +95,31 @@ class SteeringProfile:
         if not out.get("p_wrong_goal"):  # off: the datasets' metadata stay as they were
             out.pop("p_wrong_goal", None)
         return out
+
+
+def with_wrong_goal(profiles: Sequence[P], p_wrong_goal: float) -> tuple[P, ...]:
+    """``profiles`` whose operators misread the goal in a share ``p_wrong_goal`` of episodes.
+
+    Everything else about each person stays; what a misread goal is belongs to each task
+    (:mod:`demosift.sim.operators`, :mod:`demosift.sim.fetch_push_operators`). Off (0) in every
+    task's default profiles, so their data do not change.
+    """
+    return tuple(replace(p, p_wrong_goal=float(p_wrong_goal)) for p in profiles)
+
+
+def radial_dead_zone(
+    command: np.ndarray, dead_zone: float, norm: Callable[[np.ndarray], float]
+) -> np.ndarray:
+    """Radial scaled dead zone: zero inside ``dead_zone``, rescaled to [0, 1] outside.
+
+    ``norm`` is the task's own (``math.hypot`` or ``numpy.linalg.norm``: they round
+    differently in the last bit, and each task's data stay as they were).
+    """
+    c = np.asarray(command, dtype=np.float64)
+    size = norm(c)
+    if size <= dead_zone:
+        return np.zeros_like(c)
+    return c * (min((size - dead_zone) / (1.0 - dead_zone), 1.0) / size)
 
 
 @dataclass
@@ -119,8 +159,8 @@ class SimulatedOperatorBase:
     Subclasses set :attr:`error_modes` and :attr:`n_axes` and implement the task's hooks:
     ``_reset_task`` (per-episode draws, after the error modes'), ``_draw_wrong_goal``,
     ``_misread``, ``_intended``, ``_perceived``, ``_follow``, ``_maybe_start_mode``,
-    ``_mode_intent``, ``_norm`` (of a command), ``_gate`` (the device's travel),
-    ``_dead_zone`` and ``_deviation`` (of the demonstrated from the intended control).
+    ``_mode_intent``, ``_norm`` (of a command, also the dead zone's), ``_gate`` (the device's
+    travel) and ``_deviation`` (of the demonstrated from the intended control).
 
     Parameters
     ----------
@@ -242,7 +282,8 @@ class SimulatedOperatorBase:
         command = command + noise
         gated = self._gate(command).astype(np.float64)
         self._command = self._lag * self._command + (1.0 - self._lag) * gated
-        demonstrated = self._dead_zone(self._command, p.dead_zone).astype(np.float32)
+        demonstrated = radial_dead_zone(self._command, p.dead_zone, self._norm)
+        demonstrated = demonstrated.astype(np.float32)
         self._t += 1
         if self._deviation(demonstrated - intended) <= self._label_tolerance:
             label = MISTAKE_NONE
@@ -267,6 +308,13 @@ class SimulatedOperatorBase:
     def _perceived(self) -> np.ndarray:
         raise NotImplementedError
 
+    def _states_around(self, whole_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(older, newer)``: the recorded states ``whole_steps + 1`` and ``whole_steps``
+        steps ago (the first state when the history is shorter), for :meth:`_perceived`.
+        """
+        h = self._history
+        return h[max(len(h) - 2 - whole_steps, 0)], h[max(len(h) - 1 - whole_steps, 0)]
+
     def _follow(self, plan: Any) -> None:
         """Task bookkeeping of the plan the operator follows this step (default: none)."""
 
@@ -280,9 +328,6 @@ class SimulatedOperatorBase:
         raise NotImplementedError
 
     def _gate(self, command: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def _dead_zone(self, command: np.ndarray, dead_zone: float) -> np.ndarray:
         raise NotImplementedError
 
     def _deviation(self, difference: np.ndarray) -> float:
