@@ -1,11 +1,12 @@
-"""One report from two conv runs on the same data that trained different treatments.
+"""One report from conv runs on the same data that trained different treatments.
 
-Run: ``python merge_runs.py CACHE_A CACHE_B OUT`` (each ``cache/<key>`` of a run). Both runs use
-the same code, data seeds, operators, training seeds and every-frame scores; a unit (operator x
-data seed) enters the report only when both runs finished it. The baseline is trained in both:
-the merge checks that the two agree rollout for rollout (training is seeded, so a difference
-means the runs are not comparable) and keeps one copy. The other treatments, the operators'
-per-treatment records and the curves are joined.
+Run: ``python merge_runs.py CACHE_A CACHE_B [CACHE_C ...] OUT`` (each ``cache/<key>`` of a run).
+The runs use the same data seeds, operators, training seeds and every-frame scores; a unit
+(operator x data seed) enters the report only when every run finished it. The baseline is
+trained in each: the merge checks that they agree rollout for rollout (training is seeded, so a
+difference means the runs are not comparable) and keeps one copy. The other treatments, the
+operators' per-treatment records and the curves are joined; a treatment in two runs is taken
+from the first.
 """
 
 import json
@@ -24,37 +25,46 @@ def jobs(folder: Path) -> dict[str, dict]:
 
 
 def main() -> None:
-    first, second, out = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
-    config = json.loads((first / "config.json").read_text())
-    extra = json.loads((second / "config.json").read_text())
-    config["treatments"] += [t for t in extra["treatments"] if t not in config["treatments"]]
-    a, b = jobs(first), jobs(second)
-    common = sorted(set(a) & set(b))
+    *caches, out = (Path(a) for a in sys.argv[1:])
+    if len(caches) < 2:
+        raise SystemExit("usage: merge_runs.py CACHE_A CACHE_B [CACHE_C ...] OUT")
+    config = json.loads((caches[0] / "config.json").read_text())
+    for cache in caches[1:]:
+        extra = json.loads((cache / "config.json").read_text())
+        config["treatments"] += [t for t in extra["treatments"] if t not in config["treatments"]]
+    runs = [jobs(cache) for cache in caches]
+    common = sorted(set.intersection(*(set(r) for r in runs)))
+    first = runs[0]
     results = Chuck2017Results(config=config)
-    for name in sorted(common, key=lambda n: (a[n]["data_seed"], a[n]["operator_index"])):
-        ja, jb = a[name], b[name]
-        base_a = [r["successes"] for r in ja["runs"] if r["treatment"] == "baseline"]
-        base_b = [r["successes"] for r in jb["runs"] if r["treatment"] == "baseline"]
-        if base_a != base_b:
-            raise SystemExit(f"{name}: the two runs' baselines differ; not comparable")
-        results.runs.extend(ja["runs"])
-        results.runs.extend(r for r in jb["runs"] if r["treatment"] != "baseline")
-        operator = dict(ja["operator"])
-        for key, value in jb["operator"].items():  # per-treatment records: join their entries
-            if isinstance(value, dict) and isinstance(operator.get(key), dict):
-                operator[key] = {**value, **operator[key]}
-            else:
-                operator.setdefault(key, value)
+    for name in sorted(common, key=lambda n: (first[n]["data_seed"], first[n]["operator_index"])):
+        unit = [r[name] for r in runs]
+        baselines = [
+            [r["successes"] for r in job["runs"] if r["treatment"] == "baseline"] for job in unit
+        ]
+        if any(b != baselines[0] for b in baselines[1:]):
+            raise SystemExit(f"{name}: the runs' baselines differ; not comparable")
+        taken: set[str] = set()
+        for job in unit:
+            new = [r for r in job["runs"] if r["treatment"] not in taken]
+            results.runs.extend(new)
+            taken |= {r["treatment"] for r in new}
+        operator = dict(unit[0]["operator"])
+        for job in unit[1:]:
+            for key, value in job["operator"].items():  # per-treatment records: join them
+                if isinstance(value, dict) and isinstance(operator.get(key), dict):
+                    operator[key] = {**value, **operator[key]}
+                else:
+                    operator.setdefault(key, value)
         results.operators.append(operator)
-        for curves in (ja["curves"], jb["curves"]):
-            for key, arr in curves.items():
+        for job in reversed(unit):  # the first run's curves win, as its runs do
+            for key, arr in job["curves"].items():
                 results.curves[key] = np.asarray(arr, dtype=np.float32)
-    config["data_seeds"] = sorted({a[n]["data_seed"] for n in common})
+    config["data_seeds"] = sorted({first[n]["data_seed"] for n in common})
     results.expert = expert_success(Chuck2017Config.from_dict(config))
     results.cached_jobs = len(common)
     results.save(out)
     summary = write_report(results, out)
-    print(len(common), "units in both runs")
+    print(len(common), "units in every run")
     diffs = summary["difference_to_baseline"]
     print(json.dumps({k: round(100 * v["mean"], 1) for k, v in diffs.items()}, indent=1))
 
