@@ -244,3 +244,24 @@ def test_a_budget_that_never_stopped_a_question_gives_what_any_larger_one_gives(
     np.testing.assert_array_equal(
         results[0.5].report.arrays["treatment"], results[0.9].report.arrays["treatment"]
     )
+
+
+def test_auto_clean_takes_and_passes_on_every_scoring_parameter_of_lcc():
+    import inspect
+
+    from demosift.clean.confidence import SCORING_PARAMETERS
+
+    auto = inspect.signature(AutoClean).parameters
+    lcc = inspect.signature(LowConfidenceCorrection).parameters
+    for name in SCORING_PARAMETERS:  # one list: the same names, the same defaults
+        assert auto[name].default == lcc[name].default, name
+    # every one reaches the scoring method, none lost on the way
+    given = dict(
+        n_folds=4, group_by="who", make_policy="mlp", train_kwargs={"iterations": 7},
+        normalisation="box", holdout_test_fold=True, seed=9, n_jobs=2, progress=print,
+        backend="ray", device="cuda", scorer_capacity="auto",
+    )  # fmt: skip
+    assert set(given) == set(SCORING_PARAMETERS)
+    scorer = AutoClean(**given)._scorer()
+    assert {k: v for k, v in scorer.get_params(deep=False).items() if k in given} == given
+    assert (scorer.threshold, scorer.treatment) == ("null", "none")

@@ -276,24 +276,15 @@ class AutoClean(CleaningMethod):
 
     def _scorer(self, round_index: int | None = None, selection: Any = None) -> Any:
         """Round ``round_index``'s scoring; ``selection``: an earlier round's scoring networks."""
-        from demosift.clean.confidence import LowConfidenceCorrection
+        from demosift.clean.confidence import SCORING_PARAMETERS, LowConfidenceCorrection
 
-        return LowConfidenceCorrection(
-            n_folds=self.n_folds,
-            threshold="null",
-            treatment="none",
-            group_by=self.group_by,
-            make_policy=self.make_policy,
-            train_kwargs=self.train_kwargs,
-            normalisation=self.normalisation,
-            holdout_test_fold=self.holdout_test_fold,
-            seed=self.seed,
-            n_jobs=self.n_jobs,
-            progress=self.progress if round_index is None else self._round_progress(round_index),
-            backend=getattr(self, "_open_backend", None) or self.backend,
-            device=self.device,
-            scorer_capacity=self.scorer_capacity if selection is None else selection,
-        )
+        params = {name: getattr(self, name) for name in SCORING_PARAMETERS}  # the same names
+        if round_index is not None:
+            params["progress"] = self._round_progress(round_index)
+        params["backend"] = getattr(self, "_open_backend", None) or self.backend
+        if selection is not None:
+            params["scorer_capacity"] = selection
+        return LowConfidenceCorrection(threshold="null", treatment="none", **params)
 
     # ------------------------------------------------------------------ running
     def score(self, demos: Demonstrations) -> IssueReport:

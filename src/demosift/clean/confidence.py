@@ -201,6 +201,13 @@ def _flagged_per_group(names: list[Any], group: np.ndarray, is_issue: np.ndarray
 # ------------------------------------------------------------------------------ the method
 TREATMENT_NAMES = TREATMENTS
 
+SCORING_PARAMETERS = (
+    "n_folds", "group_by", "make_policy", "train_kwargs", "normalisation", "holdout_test_fold",
+    "seed", "n_jobs", "progress", "backend", "device", "scorer_capacity",
+)  # fmt: skip
+"""The cross-validated scoring's parameters of :class:`LowConfidenceCorrection`, which
+:class:`~demosift.clean.auto.AutoClean` takes with the same names and defaults and passes on."""
+
 
 class LowConfidenceCorrection(CleaningMethod):
     """Flag frames with high cross-validation error and treat them (Algorithm 1).
