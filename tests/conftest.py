@@ -21,9 +21,11 @@ def state_demos() -> Demonstrations:
     return make_demos(20, 30, n_operators=2, seed=4)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def run_cli():
-    """``run_cli(args) -> exit code`` of ``demosift ARGS`` run in this process (main())."""
+    """``run_cli(args) -> exit code`` of ``demosift ARGS`` run in this process (main()); the
+    one CLI runner of the tests (session-scoped, so module fixtures can run the CLI too).
+    """
     from demosift.cli import main
 
     def run(args):

@@ -6,17 +6,10 @@ import numpy as np
 import pytest
 
 from demosift.clean.base import IssueReport
-from demosift.cli import main
 from demosift.data import load
 from demosift.data.synthetic import make_demos
 
 FAST = ["--folds", "3", "--iterations", "40", "--group-by", "none"]
-
-
-def run(args):
-    with pytest.raises(SystemExit) as exc:
-        main([str(a) for a in args])
-    return exc.value.code
 
 
 @pytest.fixture(scope="module")
@@ -25,9 +18,11 @@ def data(tmp_path_factory):
     return demos.save(tmp_path_factory.mktemp("d") / "demos.npz"), demos
 
 
-def test_score_scores_every_frame_by_default_and_can_hold_out_a_fold(data, tmp_path, capsys):
+def test_score_scores_every_frame_by_default_and_can_hold_out_a_fold(
+    data, tmp_path, capsys, run_cli
+):
     path, demos = data
-    assert run(["score", path, "-o", tmp_path / "all.h5", *FAST]) == 0
+    assert run_cli(["score", path, "-o", tmp_path / "all.h5", *FAST]) == 0
     printed = capsys.readouterr().out
     every = IssueReport.load(tmp_path / "all.h5")
     assert np.isfinite(every.scores).all()
@@ -36,18 +31,18 @@ def test_score_scores_every_frame_by_default_and_can_hold_out_a_fold(data, tmp_p
     assert 0 < every.summary["flagged_share"] < 0.5
     assert len(every.segments) == every.summary["segments"] > 0  # the review app shows them
     assert (every.arrays["segment"] >= 0).sum() == every.summary["frames_in_segments"]
-    assert run(["score", path, "-o", tmp_path / "held.h5", *FAST, "--holdout-test-fold"]) == 0
+    assert run_cli(["score", path, "-o", tmp_path / "held.h5", *FAST, "--holdout-test-fold"]) == 0
     held = IssueReport.load(tmp_path / "held.h5")
     assert np.isnan(held.scores).any() and held.info["holdout_test_fold"] is True
 
 
-def test_clean_auto_removes_segments_and_says_what_it_did(data, tmp_path, capsys):
+def test_clean_auto_removes_segments_and_says_what_it_did(data, tmp_path, capsys, run_cli):
     path, demos = data
     out = tmp_path / "auto.npz"
     scores = tmp_path / "auto_scores.h5"
     figures = tmp_path / "figures"
     args = ["clean", path, "-o", out, "--auto", *FAST, "--save-scores", scores, "--plots", figures]
-    assert run(args) == 0
+    assert run_cli(args) == 0
     assert (figures / "fig4_cv_error.png").stat().st_size > 1000  # round 1's scores
     printed = capsys.readouterr().out
     assert "auto clean" in printed and f"{demos.n_frames} of {demos.n_frames}" in printed
@@ -63,17 +58,19 @@ def test_clean_auto_removes_segments_and_says_what_it_did(data, tmp_path, capsys
     np.testing.assert_array_equal(load(path).actions, demos.actions)  # input untouched
 
 
-def test_clean_auto_refuses_a_budget_without_an_expert(data, tmp_path, capsys):
+def test_clean_auto_refuses_a_budget_without_an_expert(data, tmp_path, capsys, run_cli):
     path, _ = data
-    assert run(["clean", path, "-o", tmp_path / "x.npz", "--auto", "--budget", "0.1"]) == 2
+    assert run_cli(["clean", path, "-o", tmp_path / "x.npz", "--auto", "--budget", "0.1"]) == 2
     assert "--corrections" in capsys.readouterr().err
-    assert run(["clean", path, "-o", tmp_path / "y.npz", "--auto", "--budget", "lots"]) == 2
+    assert run_cli(["clean", path, "-o", tmp_path / "y.npz", "--auto", "--budget", "lots"]) == 2
     assert "--budget" in capsys.readouterr().err
-    assert run(["clean", path, "-o", tmp_path / "z.npz", "--jitter", "--budget", "0.1"]) == 2
+    assert run_cli(["clean", path, "-o", tmp_path / "z.npz", "--jitter", "--budget", "0.1"]) == 2
     assert "--auto" in capsys.readouterr().err
 
 
-def test_clean_auto_novel_episodes_drops_demonstrations_that_went_elsewhere(tmp_path, capsys):
+def test_clean_auto_novel_episodes_drops_demonstrations_that_went_elsewhere(
+    tmp_path, capsys, run_cli
+):
     from demosift.data.demonstrations import Demonstrations
 
     rng = np.random.default_rng(0)
@@ -93,9 +90,9 @@ def test_clean_auto_novel_episodes_drops_demonstrations_that_went_elsewhere(tmp_
     )
     path = demos.save(tmp_path / "paths.npz")
     args = ["clean", path, "--auto", "--folds", "3", "--iterations", "40", "--rounds", "1"]
-    assert run([*args, "-o", tmp_path / "plain.npz", "--save-scores", tmp_path / "p.h5"]) == 0
+    assert run_cli([*args, "-o", tmp_path / "plain.npz", "--save-scores", tmp_path / "p.h5"]) == 0
     novel_args = ["-o", tmp_path / "novel.npz", "--save-scores", tmp_path / "n.h5"]
-    assert run([*args, *novel_args, "--novel-episodes"]) == 0
+    assert run_cli([*args, *novel_args, "--novel-episodes"]) == 0
     capsys.readouterr()
     plain, novel = load(tmp_path / "plain.npz"), load(tmp_path / "novel.npz")
     kept_sources = {int(i) // 25 for i in novel.frame_ids}

@@ -3,15 +3,8 @@
 import numpy as np
 import pytest
 
-from demosift.cli import main
 from demosift.data import load
 from demosift.data.synthetic import make_demos
-
-
-def run(args):
-    with pytest.raises(SystemExit) as exc:
-        main([str(a) for a in args])
-    return exc.value.code
 
 
 @pytest.fixture
@@ -20,10 +13,10 @@ def data(tmp_path):
     return demos.save(tmp_path / "demos.npz"), demos
 
 
-def test_clean_jitter_round_trip(data, tmp_path, capsys):
+def test_clean_jitter_round_trip(data, tmp_path, capsys, run_cli):
     path, demos = data
     out = tmp_path / "clean.npz"
-    code = run(["clean", path, "-o", out, "--jitter", "--plots", tmp_path / "plots"])
+    code = run_cli(["clean", path, "-o", out, "--jitter", "--plots", tmp_path / "plots"])
     assert code == 0
     assert "jitter correction" in capsys.readouterr().out
     cleaned = load(out)
@@ -34,30 +27,30 @@ def test_clean_jitter_round_trip(data, tmp_path, capsys):
     np.testing.assert_array_equal(load(path).actions, demos.actions)  # input untouched
 
 
-def test_clean_to_hdf5_with_options(data, tmp_path):
+def test_clean_to_hdf5_with_options(data, tmp_path, run_cli):
     path, demos = data
     out = tmp_path / "clean.h5"
-    assert run(["clean", path, "-o", out, "--jitter", "--causal", "--cutoff-hz", "0.3"]) == 0
+    assert run_cli(["clean", path, "-o", out, "--jitter", "--causal", "--cutoff-hz", "0.3"]) == 0
     cleaned = load(out)
     step = cleaned.provenance[-1]
     assert step["zero_phase"] is False and step["cutoff_hz"] == 0.3
     assert cleaned.n_frames == demos.n_frames
 
 
-def test_clean_refuses_bad_requests(data, tmp_path, capsys):
+def test_clean_refuses_bad_requests(data, tmp_path, capsys, run_cli):
     path, _ = data
-    assert run(["clean", path, "-o", tmp_path / "a.npz"]) == 2
+    assert run_cli(["clean", path, "-o", tmp_path / "a.npz"]) == 2
     assert "nothing to do" in capsys.readouterr().err
-    assert run(["clean", path, "-o", path, "--jitter"]) == 2
+    assert run_cli(["clean", path, "-o", path, "--jitter"]) == 2
     assert "never modifies its input" in capsys.readouterr().err
     (tmp_path / "exists.npz").write_bytes(b"")
-    assert run(["clean", path, "-o", tmp_path / "exists.npz", "--jitter"]) == 2
+    assert run_cli(["clean", path, "-o", tmp_path / "exists.npz", "--jitter"]) == 2
     assert "--overwrite" in capsys.readouterr().err
-    assert run(["clean", path, "-o", tmp_path / "b.npz", "--jitter", "--exclude", "u9"]) == 2
+    assert run_cli(["clean", path, "-o", tmp_path / "b.npz", "--jitter", "--exclude", "u9"]) == 2
     assert "u9" in capsys.readouterr().err
-    assert run(["clean", path, "-o", tmp_path / "c.npz", "--lcc"]) == 2
+    assert run_cli(["clean", path, "-o", tmp_path / "c.npz", "--lcc"]) == 2
     assert "--corrections" in capsys.readouterr().err
-    code = run(
+    code = run_cli(
         [
             "clean",
             path,
@@ -72,13 +65,13 @@ def test_clean_refuses_bad_requests(data, tmp_path, capsys):
     )
     assert code == 2
     assert "quantile must lie strictly between 0 and 1" in capsys.readouterr().err
-    code = run(["clean", path, "-o", tmp_path / "e.npz", "--lcc", "--treatment", "robot",
+    code = run_cli(["clean", path, "-o", tmp_path / "e.npz", "--lcc", "--treatment", "robot",
                 "--threshold", "kne"])  # fmt: skip
     assert code == 2
     assert "--threshold" in capsys.readouterr().err
 
 
-def test_clean_applies_a_reviewers_corrections_from_a_scores_file(tmp_path):
+def test_clean_applies_a_reviewers_corrections_from_a_scores_file(tmp_path, run_cli):
     from demosift.clean import LowConfidenceCorrection
     from demosift.clean.corrections import Correction, Corrections, dataset_info, write_json
 
@@ -97,17 +90,17 @@ def test_clean_applies_a_reviewers_corrections_from_a_scores_file(tmp_path):
     corrections = write_json(Corrections(items, dataset_info(demos)), tmp_path / "c.json")
     out = tmp_path / "out.npz"
     args = ["clean", data, "-o", out, "--lcc", "--scores", scores, "--corrections", corrections]
-    assert run(args) == 0
+    assert run_cli(args) == 0
     cleaned = load(out)
     assert cleaned.n_frames == demos.n_frames - 1
     np.testing.assert_allclose(cleaned.actions[5], [0.1, 0.2])
     np.testing.assert_array_equal(cleaned.actions[6], demos.actions[6])  # unreviewed: kept
     keep = np.setdiff1d(np.arange(demos.n_frames), [5, 47])
     np.testing.assert_array_equal(np.delete(cleaned.actions, 5, axis=0), demos.actions[keep])
-    assert run(["clean", data, "-o", tmp_path / "o2.npz", "--lcc", "--oracle"]) == 2
+    assert run_cli(["clean", data, "-o", tmp_path / "o2.npz", "--lcc", "--oracle"]) == 2
 
 
-def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_path, capsys):
+def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_path, capsys, run_cli):
     """A scores file's own threshold is reused when no rule is given; corrections on frames
     this run does not flag are reported, not silently dropped."""
     from demosift.clean import corrections as C
@@ -117,7 +110,7 @@ def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_pat
     path = demos.save(tmp_path / "demos.npz")
     scores = tmp_path / "scores.h5"
     args = ["score", path, "-o", scores, "--folds", "3", "--iterations", "40", "--threshold=q0.9"]
-    assert run(args) == 0
+    assert run_cli(args) == 0
     report = IssueReport.load(scores)
     flagged = np.flatnonzero(report.is_issue)
     unflagged = np.flatnonzero(~report.is_issue & np.isfinite(report.scores))
@@ -128,7 +121,7 @@ def test_reviewed_scores_keep_their_flags_and_unapplied_corrections_warn(tmp_pat
         db.record(C.Correction(int(ep[1]), int(fr[1]), "correct", (0.25, 0.25)))
     out = tmp_path / "clean.npz"
     capsys.readouterr()
-    code = run(
+    code = run_cli(
         [
             "clean",
             path,
@@ -173,41 +166,41 @@ def mixed_demos():
     )
 
 
-def test_clean_cbf_drops_or_marks_incoherent_episodes(tmp_path, capsys):
+def test_clean_cbf_drops_or_marks_incoherent_episodes(tmp_path, capsys, run_cli):
     """Episodes that react the opposite way to the same sensing are dropped (or marked)."""
     demos = mixed_demos()
     path = demos.save(tmp_path / "mixed.npz")
     out = tmp_path / "coherent.npz"
-    assert run(["clean", path, "-o", out, "--cbf"]) == 0
+    assert run_cli(["clean", path, "-o", out, "--cbf"]) == 0
     assert "3 of 12 episodes dropped" in capsys.readouterr().out
     kept = load(out)
     assert kept.n_episodes == 9
     np.testing.assert_array_equal(kept.actions, demos.actions[: demos.episode_ends[8]])
     assert kept.provenance[-1]["step"] == "coherence_filter"
     marked = tmp_path / "marked.npz"
-    assert run(["clean", path, "-o", marked, "--cbf", "--cbf-mark"]) == 0
+    assert run_cli(["clean", path, "-o", marked, "--cbf", "--cbf-mark"]) == 0
     m = load(marked)
     assert m.n_episodes == 12
     np.testing.assert_array_equal(m.filter_keys["coherent"], np.arange(9))
-    assert run(["clean", path, "-o", tmp_path / "x.npz", "--cbf-mark"]) == 2
+    assert run_cli(["clean", path, "-o", tmp_path / "x.npz", "--cbf-mark"]) == 2
 
 
 FAST_LCC = ["--folds", "3", "--iterations", "30", "--group-by", "none", "--policy", "mlp"]
 
 
-def test_scores_of_the_input_are_treated_after_cbf_dropped_episodes(tmp_path):
+def test_scores_of_the_input_are_treated_after_cbf_dropped_episodes(tmp_path, run_cli):
     """`clean --cbf --lcc --scores S`: the scores of the input file are joined on frame ids."""
     from demosift.clean.base import IssueReport
 
     demos = mixed_demos()
     path = demos.save(tmp_path / "mixed.npz")
     scores = tmp_path / "scores.h5"
-    assert run(["score", path, "-o", scores, *FAST_LCC, "--threshold", "q0.6"]) == 0
+    assert run_cli(["score", path, "-o", scores, *FAST_LCC, "--threshold", "q0.6"]) == 0
     report = IssueReport.load(scores)
     np.testing.assert_array_equal(report.ids, load(path).frame_ids)
     out = tmp_path / "out.npz"
     args = ["clean", path, "-o", out, "--cbf", "--lcc", "--scores", scores, "--treatment", "remove"]
-    assert run(args) == 0
+    assert run_cli(args) == 0
     cleaned = load(out)
     kept_frames = demos.episode_ends[8]  # CBF keeps the first 9 episodes
     flagged_kept = report.is_issue[:kept_frames]
@@ -217,11 +210,11 @@ def test_scores_of_the_input_are_treated_after_cbf_dropped_episodes(tmp_path):
     np.testing.assert_array_equal(cleaned.actions, demos.actions[:kept_frames][~flagged_kept])
     # scores of another dataset are still refused
     other = make_demos(12, 30, seed=3).save(tmp_path / "other.npz")
-    assert run(["clean", other, "-o", tmp_path / "o.npz", "--lcc", "--scores", scores,
+    assert run_cli(["clean", other, "-o", tmp_path / "o.npz", "--lcc", "--scores", scores,
                 "--treatment", "remove"]) == 2  # fmt: skip
 
 
-def test_saved_scores_after_cbf_name_the_input_and_open_in_review(tmp_path):
+def test_saved_scores_after_cbf_name_the_input_and_open_in_review(tmp_path, run_cli):
     """`clean --cbf --lcc --save-scores S`: S covers the input file's frames and fingerprint."""
     from demosift.clean.base import IssueReport
     from demosift.clean.corrections import dataset_fingerprint
@@ -232,7 +225,7 @@ def test_saved_scores_after_cbf_name_the_input_and_open_in_review(tmp_path):
     saved = tmp_path / "saved.h5"
     args = ["clean", path, "-o", tmp_path / "out.npz", "--cbf", "--lcc", "--treatment", "robot",
             *FAST_LCC, "--save-scores", saved]  # fmt: skip
-    assert run(args) == 0
+    assert run_cli(args) == 0
     report = IssueReport.load(saved)
     source = load(path)
     assert len(report.scores) == source.n_frames
@@ -246,23 +239,23 @@ def test_saved_scores_after_cbf_name_the_input_and_open_in_review(tmp_path):
     assert session is not None
     # the saved scores treat the input again, CBF or not
     out = tmp_path / "again.npz"
-    assert run(["clean", path, "-o", out, "--cbf", "--lcc", "--scores", saved,
+    assert run_cli(["clean", path, "-o", out, "--cbf", "--lcc", "--scores", saved,
                 "--treatment", "remove"]) == 0  # fmt: skip
     assert load(out).n_frames == demos.episode_ends[8] - report.is_issue.sum()
 
 
-def test_cli_messages_name_cli_options(tmp_path, capsys):
+def test_cli_messages_name_cli_options(tmp_path, capsys, run_cli):
     """A library error reaches the CLI user in the CLI's words (issue 14: --folds, not n_folds)."""
     demos = make_demos(10, 20, seed=0)  # one operator group with 10 episodes < 11 + 1 folds
     demos = demos.with_meta(episode_meta=[{**m, "operator": "ann"} for m in demos.episode_meta])
     path = demos.save(tmp_path / "few.npz")
-    assert run(["score", path, "-o", tmp_path / "s.h5"]) == 2
+    assert run_cli(["score", path, "-o", tmp_path / "s.h5"]) == 2
     err = capsys.readouterr().err
     assert "--folds" in err and "--group-by none" in err
     assert "n_folds" not in err and "group_by" not in err
 
 
-def test_dataset_warnings_print_as_one_warning_line(tmp_path, capsys):
+def test_dataset_warnings_print_as_one_warning_line(tmp_path, capsys, run_cli):
     from demosift import Demonstrations
     from demosift.data import DatasetWarning
 
@@ -271,21 +264,21 @@ def test_dataset_warnings_print_as_one_warning_line(tmp_path, capsys):
     with pytest.warns(DatasetWarning):
         demos = Demonstrations(actions, [20, 40], action_low=[-1], action_high=[1], control_hz=10)
     path = demos.save(tmp_path / "oob.npz")
-    assert run(["clean", path, "-o", tmp_path / "out.npz", "--jitter"]) == 0
+    assert run_cli(["clean", path, "-o", tmp_path / "out.npz", "--jitter"]) == 0
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if "outside the declared bounds" in line]
     assert lines and all(line.startswith("warning: ") for line in lines)
     assert "warnings.warn" not in err and "DatasetWarning" not in err
 
 
-def test_plots_name_each_methods_figure(tmp_path):
+def test_plots_name_each_methods_figure(tmp_path, run_cli):
     """`--cbf --jitter --plots`: the coherence figure is not saved as fig5_jitter.png."""
     import os
 
     path = mixed_demos().with_meta(control_hz=10.0).save(tmp_path / "mixed.npz")
     plots = tmp_path / "plots"
-    assert run(["clean", path, "-o", tmp_path / "out.npz", "--cbf", "--plots", plots]) == 0
+    assert run_cli(["clean", path, "-o", tmp_path / "out.npz", "--cbf", "--plots", plots]) == 0
     assert sorted(os.listdir(plots)) == ["cbf_coherence.png"]
     args = ["clean", path, "-o", tmp_path / "o2.npz", "--cbf", "--jitter", "--plots", plots]
-    assert run([*args, "--overwrite"]) == 0
+    assert run_cli([*args, "--overwrite"]) == 0
     assert sorted(os.listdir(plots)) == ["cbf_coherence.png", "fig5_jitter.png"]

@@ -312,32 +312,30 @@ def test_outlier_sets_set_apart_robust_outliers_only():
     assert outlier_sets(np.zeros((2, 2))) == [[0, 1]]
 
 
-def test_cli_cbf_statistic_phase(tmp_path, capsys):
+def test_cli_cbf_statistic_phase(tmp_path, capsys, run_cli):
     # seed 0 (a pilot seed), behaviour 1 of the simulated reach-to-grasp task: the phase
     # distance with the majority rule keeps exactly the nine good demonstrations
-    from demosift.cli import main
     from demosift.data import load
     from demosift.sim.reach_grasp_operator import simulate_reach_grasp_demos
-
-    def run(*args):
-        with pytest.raises(SystemExit) as exc:
-            main([str(a) for a in args])
-        return exc.value.code
 
     demos = simulate_reach_grasp_demos(9, 3, seed=0)
     demos = demos.select(np.flatnonzero(demos.meta_column("behaviour") == 1))
     path = demos.save(tmp_path / "b1.npz")
     out = tmp_path / "kept.npz"
-    assert run("clean", path, "-o", out, "--cbf", "--cbf-statistic", "phase", "--cbf-rule",
-               "majority") == 0  # fmt: skip
+    cbf = ["--cbf", "--cbf-statistic", "phase", "--cbf-rule", "majority"]
+    assert run_cli(["clean", path, "-o", out, *cbf]) == 0
     kept = load(out)
     assert [m["label"] for m in kept.episode_meta] == ["good"] * 9
     assert kept.provenance[-1]["params"]["statistic"] == "phase"
     capsys.readouterr()
-    assert run("clean", path, "-o", tmp_path / "x.npz", "--cbf", "--cbf-statistic", "phse") == 2
+    assert (
+        run_cli(["clean", path, "-o", tmp_path / "x.npz", "--cbf", "--cbf-statistic", "phse"]) == 2
+    )
     assert "phase" in capsys.readouterr().err
     for wrong in (["--cbf-statistic", "phase"], ["--cbf-rule", "outlier"]):
-        assert run("clean", path, "-o", tmp_path / "y.npz", "--cbf", "--cbf-graph", "knn", *wrong)
+        assert run_cli(
+            ["clean", path, "-o", tmp_path / "y.npz", "--cbf", "--cbf-graph", "knn", *wrong]
+        )
         assert "--cbf-graph" in capsys.readouterr().err
 
 
@@ -502,25 +500,19 @@ def test_the_knn_graph_reports_the_episode_null_p_value_too():
     assert np.allclose(report.to_table()["null_p_value"].to_numpy(), p)
 
 
-def test_cli_cbf_rule_gamma_null(tmp_path, capsys):
-    from demosift.cli import main
+def test_cli_cbf_rule_gamma_null(tmp_path, capsys, run_cli):
     from demosift.data import load
-
-    def run(*args):
-        with pytest.raises(SystemExit) as exc:
-            main([str(a) for a in args])
-        return exc.value.code
 
     demos, bad = _reaches_with_extra_motions(n_good=9, n_bad=1, seed=2)
     path = demos.save(tmp_path / "reaches.npz")
     out = tmp_path / "kept.npz"
     args = ("clean", path, "-o", out, "--cbf", "--cbf-statistic", "phase")
-    assert run(*args, "--cbf-rule", "gamma_null") == 0
+    assert run_cli([*args, "--cbf-rule", "gamma_null"]) == 0
     kept = load(out)
     assert [m["label"] for m in kept.episode_meta] == ["good"] * 9
     assert kept.provenance[-1]["params"]["set_rule"] == "gamma_null"
     capsys.readouterr()
-    assert run("clean", "--help") == 0
+    assert run_cli(["clean", "--help"]) == 0
     assert "gamma_null" in capsys.readouterr().out
-    assert run(*args, "--cbf-rule", "gamma-null") == 2
+    assert run_cli([*args, "--cbf-rule", "gamma-null"]) == 2
     assert "gamma_null" in capsys.readouterr().err

@@ -5,7 +5,6 @@ import pytest
 
 from demosift.clean.base import IssueReport
 from demosift.clean.episodes import incoherent_episodes
-from demosift.cli import main
 from demosift.data import load
 from demosift.data.demonstrations import Demonstrations
 from demosift.data.validation import DatasetWarning
@@ -51,18 +50,12 @@ def test_the_coherence_rule_rarely_drops_from_a_dataset_where_everybody_did_the_
     assert sum(lost) <= 3 and max(lost) <= 1
 
 
-def run(args):
-    with pytest.raises(SystemExit) as exc:
-        main([str(a) for a in args])
-    return exc.value.code
-
-
-def test_clean_auto_coherent_episodes_drops_them_and_records_which(tmp_path, capsys):
+def test_clean_auto_coherent_episodes_drops_them_and_records_which(tmp_path, capsys, run_cli):
     path = _paths().save(tmp_path / "paths.npz")
     args = ["clean", path, "--auto", "--folds", "3", "--iterations", "40", "--rounds", "1"]
-    assert run([*args, "-o", tmp_path / "plain.npz", "--save-scores", tmp_path / "p.h5"]) == 0
+    assert run_cli([*args, "-o", tmp_path / "plain.npz", "--save-scores", tmp_path / "p.h5"]) == 0
     coherent = ["-o", tmp_path / "coh.npz", "--save-scores", tmp_path / "c.h5"]
-    assert run([*args, *coherent, "--coherent-episodes"]) == 0
+    assert run_cli([*args, *coherent, "--coherent-episodes"]) == 0
     printed = capsys.readouterr().out
     assert "incoherent" in printed
     kept_sources = {int(i) // 25 for i in load(tmp_path / "coh.npz").frame_ids}
@@ -100,16 +93,18 @@ def test_an_episode_rule_without_a_state_observation_fails_before_any_training(r
         AutoClean(n_folds=3, **{rule: True}).clean(images)
 
 
-def test_score_method_coherence_refuses_the_training_options_it_would_ignore(tmp_path, capsys):
+def test_score_method_coherence_refuses_the_training_options_it_would_ignore(
+    tmp_path, capsys, run_cli
+):
     path = _paths().save(tmp_path / "paths.npz")
     out = tmp_path / "coherence.h5"
     for given in (["--folds", "3"], ["--scorer-capacity", "auto"], ["--backend", "local"]):
-        assert run(["score", path, "-o", out, "--method", "coherence", *given]) == 2
+        assert run_cli(["score", path, "-o", out, "--method", "coherence", *given]) == 2
         err = capsys.readouterr().err
         assert f"error: {given[0]} needs --method lcc" in " ".join(err.split()), err
         assert not out.exists()
     # the groups it compares within are its own option
-    assert run(["score", path, "-o", out, "--method", "coherence", "--group-by", "none"]) == 0
+    assert run_cli(["score", path, "-o", out, "--method", "coherence", "--group-by", "none"]) == 0
     report = IssueReport.load(out)
     assert report.info["group_by"] is None
     assert set(np.flatnonzero(report.is_issue)) == set(PLANTED)
@@ -119,10 +114,12 @@ def _line(err):
     return " ".join(err.split("(run with --debug")[0].split())
 
 
-def test_score_method_coherence_refuses_a_group_by_key_no_episode_has(tmp_path, capsys):
+def test_score_method_coherence_refuses_a_group_by_key_no_episode_has(tmp_path, capsys, run_cli):
     path = _paths().save(tmp_path / "paths.npz")
     out = tmp_path / "coherence.h5"
-    assert run(["score", path, "-o", out, "--method", "coherence", "--group-by", "operatr"]) == 2
+    assert (
+        run_cli(["score", path, "-o", out, "--method", "coherence", "--group-by", "operatr"]) == 2
+    )
     line = _line(capsys.readouterr().err)
     assert line.startswith("error: --group-by 'operatr': no episode has"), line
     assert "keys: index, operator" in line and "--group-by none" in line, line
@@ -140,7 +137,7 @@ def test_score_method_coherence_refuses_a_group_by_key_no_episode_has(tmp_path, 
     assert len(report.info["groups"]) == 4  # op0, op1, op2 and the episodes without one
 
 
-def test_score_method_coherence_compares_the_observation_cbf_key_names(tmp_path, capsys):
+def test_score_method_coherence_compares_the_observation_cbf_key_names(tmp_path, capsys, run_cli):
     demos = _paths()
     pose = Demonstrations(  # no 'state': the sensing observation has another name
         demos.actions, demos.episode_ends, {"pose": demos.observations["state"]},
@@ -148,15 +145,15 @@ def test_score_method_coherence_compares_the_observation_cbf_key_names(tmp_path,
     )  # fmt: skip
     path = pose.save(tmp_path / "pose.npz")
     out = tmp_path / "coherence.h5"
-    assert run(["score", path, "-o", out, "--method", "coherence"]) == 2
+    assert run_cli(["score", path, "-o", out, "--method", "coherence"]) == 2
     line = _line(capsys.readouterr().err)
     assert line.startswith("error: --cbf-key 'state': no such observation"), line
     assert "available: pose" in line and str(path) in line and not out.exists()
-    assert run(["score", path, "-o", out, "--method", "coherence", "--cbf-key", "pose"]) == 0
+    assert run_cli(["score", path, "-o", out, "--method", "coherence", "--cbf-key", "pose"]) == 0
     capsys.readouterr()
     report = IssueReport.load(out)
     assert set(np.flatnonzero(report.is_issue)) == set(PLANTED)
     assert report.info["groups"][0]["sensing_features"][0].startswith("pose")
     # the low-confidence scores never read it
-    assert run(["score", path, "-o", out, "--cbf-key", "pose"]) == 2
+    assert run_cli(["score", path, "-o", out, "--cbf-key", "pose"]) == 2
     assert "--cbf-key needs --method coherence" in _line(capsys.readouterr().err)

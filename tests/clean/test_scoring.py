@@ -186,26 +186,20 @@ def test_lcc_auto_scores_with_the_chosen_networks(monkeypatch):
 
 
 # ------------------------------------------------------------------------------ the CLI
-def run(args):
-    with pytest.raises(SystemExit) as exc:
-        main([str(a) for a in args])
-    return exc.value.code
-
-
-def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
+def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys, run_cli):
     from demosift.clean.base import IssueReport
 
     monkeypatch.setattr(scoring, "SCORER_LADDER", (SMALL, BIG))
     path = planted("hard").save(tmp_path / "demos.npz")
     out = tmp_path / "s.h5"
-    assert run(["score", path, "-o", out, "--folds", "4", "--scorer-capacity", "auto"]) == 0
+    assert run_cli(["score", path, "-o", out, "--folds", "4", "--scorer-capacity", "auto"]) == 0
     saved = IssueReport.load(out).info
     assert saved["scorer_capacity"]["groups"]["op0"]["chosen_name"] == "64x64/600"
     assert "op0 64x64/600" in " ".join(capsys.readouterr().out.split())  # printed, too
     network = saved["cross_validation"]["group_models"]["op0"]  # what scored the frames
     assert network["policy"]["hidden_sizes"] == [64, 64] and network["train"]["iterations"] == 600
     capsys.readouterr()
-    assert run(["score", path, "-o", tmp_path / "t.h5", "--scorer-capacity", "huge"]) == 2
+    assert run_cli(["score", path, "-o", tmp_path / "t.h5", "--scorer-capacity", "huge"]) == 2
     err = capsys.readouterr().err
     assert "--scorer-capacity" in err and "Traceback" not in err
     with pytest.raises(SystemExit):
@@ -213,18 +207,18 @@ def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
     assert "--scorer-capacity" in capsys.readouterr().out
 
 
-def test_cli_iterations_beside_the_ladder_is_an_error_not_ignored(tmp_path, capsys):
+def test_cli_iterations_beside_the_ladder_is_an_error_not_ignored(tmp_path, capsys, run_cli):
     path = planted("easy", n_episodes=8).save(tmp_path / "demos.npz")
     args = ["score", path, "-o", tmp_path / "s.h5", "--folds", "2", "--policy", "mlp"]
-    assert run([*args, "--scorer-capacity", "auto", "--iterations", "50"]) == 2
+    assert run_cli([*args, "--scorer-capacity", "auto", "--iterations", "50"]) == 2
     err = " ".join(capsys.readouterr().err.split())
     assert "--iterations 50 would have no effect" in err and "--scorer-capacity" in err, err
     assert not (tmp_path / "s.h5").exists()
 
 
-def test_cli_bad_scorer_capacity_is_one_line_naming_the_option_once(tmp_path, capsys):
+def test_cli_bad_scorer_capacity_is_one_line_naming_the_option_once(tmp_path, capsys, run_cli):
     path = planted("easy", n_episodes=4).save(tmp_path / "demos.npz")
-    assert run(["score", path, "-o", tmp_path / "s.h5", "--scorer-capacity", "Auto"]) == 2
+    assert run_cli(["score", path, "-o", tmp_path / "s.h5", "--scorer-capacity", "Auto"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert err.count("--scorer-capacity") == 1, err  # not "--scorer-capacity: --scorer-capacity"
@@ -340,11 +334,11 @@ def test_a_selection_without_ladder_is_reused_as_such():
         )
 
 
-def test_cli_auto_clean_says_which_network_scored(tmp_path, monkeypatch, capsys):
+def test_cli_auto_clean_says_which_network_scored(tmp_path, monkeypatch, capsys, run_cli):
     monkeypatch.setattr(scoring, "SCORER_LADDER", (((8,), 60), ((16,), 60)))
     path = planted("easy", n_episodes=12).save(tmp_path / "demos.npz")
     args = ["clean", path, "-o", tmp_path / "o.npz", "--auto", "--folds", "3", "--rounds", "1"]
-    assert run([*args, "--scorer-capacity", "auto", "--policy", "mlp"]) == 0
+    assert run_cli([*args, "--scorer-capacity", "auto", "--policy", "mlp"]) == 0
     printed = " ".join(capsys.readouterr().out.split())
     assert "scoring network" in printed and "op0 " in printed and "/60" in printed, printed
 

@@ -15,17 +15,10 @@ import pytest
 from review_data import ReviewServer
 
 from demosift.clean.base import IssueReport
-from demosift.cli import main
 from demosift.data.demonstrations import Demonstrations
 
 PLANTED = (4, 9)
 LENGTH = 25
-
-
-def run(args):
-    with pytest.raises(SystemExit) as exc:
-        main([str(a) for a in args])
-    return exc.value.code
 
 
 def wrong_goal_demos(n_episodes=16, seed=0) -> Demonstrations:
@@ -49,12 +42,12 @@ def wrong_goal_demos(n_episodes=16, seed=0) -> Demonstrations:
 
 
 @pytest.fixture(scope="module")
-def scored(tmp_path_factory) -> dict[str, Path]:
+def scored(tmp_path_factory, run_cli) -> dict[str, Path]:
     folder = tmp_path_factory.mktemp("episodes")
     data = wrong_goal_demos().save(folder / "demos.npz")
     lcc, coherence = folder / "scores.h5", folder / "coherence.h5"
-    assert run(["score", data, "-o", lcc, "--folds", "3", "--iterations", "40"]) == 0
-    assert run(["score", data, "-o", coherence, "--method", "coherence"]) == 0
+    assert run_cli(["score", data, "-o", lcc, "--folds", "3", "--iterations", "40"]) == 0
+    assert run_cli(["score", data, "-o", coherence, "--method", "coherence"]) == 0
     return {"data": data, "lcc": lcc, "coherence": coherence}
 
 
@@ -115,14 +108,16 @@ def test_without_episode_scores_the_queue_is_unchanged(scored):
         both.close()
 
 
-def test_a_frame_report_or_another_datasets_report_is_one_clear_error(scored, tmp_path, capsys):
+def test_a_frame_report_or_another_datasets_report_is_one_clear_error(
+    scored, tmp_path, capsys, run_cli
+):
     args = ["review", scored["lcc"], "--port", "0"]
-    assert run([*args, "--episode-scores", scored["lcc"]]) == 2
+    assert run_cli([*args, "--episode-scores", scored["lcc"]]) == 2
     err = capsys.readouterr().err
     assert "episode-level report" in err and "Traceback" not in err
     other = wrong_goal_demos(n_episodes=12, seed=1).save(tmp_path / "other.npz")
-    assert run(["score", other, "-o", tmp_path / "other.h5", "--method", "coherence"]) == 0
+    assert run_cli(["score", other, "-o", tmp_path / "other.h5", "--method", "coherence"]) == 0
     capsys.readouterr()
-    assert run([*args, "--episode-scores", tmp_path / "other.h5"]) == 2
+    assert run_cli([*args, "--episode-scores", tmp_path / "other.h5"]) == 2
     err = capsys.readouterr().err
     assert "different dataset" in err and "--method coherence" in err
