@@ -47,6 +47,18 @@ score that sees no label (the lead and band scores, each frame's second differen
 maximum; AUROC per unit. Dev seeds only (``--combinations --seeds 100``; ``--task fetch
 --combinations --seeds 0 --episodes 10``).
 
+``--selftrain`` adds the self-trained detectors (issue 11, session 6; no label is used to fit
+them, :func:`selftrain_scores`): on each unit the response score's mixture flags are the
+pseudo-label "jitter", frames whose controls differ most from what the other episodes do in the
+same state (:func:`neighbour_residual`, a cross-fitted k-nearest-neighbour regression of the
+controls on the observations: no policy training) and are not flagged the pseudo-label "mistake
+of intent", the rest "clean"; a gradient-boosted classifier on the bound's control windows,
+cross-fitted by episode (5 folds: a frame is scored by a model not fitted on its own episode),
+gives each frame P(jitter). Rows: that probability, its rank-sum with the response score, and
+the response rank damped by the neighbour residual's rank (no classifier). Its flags are the
+frames whose most probable class is jitter. ``--selftrain-variants`` prints the variants tried
+on the dev seeds (pseudo-label shares, scores derived from the classifier).
+
 Run: ``python benchmarks/bench_jitter_detection.py --seeds 0 1 2 --bound`` (part extraction,
 8 operators x 60 episodes, state only; about a minute per seed on an idle core);
 ``--task fetch`` runs FetchPush's simulated operators instead.
@@ -66,9 +78,29 @@ from demosift.data import Demonstrations
 from demosift.data.labels import MISTAKE_JITTER, MISTAKE_OBSTRUCTIVE
 from demosift.experiments.stats import auroc, precision_recall
 
+CACHE: dict[str, str | None] = {"dir": None}
+"""``--cache DIR``: where :func:`simulate` keeps the datasets it simulated (None: nowhere)."""
+
 
 def simulate(task: str, seed: int, n_operators: int, n_episodes: int) -> Demonstrations:
-    """One data seed of the task's simulated operators (state observations only)."""
+    """One data seed of the task's simulated operators (state observations only), read from
+    ``--cache DIR`` when it was simulated there before (the simulation is seeded)."""
+    if CACHE["dir"] is None:
+        return _simulate(task, seed, n_operators, n_episodes)
+    from pathlib import Path
+
+    from demosift.data import load
+
+    path = Path(CACHE["dir"]) / f"{task}_seed{seed}_{n_operators}x{n_episodes}.h5"
+    if path.exists():
+        return load(path)
+    demos = _simulate(task, seed, n_operators, n_episodes)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    demos.save(path)
+    return demos
+
+
+def _simulate(task: str, seed: int, n_operators: int, n_episodes: int) -> Demonstrations:
     if task == "part":
         from demosift.sim.operators import simulate_demonstrations
 
@@ -235,7 +267,7 @@ def mode_of_frame(op: Demonstrations) -> np.ndarray:
 def score_unit(op: Demonstrations) -> dict[str, np.ndarray]:
     """The detectors' per-frame scores of one operator's data, and the label's variables."""
     u = np.asarray(op.actions, dtype=np.float64)
-    report = TargetedJitterCorrection(check=False).score(op)
+    report = TargetedJitterCorrection(check=False, detector="band").score(op)
     lead = TargetedJitterCorrection(check=False, detector="lead").score(op)
     response = TargetedJitterCorrection(check=False, detector="response").score(op)
     smooth = np.asarray(JitterCorrection(cutoff_hz=0.2).clean(op).demos.actions, np.float64)
@@ -261,6 +293,146 @@ def score_unit(op: Demonstrations) -> dict[str, np.ndarray]:
     return out
 
 
+SELFTRAIN_FOLDS = 5
+"""Episode folds of the self-trained classifier's cross-fitting."""
+INTENT_SHARE = 0.2
+"""Share of frames (the largest neighbour residuals, unflagged) pseudo-labelled "intent"."""
+
+
+def neighbour_residual(op: Demonstrations, *, k: int = 10, n_folds: int = 5) -> np.ndarray:
+    """Each frame's distance (travel units) from the controls that the other episodes give in the
+    nearest states: a ``k``-nearest-neighbour regression of the controls on the standardised
+    observations, fitted on the other episode folds (scikit-learn's ``KNeighborsRegressor``)."""
+    from sklearn.neighbors import KNeighborsRegressor
+
+    from demosift.clean.action_error import action_scale
+    from demosift.clean.jitter_targeted import _check_features  # the held-out check's features
+    from demosift.data.demonstrations import assign_folds
+
+    x = np.asarray(op.actions, dtype=np.float64)
+    x = x / action_scale(x, method="box", low=op.action_low, high=op.action_high)
+    features = _check_features(op, None)
+    folds = assign_folds(op.n_episodes, n_folds, np.random.default_rng(0))[op.episode_index]
+    predicted = np.zeros_like(x)
+    for f in range(n_folds):
+        fit, held = folds != f, folds == f
+        predicted[held] = KNeighborsRegressor(k).fit(features[fit], x[fit]).predict(features[held])
+    return np.linalg.norm(x - predicted, axis=1)
+
+
+def crossfit_proba(
+    features: np.ndarray, labels: np.ndarray, episode: np.ndarray, *, n_folds: int, seed: int = 0
+) -> np.ndarray:
+    """Class probabilities (columns: the sorted labels >= 0) of a gradient-boosted classifier,
+    each frame's from a model fitted on the other episode folds; labels < 0 are not fitted."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    from demosift.data.demonstrations import assign_folds
+
+    folds = assign_folds(int(episode.max()) + 1, n_folds, np.random.default_rng(seed))[episode]
+    classes = np.unique(labels[labels >= 0])
+    proba = np.zeros((len(labels), len(classes)))
+    for f in range(n_folds):
+        fit, held = (folds != f) & (labels >= 0), folds == f
+        model = HistGradientBoostingClassifier(max_iter=100, random_state=seed)
+        model.fit(features[fit], labels[fit])
+        columns = np.searchsorted(classes, model.classes_)
+        proba[np.ix_(held, columns)] = model.predict_proba(features[held])
+    return proba
+
+
+def selftrain_scores(
+    op: Demonstrations,
+    response: np.ndarray,
+    flags: np.ndarray,
+    *,
+    intent_share: float = INTENT_SHARE,
+    n_folds: int = SELFTRAIN_FOLDS,
+) -> dict[str, np.ndarray]:
+    """The self-trained detectors' scores of one unit (see the module); no label is read.
+
+    Pseudo-labels: 1 "jitter" (``flags``, the response score's), 2 "intent" (the
+    ``intent_share`` largest :func:`neighbour_residual` among the unflagged frames), 0 "clean";
+    features: the controls at offsets -3..+3 in travel units (:func:`window_features`).
+    """
+    from scipy.stats import rankdata
+
+    from demosift.clean.action_error import action_scale
+
+    n = len(response)
+    residual = neighbour_residual(op)
+    residual_rank = rankdata(residual) / n
+    response_rank = rankdata(response) / n
+    labels = np.asarray(flags, dtype=np.int64).copy()
+    labels[(residual_rank > 1 - intent_share) & ~flags] = 2
+    u = np.asarray(op.actions, dtype=np.float64)
+    travel = action_scale(u, method="box", low=op.action_low, high=op.action_high)
+    features = window_features(op) / np.tile(travel, 7)
+    out: dict[str, np.ndarray] = {"residual": residual, "labels": labels}
+    if len(np.unique(labels)) < 3:  # nothing flagged (or everything): no classes to learn
+        out["proba"] = np.full((n, 3), np.nan)
+    else:
+        out["proba"] = crossfit_proba(features, labels, op.episode_index, n_folds=n_folds)
+    p_jitter = out["proba"][:, 1]
+    out["selftrain"] = p_jitter
+    out["selftrain + response"] = rankdata(p_jitter) / n + response_rank
+    out["selftrain_flag"] = np.argmax(np.nan_to_num(out["proba"], nan=-1.0), axis=1) == 1
+    out["response damped by residual"] = response_rank * (1.0 - 0.25 * residual_rank)
+    return out
+
+
+def selftrain_variants(args: argparse.Namespace) -> None:
+    """AUROC per unit (overall, no obstr., vs obstr.) of the self-training variants (dev seeds)."""
+    from scipy.stats import rankdata
+
+    per_unit: dict[str, list[tuple[float, float, float]]] = {}
+    for seed in args.seeds:
+        for _, op in units(simulate(args.task, seed, args.operators, args.episodes)):
+            mistake = np.asarray(op.annotations["mistake"])
+            jitter, obstructive = mistake == MISTAKE_JITTER, mistake == MISTAKE_OBSTRUCTIVE
+            report = TargetedJitterCorrection(check=False).score(op)
+            response = np.asarray(report.scores)
+            flags = np.asarray(report.arrays["above_threshold"], dtype=bool)
+            n = len(response)
+            candidates = {"response": response}
+            for share in (0.2, 0.3):
+                st = selftrain_scores(op, response, flags, intent_share=share)
+                p = st["proba"]
+                candidates[f"intent {share:.0%}: P(jitter)"] = p[:, 1]
+                candidates[f"intent {share:.0%}: P(jitter | mistake)"] = p[:, 1] / (
+                    p[:, 1] + p[:, 2] + 1e-12
+                )
+                candidates[f"intent {share:.0%}: P(jitter) + response"] = st["selftrain + response"]
+                candidates[f"intent {share:.0%}: response x (1 - P(intent))"] = response * (
+                    1 - p[:, 2]
+                )
+                candidates[f"intent {share:.0%}: response - P(intent), ranks"] = (
+                    rankdata(response) - rankdata(p[:, 2])
+                ) / n
+            residual_rank = rankdata(st["residual"]) / n
+            for w in (0.25, 0.5, 1.0):
+                candidates[f"response rank x (1 - {w:g} residual rank)"] = (
+                    rankdata(response) / n * (1 - w * residual_rank)
+                )
+            either = jitter | obstructive
+            for name, value in candidates.items():
+                per_unit.setdefault(name, []).append(
+                    (
+                        auroc(value, jitter),
+                        auroc(value[~obstructive], jitter[~obstructive]),
+                        auroc(value[either], jitter[either]),
+                    )
+                )
+    print(f"{args.task}: seeds {args.seeds}, {len(per_unit['response'])} units")
+    print(f"{'score':52s} {'AUROC/unit':>10s} {'min':>5s} {'no obstr.':>9s} {'vs obstr.':>9s}")
+    for name, values in per_unit.items():
+        v = np.asarray(values)
+        print(
+            f"{name:52s} {np.nanmean(v[:, 0]):10.3f} {np.nanmin(v[:, 0]):5.2f} "
+            f"{np.nanmean(v[:, 1]):9.3f} {np.nanmean(v[:, 2]):9.3f}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", choices=("part", "fetch"), default="part")
@@ -275,8 +447,22 @@ def main() -> None:
     parser.add_argument(
         "--combinations", action="store_true", help="rank combinations of the response score"
     )
+    parser.add_argument(
+        "--selftrain", action="store_true", help="add the self-trained detectors' rows"
+    )
+    parser.add_argument(
+        "--selftrain-variants", action="store_true", help="the self-training variants (dev seeds)"
+    )
+    parser.add_argument(
+        "--cache", default=None, help="keep the simulated datasets in this folder, reuse them"
+    )
     args = parser.parse_args()
+    CACHE["dir"] = args.cache
     started = time.perf_counter()
+    if args.selftrain_variants:
+        selftrain_variants(args)
+        print(f"wall time {time.perf_counter() - started:.0f} s")
+        return
     if args.combinations:
         combinations(args)
         print(f"wall time {time.perf_counter() - started:.0f} s")
@@ -304,6 +490,9 @@ def main() -> None:
         "paper JC change",
         "oracle deviation",
     ]
+    selftrain_rows = ("selftrain", "selftrain + response", "response damped by residual")
+    if args.selftrain:
+        detectors.extend(selftrain_rows)
     if bound_model is not None:
         detectors.append("bound: label-trained on controls -3..+3")
     ceiling = "ceiling: mistakes known, response order"
@@ -321,6 +510,11 @@ def main() -> None:
         "targeted lead": [],
         "targeted response": [],
     }
+    if args.selftrain:
+        flag_sets["selftrain"] = []
+    # per-unit scoring, side by side, in CPU seconds of this process (time.process_time: the
+    # machine is shared, and wall time measures the other sessions as much as this one)
+    seconds = {"response": 0.0, "selftrain": 0.0}
     response_times: list[float] = []
     timings: dict[str, float] = {}
     for seed in args.seeds:
@@ -342,6 +536,15 @@ def main() -> None:
             scores = score_unit(op)
             if bound_model is not None:
                 scores[detectors[-2]] = bound_model.predict_proba(window_features(op))[:, 1]
+            if args.selftrain:
+                start = time.process_time()
+                TargetedJitterCorrection(check=False).score(op)
+                seconds["response"] += time.process_time() - start
+                start = time.process_time()
+                st = selftrain_scores(op, scores["targeted response"], scores["response_flag"])
+                seconds["selftrain"] += time.process_time() - start
+                scores.update({name: st[name] for name in selftrain_rows})
+                flag_sets["selftrain"].append(st["selftrain_flag"])
             # every mistake frame (jitter or obstructive) known, ranked among themselves by the
             # response score: what is left is telling jitter from obstructive frames
             order = np.argsort(np.argsort(scores["targeted response"])) / max(len(jitter), 1)
@@ -425,6 +628,12 @@ def main() -> None:
         + ", ".join(f"{name} {t:.2f} s" for name, t in timings.items())
         + f"; response / band {timings['response'] / timings['band']:.2f}"
     )
+    if args.selftrain:
+        print(
+            f"scoring every unit once, side by side (CPU s): response {seconds['response']:.2f}, "
+            f"selftrain on top of the response score {seconds['selftrain']:.2f}; "
+            f"ratio {(seconds['response'] + seconds['selftrain']) / seconds['response']:.1f}"
+        )
     times = np.asarray(response_times)
     print(
         f"response time read from the data: {times.mean():.3f} s per unit "
