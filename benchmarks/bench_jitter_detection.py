@@ -62,6 +62,7 @@ on the dev seeds (pseudo-label shares, scores derived from the classifier).
 Run: ``python benchmarks/bench_jitter_detection.py --seeds 0 1 2 --bound`` (part extraction,
 8 operators x 60 episodes, state only; about a minute per seed on an idle core);
 ``--task fetch`` runs FetchPush's simulated operators instead.
+``--cache DIR`` keeps each simulated data seed there (HDF5) and reads it back on the next run.
 """
 
 from __future__ import annotations
