@@ -121,6 +121,46 @@ def test_folds_subset_trains_the_same_fold_models():
         cross_val_predict(demos, "mlp", folds=[4], **kw)
 
 
+def _one_stage_each(calls):
+    """The (done, total) calls of each stage, and check each: one total, never back, ends there."""
+    stages: dict[str, list[tuple[int, int]]] = {}
+    for done, total, *stage in calls:
+        stages.setdefault(stage[0] if stage else "", []).append((done, total))
+    for name, seq in stages.items():
+        assert len({t for _, t in seq}) == 1, (name, seq)
+        done = [d for d, _ in seq]
+        assert done == sorted(done) and done[-1] == seq[0][1], (name, seq)
+    return stages
+
+
+def test_selection_progress_holds_whatever_units_the_fold_models_report(monkeypatch):
+    import demosift.policies
+
+    demos = planted("easy", n_episodes=12, operators=2)
+    candidates = [((8,), 20), ((16,), 50)]
+    # the real path: several tasks per candidate (one fold model each), counted in model steps
+    calls = []
+    select_capacity(demos, candidates=candidates, n_folds=3, max_ensemble=1,
+                    progress=lambda *a: calls.append(a))  # fmt: skip
+    stages = _one_stage_each(calls)
+    assert list(stages) == [scoring.SELECTION_STAGE]
+    assert stages[scoring.SELECTION_STAGE][0][1] == 2 * 2 * (20 + 50)  # 2 groups x 2 folds
+    # fold models reporting in other units (a share in percent, once each) keep the stage whole
+    real = demosift.policies.cross_val_predict
+
+    def in_percent(*args, progress=None, **kwargs):
+        seen = []
+        out = real(*args, progress=lambda d, t, *s: seen.append(round(100 * d / t)), **kwargs)
+        for p in seen:
+            progress(p, 100)
+        return out
+
+    monkeypatch.setattr(demosift.policies, "cross_val_predict", in_percent)
+    calls = []
+    select_capacity(demos, candidates=candidates, n_folds=3, progress=lambda *a: calls.append(a))
+    assert list(_one_stage_each(calls)) == [scoring.SELECTION_STAGE]
+
+
 # ------------------------------------------------------------------------------ the method
 def test_lcc_auto_scores_with_the_chosen_networks(monkeypatch):
     # a ladder of the default network alone: the group_models path must give the default's
@@ -146,26 +186,20 @@ def test_lcc_auto_scores_with_the_chosen_networks(monkeypatch):
 
 
 # ------------------------------------------------------------------------------ the CLI
-def run(args):
-    with pytest.raises(SystemExit) as exc:
-        main([str(a) for a in args])
-    return exc.value.code
-
-
-def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
+def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys, run_cli):
     from demosift.clean.base import IssueReport
 
     monkeypatch.setattr(scoring, "SCORER_LADDER", (SMALL, BIG))
     path = planted("hard").save(tmp_path / "demos.npz")
     out = tmp_path / "s.h5"
-    assert run(["score", path, "-o", out, "--folds", "4", "--scorer-capacity", "auto"]) == 0
+    assert run_cli(["score", path, "-o", out, "--folds", "4", "--scorer-capacity", "auto"]) == 0
     saved = IssueReport.load(out).info
     assert saved["scorer_capacity"]["groups"]["op0"]["chosen_name"] == "64x64/600"
     assert "op0 64x64/600" in " ".join(capsys.readouterr().out.split())  # printed, too
     network = saved["cross_validation"]["group_models"]["op0"]  # what scored the frames
     assert network["policy"]["hidden_sizes"] == [64, 64] and network["train"]["iterations"] == 600
     capsys.readouterr()
-    assert run(["score", path, "-o", tmp_path / "t.h5", "--scorer-capacity", "huge"]) == 2
+    assert run_cli(["score", path, "-o", tmp_path / "t.h5", "--scorer-capacity", "huge"]) == 2
     err = capsys.readouterr().err
     assert "--scorer-capacity" in err and "Traceback" not in err
     with pytest.raises(SystemExit):
@@ -173,18 +207,18 @@ def test_cli_score_with_scorer_capacity(tmp_path, monkeypatch, capsys):
     assert "--scorer-capacity" in capsys.readouterr().out
 
 
-def test_cli_iterations_beside_the_ladder_is_an_error_not_ignored(tmp_path, capsys):
+def test_cli_iterations_beside_the_ladder_is_an_error_not_ignored(tmp_path, capsys, run_cli):
     path = planted("easy", n_episodes=8).save(tmp_path / "demos.npz")
     args = ["score", path, "-o", tmp_path / "s.h5", "--folds", "2", "--policy", "mlp"]
-    assert run([*args, "--scorer-capacity", "auto", "--iterations", "50"]) == 2
+    assert run_cli([*args, "--scorer-capacity", "auto", "--iterations", "50"]) == 2
     err = " ".join(capsys.readouterr().err.split())
     assert "--iterations 50 would have no effect" in err and "--scorer-capacity" in err, err
     assert not (tmp_path / "s.h5").exists()
 
 
-def test_cli_bad_scorer_capacity_is_one_line_naming_the_option_once(tmp_path, capsys):
+def test_cli_bad_scorer_capacity_is_one_line_naming_the_option_once(tmp_path, capsys, run_cli):
     path = planted("easy", n_episodes=4).save(tmp_path / "demos.npz")
-    assert run(["score", path, "-o", tmp_path / "s.h5", "--scorer-capacity", "Auto"]) == 2
+    assert run_cli(["score", path, "-o", tmp_path / "s.h5", "--scorer-capacity", "Auto"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert err.count("--scorer-capacity") == 1, err  # not "--scorer-capacity: --scorer-capacity"
@@ -247,14 +281,8 @@ def test_saved_scores_say_which_network_scored_each_group_and_can_reuse_it(tmp_p
     assert not [c for c in calls_again if c[2:] == (scoring.SELECTION_STAGE,)]
     # the progress of the first run: one stage for the whole selection, one for the scoring,
     # each with one total and a count that never goes back
-    stages: dict[str, list[tuple[int, int]]] = {}
-    for done, total, *stage in calls:
-        stages.setdefault(stage[0] if stage else "", []).append((done, total))
+    stages = _one_stage_each(calls)
     assert scoring.SELECTION_STAGE in stages and len(stages) == 2, list(stages)
-    for name, seq in stages.items():
-        assert len({t for _, t in seq}) == 1, (name, seq)
-        done = [d for d, _ in seq]
-        assert done == sorted(done) and done[-1] == seq[0][1], (name, seq)
     # the selection trained both candidates on 2 folds: 2 x (600 + 600) model steps
     assert stages[scoring.SELECTION_STAGE][0][1] == 2 * (600 + 600)
 
@@ -306,11 +334,11 @@ def test_a_selection_without_ladder_is_reused_as_such():
         )
 
 
-def test_cli_auto_clean_says_which_network_scored(tmp_path, monkeypatch, capsys):
+def test_cli_auto_clean_says_which_network_scored(tmp_path, monkeypatch, capsys, run_cli):
     monkeypatch.setattr(scoring, "SCORER_LADDER", (((8,), 60), ((16,), 60)))
     path = planted("easy", n_episodes=12).save(tmp_path / "demos.npz")
     args = ["clean", path, "-o", tmp_path / "o.npz", "--auto", "--folds", "3", "--rounds", "1"]
-    assert run([*args, "--scorer-capacity", "auto", "--policy", "mlp"]) == 0
+    assert run_cli([*args, "--scorer-capacity", "auto", "--policy", "mlp"]) == 0
     printed = " ".join(capsys.readouterr().out.split())
     assert "scoring network" in printed and "op0 " in printed and "/60" in printed, printed
 

@@ -253,8 +253,14 @@ def _plot(reports: list[Any], plots: Path | None) -> None:
 # ------------------------------------------------------------------------------ score
 #: When ``score``'s options act (:func:`demosift.cli.options.check_needed`): ``--method
 #: coherence`` trains nothing and runs in this process, so of the scoring and execution options
-#: only ``--group-by`` (the groups it compares within) acts there.
-SCORE_NEEDS = {"scoring": ("--method=lcc",), "execution": ("--method=lcc",), "--group-by": ()}
+#: only ``--group-by`` (the groups it compares within) acts there; ``--cbf-key`` (the
+#: observations it compares) acts only there.
+SCORE_NEEDS = {
+    "scoring": ("--method=lcc",),
+    "execution": ("--method=lcc",),
+    "--group-by": (),
+    "--cbf-key": ("--method=coherence",),
+}
 
 
 @with_configs(SCORE_NEEDS, scoring=ScoringConfig, execution=ExecutionConfig)
@@ -270,6 +276,12 @@ def score(
         "coherence with the rest of its --group-by group (the rule of clean --auto "
         "--coherent-episodes; nothing trained), for `demosift review SCORES --episode-scores "
         "FILE`.",
+    ),
+    cbf_key: list[str] | None = typer.Option(
+        None,
+        "--cbf-key",
+        help="With --method coherence: the observation(s) compared beside the actions "
+        "(repeatable; default state; as clean --cbf --cbf-key).",
     ),
     *,
     scoring: ScoringConfig,
@@ -295,11 +307,15 @@ def score(
     if method == "coherence":  # episode-level, no fold policies
         from demosift.clean.episodes import incoherent_episodes
 
-        _, report = incoherent_episodes(demos, group_by=scoring.group_by)
+        keys = cbf_key or ["state"]
+        _, report = incoherent_episodes(
+            demos, group_by=scoring.group_by, sensing=keys[0] if len(keys) == 1 else keys
+        )
         report.save(output)
         _print_cbf_summary(report, marked=True)
         console.print(f"wrote {output}")
         return
+    scoring.check_data(demos)
     run = execution.method_arguments()  # its backend closes at the end (a Ray it started)
     with run["backend"], progress_bar("training fold policies") as progress:
         report = scoring.method(progress=progress, **run).score(demos)
@@ -429,6 +445,7 @@ def clean(
             raise ConfigError("--auto runs its own scoring; drop --lcc, --cbf and --scores")
         check_output(data, output, overwrite)
         demos = with_control_hz(load(data), control_hz)
+        scoring.check_data(demos)
         expert = None
         if treatment.corrections is not None or treatment.oracle:
             expert = treatment._expert(demos)
@@ -449,7 +466,10 @@ def clean(
         for report in result.reports:
             if report.method == "auto":
                 _print_auto_summary(report, scored)
-            elif report.method in SUMMARIES:
+            elif report.method != "low_confidence" and report.method in SUMMARIES:
+                # each round's scores report is auto's input, not its decision: its own
+                # threshold flags other frames, so its table would print a second, different
+                # "frames flagged"; the auto table says what every round flagged, asked, removed
                 SUMMARIES[report.method](report)
         _plot(result.reports, plots)
         console.print(
@@ -471,6 +491,8 @@ def clean(
     demos = with_control_hz(load(data), control_hz)
     if cbf:
         coherence.check_keys(demos)
+    if lcc and scores is None:
+        scoring.check_data(demos)
     saved = None if scores is None or not lcc else IssueReport.load(scores)
     run = execution.method_arguments()  # one backend for every step, closed at the end
     bar = progress_bar("training fold policies", enabled=lcc and saved is None)
@@ -566,7 +588,7 @@ def _print_auto_summary(report: Any, scored: Any = None) -> None:
         "(normalised error; null fitted on the lower half of the scores)",
     )
     table.add_row(
-        "frames flagged",
+        "frames flagged, all rounds",
         f"{s['frames_flagged']} ({100 * s['flagged_share']:.2f}%) in {s['segments']} segments",
     )
     table.add_row("expert queries", f"{s['queries']} ({100 * s['query_share']:.2f}% of frames)")
