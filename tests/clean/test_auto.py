@@ -136,6 +136,11 @@ def test_rounds_rescore_the_cleaned_data_and_stop(planted):
     assert result.demos.n_frames == planted.n_frames  # robot keeps every frame
     if len(rounds) < 3:
         assert result.report.info["stop_reason"] == "flags stopped changing"
+    for round_report, info in zip(result.reports[:-1], rounds, strict=True):
+        # each round's report counts the segments it holds (auto's, not its scorer's own)
+        assert round_report.summary["segments"] == len(round_report.segments) == info["segments"]
+        in_segments = int((round_report.arrays["segment"] >= 0).sum())
+        assert round_report.summary["frames_in_segments"] == in_segments
 
 
 def test_bad_settings_fail_before_any_training(planted):

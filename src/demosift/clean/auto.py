@@ -438,6 +438,8 @@ class AutoClean(CleaningMethod):
                 round_info["scorer_capacity"] = used
             report.segments = segments
             report.arrays["segment"] = segment
+            report.summary["segments"] = int(len(segments))  # auto's, as .segments (not the
+            report.summary["frames_in_segments"] = int((segment >= 0).sum())  # scorer's own)
             report.info["segment_thresholds"] = thresholds
             report.info["round"] = r + 1
             reports.append(report)

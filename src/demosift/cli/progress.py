@@ -27,7 +27,9 @@ def progress_bar(
         False yields a callback that draws nothing.
     per_stage
         One bar per stage name (``"training"``, ``"rollouts"``...) instead of one bar whose
-        label follows the latest stage.
+        label follows the latest stage. On that one bar a stage that starts below the count
+        already shown (a new stage of its own, e.g. ``--scorer-capacity auto``'s choice of
+        network before the rounds) closes the bar and opens the next: a bar never goes back.
     """
     from rich.progress import (
         BarColumn,
@@ -54,9 +56,15 @@ def progress_bar(
     ) as bar:
         tasks: dict[str, int] = {}
         main = None if per_stage else bar.add_task(description, total=None)
+        shown = {"done": 0, "stage": ""}
 
         def update(done: int, total: int | None, stage: str = "") -> None:
+            nonlocal main
             if main is not None:
+                if done < shown["done"] and stage != shown["stage"]:
+                    bar.stop_task(main)
+                    main = bar.add_task(stage or description, total=total)
+                shown.update(done=done, stage=stage)
                 bar.update(main, completed=done, total=total, description=stage or description)
                 return
             name = stage or description
