@@ -18,10 +18,23 @@ cleaned data with the same cross-validation. The simulator's oracle is the exper
                    show it has run dry)
 ``auto_b10_relabel`` ... at most 10%, the asked segments relabelled with the expert's controls
                    (``expert_answers="correct"``: the rule before issue 10's second session)
+``auto_noep``      ``auto`` without any episode rule (segments and rounds only): beside ``auto``
+                   it isolates the median-error episode rule
+``auto_coherent``  ``auto`` with the coherence episode rule added in round 1
+                   (``coherent_episodes=True``, off in ``AutoClean`` by default)
 =================  ==============================================================================
+
+``auto_noep`` and ``auto_coherent`` are diagnostics: they run only when named (not in
+``Chuck2017Config``'s default treatments).
 
 The budget treatments use :class:`~demosift.clean.auto.AutoClean`'s default answer mode
 (``"edges"``: the segments are removed, the expert finds where each mistake really ends).
+
+Where a variant provably cleans exactly as ``auto`` did (``auto_noep`` when ``auto``'s episode
+rule dropped nothing in any round; ``auto_coherent`` when its coherence rule dropped nothing),
+it hands back ``auto``'s very dataset, so both share one policy per training seed: models at
+different places of one batched ensemble differ in their weights' last bits, and rollouts turn
+that into points of success that a paired difference of identical data must not carry.
 """
 
 from __future__ import annotations
@@ -45,7 +58,11 @@ AUTO_TREATMENTS = (
     "auto_b30",
     "auto_bauto",
     "auto_b10_relabel",
+    "auto_noep",
+    "auto_coherent",
 )
+#: Auto treatments that run only when named (diagnostics of the episode rules).
+DIAGNOSTICS = ("auto_noep", "auto_coherent")
 AUTO_LABELS = {
     "seg_remove": "Segments, remove (1 round)",
     "auto": "Auto (no expert)",
@@ -55,6 +72,8 @@ AUTO_LABELS = {
     "auto_b30": "Auto + expert 30%",
     "auto_bauto": "Auto + expert, auto budget",
     "auto_b10_relabel": "Auto + expert 10%, relabelled",
+    "auto_noep": "Auto without episode rule",
+    "auto_coherent": "Auto + coherence episode rule",
 }
 BUDGETS: dict[str, float | str | None] = {
     "seg_remove": None,
@@ -65,6 +84,14 @@ BUDGETS: dict[str, float | str | None] = {
     "auto_b30": 0.30,
     "auto_bauto": "auto",
     "auto_b10_relabel": 0.10,
+    "auto_noep": None,
+    "auto_coherent": None,
+}
+#: How each treatment's :class:`AutoClean` differs from the recommended pipeline's.
+VARIANT_OPTIONS: dict[str, dict[str, Any]] = {
+    "seg_remove": {"max_rounds": 1, "drop_episodes": False},
+    "auto_noep": {"drop_episodes": False},
+    "auto_coherent": {"coherent_episodes": True},
 }
 #: Treatments whose expert answers differently from AutoClean's default.
 EXPERT_ANSWERS = {"auto_b10_relabel": "correct"}
@@ -92,13 +119,13 @@ def auto_method(config: Any, name: str, data_seed: int, thresholds: dict[str, fl
     budget = BUDGETS[name]
     train_kwargs = config.train_options(scoring=True)
     answers = {"expert_answers": EXPERT_ANSWERS[name]} if name in EXPERT_ANSWERS else {}
+    options = {"max_rounds": 3, "drop_episodes": True, **VARIANT_OPTIONS.get(name, {})}
     return AutoClean(
         **answers,
+        **options,
         budget=budget,
         expert=None if budget is None else get_task(config.task).make_expert(),
         fallback="remove",
-        max_rounds=1 if name == "seg_remove" else 3,
-        drop_episodes=name != "seg_remove",
         thresholds=thresholds,
         n_folds=config.n_folds,
         group_by="operator",
@@ -132,25 +159,80 @@ def _same_as_smaller_budget(ctx: TreatmentContext, name: str) -> str | None:
     return None
 
 
+def episodes_dropped_by(report: Any) -> dict[str, list[int]]:
+    """Stable ids of the episodes each episode rule dropped, over every round of ``report``."""
+    out: dict[str, list[int]] = {}
+    for r in report.info["rounds"]:
+        for rule, ids in r.get("episodes_dropped_by", {}).items():
+            out.setdefault(rule, []).extend(int(i) for i in ids)
+    return out
+
+
+def _same_as_auto_before(ctx: TreatmentContext, name: str) -> bool:
+    """Whether ``auto_noep`` would clean exactly as ``auto`` (already configured) did.
+
+    Without an episode rule that dropped nothing, every round sees the same data, scores and
+    exclusions, so the result is ``auto``'s by construction.
+    """
+    if name != "auto_noep" or "auto" not in ctx.config.all_treatments:
+        return False
+    ctx.treated("auto")
+    return not any(episodes_dropped_by(ctx.reports["auto:auto"]).values())
+
+
+def _same_as_auto_after(ctx: TreatmentContext, name: str, demos: Demonstrations) -> bool:
+    """Whether ``auto_coherent``'s cleaned data equal ``auto``'s (configured), frame for frame.
+
+    They do when the coherence rule dropped nothing in round 1 (its rounds are then ``auto``'s).
+    """
+    if name != "auto_coherent" or "auto" not in ctx.config.all_treatments:
+        return False
+    return data_digest(ctx.treated("auto")) == data_digest(demos)
+
+
 def _run_auto(name: str) -> Callable[[TreatmentContext], Demonstrations]:
     def run(ctx: TreatmentContext) -> Demonstrations:
         if ctx.auto is None:
             raise ConfigError(f"treatment {name!r} needs the data seed's every-frame scores")
         same = _same_as_smaller_budget(ctx, name)
+        if same is None and _same_as_auto_before(ctx, name):
+            same = "auto"
         if same is not None:
             ctx.reports[f"auto:{name}"] = ctx.reports[f"auto:{same}"]
+            ctx.same_as[name] = same
             return ctx.treated(same)
         report, thresholds = ctx.auto
         method = auto_method(ctx.config, name, ctx.data_seed, thresholds)
         result = method.clean(ctx.op, first_report=report)
         ctx.reports[f"auto:{name}"] = result.report
+        if _same_as_auto_after(ctx, name, result.demos):
+            ctx.same_as[name] = "auto"
+            return ctx.treated("auto")
         return result.demos
 
     return run
 
 
+def data_digest(demos: Demonstrations) -> str:
+    """A hash of a dataset's frame ids, episode ends and controls (equal data, equal digest)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for arr in (demos.frame_ids, demos.episode_ends, demos.actions):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()[:16]
+
+
 for _name in AUTO_TREATMENTS:
-    register_treatment(_name, AUTO_LABELS[_name])(_run_auto(_name))
+    register_treatment(_name, AUTO_LABELS[_name], by_default=_name not in DIAGNOSTICS)(
+        _run_auto(_name)
+    )
+
+
+def planted_episodes(demos: Demonstrations) -> np.ndarray:
+    """(E,) bool: the episodes the simulator planted as demonstrations of a misread goal."""
+    events = [m.get("events", []) for m in demos.episode_meta]
+    return np.array([any(e.get("mode") == "wrong_goal" for e in ev) for ev in events], dtype=bool)
 
 
 def auto_metrics(ctx: TreatmentContext) -> dict[str, Any]:
@@ -166,10 +248,15 @@ def auto_metrics(ctx: TreatmentContext) -> dict[str, Any]:
         "thresholds": thresholds,
         "auroc_all_frames": auroc(np.asarray(report.scores), obstructive),
     }
+    planted = set(op.episode_ids[planted_episodes(op)].tolist())
+    info["planted_episodes"] = len(planted)
+    info["n_episodes"] = int(op.n_episodes)
     for name in AUTO_TREATMENTS:
         summary = ctx.reports.get(f"auto:{name}")
         if summary is None:
             continue
+        by_rule = episodes_dropped_by(summary)
+        dropped = {i for ids in by_rule.values() for i in ids}
         code = summary.arrays["treatment"]
         asked = np.isin(  # every frame the expert answered, whatever became of it
             code,
@@ -186,6 +273,20 @@ def auto_metrics(ctx: TreatmentContext) -> dict[str, Any]:
             "query_share": float(summary.summary["queries"] / op.n_frames),
             "touched_share": float((code > 0).mean()),
             "removed_share": float(1 - kept / op.n_frames),
+            "same_as": ctx.same_as.get(name),
+            "data_digest": data_digest(ctx.treated(name)),
+            # planted (misread-goal) and good episodes each episode rule dropped
+            "episodes": {
+                "planted_dropped": len(dropped & planted),
+                "good_dropped": len(dropped - planted),
+                "by_rule": {
+                    rule: {
+                        "planted_dropped": len(set(ids) & planted),
+                        "good_dropped": len(set(ids) - planted),
+                    }
+                    for rule, ids in by_rule.items()
+                },
+            },
         }
     return info
 
@@ -216,11 +317,15 @@ def auto_summary(results: Any, summary: dict[str, Any]) -> dict[str, Any]:
     from demosift.experiments.stats import paired_difference
 
     table = runs_table(results)
+
+    def total_of(name: str, key: str) -> int:
+        return int(sum(o[name]["episodes"][key] for o in per_op if "episodes" in o.get(name, {})))
+
     rows = {}
     for name in names:
         d = diffs[name]
         versus_auto = None
-        if name.startswith("auto_b") and "auto" in table:  # is a query worth a deletion?
+        if name != "auto" and "auto" in table:  # a query worth a deletion? a part's worth?
             versus_auto = paired_difference(table[name], table["auto"]).to_dict()
         rows[name] = {
             "versus_auto": versus_auto,
@@ -243,6 +348,10 @@ def auto_summary(results: Any, summary: dict[str, Any]) -> dict[str, Any]:
                     [sum(r.get("episodes_dropped", 0) for r in o[name]["rounds"]) for o in per_op]
                 )
             ),
+            # totals over every unit: planted (misread-goal) and good episodes dropped whole
+            "planted_dropped": total_of(name, "planted_dropped"),
+            "good_dropped": total_of(name, "good_dropped"),
+            "same_as_auto_units": int(sum(o[name].get("same_as") == "auto" for o in per_op)),
         }
     aurocs = [o["auroc_all_frames"] for o in per_op if o.get("auroc_all_frames") is not None]
     sweep = [
@@ -250,6 +359,8 @@ def auto_summary(results: Any, summary: dict[str, Any]) -> dict[str, Any]:
     ]
     return {
         "variants": rows,
+        "planted_episodes": int(sum(o.get("planted_episodes", 0) for o in per_op)),
+        "episodes": int(sum(o.get("n_episodes", 0) for o in per_op)),
         "auroc_all_frames": float(np.mean(aurocs)) if aurocs else None,
         "oracle_gain": oracle,
         "budget_sweep": sweep,
@@ -400,7 +511,7 @@ def auto_sections(section: dict[str, Any]) -> list[Any]:
                 "precision",
                 "recall",
                 "rounds",
-                "vs. no expert (pts, 95% CI)",
+                "vs. Auto (no expert) (pts, 95% CI)",
             ],
             rows,
         ),
@@ -413,6 +524,24 @@ def auto_sections(section: dict[str, Any]) -> list[Any]:
         )
         + ".",
     ]
+    if section.get("planted_episodes"):
+        blocks.append(
+            f"Planted demonstrations of a misread goal: {section['planted_episodes']} of "
+            f"{section['episodes']} episodes. Dropped whole (planted / good, over every unit): "
+            + ", ".join(
+                f"{r['label']}: {r['planted_dropped']} / {r['good_dropped']}"
+                for r in section["variants"].values()
+            )
+            + "."
+        )
+    shared = [r for r in section["variants"].values() if r.get("same_as_auto_units")]
+    if shared:
+        blocks.append(
+            "Units whose cleaned data equal Auto's frame for frame (the policy is shared, so "
+            "the paired difference there is exactly 0): "
+            + ", ".join(f"{r['label']}: {r['same_as_auto_units']}" for r in shared)
+            + "."
+        )
     out = [Section("The recommended pipeline and its parts (issue 10)", blocks)]
     sweep = budget_sweep_section(section)
     if sweep is not None:

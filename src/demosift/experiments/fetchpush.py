@@ -59,17 +59,30 @@ starts; more steps alone helped little (64 x 64, 4,000 steps: 13-33% / 33-37%, t
 
 
 def simulate(
-    n_operators: int, n_episodes: int, image_size: int, seed: int, n_jobs: int
+    n_operators: int,
+    n_episodes: int,
+    image_size: int,
+    seed: int,
+    n_jobs: int,
+    *,
+    p_wrong_goal: float = 0.0,
 ) -> Demonstrations:
     """The operators' demonstrations of the first ``n_episodes`` training starts.
 
-    ``image_size`` is ignored: the task records the state only.
+    ``image_size`` is ignored: the task records the state only. ``p_wrong_goal``: the share of
+    each operator's episodes pushed toward a misread goal (``with_wrong_goal``; 0: the default
+    profiles, data unchanged).
     """
-    from demosift.sim.fetch_push_operators import simulate_push_demonstrations
+    from demosift.sim.fetch_push_operators import (
+        PUSH_OPERATOR_PROFILES,
+        simulate_push_demonstrations,
+        with_wrong_goal,
+    )
 
     del image_size
+    profiles = with_wrong_goal(PUSH_OPERATOR_PROFILES, p_wrong_goal) if p_wrong_goal else None
     return simulate_push_demonstrations(
-        n_operators=n_operators, n_episodes=n_episodes, seed=seed, n_jobs=n_jobs
+        n_operators=n_operators, n_episodes=n_episodes, seed=seed, n_jobs=n_jobs, profiles=profiles
     )
 
 

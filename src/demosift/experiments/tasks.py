@@ -33,7 +33,9 @@ class Task:
     simulate
         ``simulate(n_operators, n_episodes, image_size, seed, n_jobs) -> Demonstrations``: every
         operator demonstrates the first ``n_episodes`` training states; episodes carry
-        ``operator``, ``index`` and ``success`` metadata and a ``mistake`` annotation.
+        ``operator``, ``index`` and ``success`` metadata and a ``mistake`` annotation. Called
+        with a keyword ``p_wrong_goal`` only when that is on (a share of each operator's
+        episodes demonstrated toward a misread goal, the operators' ``with_wrong_goal``).
     make_expert
         ``make_expert() -> expert`` with ``correct(demos, rows) -> actions`` and
         ``act(state) -> action``.
@@ -79,10 +81,18 @@ def get_task(name: str) -> Task:
 
 # ------------------------------------------------------------------ part extraction (the paper)
 def _simulate_part_extraction(
-    n_operators: int, n_episodes: int, image_size: int, seed: int, n_jobs: int
+    n_operators: int,
+    n_episodes: int,
+    image_size: int,
+    seed: int,
+    n_jobs: int,
+    *,
+    p_wrong_goal: float = 0.0,
 ) -> Demonstrations:
-    from demosift.sim.operators import simulate_demonstrations
+    from demosift.sim.operators import OPERATOR_PROFILES, simulate_demonstrations, with_wrong_goal
 
+    # off: the default profiles themselves, so the data stay bit-identical
+    profiles = with_wrong_goal(OPERATOR_PROFILES, p_wrong_goal) if p_wrong_goal else None
     return simulate_demonstrations(
         n_operators=n_operators,
         n_episodes=n_episodes,
@@ -90,6 +100,7 @@ def _simulate_part_extraction(
         seed=seed,
         obs_mode="both",
         n_jobs=n_jobs,
+        profiles=profiles,
     )
 
 
@@ -130,11 +141,17 @@ PART_EXTRACTION = register_task(
 
 # ------------------------------------------------------------------ FetchPush (the second task)
 def _fetch_push_simulate(
-    n_operators: int, n_episodes: int, image_size: int, seed: int, n_jobs: int
+    n_operators: int,
+    n_episodes: int,
+    image_size: int,
+    seed: int,
+    n_jobs: int,
+    *,
+    p_wrong_goal: float = 0.0,
 ) -> Demonstrations:
     from demosift.experiments.fetchpush import simulate
 
-    return simulate(n_operators, n_episodes, image_size, seed, n_jobs)
+    return simulate(n_operators, n_episodes, image_size, seed, n_jobs, p_wrong_goal=p_wrong_goal)
 
 
 def _fetch_push_expert() -> Any:

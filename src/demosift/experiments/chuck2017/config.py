@@ -87,6 +87,11 @@ class Chuck2017Config:
         Hidden layer widths of the evaluated MLP policies (``policy="mlp"`` only; None:
         :data:`demosift.policies.mlp.MLP_HIDDEN_SIZES`). The scoring fold models keep the
         library's default network: this is the task's policy recipe, not the detector's.
+    p_wrong_goal
+        Share of each operator's episodes demonstrated toward a misread goal from start to end
+        (the operators' ``with_wrong_goal``; planted bad episodes, labelled in the episodes'
+        ``events``). Default 0: off, the data and the fingerprint are those of a run without
+        the setting.
     """
 
     n_operators: int = 8
@@ -113,6 +118,7 @@ class Chuck2017Config:
     n_jobs: int = 2
     task: str = "part_extraction"
     hidden_sizes: tuple[int, ...] | None = None
+    p_wrong_goal: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("n_operators", "n_episodes", "n_test_states", "max_steps", "image_size"):
@@ -137,6 +143,9 @@ class Chuck2017Config:
                     f"{self.hidden_sizes!r} with policy={self.policy!r}"
                 )
             object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
+        if not 0 <= float(self.p_wrong_goal) < 1:
+            raise ConfigError(f"p_wrong_goal must lie in [0, 1), got {self.p_wrong_goal!r}")
+        object.__setattr__(self, "p_wrong_goal", float(self.p_wrong_goal))
         object.__setattr__(self, "cutoff_sweep", tuple(float(c) for c in self.cutoff_sweep))
         object.__setattr__(self, "data_seeds", tuple(int(s) for s in self.data_seeds))
         object.__setattr__(self, "train_seeds", tuple(int(s) for s in self.train_seeds))
@@ -187,9 +196,12 @@ class Chuck2017Config:
         """Hash of every setting that changes a job's result (and of demosift's source).
 
         Leaves out ``n_jobs`` and ``data_seeds``: a job is one data seed, so adding seeds to a
-        run reuses the jobs already cached.
+        run reuses the jobs already cached; and ``p_wrong_goal`` while it is off (0), so the
+        configurations from before the setting keep their fingerprints.
         """
         values = {k: v for k, v in self.to_dict().items() if k not in ("n_jobs", "data_seeds")}
+        if not values["p_wrong_goal"]:
+            del values["p_wrong_goal"]
         return config_fingerprint(values, CACHE_VERSION)
 
     # -------------------------------------------------------------- presets

@@ -227,9 +227,11 @@ def simulate_dataset(
     from demosift.data.io import load
 
     def compute() -> Demonstrations:
+        planted = {"p_wrong_goal": config.p_wrong_goal} if config.p_wrong_goal else {}
         return get_task(config.task).simulate(
-            config.n_operators, config.n_episodes, config.image_size, data_seed, config.n_jobs
-        )
+            config.n_operators, config.n_episodes, config.image_size, data_seed, config.n_jobs,
+            **planted,
+        )  # fmt: skip
 
     cache = cache or JobCache(None, "", {})
     return cache.load_or_compute(

@@ -135,6 +135,9 @@ class TreatmentContext:
         The task's scripted expert.
     reports
         Reports that runners produced (``"cbf"``: the coherence filter's), for the metrics.
+    same_as
+        Treatment -> the other treatment whose very dataset its runner handed back (the result
+        provably equal), for the metrics.
     """
 
     config: Chuck2017Config
@@ -143,6 +146,7 @@ class TreatmentContext:
     report: IssueReport | None
     expert: Any
     reports: dict[str, IssueReport] = field(default_factory=dict)
+    same_as: dict[str, str] = field(default_factory=dict)
     _memo: dict[Any, Any] = field(default_factory=dict, repr=False)
     auto: tuple[Any, dict[str, float]] | None = None
     """The operator's every-frame scores and the pooled segment thresholds (auto treatments)."""
