@@ -516,3 +516,25 @@ def test_cli_cbf_rule_gamma_null(tmp_path, capsys, run_cli):
     assert "gamma_null" in capsys.readouterr().out
     assert run_cli([*args, "--cbf-rule", "gamma-null"]) == 2
     assert "gamma_null" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("graph", ["all", "knn"])
+def test_a_group_by_key_no_episode_has_is_an_error_not_one_silent_group(graph):
+    # CoherenceFilter(group_by=typo) compared every episode as one group without a word (only
+    # incoherent_episodes checked the key); the same check as the low-confidence scores
+    import warnings
+
+    from demosift.data import DatasetWarning
+
+    demos, _ = _two_behaviours()
+    knn = {"graph": "knn", "n_neighbors": 3, "n_jobs": 1} if graph == "knn" else {}
+    with pytest.raises(ConfigError, match="group_by='operatr': no episode has") as exc:
+        CoherenceFilter(group_by="operatr", **knn).score(demos)
+    assert "Did you mean 'operator'" in str(exc.value)
+    meta = [m if i % 2 else {"label": m["label"]} for i, m in enumerate(demos.episode_meta)]
+    partial = demos.with_meta(episode_meta=meta)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        CoherenceFilter(group_by="operator", **knn).score(partial)
+    found = [w for w in caught if issubclass(w.category, DatasetWarning)]
+    assert len(found) == 1 and "6 of 12 episodes have no 'operator'" in str(found[0].message)

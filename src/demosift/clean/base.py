@@ -365,6 +365,48 @@ def _arrow_column(arr: np.ndarray) -> Any:
     return pa.FixedSizeListArray.from_arrays(flat, width)
 
 
+def group_indices(
+    demos: Demonstrations, group_by: str | None, *, verb: str, hint: str = ""
+) -> dict[Any, np.ndarray]:
+    """Episode positions per ``group_by`` value, checked (one group of all when None).
+
+    A key that no episode's meta has is a :class:`~demosift.errors.ConfigError` naming the
+    keys there are (a typo would otherwise put every episode in one group without a word);
+    episodes that leave it unset form one more group, with a ``DatasetWarning``. ``verb``
+    says what the method does per group (``"score"``, ``"compare"``); ``hint``: a sentence
+    the warning adds. The one check of every method's ``group_by``.
+    """
+    if group_by is None:
+        return {None: np.arange(demos.n_episodes)}
+    from demosift.errors import did_you_mean
+
+    meta = demos.episode_meta
+    if not any(group_by in m for m in meta):
+        keys = sorted({k for m in meta for k in m})
+        raise ConfigError(
+            f"group_by={group_by!r}: no episode has this metadata key (keys: "
+            f"{', '.join(keys) or 'none'}); pass group_by=None to {verb} every episode as one "
+            "group." + did_you_mean(group_by, keys)
+        )
+    unset = sum(m.get(group_by) is None for m in meta)
+    if unset:
+        import warnings
+
+        from demosift.data.validation import DatasetWarning
+
+        alone = unset == demos.n_episodes
+        warnings.warn(
+            f"{unset} of {demos.n_episodes} episodes have no {group_by!r} metadata; "
+            + ("every episode is" if alone else "they are")
+            + f" {verb.rstrip('e')}ed together as one {'' if alone else 'more '}group instead "
+            f"of per {group_by}.{' ' + hint if hint else ''} Pass group_by=None to {verb} every "
+            "episode as one group on purpose.",
+            DatasetWarning,
+            stacklevel=4,
+        )
+    return demos.group_indices(group_by)
+
+
 @dataclass
 class CleaningResult:
     """A cleaned dataset and the reports of the methods that produced it, in order."""

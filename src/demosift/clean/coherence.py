@@ -843,10 +843,12 @@ class CoherenceFilter(CleaningMethod):
             return self._score_all_pairs(demos, backend)
 
     def groups_of(self, demos: Demonstrations) -> dict[Any, np.ndarray]:
-        """Episode positions per ``group_by`` value (one group of all when None)."""
-        if self.group_by is None:
-            return {None: np.arange(demos.n_episodes)}
-        return demos.group_indices(self.group_by)
+        """Episode positions per ``group_by`` value (one group of all when None), checked by
+        :func:`demosift.clean.base.group_indices` (a key no episode has is an error).
+        """
+        from demosift.clean.base import group_indices
+
+        return group_indices(demos, self.group_by, verb="compare")
 
     def report_info(self, sets: GroupSets, score: str, **rule: Any) -> dict[str, Any]:
         """The report's ``info``: the settings (``rule``: what the graph adds), the sets."""

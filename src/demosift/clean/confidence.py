@@ -69,7 +69,7 @@ from demosift.clean.corrections import dataset_fingerprint
 from demosift.clean.scoring import SCORER_CAPACITIES, CapacitySelection
 from demosift.clean.treatments import TREATMENTS
 from demosift.data.demonstrations import Demonstrations
-from demosift.errors import ConfigError, DatasetError, did_you_mean
+from demosift.errors import ConfigError, DatasetError
 from demosift.stats.thresholds import (
     ThresholdRule,
     as_threshold_rule,
@@ -337,37 +337,15 @@ class LowConfidenceCorrection(CleaningMethod):
         return as_threshold_rule(self.threshold)
 
     def _groups(self, demos: Demonstrations) -> dict[Any, np.ndarray]:
-        if self.group_by is None:
-            return {None: np.arange(demos.n_episodes)}
-        if not any(self.group_by in m for m in demos.episode_meta):
-            keys = sorted({k for m in demos.episode_meta for k in m})
-            raise ConfigError(
-                f"no episode has metadata {self.group_by!r} to group by (keys: {keys}); "
-                "pass group_by=None to score the whole dataset at once."
-                + did_you_mean(self.group_by, keys)
-            )
-        unset = sum(m.get(self.group_by) is None for m in demos.episode_meta)
-        if unset:
-            import warnings
+        from demosift.clean.base import group_indices
 
-            from demosift.data.validation import DatasetWarning
-
-            alone = unset == demos.n_episodes
-            warnings.warn(
-                f"{unset} of {demos.n_episodes} episodes have no {self.group_by!r} metadata; "
-                + (
-                    "the whole dataset is scored as one group"
-                    if alone
-                    else "they are scored together as one more group"
-                )
-                + f" instead of per {self.group_by}. (lerobot's dataset tools drop demosift's "
-                "episode metadata; demosift recovers the operator from the 'demosift.operator' "
-                "column where it was written.) Pass group_by=None to score "
-                "the dataset as one group on purpose.",
-                DatasetWarning,
-                stacklevel=3,
-            )
-        return demos.group_indices(self.group_by)
+        return group_indices(
+            demos,
+            self.group_by,
+            verb="score",
+            hint="(lerobot's dataset tools drop demosift's episode metadata; demosift recovers "
+            "the operator from the 'demosift.operator' column where it was written.)",
+        )
 
     # --------------------------------------------------------------- scoring
     def score(self, demos: Demonstrations) -> IssueReport:

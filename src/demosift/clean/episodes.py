@@ -155,8 +155,6 @@ def incoherent_episodes(
             f"sensing={missing[0]!r}: no such observation{where}; available: "
             f"{', '.join(available) or 'none'}." + did_you_mean(missing[0], available)
         )
-    if group_by is not None:
-        _check_group_key(demos, group_by)
     report = CoherenceFilter(
         sensing=sensing,
         statistic="phase",
@@ -169,29 +167,3 @@ def incoherent_episodes(
     report.info["dataset_path"] = source
     report.info["episode_rule"] = "incoherent_episodes"
     return np.asarray(report.is_issue, dtype=bool), report
-
-
-def _check_group_key(demos: Any, group_by: str) -> None:
-    """Fail when no episode's meta has ``group_by``; warn when some leave it unset."""
-    if not any(group_by in m for m in demos.episode_meta):
-        meta_keys = sorted({k for m in demos.episode_meta for k in m})
-        raise ConfigError(
-            f"group_by={group_by!r}: no episode has this metadata key (keys: "
-            f"{', '.join(meta_keys) or 'none'}); pass group_by=None to compare every "
-            "episode as one group." + did_you_mean(group_by, meta_keys)
-        )
-    unset = sum(m.get(group_by) is None for m in demos.episode_meta)
-    if unset:
-        import warnings
-
-        from demosift.data.validation import DatasetWarning
-
-        alone = unset == demos.n_episodes
-        warnings.warn(
-            f"{unset} of {demos.n_episodes} episodes have no {group_by!r} metadata; "
-            + ("every episode is" if alone else "they are")
-            + f" compared together as one {'' if alone else 'more '}group instead of per "
-            f"{group_by}. Pass group_by=None to compare every episode as one group on purpose.",
-            DatasetWarning,
-            stacklevel=3,
-        )
