@@ -42,12 +42,12 @@ def test_a_missing_sensing_key_is_one_line_naming_the_option_and_the_keys(
     # the default key (state) is not there: say which option picks another, and what there is
     assert run_cli(["clean", images_only, "-o", tmp_path / "a.npz", "--cbf"]) == 2
     line = _line(capsys.readouterr().err)
-    assert line.startswith("error: --cbf-key state") and "image" in line, line
+    assert line.startswith("error: --cbf-key 'state': no such") and "image" in line, line
     assert (
         run_cli(["clean", images_only, "-o", tmp_path / "b.npz", "--cbf", "--cbf-key", "imag"]) == 2
     )
     line = _line(capsys.readouterr().err)
-    assert "--cbf-key imag" in line and "available: image" in line and "'image'" in line, line
+    assert "--cbf-key 'imag'" in line and "available: image" in line and "'image'" in line, line
     assert "Traceback" not in line
     assert run_cli(
         ["clean", images_only, "-o", tmp_path / "c.npz", "--jitter", "--cbf-key", "image"]

@@ -17,7 +17,7 @@ from demosift.clean.coherence import (
     reduce_to_1d,
 )
 from demosift.data.demonstrations import Demonstrations
-from demosift.errors import ConfigError, DatasetError
+from demosift.errors import ConfigError
 
 
 def _two_behaviours(n_good=9, n_bad=3, seed=0, length=(60, 90), image_size=None):
@@ -174,7 +174,7 @@ def test_sensing_columns_time_and_levels():
 
 def test_clear_errors():
     demos, _ = _two_behaviours()
-    with pytest.raises(DatasetError, match="no observation 'stat'.*Did you mean 'state'"):
+    with pytest.raises(ConfigError, match="sensing='stat': no such observation.*mean 'state'"):
         CoherenceFilter(sensing="stat").score(demos)
     with pytest.raises(ConfigError, match="Did you mean 'median'"):
         CoherenceFilter(threshold="medain").score(demos)
@@ -538,3 +538,24 @@ def test_a_group_by_key_no_episode_has_is_an_error_not_one_silent_group(graph):
         CoherenceFilter(group_by="operator", **knn).score(partial)
     found = [w for w in caught if issubclass(w.category, DatasetWarning)]
     assert len(found) == 1 and "6 of 12 episodes have no 'operator'" in str(found[0].message)
+
+
+@pytest.mark.parametrize("statistic", ["ks2d", "phase"])
+def test_a_missing_sensing_key_is_the_one_config_error_of_every_caller(tmp_path, statistic):
+    # one check (check_sensing_keys) for CoherenceFilter, clean --cbf and score --method
+    # coherence: the library's own said 'to use as sensing' as a DatasetError the CLI could not
+    # name --cbf-key in, so both commands carried a copy of their own
+    from demosift.clean.episodes import incoherent_episodes
+    from demosift.data import load
+
+    demos, _ = _two_behaviours()
+    path = demos.save(tmp_path / "two.npz")
+    for run in (
+        lambda d: CoherenceFilter(sensing="stat", statistic=statistic).score(d),
+        lambda d: CoherenceFilter(sensing=["state", "stat"], statistic=statistic).score(d),
+        lambda d: incoherent_episodes(d, sensing="stat"),
+    ):
+        with pytest.raises(ConfigError, match="^sensing='stat': no such observation of ") as exc:
+            run(load(path))
+        assert str(path) in str(exc.value) and "available: state." in str(exc.value)
+        assert "Did you mean 'state'" in str(exc.value)

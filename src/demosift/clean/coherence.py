@@ -309,6 +309,25 @@ def _set_apart(flagged: np.ndarray) -> list[list[int]]:
     return [np.flatnonzero(~flagged).tolist()] + [[int(i)] for i in np.flatnonzero(flagged)]
 
 
+def check_sensing_keys(demos: Demonstrations, sensing: str | Sequence[str]) -> list[str]:
+    """The ``sensing`` observation keys as a list, each checked to be one of ``demos``'.
+
+    A missing key is a :class:`~demosift.errors.ConfigError` naming the dataset's file and
+    observations, with a "did you mean" (the CLI says ``--cbf-key`` for ``sensing``): the one
+    check of :class:`CoherenceFilter`, ``clean --cbf`` and ``score --method coherence``.
+    """
+    keys = [sensing] if isinstance(sensing, str) else list(sensing)
+    available = sorted(demos.observations)
+    for key in keys:
+        if key not in demos.observations:
+            where = "" if demos.source is None else f" of {demos.source}"
+            raise ConfigError(
+                f"sensing={key!r}: no such observation{where}; available: "
+                f"{', '.join(available) or 'none'}." + did_you_mean(key, available)
+            )
+    return keys
+
+
 def mean_dissimilarity(statistic: np.ndarray) -> np.ndarray:
     """Each episode's mean ``statistic`` to the other episodes (E,); the diagonal is ignored."""
     n = statistic.shape[0]
@@ -710,17 +729,11 @@ class CoherenceFilter(CleaningMethod):
                 raise ConfigError("graph='knn' needs statistic='ks2d' (the KS embedding)")
 
     def _sensing_features(self, demos: Demonstrations) -> tuple[np.ndarray, list[str], np.ndarray]:
-        keys = [self.sensing] if isinstance(self.sensing, str) else list(self.sensing)
+        keys = check_sensing_keys(demos, self.sensing)
         if not keys and not self.include_time:
             raise ConfigError("no sensing features: give sensing keys or include_time=True")
         parts, names, blocks = [], [], []
         for key in keys:
-            if key not in demos.observations:
-                raise DatasetError(
-                    f"no observation {key!r} to use as sensing; available: "
-                    f"{sorted(demos.observations)}." + did_you_mean(key, demos.observations),
-                    path=demos.source,
-                )
             arr = demos.observations[key]
             if arr.ndim >= 3:
                 feats = self._image_features(arr)

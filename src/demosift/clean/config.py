@@ -534,12 +534,9 @@ class CoherenceConfig(Config):
         return CoherenceFilter(**params)
 
     def check_keys(self, demos: Any) -> None:
-        """Fail, naming ``--cbf-key`` and the dataset's observations, when a key is not one."""
-        available = sorted(demos.observations)
-        for key in self.sensing:
-            if key not in demos.observations:
-                where = "" if demos.source is None else f" of {demos.source}"
-                raise ConfigError(
-                    f"--cbf-key {key}: no such observation{where}; available: "
-                    f"{', '.join(available) or 'none'}." + did_you_mean(key, available)
-                )
+        """Fail, naming ``--cbf-key`` and the dataset's observations, when a key is not one
+        (before any other step runs; :func:`~demosift.clean.coherence.check_sensing_keys`).
+        """
+        from demosift.clean.coherence import check_sensing_keys
+
+        check_sensing_keys(demos, self.sensing)

@@ -25,8 +25,6 @@ from typing import Any
 
 import numpy as np
 
-from demosift.errors import ConfigError, did_you_mean
-
 
 def episode_scores(scores: Any, episode_ends: Any) -> np.ndarray:
     """Median frame score of each episode (E,); NaN for an episode with no scored frame."""
@@ -146,15 +144,6 @@ def incoherent_episodes(
     from demosift.clean.coherence import CoherenceFilter
     from demosift.clean.corrections import dataset_fingerprint
 
-    keys = [sensing] if isinstance(sensing, str) else list(sensing)
-    missing = [k for k in keys if k not in demos.observations]
-    if missing:
-        available = sorted(demos.observations)
-        where = "" if demos.source is None else f" of {demos.source}"
-        raise ConfigError(
-            f"sensing={missing[0]!r}: no such observation{where}; available: "
-            f"{', '.join(available) or 'none'}." + did_you_mean(missing[0], available)
-        )
     report = CoherenceFilter(
         sensing=sensing,
         statistic="phase",
