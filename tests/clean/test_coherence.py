@@ -17,7 +17,7 @@ from demosift.clean.coherence import (
     reduce_to_1d,
 )
 from demosift.data.demonstrations import Demonstrations
-from demosift.errors import ConfigError, DatasetError
+from demosift.errors import ConfigError
 
 
 def _two_behaviours(n_good=9, n_bad=3, seed=0, length=(60, 90), image_size=None):
@@ -174,7 +174,7 @@ def test_sensing_columns_time_and_levels():
 
 def test_clear_errors():
     demos, _ = _two_behaviours()
-    with pytest.raises(DatasetError, match="no observation 'stat'.*Did you mean 'state'"):
+    with pytest.raises(ConfigError, match="sensing='stat': no such observation.*mean 'state'"):
         CoherenceFilter(sensing="stat").score(demos)
     with pytest.raises(ConfigError, match="Did you mean 'median'"):
         CoherenceFilter(threshold="medain").score(demos)
@@ -516,3 +516,46 @@ def test_cli_cbf_rule_gamma_null(tmp_path, capsys, run_cli):
     assert "gamma_null" in capsys.readouterr().out
     assert run_cli([*args, "--cbf-rule", "gamma-null"]) == 2
     assert "gamma_null" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("graph", ["all", "knn"])
+def test_a_group_by_key_no_episode_has_is_an_error_not_one_silent_group(graph):
+    # CoherenceFilter(group_by=typo) compared every episode as one group without a word (only
+    # incoherent_episodes checked the key); the same check as the low-confidence scores
+    import warnings
+
+    from demosift.data import DatasetWarning
+
+    demos, _ = _two_behaviours()
+    knn = {"graph": "knn", "n_neighbors": 3, "n_jobs": 1} if graph == "knn" else {}
+    with pytest.raises(ConfigError, match="group_by='operatr': no episode has") as exc:
+        CoherenceFilter(group_by="operatr", **knn).score(demos)
+    assert "Did you mean 'operator'" in str(exc.value)
+    meta = [m if i % 2 else {"label": m["label"]} for i, m in enumerate(demos.episode_meta)]
+    partial = demos.with_meta(episode_meta=meta)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        CoherenceFilter(group_by="operator", **knn).score(partial)
+    found = [w for w in caught if issubclass(w.category, DatasetWarning)]
+    assert len(found) == 1 and "6 of 12 episodes have no 'operator'" in str(found[0].message)
+
+
+@pytest.mark.parametrize("statistic", ["ks2d", "phase"])
+def test_a_missing_sensing_key_is_the_one_config_error_of_every_caller(tmp_path, statistic):
+    # one check (check_sensing_keys) for CoherenceFilter, clean --cbf and score --method
+    # coherence: the library's own said 'to use as sensing' as a DatasetError the CLI could not
+    # name --cbf-key in, so both commands carried a copy of their own
+    from demosift.clean.episodes import incoherent_episodes
+    from demosift.data import load
+
+    demos, _ = _two_behaviours()
+    path = demos.save(tmp_path / "two.npz")
+    for run in (
+        lambda d: CoherenceFilter(sensing="stat", statistic=statistic).score(d),
+        lambda d: CoherenceFilter(sensing=["state", "stat"], statistic=statistic).score(d),
+        lambda d: incoherent_episodes(d, sensing="stat"),
+    ):
+        with pytest.raises(ConfigError, match="^sensing='stat': no such observation of ") as exc:
+            run(load(path))
+        assert str(path) in str(exc.value) and "available: state." in str(exc.value)
+        assert "Did you mean 'state'" in str(exc.value)
