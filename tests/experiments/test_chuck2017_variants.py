@@ -122,3 +122,18 @@ def test_the_report_counts_planted_and_good_episodes_and_compares_with_auto(plan
     text = (root / "report" / "README.md").read_text()
     assert "Planted demonstrations of a misread goal" in text
     assert "vs. Auto (no expert)" in text
+
+
+def test_planting_on_a_task_whose_simulate_cannot_plant_is_one_config_error(monkeypatch):
+    import dataclasses
+
+    from demosift.experiments.tasks import TASKS, get_task
+
+    def simulate(n_operators, n_episodes, image_size, seed, n_jobs):  # no p_wrong_goal
+        raise AssertionError("must not be called with planting on")
+
+    task = dataclasses.replace(get_task("part_extraction"), name="no_planting", simulate=simulate)
+    monkeypatch.setitem(TASKS, "no_planting", task)
+    config = Chuck2017Config.paper(task="no_planting", p_wrong_goal=0.1)
+    with pytest.raises(ConfigError, match="p_wrong_goal=0.1: task 'no_planting'"):
+        simulate_dataset(config, 0)

@@ -11,6 +11,7 @@ processes with joblib.
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from demosift.data.demonstrations import Demonstrations
+from demosift.errors import ConfigError
 from demosift.experiments.cache import JobCache
 from demosift.experiments.chuck2017.config import Chuck2017Config
 from demosift.experiments.chuck2017.metrics import operator_metrics
@@ -220,6 +222,12 @@ def score_dataset(
     return cache.load_or_compute(name, compute, IssueReport.load, lambda r, p: r.save(p))
 
 
+def _takes_keyword(function: Any, name: str) -> bool:
+    """Whether ``function`` accepts the keyword argument ``name``."""
+    parameters = inspect.signature(function).parameters.values()
+    return any(p.name == name or p.kind is p.VAR_KEYWORD for p in parameters)
+
+
 def simulate_dataset(
     config: Chuck2017Config, data_seed: int, cache: JobCache | None = None
 ) -> Demonstrations:
@@ -227,8 +235,14 @@ def simulate_dataset(
     from demosift.data.io import load
 
     def compute() -> Demonstrations:
+        task = get_task(config.task)
         planted = {"p_wrong_goal": config.p_wrong_goal} if config.p_wrong_goal else {}
-        return get_task(config.task).simulate(
+        if planted and not _takes_keyword(task.simulate, "p_wrong_goal"):
+            raise ConfigError(
+                f"p_wrong_goal={config.p_wrong_goal}: task {config.task!r}'s simulate takes no "
+                "p_wrong_goal keyword; set p_wrong_goal=0 or add the keyword to the task"
+            )
+        return task.simulate(
             config.n_operators, config.n_episodes, config.image_size, data_seed, config.n_jobs,
             **planted,
         )  # fmt: skip
