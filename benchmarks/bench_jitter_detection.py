@@ -91,8 +91,11 @@ def simulate(task: str, seed: int, n_operators: int, n_episodes: int) -> Demonst
     from pathlib import Path
 
     from demosift.data import load
+    from demosift.experiments.cache import config_fingerprint
 
-    path = Path(CACHE["dir"]) / f"{task}_seed{seed}_{n_operators}x{n_episodes}.h5"
+    # the key hashes demosift's source too: a changed simulator never reads stale data
+    key = config_fingerprint({"task": task, "seed": seed, "size": [n_operators, n_episodes]}, 1)
+    path = Path(CACHE["dir"]) / f"{task}_seed{seed}_{n_operators}x{n_episodes}_{key}.h5"
     if path.exists():
         return load(path)
     demos = _simulate(task, seed, n_operators, n_episodes)

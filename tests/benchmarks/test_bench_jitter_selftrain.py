@@ -67,3 +67,19 @@ def test_selftrain_ranks_jitter_above_clean_frames(bench, operators):
     assert jitter.sum() > 20 and set(np.unique(first["labels"])) == {0, 1, 2}
     rows = jitter | clean
     assert auroc(first["selftrain"][rows], jitter[rows]) > 0.7
+
+
+def test_the_simulation_cache_is_keyed_on_the_code_and_reads_back_what_it_wrote(
+    bench, tmp_path, monkeypatch
+):
+    from demosift.experiments.cache import code_fingerprint
+
+    monkeypatch.setitem(bench.CACHE, "dir", str(tmp_path))
+    first = bench.simulate("part", 3, 1, 1)
+    (written,) = tmp_path.glob("*.h5")
+    again = bench.simulate("part", 3, 1, 1)  # read back from the file
+    np.testing.assert_array_equal(first.actions, again.actions)
+    monkeypatch.setattr("demosift.experiments.cache.code_fingerprint", lambda: "other code")
+    assert code_fingerprint() != "other code"
+    bench.simulate("part", 3, 1, 1)  # another version of the code: a new file, not the stale one
+    assert len(list(tmp_path.glob("*.h5"))) == 2 and written.exists()
